@@ -1,0 +1,73 @@
+"""The ``huron-data`` command line: a thin click layer over the library.
+
+Sub-commands live in ``cli/cmd_<name>.py`` and are imported only when invoked,
+so ``huron-data --help`` stays fast and converting never imports torch.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import sys
+
+import click
+
+from huron_data import __version__
+from huron_data.errors import HuronError
+
+# command name -> module defining a click command called ``command``
+COMMANDS = {
+    "demo": "cli.cmd_demo",
+    "convert": "cli.cmd_convert",
+    "info": "cli.cmd_info",
+    "validate": "cli.cmd_validate",
+    "simulate": "cli.cmd_simulate",
+    "synth": "cli.cmd_synth",
+    "pedestrians": "cli.cmd_pedestrians",
+    "chain": "cli.cmd_chain",
+    "graph": "cli.cmd_graph",
+    "plot": "cli.cmd_plot",
+    "export": "cli.cmd_export",
+}
+
+
+class LazyGroup(click.Group):
+    """A group whose sub-commands are imported on first use."""
+
+    def list_commands(self, ctx):
+        return [name for name, mod in COMMANDS.items() if importlib.util.find_spec(mod) is not None]
+
+    def get_command(self, ctx, name):
+        mod = COMMANDS.get(name)
+        if mod is None or importlib.util.find_spec(mod) is None:
+            return None
+        return importlib.import_module(mod).command
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="huron-data")
+def cli():
+    """Dataset toolkit and format converter for social robot navigation (HuRoN)."""
+
+
+def main(argv=None):
+    """Entry point: user errors become one line on stderr (exit 1 data, 2 usage), never a traceback."""
+    try:
+        cli.main(args=argv, prog_name="huron-data", standalone_mode=False)
+    except click.exceptions.Abort:
+        click.echo("huron-data: interrupted", err=True)
+        sys.exit(130)
+    except click.ClickException as err:
+        err.show()
+        sys.exit(err.exit_code)
+    except HuronError as err:
+        click.echo(f"huron-data: error: {err}", err=True)
+        sys.exit(err.exit_code)
+    except KeyboardInterrupt:
+        click.echo("huron-data: interrupted", err=True)
+        sys.exit(130)
+    sys.exit(0)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""The huron-data dataset format: declared schemas, episode writer, dataset reader, validation."""

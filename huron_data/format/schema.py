@@ -1,0 +1,150 @@
+"""Declared table schemas: loading ``schemas/tables/*.yaml`` and checking tables against them.
+
+A declaration lists fields with a type string, nullability, unit and description.
+Type strings: ``bool``, ``int8..int64``, ``uint8..uint64``, ``float32``, ``float64``,
+``string``, ``binary``, ``list<T>``, ``fixed_size_list<T>[N]`` where ``N`` may be
+``*`` when the size is fixed per table but depends on the recording (scan beams).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from functools import lru_cache
+
+import pyarrow as pa
+import yaml
+
+from huron_data.errors import SchemaError
+from huron_data.resources import table_schema_path
+
+_BASE = {
+    "bool": pa.bool_(),
+    "int8": pa.int8(),
+    "int16": pa.int16(),
+    "int32": pa.int32(),
+    "int64": pa.int64(),
+    "uint8": pa.uint8(),
+    "uint16": pa.uint16(),
+    "uint32": pa.uint32(),
+    "uint64": pa.uint64(),
+    "float32": pa.float32(),
+    "float64": pa.float64(),
+    "string": pa.string(),
+    "binary": pa.binary(),
+}
+_LIST = re.compile(r"^list<(.+)>$")
+_FIXED = re.compile(r"^fixed_size_list<(.+)>\[(\*|\d+)\]$")
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    name: str
+    type: str
+    nullable: bool
+    unit: str
+    description: str
+
+
+@dataclass(frozen=True)
+class TableSpec:
+    name: str
+    description: str
+    fields: tuple[FieldSpec, ...]
+
+    @property
+    def names(self) -> list[str]:
+        return [f.name for f in self.fields]
+
+    def arrow_schema(self, **list_sizes: int) -> pa.Schema:
+        """The Arrow schema; ``list_sizes`` gives the size of each ``[*]`` field by name."""
+        return pa.schema(
+            [pa.field(f.name, _arrow_type(f.type, list_sizes.get(f.name)), nullable=f.nullable) for f in self.fields]
+        )
+
+
+def _arrow_type(type_str: str, size: int | None = None) -> pa.DataType:
+    type_str = type_str.strip()
+    if type_str in _BASE:
+        return _BASE[type_str]
+    m = _FIXED.match(type_str)
+    if m:
+        n = m.group(2)
+        if n == "*":
+            if size is None:
+                raise SchemaError(f"type {type_str} needs its list size at write time")
+            return pa.list_(_arrow_type(m.group(1)), int(size))
+        return pa.list_(_arrow_type(m.group(1)), int(n))
+    m = _LIST.match(type_str)
+    if m:
+        return pa.list_(_arrow_type(m.group(1)))
+    raise SchemaError(f"unknown type string {type_str!r} in a schema declaration")
+
+
+@lru_cache(maxsize=None)
+def table_spec(name: str) -> TableSpec:
+    """The declared schema of table ``name`` (``schemas/tables/<name>.yaml``)."""
+    path = table_schema_path(name)
+    doc = yaml.safe_load(path.read_text())
+    fields = tuple(
+        FieldSpec(
+            name=f["name"],
+            type=f["type"],
+            nullable=bool(f.get("nullable", False)),
+            unit=str(f.get("unit", "")),
+            description=str(f.get("description", "")),
+        )
+        for f in doc["fields"]
+    )
+    return TableSpec(name=doc.get("name", name), description=doc.get("description", ""), fields=fields)
+
+
+def _type_matches(declared: str, actual: pa.DataType) -> bool:
+    m = _FIXED.match(declared)
+    if m:
+        return pa.types.is_fixed_size_list(actual) and (
+            m.group(2) == "*" or actual.list_size == int(m.group(2))
+        ) and _type_matches(m.group(1), actual.value_type)
+    m = _LIST.match(declared)
+    if m:
+        return pa.types.is_list(actual) and _type_matches(m.group(1), actual.value_type)
+    if declared == "string":
+        return pa.types.is_string(actual) or pa.types.is_large_string(actual) or (
+            pa.types.is_dictionary(actual) and pa.types.is_string(actual.value_type)
+        )
+    return _BASE[declared] == actual
+
+
+def schema_problems(schema: pa.Schema, name: str, where: str = "") -> list[str]:
+    """Every mismatch between ``schema`` and the declaration of table ``name`` (empty if none)."""
+    spec = table_spec(name)
+    label = f"{where}: " if where else ""
+    problems = []
+    actual = {f.name: f for f in schema}
+    for f in spec.fields:
+        if f.name not in actual:
+            problems.append(f"{label}table {name!r} lacks declared column {f.name!r}")
+            continue
+        if not _type_matches(f.type, actual[f.name].type):
+            problems.append(f"{label}table {name!r} column {f.name!r} is {actual[f.name].type}, declared {f.type}")
+    for extra in set(actual) - set(spec.names):
+        problems.append(f"{label}table {name!r} has undeclared column {extra!r}")
+    return problems
+
+
+def check_table(table: pa.Table, name: str, where: str = "") -> None:
+    """Raise :class:`SchemaError` listing every mismatch between ``table`` and its declaration."""
+    problems = schema_problems(table.schema, name, where)
+    spec = table_spec(name)
+    for f in spec.fields:
+        if not f.nullable and f.name in table.column_names and table.column(f.name).null_count:
+            problems.append(f"{where + ': ' if where else ''}table {name!r} column {f.name!r} has nulls but is declared non-nullable")
+    if problems:
+        raise SchemaError("; ".join(problems))
+
+
+def empty_table(name: str, **list_sizes: int) -> pa.Table:
+    """A zero-row table with the declared schema (``[*]`` lists default to size 0)."""
+    spec = table_spec(name)
+    sizes = {f.name: list_sizes.get(f.name, 0) for f in spec.fields if "[*]" in f.type}
+    return spec.arrow_schema(**sizes).empty_table()

@@ -1,0 +1,1 @@
+"""Declared schemas, message definitions and topic profiles (data only, installed as huron_data._schemas)."""
