@@ -1,0 +1,253 @@
+"""Reading a converted dataset.
+
+::
+
+    ds = Dataset("out")
+    ds.episode_ids                       # complete episodes only
+    ds.table("odometry", "episode_000")  # an Arrow table (empty, declared schema, when absent)
+    ds.frames("episode_000", "spherical")
+    ds.image("episode_000", "spherical", 42)               # JPEG bytes: one seek, one read
+    ds.image("episode_000", "spherical", 42, decode=True)  # RGB uint8 array
+    ds.image(..., size="small")                            # the training-size copy
+
+The on-disk layout is drawn in :mod:`huron_data.format.layout` and
+``docs/FORMAT.md``. File handles are opened lazily per process, so a Dataset
+can be handed to forked or spawned data-loader workers.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from contextlib import contextmanager
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from huron_data.errors import DatasetError, UsageError
+from huron_data.format.io import write_parquet_atomic
+from huron_data.format.layout import EPISODE_META, EPISODES_TABLE, table_path, episode_dir
+from huron_data.format.manifest import manifest_transaction, read_manifest
+from huron_data.format.schema import check_table, empty_table
+
+
+class Dataset:
+    """A converted huron-data dataset (format v1), read-only except for processor outputs."""
+
+    def __init__(self, root):
+        self.root = Path(root)
+        self.manifest = read_manifest(self.root)
+        self._handles: dict[tuple[int, Path], object] = {}
+        self._meta: dict[str, dict] = {}
+
+    # ------------------------------------------------------------------ episodes
+    @property
+    def format_version(self) -> int:
+        return int(self.manifest["format_version"])
+
+    @property
+    def episode_ids(self) -> list[str]:
+        return sorted(eid for eid, e in self.manifest["episodes"].items() if e.get("status") == "complete")
+
+    @property
+    def failed_episodes(self) -> dict[str, str]:
+        return {eid: e.get("reason", "") for eid, e in self.manifest["episodes"].items() if e.get("status") == "failed"}
+
+    @cached_property
+    def episodes(self) -> pa.Table:
+        path = self.root / EPISODES_TABLE
+        if not path.is_file():
+            return empty_table("episodes")
+        return pq.read_table(path)
+
+    def _check_episode(self, episode: str) -> None:
+        if episode not in self.manifest["episodes"] or self.manifest["episodes"][episode].get("status") != "complete":
+            shown = ", ".join(self.episode_ids[:10]) or "none"
+            raise UsageError(f"dataset {self.root} has no complete episode {episode!r}; episodes: {shown}")
+
+    def episode_dir(self, episode: str) -> Path:
+        self._check_episode(episode)
+        return episode_dir(self.root, episode)
+
+    def episode_meta(self, episode: str) -> dict:
+        """The episode's ``episode.json`` (sources, counts, roles, cameras, extrinsics, warnings)."""
+        if episode not in self._meta:
+            path = self.episode_dir(episode) / EPISODE_META
+            try:
+                self._meta[episode] = json.loads(path.read_text())
+            except (OSError, ValueError) as err:
+                raise DatasetError(f"{path} is missing or unreadable; run `huron-data validate {self.root}`") from err
+        return self._meta[episode]
+
+    def cameras(self, episode: str | None = None) -> list[str]:
+        """Camera roles recorded in ``episode`` (or in any episode)."""
+        eps = [episode] if episode else self.episode_ids
+        found = []
+        for eid in eps:
+            for cam in self.episode_meta(eid).get("cameras", {}):
+                if cam not in found:
+                    found.append(cam)
+        return found
+
+    def camera_model(self, episode: str, camera: str) -> dict:
+        cams = self.episode_meta(episode).get("cameras", {})
+        if camera not in cams:
+            raise UsageError(f"episode {episode!r} has no camera {camera!r}; it has: {', '.join(cams) or 'none'}")
+        return cams[camera]
+
+    # ------------------------------------------------------------------ tables
+    def has_table(self, name: str, episode: str | None = None) -> bool:
+        return table_path(self.root, name, episode).is_file()
+
+    def table(self, name: str, episode: str | None = None, columns: list[str] | None = None) -> pa.Table:
+        """Table ``name`` of one episode; ``episode=None`` concatenates all episodes with an ``episode_id`` column.
+
+        A stream the recording did not have reads as an empty table with the declared schema.
+        """
+        if episode is None:
+            parts = []
+            for eid in self.episode_ids:
+                t = self.table(name, eid, columns)
+                parts.append(t.append_column("episode_id", pa.array([eid] * t.num_rows, pa.string())))
+            if not parts:
+                return empty_table(name).append_column("episode_id", pa.array([], pa.string()))
+            return pa.concat_tables(parts, promote_options="permissive")
+        self._check_episode(episode)
+        path = table_path(self.root, name, episode)
+        if not path.is_file():
+            t = empty_table(name)
+            return t.select(columns) if columns else t
+        return pq.read_table(path, columns=columns)
+
+    def derived_table(self, name: str) -> pa.Table:
+        """A dataset-level processor output (``derived/<name>.parquet``)."""
+        path = table_path(self.root, name, None)
+        if not path.is_file():
+            raise DatasetError(f"dataset {self.root} has no {name!r} table yet; run the processor that makes it")
+        return pq.read_table(path)
+
+    def frames(self, episode: str, camera: str | None = None) -> pa.Table:
+        t = self.table("frames", episode)
+        if camera is not None:
+            if camera not in self.episode_meta(episode).get("cameras", {}):
+                raise UsageError(
+                    f"episode {episode!r} has no camera {camera!r}; it has: {', '.join(self.cameras(episode)) or 'none'}"
+                )
+            t = t.filter(pc.equal(t["camera"], camera))
+        return t
+
+    # ------------------------------------------------------------------ images
+    def _handle(self, path: Path):
+        key = (os.getpid(), path)
+        f = self._handles.get(key)
+        if f is None:
+            f = open(path, "rb")
+            self._handles[key] = f
+        return f
+
+    def image_location(self, episode: str, camera: str, frame_index: int, size: str = "full") -> tuple[Path, int, int]:
+        frames = self._frame_index(episode, camera)
+        if not 0 <= frame_index < len(frames["image_offset"]):
+            raise UsageError(f"episode {episode!r} camera {camera!r} has {len(frames['image_offset'])} frames; no frame {frame_index}")
+        edir = episode_dir(self.root, episode)
+        if size == "full":
+            return edir / frames["image_file"][frame_index], int(frames["image_offset"][frame_index]), int(frames["image_length"][frame_index])
+        if size == "small":
+            if frames["small_file"][frame_index] is None:
+                raise UsageError(
+                    f"episode {episode!r} camera {camera!r} has no training-size copies; convert with --image-size {camera}=WxH"
+                )
+            return edir / frames["small_file"][frame_index], int(frames["small_offset"][frame_index]), int(frames["small_length"][frame_index])
+        raise UsageError(f"size must be 'full' or 'small', not {size!r}")
+
+    def _frame_index(self, episode: str, camera: str) -> dict:
+        cache = self.__dict__.setdefault("_frame_cache", {})
+        key = (episode, camera)
+        if key not in cache:
+            t = self.frames(episode, camera).select(["image_file", "image_offset", "image_length", "small_file", "small_offset", "small_length"])
+            cache[key] = {
+                "image_file": t["image_file"].to_pylist(),
+                "image_offset": t["image_offset"].to_numpy(),
+                "image_length": t["image_length"].to_numpy(),
+                "small_file": t["small_file"].to_pylist(),
+                "small_offset": t["small_offset"].to_numpy(zero_copy_only=False),
+                "small_length": t["small_length"].to_numpy(zero_copy_only=False),
+            }
+        return cache[key]
+
+    def image(self, episode: str, camera: str, frame_index: int, *, size: str = "full", decode: bool = False):
+        """The encoded bytes of one frame, or with ``decode=True`` an RGB ``uint8`` array [H, W, 3]."""
+        path, offset, length = self.image_location(episode, camera, frame_index, size)
+        data = os.pread(self._handle(path).fileno(), length, offset)
+        if len(data) != length:
+            raise DatasetError(f"{path}: short read at {offset}; run `huron-data validate {self.root}`")
+        if not decode:
+            return data
+        return decode_image(data, where=f"{episode}/{camera}/{frame_index}")
+
+    def close(self) -> None:
+        for f in self._handles.values():
+            f.close()
+        self._handles.clear()
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_handles"] = {}
+        return state
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # ------------------------------------------------------------------ extrinsics
+    def extrinsics(self, episode: str) -> dict:
+        return self.episode_meta(episode).get("extrinsics", {"edges": []})
+
+    def transform(self, episode: str, parent: str, child: str) -> np.ndarray:
+        """T_parent_child (4x4) from the episode's static transforms."""
+        from huron_data.convert.extrinsics import TransformTree
+
+        t = TransformTree(self.extrinsics(episode).get("edges", [])).lookup(parent, child)
+        if t is None:
+            raise DatasetError(f"episode {episode!r} has no static transform between {parent!r} and {child!r}")
+        return t
+
+    # ------------------------------------------------------------------ processor outputs
+    def write_table(self, name: str, table: pa.Table, episode: str | None = None) -> Path:
+        """Atomically write a processor's declared table for one episode (or dataset-level)."""
+        if episode is not None:
+            self._check_episode(episode)
+        check_table(table, name, where=episode or str(self.root))
+        path = table_path(self.root, name, episode)
+        write_parquet_atomic(path, table, compression="zstd")
+        return path
+
+    @contextmanager
+    def manifest_transaction(self):
+        """Update the manifest (e.g. ``m["derived"]["pedestrians"] = {...}``) under the dataset lock."""
+        with manifest_transaction(self.root) as m:
+            yield m
+        self.manifest = read_manifest(self.root)
+
+    def __repr__(self) -> str:
+        c = self.manifest.get("counts", {})
+        frames = ", ".join(f"{k}={v}" for k, v in c.get("frames", {}).items()) or "none"
+        return (
+            f"Dataset(root={str(self.root)!r}, format=v{self.format_version}, episodes={len(self.episode_ids)}, "
+            f"hours={c.get('hours', 0):.3f}, km={c.get('km', 0):.3f}, frames: {frames})"
+        )
+
+
+def decode_image(data: bytes, where: str = "") -> np.ndarray:
+    import cv2
+
+    img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
+    if img is None:
+        raise DatasetError(f"image {where} could not be decoded")
+    return np.ascontiguousarray(img[:, :, ::-1])

@@ -1,0 +1,143 @@
+"""``huron-data validate``: check a dataset against its manifest and declared schemas.
+
+Every problem is collected, then reported at once.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import pyarrow.parquet as pq
+
+from huron_data.errors import DatasetError, SchemaError
+from huron_data.format.layout import EPISODE_META, EPISODES_TABLE, STAGING_DIR, episode_dir
+from huron_data.format.manifest import read_manifest
+from huron_data.format.schema import schema_problems, table_spec
+
+_COUNT_OF = {"odometry": "odometry", "scan": "scan", "bumper": "bumper", "ar_detections": "ar_markers", "cmd_vel": "cmd_vel"}
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(8 * 1024 * 1024):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def validate_dataset(root, checksums: bool = True, progress=None) -> list[str]:
+    """All problems found in the dataset at ``root`` (empty when it is sound)."""
+    root = Path(root)
+    try:
+        manifest = read_manifest(root)
+    except DatasetError as err:
+        return [str(err)]
+    problems: list[str] = []
+    complete = sorted(eid for eid, e in manifest["episodes"].items() if e.get("status") == "complete")
+    for eid in complete:
+        entry = manifest["episodes"][eid]
+        edir = episode_dir(root, eid)
+        where = f"episode {eid}"
+        if not edir.is_dir():
+            problems.append(f"{where}: listed complete but {edir} is missing; re-run `huron-data convert`")
+            continue
+        try:
+            meta = json.loads((edir / EPISODE_META).read_text())
+        except (OSError, ValueError) as err:
+            problems.append(f"{where}: {EPISODE_META} missing or unreadable ({err})")
+            continue
+        if meta.get("task_key") != entry.get("task_key"):
+            problems.append(f"{where}: {EPISODE_META} does not belong to the manifest's conversion (task_key differs)")
+        for rel, info in meta.get("files", {}).items():
+            path = edir / rel
+            if not path.is_file():
+                problems.append(f"{where}: file {rel} is missing")
+            elif path.stat().st_size != info["size"]:
+                problems.append(f"{where}: file {rel} has {path.stat().st_size} bytes, expected {info['size']}")
+            elif checksums and _sha256(path) != info["sha256"]:
+                problems.append(f"{where}: file {rel} fails its sha256 checksum (corrupted or modified)")
+        counts = meta.get("counts", {})
+        for table in meta.get("tables", []):
+            path = edir / f"{table}.parquet"
+            try:
+                pf = pq.ParquetFile(path)
+            except (OSError, ValueError) as err:
+                problems.append(f"{where}: {table}.parquet unreadable ({err})")
+                continue
+            problems.extend(schema_problems(pf.schema_arrow, table, where))
+            rows = pf.metadata.num_rows
+            if table in _COUNT_OF and rows != counts.get(_COUNT_OF[table], 0):
+                problems.append(f"{where}: {table} has {rows} rows, manifest says {counts.get(_COUNT_OF[table], 0)}")
+        for name in ("pedestrians", "detections", "graph_nodes", "graph_edges", "graph_tags"):
+            path = edir / f"{name}.parquet"
+            if path.is_file():
+                try:
+                    table_spec(name)
+                    problems.extend(schema_problems(pq.ParquetFile(path).schema_arrow, name, where))
+                except (OSError, ValueError, SchemaError) as err:
+                    problems.append(f"{where}: {name}.parquet cannot be checked ({err})")
+        problems.extend(_check_frames(edir, meta, where))
+        if progress is not None:
+            progress(eid)
+    ep_path = root / EPISODES_TABLE
+    if complete:
+        if not ep_path.is_file():
+            problems.append(f"{EPISODES_TABLE} is missing")
+        else:
+            t = pq.read_table(ep_path)
+            problems.extend(schema_problems(t.schema, "episodes"))
+            if sorted(t["episode_id"].to_pylist()) != complete:
+                problems.append(f"{EPISODES_TABLE} lists {t.num_rows} episodes, the manifest {len(complete)} complete ones")
+    if (root / STAGING_DIR).is_dir() and any((root / STAGING_DIR).iterdir()):
+        pass  # leftovers of an interrupted run: not part of the dataset, removed by the next convert
+    return problems
+
+
+def _check_frames(edir: Path, meta: dict, where: str) -> list[str]:
+    problems = []
+    path = edir / "frames.parquet"
+    if not path.is_file():
+        return [f"{where}: frames.parquet is missing"]
+    frames = pq.read_table(path)
+    counts = meta.get("counts", {})
+    for cam in meta.get("cameras", {}):
+        n = sum(1 for c in frames["camera"].to_pylist() if c == cam)
+        if n != counts.get(f"frames_{cam}", 0):
+            problems.append(f"{where}: frames has {n} rows for {cam}, manifest says {counts.get(f'frames_{cam}', 0)}")
+    sizes: dict[str, int] = {}
+    handles = {}
+    try:
+        for kind in ("image", "small"):
+            files = frames[f"{kind}_file"].to_pylist()
+            offs = frames[f"{kind}_offset"].to_pylist()
+            lens = frames[f"{kind}_length"].to_pylist()
+            fmts = frames["image_format"].to_pylist() if kind == "image" else ["jpeg"] * len(files)
+            for i, (rel, off, ln, fmt) in enumerate(zip(files, offs, lens, fmts)):
+                if rel is None:
+                    continue
+                p = edir / rel
+                if rel not in sizes:
+                    if not p.is_file():
+                        problems.append(f"{where}: image file {rel} is missing")
+                        sizes[rel] = -1
+                        continue
+                    sizes[rel] = p.stat().st_size
+                    handles[rel] = open(p, "rb")
+                if sizes[rel] < 0:
+                    continue
+                if off < 0 or off + ln > sizes[rel]:
+                    problems.append(f"{where}: frame row {i} points past the end of {rel}")
+                    continue
+                f = handles[rel]
+                f.seek(off)
+                head = f.read(2)
+                f.seek(off + ln - 2)
+                tail = f.read(2)
+                if fmt == "jpeg" and (head != b"\xff\xd8" or tail != b"\xff\xd9"):
+                    problems.append(f"{where}: frame row {i} in {rel} at {off} is not a complete JPEG")
+    finally:
+        for f in handles.values():
+            f.close()
+    return problems

@@ -1,0 +1,259 @@
+"""Profiles: which topic of a recording plays which role (spherical camera, scan, odometry, ...).
+
+A profile (``schemas/profiles/<name>.yaml``, format in ``schemas/profile.schema.yaml``) lists,
+per role, candidate topic names in preference order and the accepted message types.
+:func:`resolve_roles` binds roles to topics by override, then by name, then by type.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from huron_data.errors import ProfileError
+from huron_data.readers.recording import Recording
+from huron_data.readers.ros1scan import normalize_msgtype
+from huron_data.resources import profile_path
+
+ROLE_KINDS = ("camera", "scan", "odometry", "bumper", "ar_tags", "twist", "tf")
+CAMERA_MODELS = ("equirectangular", "equidistant", "pinhole")
+_TOP_KEYS = {"name", "description", "require_any", "roles", "cameras", "extrinsics", "ar_tags"}
+_ROLE_KEYS = {"kind", "topics", "types", "required", "by_type", "description"}
+_ROLE_REQUIRED = ("kind", "topics", "types")
+_EXTRINSIC_KEYS = {"parent", "child", "xyz", "rpy", "quat"}
+
+
+@dataclass(slots=True, frozen=True)
+class RoleSpec:
+    """One role: its kind, candidate topic names (preferred first), accepted types, and detection rules."""
+
+    name: str
+    kind: str
+    topics: tuple[str, ...]
+    types: tuple[str, ...]
+    required: bool = False
+    by_type: bool = True
+
+
+@dataclass(slots=True, frozen=True)
+class RoleBinding:
+    """A role bound to a topic; ``how`` is name | type | override."""
+
+    role: str
+    topic: str
+    msgtype: str
+    how: str
+
+
+@dataclass(slots=True)
+class Profile:
+    """A loaded, validated profile."""
+
+    name: str
+    roles: dict[str, RoleSpec]
+    require_any: list[str]
+    cameras: dict[str, dict[str, Any]] = field(default_factory=dict)
+    extrinsics: list[dict[str, Any]] = field(default_factory=list)
+    ar_tags: dict[str, Any] = field(default_factory=dict)
+    description: str = ""
+    path: Path | None = None
+
+
+def _numbers(value: Any, n: int) -> bool:
+    return isinstance(value, list) and len(value) == n and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+
+
+def _check_roles(raw: Any, problems: list[str]) -> dict[str, RoleSpec]:
+    roles: dict[str, RoleSpec] = {}
+    if not isinstance(raw, dict) or not raw:
+        problems.append("'roles' must be a non-empty mapping of role name -> {kind, topics, types, required, by_type}")
+        return roles
+    for name, spec in raw.items():
+        where = f"roles.{name}"
+        if not isinstance(spec, dict):
+            problems.append(f"{where} must be a mapping")
+            continue
+        for key in sorted(set(spec) - _ROLE_KEYS):
+            problems.append(f"{where}.{key} is not a known key (known: {', '.join(sorted(_ROLE_KEYS))})")
+        missing = [k for k in _ROLE_REQUIRED if k not in spec]
+        for key in missing:
+            problems.append(f"{where}.{key} is missing")
+        if missing:
+            continue
+        if spec["kind"] not in ROLE_KINDS:
+            problems.append(f"{where}.kind is {spec['kind']!r}; expected one of {', '.join(ROLE_KINDS)}")
+        topics, types = spec["topics"], spec["types"]
+        if not isinstance(topics, list) or not all(isinstance(t, str) and t.startswith("/") for t in topics):
+            problems.append(f"{where}.topics must be a list of topic names starting with '/'")
+            continue
+        if not isinstance(types, list) or not types or not all(isinstance(t, str) and t.count("/") in (1, 2) for t in types):
+            problems.append(f"{where}.types must be a non-empty list of message types like sensor_msgs/msg/LaserScan")
+            continue
+        flags = {}
+        for key, default in (("required", False), ("by_type", True)):
+            value = spec.get(key, default)
+            if not isinstance(value, bool):
+                problems.append(f"{where}.{key} must be true or false, got {value!r}")
+            flags[key] = bool(value)
+        roles[name] = RoleSpec(
+            name, spec["kind"], tuple(topics), tuple(normalize_msgtype(t) for t in types), flags["required"], flags["by_type"]
+        )
+    return roles
+
+
+def _check_extrinsics(raw: Any, problems: list[str]) -> list[dict[str, Any]]:
+    if raw is None:
+        return []
+    if not isinstance(raw, list):
+        problems.append("'extrinsics' must be a list of {parent, child, xyz, rpy | quat}")
+        return []
+    out = []
+    for i, item in enumerate(raw):
+        where = f"extrinsics[{i}]"
+        if not isinstance(item, dict):
+            problems.append(f"{where} must be a mapping")
+            continue
+        for key in sorted(set(item) - _EXTRINSIC_KEYS):
+            problems.append(f"{where}.{key} is not a known key (known: {', '.join(sorted(_EXTRINSIC_KEYS))})")
+        for key in ("parent", "child"):
+            if not isinstance(item.get(key), str) or not item.get(key):
+                problems.append(f"{where}.{key} is missing or not a frame name")
+        if not _numbers(item.get("xyz"), 3):
+            problems.append(f"{where}.xyz must be a list of 3 numbers (metres)")
+        has_rpy, has_quat = "rpy" in item, "quat" in item
+        if has_rpy == has_quat:
+            problems.append(f"{where} needs exactly one of rpy (3 numbers, radians) or quat (4 numbers x, y, z, w)")
+        elif has_rpy and not _numbers(item["rpy"], 3):
+            problems.append(f"{where}.rpy must be a list of 3 numbers (radians)")
+        elif has_quat and not _numbers(item["quat"], 4):
+            problems.append(f"{where}.quat must be a list of 4 numbers (x, y, z, w)")
+        out.append(dict(item))
+    return out
+
+
+def load_profile(name_or_path: str | Path) -> Profile:
+    """A profile by built-in name (``huron``) or YAML path, validated; every problem is reported at once."""
+    path = profile_path(name_or_path)
+    try:
+        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raise ProfileError(f"profile {path} could not be read as YAML ({err}); fix the file") from err
+    if not isinstance(doc, dict):
+        raise ProfileError(f"profile {path} must be a YAML mapping with 'roles' and 'require_any'")
+    problems: list[str] = []
+    for key in sorted(set(doc) - _TOP_KEYS):
+        problems.append(f"{key} is not a known key (known: {', '.join(sorted(_TOP_KEYS))})")
+    if "roles" not in doc:
+        problems.append("roles is missing")
+    roles = _check_roles(doc.get("roles"), problems) if "roles" in doc else {}
+    require_any = doc.get("require_any", [])
+    if not isinstance(require_any, list) or not all(isinstance(r, str) for r in require_any):
+        problems.append("require_any must be a list of role names")
+        require_any = []
+    for role in require_any:
+        if roles and role not in roles:
+            problems.append(f"require_any names {role!r}, which is not a role (roles: {', '.join(roles)})")
+    cameras = doc.get("cameras") or {}
+    if not isinstance(cameras, dict):
+        problems.append("cameras must be a mapping of camera role -> intrinsics")
+        cameras = {}
+    for role, cam in cameras.items():
+        if roles and (role not in roles or roles[role].kind != "camera"):
+            problems.append(f"cameras.{role} is not a role of kind camera")
+        if not isinstance(cam, dict) or cam.get("model") not in CAMERA_MODELS:
+            problems.append(f"cameras.{role}.model must be one of {', '.join(CAMERA_MODELS)}")
+        elif not all(isinstance(cam.get(k), int) and cam.get(k) > 0 for k in ("width", "height")):
+            problems.append(f"cameras.{role} needs positive integer width and height")
+        elif not isinstance(cam.get("frame_id"), str):
+            problems.append(f"cameras.{role}.frame_id is missing")
+    extrinsics = _check_extrinsics(doc.get("extrinsics"), problems)
+    ar_tags = doc.get("ar_tags") or {}
+    if not isinstance(ar_tags, dict):
+        problems.append("ar_tags must be a mapping such as {frame_id: fisheye_optical}")
+        ar_tags = {}
+    name = doc.get("name", path.stem)
+    if not isinstance(name, str):
+        problems.append("name must be a string")
+    if problems:
+        raise ProfileError(f"profile {path} is invalid: " + "; ".join(problems))
+    return Profile(name, roles, list(require_any), dict(cameras), extrinsics, dict(ar_tags), str(doc.get("description", "")), path)
+
+
+def _recording_name(rec: Recording) -> str:
+    return str(rec.paths[0]) if len(rec.paths) == 1 else f"{rec.paths[0]} (+{len(rec.paths) - 1} files)"
+
+
+def _listing(rec: Recording) -> str:
+    if not rec.topics:
+        return "(no topics)"
+    return ", ".join(f"{t.name} ({t.msgtype}, {t.count} msgs)" for t in rec.topics.values())
+
+
+def resolve_roles(rec: Recording, profile: Profile, overrides: dict[str, str] | None = None) -> dict[str, RoleBinding]:
+    """Bind each role of the profile to a topic of the recording; unbound optional roles are left out."""
+    file = _recording_name(rec)
+    bindings: dict[str, RoleBinding] = {}
+    for role, topic in (overrides or {}).items():
+        spec = profile.roles.get(role)
+        if spec is None:
+            raise ProfileError(f"--topic {role}={topic}: profile {profile.name} has no role {role!r}; roles are {', '.join(profile.roles)}")
+        info = rec.topics.get(topic)
+        if info is None:
+            raise ProfileError(f"--topic {role}={topic}: {file} has no topic {topic}; it has {_listing(rec)}")
+        if info.msgtype not in spec.types:
+            raise ProfileError(
+                f"--topic {role}={topic}: topic {topic} in {file} has type {info.msgtype}; role {role} accepts {', '.join(spec.types)}"
+            )
+        bindings[role] = RoleBinding(role, topic, info.msgtype, "override")
+
+    for role, spec in profile.roles.items():
+        if role in bindings:
+            continue
+        for topic in spec.topics:
+            info = rec.topics.get(topic)
+            if info is None:
+                continue
+            if info.msgtype not in spec.types:
+                raise ProfileError(
+                    f"topic {topic} in {file} has type {info.msgtype}; role {role} accepts {', '.join(spec.types)}; "
+                    f"pass --topic {role}=/other or --profile FILE"
+                )
+            bindings[role] = RoleBinding(role, topic, info.msgtype, "name")
+            break
+
+    taken = {b.topic for b in bindings.values()}
+    by_type: dict[str, list[str]] = {}
+    for role, spec in profile.roles.items():
+        if role in bindings or not spec.by_type:
+            continue
+        found = [t.name for t in rec.topics.values() if t.msgtype in spec.types and t.name not in taken]
+        if len(found) > 1:
+            listed = ", ".join(f"{n} ({rec.topics[n].msgtype}, {rec.topics[n].count} msgs)" for n in found)
+            raise ProfileError(f"role {role} is ambiguous in {file}: {listed}; choose with --topic {role}={found[0]}")
+        if found:
+            by_type[role] = found
+    claimed: dict[str, list[str]] = {}
+    for role, found in by_type.items():
+        claimed.setdefault(found[0], []).append(role)
+    for topic, roles in claimed.items():
+        if len(roles) > 1:
+            choices = " or ".join(f"--topic {r}={topic}" for r in roles)
+            raise ProfileError(f"topic {topic} in {file} could fill roles {', '.join(roles)} (by type {rec.topics[topic].msgtype}); choose with {choices}")
+        bindings[roles[0]] = RoleBinding(roles[0], topic, rec.topics[topic].msgtype, "type")
+
+    for role, spec in profile.roles.items():
+        if spec.required and role not in bindings:
+            names = ", ".join(spec.topics) or "(none)"
+            raise ProfileError(
+                f"required role {role} ({', '.join(spec.types)}; names tried: {names}) is not in {file}; "
+                f"it has {_listing(rec)}; pass --topic {role}=/name or --profile FILE"
+            )
+    if profile.require_any and not any(r in bindings for r in profile.require_any):
+        raise ProfileError(
+            f"{file} has none of the roles {', '.join(profile.require_any)} of profile {profile.name}; "
+            f"it has {_listing(rec)}; pass --topic ROLE=/name or --profile FILE"
+        )
+    return {role: bindings[role] for role in profile.roles if role in bindings}

@@ -1,0 +1,394 @@
+"""One source per storage file: ROS 1 bag (indexed or scanned), ROS 2 sqlite3, MCAP.
+
+Each source lists its connections (with counts from indexes or metadata where the format
+has them) and yields ``(t_ns, conn_key, rawdata)`` in non-decreasing time. The recording
+merges sources of a split recording into one stream.
+"""
+
+from __future__ import annotations
+
+import heapq
+import struct
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import BinaryIO
+
+import apsw
+from mcap.exceptions import McapError
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Message as McapMessage, Schema
+from mcap.stream_reader import CRCValidationError, StreamReader
+from rosbags.interfaces import MessageDefinitionFormat
+from rosbags.rosbag1 import Reader as Rosbag1Reader
+from rosbags.rosbag1 import ReaderError as Rosbag1ReaderError
+from rosbags.rosbag2 import ReaderError as Rosbag2ReaderError
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
+
+from huron_data.errors import ReaderError
+from huron_data.readers import ros1scan
+
+# What the libraries raise on damaged input besides their own error classes.
+LIBRARY_ERRORS = (AssertionError, KeyError, IndexError, ValueError, struct.error, EOFError, OSError, RuntimeError)
+_MCAP_ERRORS = (McapError, CRCValidationError, *LIBRARY_ERRORS)
+
+_FORMATS = {MessageDefinitionFormat.MSG: "msg", MessageDefinitionFormat.IDL: "idl", MessageDefinitionFormat.NONE: "none"}
+_MCAP_SCHEMA_FORMATS = {"ros1msg": "msg", "ros2msg": "msg", "ros2idl": "idl", "omgidl": "idl", "": "none"}
+MCAP_ENCODINGS = {"ros1": "ros1", "cdr": "cdr"}
+
+
+@dataclass(slots=True)
+class Conn:
+    """A connection (ROS 1) / topic row (sqlite3) / channel (MCAP) of one storage file."""
+
+    key: int  # unique within the recording
+    topic: str
+    msgtype: str
+    count: int
+    definition_format: str  # "msg" | "idl" | "none"
+    definition: str
+    encoding: str  # "ros1" | "cdr"
+    native: object  # the library's connection object or channel id
+
+
+def _ns_text(t_ns: int) -> str:
+    return f"{t_ns} ns"
+
+
+class Source:
+    path: Path
+    conns: list[Conn]
+    start_ns: int | None
+    end_ns: int | None
+    message_count: int
+    warnings: list[str]
+
+    def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes]]:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+
+class _KeyCounter:
+    def __init__(self) -> None:
+        self.next = 0
+
+    def take(self) -> int:
+        self.next += 1
+        return self.next - 1
+
+
+# --------------------------------------------------------------------------- ROS 1
+
+
+class Ros1IndexedSource(Source):
+    """A complete ROS 1 bag, read through its index with rosbags."""
+
+    def __init__(self, path: Path, keys: _KeyCounter) -> None:
+        self.path = path
+        self.warnings = []
+        self._reader = Rosbag1Reader(path)
+        self._reader.open()  # callers translate the library's errors
+        self.conns = []
+        for conn in self._reader.connections:
+            self.conns.append(
+                Conn(
+                    keys.take(), conn.topic, conn.msgtype, conn.msgcount,
+                    _FORMATS.get(conn.msgdef.format, "none"), conn.msgdef.data, "ros1", conn,
+                )
+            )
+        self.message_count = sum(c.count for c in self.conns)
+        if self.message_count:
+            self.start_ns = self._reader.start_time
+            self.end_ns = self._reader.end_time - 1
+        else:
+            self.start_ns = self.end_ns = None
+
+    def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes]]:
+        if not conns:
+            return
+        by_native = {id(c.native): c.key for c in conns}
+        try:
+            for conn, t_ns, data in self._reader.messages(connections=[c.native for c in conns]):
+                yield t_ns, by_native[id(conn)], data
+        except (Rosbag1ReaderError, *LIBRARY_ERRORS) as err:
+            raise ReaderError(f"{self.path}: a chunk could not be read ({type(err).__name__}: {err}); the bag is corrupt, try recover=True (--recover)") from err
+
+    def close(self) -> None:
+        if self._reader.bio is not None:
+            self._reader.close()
+
+
+class Ros1ScannedSource(Source):
+    """A ROS 1 bag read record by record with :mod:`ros1scan` (no usable index)."""
+
+    def __init__(self, path: Path, keys: _KeyCounter, reason: str) -> None:
+        self.path = path
+        self.warnings = []
+        self._file: BinaryIO = path.open("rb")
+        try:
+            self._scan = ros1scan.scan_bag(self._file, path)
+        except BaseException:
+            self._file.close()
+            raise
+        scan = self._scan
+        self.conns = []
+        self._key_of: dict[int, int] = {}
+        for conn_id, sc in scan.connections.items():
+            key = keys.take()
+            self._key_of[conn_id] = key
+            fmt = "msg" if sc.message_definition else "none"
+            self.conns.append(Conn(key, sc.topic, sc.msgtype, scan.counts.get(conn_id, 0), fmt, sc.message_definition, "ros1", conn_id))
+        self.message_count = scan.message_count
+        self.start_ns = scan.start_ns if scan.message_count else None
+        self.end_ns = scan.end_ns if scan.message_count else None
+        self.warnings.append(self._describe(reason))
+        if scan.index_fixes:
+            self.warnings.append(
+                f"{path}: {len(scan.index_fixes)} index data records declare a data length that does not match their "
+                f"entry count (first at byte {scan.index_fixes[0]}); their length was taken from the entry count"
+            )
+        if scan.orphan_messages:
+            self.warnings.append(f"{path}: {scan.orphan_messages} messages refer to connections that the bag never defines; they were skipped")
+
+    def _describe(self, reason: str) -> str:
+        scan = self._scan
+        total = len(scan.chunks) + (1 if scan.partial_chunk else 0)
+        pct = 100.0 * scan.kept_bytes / scan.file_size if scan.file_size else 0.0
+        if scan.message_count:
+            span = f"from t={scan.start_ns} to t={scan.end_ns} ({(scan.end_ns - scan.start_ns) / 1e9:.3f} s)"
+        else:
+            span = "no time span"
+        text = (
+            f"recording {self.path} {reason}: kept {len(scan.chunks)} of {total} chunks "
+            f"({pct:.1f}% of bytes, {scan.message_count} messages) {span}"
+        )
+        if scan.damaged_at is not None:
+            text += f"; reading stopped at byte {scan.damaged_at} of {scan.file_size}: {scan.damage}"
+        return text
+
+    def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes]]:
+        if not conns:
+            return
+        wanted = [c.native for c in conns]
+        try:
+            for t_ns, conn_id, data in ros1scan.iter_scanned_messages(self._file, self._scan, wanted):
+                yield t_ns, self._key_of[conn_id], data
+        except ros1scan.BagDamaged as err:
+            raise ReaderError(f"{self.path} changed or became unreadable while it was read: {err}") from err
+
+    def close(self) -> None:
+        self._file.close()
+
+
+# --------------------------------------------------------------------------- ROS 2 sqlite3
+
+
+class SqliteSource(Source):
+    """A rosbag2 sqlite3 storage file, read with rosbags."""
+
+    def __init__(self, path: Path, keys: _KeyCounter) -> None:
+        self.path = path
+        self.warnings = []
+        reader = Sqlite3Reader(path)
+        try:
+            reader.open()
+        except (Rosbag2ReaderError, apsw.Error, *LIBRARY_ERRORS) as err:
+            raise ReaderError(
+                f"{path} is not a readable ROS 2 sqlite3 bag ({err}); the file is truncated or corrupt"
+            ) from err
+        self._reader = reader
+        self.conns = [
+            Conn(
+                keys.take(), c.topic, c.msgtype, c.msgcount, _FORMATS.get(c.msgdef.format, "none"), c.msgdef.data,
+                "cdr" if getattr(c.ext, "serialization_format", "cdr") == "cdr" else c.ext.serialization_format, c,
+            )
+            for c in reader.connections
+        ]
+        self.message_count = reader.metadata.message_count
+        if self.message_count:
+            self.start_ns = reader.metadata.start_time
+            self.end_ns = reader.metadata.end_time - 1
+        else:
+            self.start_ns = self.end_ns = None
+
+    def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes]]:
+        if not conns:
+            return
+        by_id = {c.native.id: c.key for c in conns}
+        try:
+            for conn, t_ns, data in self._reader.messages([c.native for c in conns]):
+                yield t_ns, by_id[conn.id], data
+        except (Rosbag2ReaderError, apsw.Error, *LIBRARY_ERRORS) as err:
+            raise ReaderError(f"{self.path}: messages could not be read ({err}); the database is corrupt") from err
+
+    def close(self) -> None:
+        if self._reader.dbconn is not None:
+            self._reader.close()
+
+
+# --------------------------------------------------------------------------- MCAP
+
+
+def mcap_profile(path: Path) -> str:
+    """The profile string of an MCAP file's header record (``ros1``, ``ros2`` or other)."""
+    with path.open("rb") as f:
+        data = f.read(8 + 1 + 8 + 4 + 256)
+    if len(data) < 21 or data[8] != 0x01:
+        return ""
+    (plen,) = struct.unpack_from("<I", data, 17)
+    return data[21 : 21 + plen].decode("utf-8", "replace")
+
+
+class McapSource(Source):
+    """An MCAP file (rosbag2 storage or plain) read with the mcap library.
+
+    With a summary section, counts come from its statistics and messages are read in log
+    time order through the chunk indexes. Without one (a file cut off while recording),
+    the file is streamed once to count, and again to read, ordered by a window as wide
+    as the largest time step backwards that the first pass saw.
+    """
+
+    def __init__(self, path: Path, keys: _KeyCounter) -> None:
+        self.path = path
+        self.warnings = []
+        self._file: BinaryIO = path.open("rb")
+        try:
+            self._open(keys)
+        except BaseException:
+            self._file.close()
+            raise
+
+    def _open(self, keys: _KeyCounter) -> None:
+        summary = None
+        try:
+            summary = SeekingReader(self._file).get_summary()
+        except _MCAP_ERRORS as err:
+            self.warnings.append(f"{self.path}: the MCAP summary could not be read ({err}); the file was read by streaming instead")
+        self._streaming = summary is None or summary.statistics is None
+        self._lateness = 0
+        self._stream_limit: int | None = None
+        schemas: dict[int, Schema]
+        channels: dict[int, Channel]
+        if self._streaming:
+            schemas, channels, counts, start, end = self._count_by_streaming()
+        else:
+            schemas, channels = summary.schemas, summary.channels
+            stats = summary.statistics
+            counts = dict(stats.channel_message_counts)
+            start, end = stats.message_start_time, stats.message_end_time
+        self.conns = []
+        self._key_of: dict[int, int] = {}
+        for cid, channel in sorted(channels.items()):
+            conn = self._conn(keys, channel, schemas.get(channel.schema_id), counts.get(cid, 0))
+            if conn is not None:
+                self._key_of[cid] = conn.key
+                self.conns.append(conn)
+        self.message_count = sum(c.count for c in self.conns)
+        self.start_ns = start if self.message_count else None
+        self.end_ns = end if self.message_count else None
+
+    def _conn(self, keys: _KeyCounter, channel: Channel, schema: Schema | None, count: int) -> Conn | None:
+        encoding = MCAP_ENCODINGS.get(channel.message_encoding)
+        if encoding is None:
+            self.warnings.append(
+                f"{self.path}: channel {channel.topic} uses message encoding {channel.message_encoding!r}; "
+                "only ros1 and cdr are read, so it was skipped"
+            )
+            return None
+        if schema is None:
+            self.warnings.append(f"{self.path}: channel {channel.topic} has no schema (no message type); it was skipped")
+            return None
+        fmt = _MCAP_SCHEMA_FORMATS.get(schema.encoding)
+        if fmt is None:
+            self.warnings.append(f"{self.path}: channel {channel.topic} has a schema in {schema.encoding!r}; it was skipped")
+            return None
+        text = schema.data.decode("utf-8", "replace") if fmt != "none" else ""
+        return Conn(keys.take(), channel.topic, ros1scan.normalize_msgtype(schema.name), count, fmt if text else "none", text, encoding, channel.id)
+
+    def _stream(self) -> Iterator[object]:
+        self._file.seek(0)
+        return StreamReader(self._file, record_size_limit=1 << 31).records
+
+    def _count_by_streaming(self):
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
+        counts: dict[int, int] = {}
+        start = end = None
+        running_max = -1
+        total = 0
+        complete = False
+        try:
+            for record in self._stream():
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, McapMessage):
+                    t_ns = record.log_time
+                    counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
+                    total += 1
+                    start = t_ns if start is None else min(start, t_ns)
+                    end = t_ns if end is None else max(end, t_ns)
+                    if t_ns < running_max:
+                        self._lateness = max(self._lateness, running_max - t_ns)
+                    else:
+                        running_max = t_ns
+            complete = True
+        except _MCAP_ERRORS as err:
+            self._stream_limit = total
+            self.warnings.append(
+                f"recording {self.path} was cut off or is corrupt ({type(err).__name__}: {err}): "
+                f"read by streaming up to the last complete record, kept {total} messages"
+                + (f" from t={start} to t={end}" if total else "")
+            )
+        if complete:
+            self.warnings.append(f"{self.path} has no MCAP summary; it was read by streaming ({total} messages)")
+        return schemas, channels, counts, start, end
+
+    def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes]]:
+        if not conns:
+            return
+        wanted = {c.native: c.key for c in conns}
+        if self._streaming:
+            yield from self._iter_streaming(wanted)
+            return
+        topics = sorted({c.topic for c in conns})
+        try:
+            reader = SeekingReader(self._file)
+            for _, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
+                key = wanted.get(channel.id)
+                if key is not None:
+                    yield message.log_time, key, message.data
+        except _MCAP_ERRORS as err:
+            raise ReaderError(f"{self.path}: MCAP messages could not be read ({type(err).__name__}: {err}); the file is corrupt") from err
+
+    def _iter_streaming(self, wanted: dict[int, int]) -> Iterator[tuple[int, int, bytes]]:
+        heap: list[tuple[int, int, int, bytes]] = []
+        running_max = -1
+        seen = 0
+        try:
+            for record in self._stream():
+                if not isinstance(record, McapMessage):
+                    continue
+                if self._stream_limit is not None and seen >= self._stream_limit:
+                    break
+                seen += 1
+                t_ns = record.log_time
+                running_max = max(running_max, t_ns)
+                key = wanted.get(record.channel_id)
+                if key is not None:
+                    heapq.heappush(heap, (t_ns, seen, key, record.data))
+                while heap and heap[0][0] <= running_max - self._lateness:
+                    t, _, k, data = heapq.heappop(heap)
+                    yield t, k, data
+        except _MCAP_ERRORS as err:
+            if self._stream_limit is None:
+                raise ReaderError(f"{self.path}: MCAP stream could not be read ({err}); the file changed or is corrupt") from err
+        while heap:
+            t, _, k, data = heapq.heappop(heap)
+            yield t, k, data
+
+    def close(self) -> None:
+        self._file.close()

@@ -1,0 +1,170 @@
+"""Type stores for decoding: embedded definitions, then shipped ``.msg`` files, then rosbags' built-in stores.
+
+ROS 1 and CDR messages need different stores (``std_msgs/Header`` has ``seq`` in ROS 1 only),
+so a recording builds one :class:`TypeResolver` per message encoding it carries.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+from huron_data.errors import ReaderError
+from huron_data.resources import msg_dir
+
+# rosbag2 metadata.yaml ``version`` -> the distro that wrote it, for bags without ``ros_distro``.
+_DISTRO_BY_METADATA_VERSION = {
+    1: Stores.ROS2_DASHING,
+    2: Stores.ROS2_FOXY,
+    3: Stores.ROS2_FOXY,
+    4: Stores.ROS2_FOXY,
+    5: Stores.ROS2_HUMBLE,
+    6: Stores.ROS2_HUMBLE,
+    7: Stores.ROS2_IRON,
+    8: Stores.ROS2_JAZZY,
+    9: Stores.ROS2_JAZZY,
+}
+
+IDL_SEPARATOR = "=" * 80 + "\n"
+
+
+def ros2_store_for(distro: str | None, metadata_version: int | None) -> Stores:
+    """The built-in store matching a ROS 2 distro name or rosbag2 metadata version (latest if unknown)."""
+    if distro:
+        try:
+            return Stores(f"ros2_{distro.lower()}")
+        except ValueError:
+            pass
+    if metadata_version in _DISTRO_BY_METADATA_VERSION:
+        return _DISTRO_BY_METADATA_VERSION[metadata_version]
+    return Stores.LATEST
+
+
+def _msg_name_from_path(root: Path, path: Path) -> str | None:
+    rel = path.relative_to(root).parts
+    if len(rel) == 2:
+        return f"{rel[0]}/msg/{path.stem}"
+    if len(rel) == 3 and rel[1] == "msg":
+        return f"{rel[0]}/msg/{path.stem}"
+    return None
+
+
+def load_msg_dirs(dirs: Iterable[Path]) -> dict[str, tuple]:
+    """Type definitions from ``.msg`` files laid out as ``DIR/pkg/Type.msg`` (or ``DIR/pkg/msg/Type.msg``)."""
+    typs: dict[str, tuple] = {}
+    for root in dirs:
+        root = Path(root)
+        if not root.is_dir():
+            raise ReaderError(f"message definition directory {root} does not exist; pass a directory laid out as DIR/pkg/Type.msg")
+        for path in sorted(root.rglob("*.msg")):
+            name = _msg_name_from_path(root, path)
+            if name is None:
+                continue
+            try:
+                typs.update(get_types_from_msg(path.read_text(encoding="utf-8"), name))
+            except (TypesysError, ValueError, OSError) as err:
+                raise ReaderError(f"message definition {path} ({name}) could not be parsed: {err}; fix or remove the file") from err
+    return typs
+
+
+def types_from_embedded(fmt: str, text: str, msgtype: str, where: str) -> dict[str, tuple]:
+    """Types from an embedded definition: ``msg`` text (with ``MSG:`` dependency blocks) or ``idl``."""
+    try:
+        if fmt == "msg":
+            return dict(get_types_from_msg(text, msgtype))
+        if fmt == "idl":
+            typs: dict[str, tuple] = {}
+            if text.startswith(f"{IDL_SEPARATOR}IDL: "):
+                for block in text.split(IDL_SEPARATOR)[1:]:
+                    _, _, idl = block.partition("\n")
+                    typs.update(get_types_from_idl(idl))
+            else:
+                typs.update(get_types_from_idl(text))
+            return typs
+    except (TypesysError, ValueError, KeyError, IndexError) as err:
+        raise ReaderError(f"{where}: the embedded definition of {msgtype} could not be parsed ({err})") from err
+    return {}
+
+
+@dataclass
+class TypeResolver:
+    """One decoding store and where each message type's definition came from."""
+
+    base: Stores
+    extra_msg_dirs: Sequence[Path] = ()
+    embedded: dict[str, tuple] = field(default_factory=dict)
+    conflicts: list[str] = field(default_factory=list)
+    _store: Typestore | None = None
+    _sources: dict[str, str] = field(default_factory=dict)
+
+    def add_embedded(self, typs: dict[str, tuple], where: str) -> None:
+        for name, definition in typs.items():
+            have = self.embedded.get(name)
+            if have is None:
+                self.embedded[name] = definition
+            elif have != definition:
+                self.conflicts.append(f"{where}: {name} is defined twice with different fields; the first definition is used")
+
+    def build(self) -> None:
+        """Merge built-in, shipped and embedded types (later ones win) into one store."""
+        combined: dict[str, tuple] = {}
+        sources: dict[str, str] = {}
+        layers: list[tuple[str, dict[str, tuple]]] = []
+        if self.base is not Stores.LATEST and self.base is not Stores.ROS1_NOETIC:
+            layers.append(("typestore", dict(get_typestore(Stores.LATEST).fielddefs)))
+        layers.append(("typestore", dict(get_typestore(self.base).fielddefs)))
+        layers.append(("shipped", load_msg_dirs([msg_dir(), *self.extra_msg_dirs])))
+        layers.append(("embedded", self.embedded))
+        for source, typs in layers:
+            for name, definition in typs.items():
+                combined[name] = definition
+                sources[name] = source
+        store = get_typestore(Stores.EMPTY)
+        store.register({k: v for k, v in combined.items() if k not in store.fielddefs})
+        self._store = store
+        self._sources = sources
+
+    @property
+    def store(self) -> Typestore:
+        if self._store is None:
+            self.build()
+        return self._store
+
+    def source_of(self, msgtype: str, *, embedded: bool) -> str:
+        """``embedded`` | ``shipped`` | ``typestore`` | ``unknown`` for a topic's message type."""
+        if self._store is None:
+            self.build()
+        if embedded:
+            return "embedded"
+        source = self._sources.get(msgtype)
+        if source is None or not self._complete(msgtype, set()):
+            return "unknown"
+        return source
+
+    def _complete(self, msgtype: str, seen: set[str]) -> bool:
+        """Whether ``msgtype`` and every type it refers to are defined."""
+        if msgtype in seen:
+            return True
+        seen.add(msgtype)
+        fielddefs = self.store.fielddefs
+        if msgtype not in fielddefs:
+            return False
+        for _, desc in fielddefs[msgtype][1]:
+            for ref in _referenced(desc):
+                if not self._complete(ref, seen):
+                    return False
+        return True
+
+
+def _referenced(desc: tuple) -> list[str]:
+    """Type names a field descriptor refers to (``(NAME, 'pkg/msg/T')`` possibly inside arrays)."""
+    kind, rest = desc
+    if getattr(kind, "name", "") == "NAME":
+        return [rest]
+    if getattr(kind, "name", "") in {"ARRAY", "SEQUENCE"}:
+        return _referenced(rest[0])
+    return []

@@ -1,0 +1,361 @@
+"""The SACSoN social force dataset: one robot and one pedestrian per scenario.
+
+Following the paper's appendix ("Simulation dataset from social force model"):
+the robot (agent 0, nominal 0.3 m/s) starts at a random angle on a circle of
+radius 2.0 m, the pedestrian (agent 1, nominal 0.8 m/s) at an independent random
+angle on a circle of radius 5.3 m = 0.8 / 0.3 * 2.0 m, both centred at the origin,
+so both reach the origin after about 6.6 s and usually meet there. Each goal is
+the opposite point of the agent's circle and each agent starts at its nominal
+speed toward it. The robot's goal is then shortened: with probability
+``shorten_fraction`` (default 1, every scenario) it is moved to
+``start + f * (goal - start)`` with ``f ~ U(shorten_range)`` (default U(0.3, 1.0)),
+so the robot stops on its chord before the original goal, often before the
+origin, to emulate giving way. Both agents obey the social force model
+(:mod:`huron_data.sim.social_force`); the robot is an ordinary agent with desired
+speed 0.3 m/s.
+
+On disk (``write_simulation``)::
+
+    OUT/
+      social_force.parquet       table ``sim_social_force`` (schemas/tables/sim_social_force.yaml)
+      social_force.json          every parameter, the seed, the format version and the counts
+      social_force_examples.png  a few scenarios' paths, robot vs pedestrian
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from huron_data import __version__
+from huron_data.errors import DatasetError, HuronError, SchemaError, UsageError
+from huron_data.format.schema import check_table, table_spec
+from huron_data.sim.social_force import SocialForceParams, simulate
+
+TABLE_NAME = "sim_social_force"
+FORMAT = "huron-data/sim_social_force"
+FORMAT_VERSION = 1
+PARQUET_NAME = "social_force.parquet"
+SIDECAR_NAME = "social_force.json"
+PLOT_NAME = "social_force_examples.png"
+ROBOT, PEDESTRIAN = 0, 1
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Everything that determines a generated dataset (with the seed, it is reproducible)."""
+
+    n_scenarios: int = 10000
+    steps: int = 80
+    dt: float = 1.0 / 3.0
+    seed: int = 0
+    robot_speed: float = 0.3
+    ped_speed: float = 0.8
+    robot_radius_circle: float = 2.0
+    ped_radius_circle: float = 5.3
+    shorten_range: tuple[float, float] = (0.3, 1.0)
+    shorten_fraction: float = 1.0
+    force: SocialForceParams = field(default_factory=SocialForceParams)
+    batch_size: int = 2000
+
+    def check(self) -> None:
+        """Raise :class:`UsageError` naming the first setting that is out of range."""
+        for name in ("n_scenarios", "steps", "batch_size"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise UsageError(f"{name} must be a positive integer, got {value!r}")
+        if self.steps > np.iinfo(np.int16).max:
+            raise UsageError(f"steps must be at most {np.iinfo(np.int16).max} (stored as int16), got {self.steps}")
+        if self.n_scenarios > np.iinfo(np.int32).max:
+            raise UsageError(f"n_scenarios must fit int32, got {self.n_scenarios}")
+        for name in ("dt", "robot_speed", "ped_speed", "robot_radius_circle", "ped_radius_circle"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise UsageError(f"{name} must be a positive number, got {value!r}")
+        lo, hi = self.shorten_range
+        if not (0.0 <= lo <= hi <= 1.0):
+            raise UsageError(f"shorten_range must satisfy 0 <= low <= high <= 1, got {self.shorten_range!r}")
+        if not 0.0 <= self.shorten_fraction <= 1.0:
+            raise UsageError(f"shorten_fraction must lie in [0, 1], got {self.shorten_fraction!r}")
+        if not isinstance(self.force, SocialForceParams):
+            raise UsageError(f"force must be a SocialForceParams, got {type(self.force).__name__}")
+        self.force.check()
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out["shorten_range"] = list(self.shorten_range)
+        return out
+
+
+def initial_states(config: SimulationConfig):
+    """Initial (pos, vel, goal, desired_speed, original_robot_goal) for every scenario, [S, 2, ...].
+
+    All randomness is drawn here, up front, from ``numpy.random.default_rng(seed)``,
+    so the result does not depend on the batch size.
+    """
+    rng = np.random.default_rng(config.seed)
+    s = config.n_scenarios
+    theta = rng.uniform(0.0, 2.0 * np.pi, size=(s, 2))  # column 0 robot, 1 pedestrian
+    shorten = rng.random(s) < config.shorten_fraction
+    factor = np.where(shorten, rng.uniform(config.shorten_range[0], config.shorten_range[1], size=s), 1.0)
+
+    radius = np.array([config.robot_radius_circle, config.ped_radius_circle])
+    speed = np.array([config.robot_speed, config.ped_speed])
+    unit = np.stack([np.cos(theta), np.sin(theta)], axis=-1)  # [S, 2, 2]
+    pos = radius[None, :, None] * unit
+    goal = -pos
+    vel = -speed[None, :, None] * unit
+    original_robot_goal = goal[:, ROBOT].copy()
+    goal[:, ROBOT] = pos[:, ROBOT] + factor[:, None] * (goal[:, ROBOT] - pos[:, ROBOT])
+    desired = np.broadcast_to(speed, (s, 2)).copy()
+    return pos, vel, goal, desired, original_robot_goal
+
+
+def simulate_config(config: SimulationConfig, progress: bool = False) -> pa.Table:
+    """Run the scenarios of ``config`` in vectorised batches; the long-form ``sim_social_force`` table."""
+    config.check()
+    pos0, vel0, goal, desired, _ = initial_states(config)
+    s, t1 = config.n_scenarios, config.steps + 1
+    pos = np.empty((s, t1, 2, 2))
+    vel = np.empty((s, t1, 2, 2))
+    starts = range(0, s, config.batch_size)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(starts) * config.steps, unit="step", desc="social force", leave=False)
+    try:
+        for a in starts:
+            b = min(a + config.batch_size, s)
+            p, v = simulate(
+                pos0[a:b], vel0[a:b], goal[a:b], desired[a:b], config.steps, config.dt, config.force,
+                on_step=(lambda _k: bar.update(1)) if bar is not None else None,
+            )
+            pos[a:b] = np.moveaxis(p, 0, 1)
+            vel[a:b] = np.moveaxis(v, 0, 1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return _to_table(pos, vel, goal, config.dt)
+
+
+def generate_scenarios(
+    n_scenarios: int = 10000,
+    steps: int = 80,
+    dt: float = 1.0 / 3.0,
+    seed: int = 0,
+    robot_speed: float = 0.3,
+    ped_speed: float = 0.8,
+    robot_radius_circle: float = 2.0,
+    ped_radius_circle: float = 5.3,
+    shorten_range: tuple[float, float] = (0.3, 1.0),
+    shorten_fraction: float = 1.0,
+    force: SocialForceParams = SocialForceParams(),
+    batch_size: int = 2000,
+    progress: bool = False,
+) -> pa.Table:
+    """The paper's social force dataset as a ``sim_social_force`` table (see the module docstring)."""
+    config = SimulationConfig(
+        n_scenarios=n_scenarios, steps=steps, dt=dt, seed=seed, robot_speed=robot_speed, ped_speed=ped_speed,
+        robot_radius_circle=robot_radius_circle, ped_radius_circle=ped_radius_circle,
+        shorten_range=tuple(shorten_range), shorten_fraction=shorten_fraction, force=force, batch_size=batch_size,
+    )
+    return simulate_config(config, progress=progress)
+
+
+def _to_table(pos: np.ndarray, vel: np.ndarray, goal: np.ndarray, dt: float) -> pa.Table:
+    s, t1, n, _ = pos.shape
+    scenario = np.repeat(np.arange(s, dtype=np.int32), t1 * n)
+    step = np.tile(np.repeat(np.arange(t1, dtype=np.int16), n), s)
+    agent = np.tile(np.arange(n, dtype=np.int8), s * t1)
+    goal_rows = np.broadcast_to(goal[:, None], (s, t1, n, 2)).reshape(-1, 2)
+    flat_pos, flat_vel = pos.reshape(-1, 2), vel.reshape(-1, 2)
+    columns = {
+        "scenario": scenario,
+        "step": step,
+        "t_s": step.astype(np.float64) * dt,
+        "agent": agent,
+        "x": flat_pos[:, 0],
+        "y": flat_pos[:, 1],
+        "vx": flat_vel[:, 0],
+        "vy": flat_vel[:, 1],
+        "goal_x": np.ascontiguousarray(goal_rows[:, 0]),
+        "goal_y": np.ascontiguousarray(goal_rows[:, 1]),
+    }
+    schema = table_spec(TABLE_NAME).arrow_schema()
+    return pa.Table.from_arrays([pa.array(columns[f.name], type=f.type) for f in schema], schema=schema)
+
+
+def simulation_arrays(table: pa.Table) -> dict[str, np.ndarray]:
+    """Dense arrays from a ``sim_social_force`` table, for building predictor samples.
+
+    Returns ``pos`` and ``vel`` [S, T+1, N, 2], ``goal`` [S, N, 2] and ``t_s`` [T+1];
+    agent 0 is the robot (robot_past / robot_future), agent 1 the pedestrian.
+    """
+    check_table(table, TABLE_NAME)
+    scen = table.column("scenario").to_numpy()
+    step = table.column("step").to_numpy()
+    agent = table.column("agent").to_numpy()
+    s, t1, n = int(scen.max()) + 1, int(step.max()) + 1, int(agent.max()) + 1
+    if len(table) != s * t1 * n:
+        raise SchemaError(f"table {TABLE_NAME!r} has {len(table)} rows, expected {s} x {t1} x {n}; it is incomplete")
+    order = np.lexsort((agent, step, scen))
+    expect_scen = np.repeat(np.arange(s), t1 * n)
+    expect_step = np.tile(np.repeat(np.arange(t1), n), s)
+    expect_agent = np.tile(np.arange(n), s * t1)
+    if not (
+        np.array_equal(scen[order], expect_scen)
+        and np.array_equal(step[order], expect_step)
+        and np.array_equal(agent[order], expect_agent)
+    ):
+        raise SchemaError(f"table {TABLE_NAME!r} does not hold exactly one row per (scenario, step, agent)")
+
+    def col(name):
+        return table.column(name).to_numpy()[order].reshape(s, t1, n)
+
+    pos = np.stack([col("x"), col("y")], axis=-1)
+    vel = np.stack([col("vx"), col("vy")], axis=-1)
+    goal = np.stack([col("goal_x")[:, 0], col("goal_y")[:, 0]], axis=-1)
+    t_s = col("t_s")[0, :, 0]
+    return {"pos": pos, "vel": vel, "goal": goal, "t_s": t_s}
+
+
+def min_robot_ped_distance(table: pa.Table) -> np.ndarray:
+    """Minimum robot-pedestrian distance of every scenario [S], in metres."""
+    pos = simulation_arrays(table)["pos"]
+    return np.min(np.linalg.norm(pos[:, :, ROBOT] - pos[:, :, PEDESTRIAN], axis=-1), axis=1)
+
+
+def _atomic_write(path: Path, write) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_simulation(out_dir, table: pa.Table, params: SimulationConfig, n_examples: int = 6) -> dict:
+    """Write the table, its JSON sidecar and an example plot into ``out_dir``; returns the sidecar.
+
+    Each file is written to a temporary name and moved into place, so readers never
+    see a half-written file.
+    """
+    if not isinstance(params, SimulationConfig):
+        raise UsageError(f"params must be the SimulationConfig the table was generated with, got {type(params).__name__}")
+    check_table(table, TABLE_NAME, where="write_simulation")
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"output {out} exists and is not a directory; pass a directory with -o")
+    out.mkdir(parents=True, exist_ok=True)
+    n_scen = len(np.unique(table.column("scenario").to_numpy()))
+    sidecar = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "huron_data_version": __version__,
+        "table": TABLE_NAME,
+        "file": PARQUET_NAME,
+        "model": "Helbing & Molnar 1995 social force, elliptical agent potential with step v_b*dt, "
+        "field-of-view weight, semi-implicit Euler",
+        "agents": {str(ROBOT): "robot", str(PEDESTRIAN): "pedestrian"},
+        "seed": params.seed,
+        "generator": {k: v for k, v in params.to_dict().items() if k != "force"},
+        "social_force": asdict(params.force),
+        "counts": {"scenarios": n_scen, "steps": params.steps, "agents": 2, "rows": len(table)},
+    }
+    _atomic_write(out / PARQUET_NAME, lambda p: pq.write_table(table, p))
+    _atomic_write(out / SIDECAR_NAME, lambda p: p.write_text(json.dumps(sidecar, indent=2) + "\n"))
+    _atomic_write(out / PLOT_NAME, lambda p: plot_examples(table, params, p, n_examples))
+    return sidecar
+
+
+def plot_examples(table: pa.Table, params: SimulationConfig, path, n_examples: int = 6) -> None:
+    """A grid of the first ``n_examples`` scenarios: paths, starts, goals and the two circles."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    arrays = simulation_arrays(table.filter(pc.less(table.column("scenario"), n_examples)))
+    pos, goal = arrays["pos"], arrays["goal"]
+    k = pos.shape[0]
+    cols = min(3, k)
+    rows = math.ceil(k / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 4 * rows), squeeze=False)
+    circle = np.linspace(0, 2 * np.pi, 200)
+    lim = 1.1 * max(params.ped_radius_circle, params.robot_radius_circle)
+    for i, ax in enumerate(axes.ravel()):
+        if i >= k:
+            ax.axis("off")
+            continue
+        for radius in (params.robot_radius_circle, params.ped_radius_circle):
+            ax.plot(radius * np.cos(circle), radius * np.sin(circle), color="0.85", lw=0.8, ls="--")
+        for agent, colour, label in ((ROBOT, "tab:blue", "robot"), (PEDESTRIAN, "tab:orange", "pedestrian")):
+            xy = pos[i, :, agent]
+            ax.plot(xy[:, 0], xy[:, 1], "-", color=colour, lw=1.5, label=label)
+            ax.plot(xy[::3, 0], xy[::3, 1], ".", color=colour, ms=3)
+            ax.plot(xy[0, 0], xy[0, 1], "o", color=colour)
+            ax.plot(goal[i, agent, 0], goal[i, agent, 1], "x", color=colour, ms=8, mew=2)
+        ax.plot(-pos[i, 0, ROBOT, 0], -pos[i, 0, ROBOT, 1], "x", color="tab:blue", alpha=0.35, ms=8, mew=2)
+        d = np.min(np.linalg.norm(pos[i, :, ROBOT] - pos[i, :, PEDESTRIAN], axis=-1))
+        ax.set_title(f"scenario {i}: min distance {d:.2f} m", fontsize=9)
+        ax.set_xlim(-lim, lim)
+        ax.set_ylim(-lim, lim)
+        ax.set_aspect("equal")
+        ax.grid(True, lw=0.3)
+        if i == 0:
+            ax.legend(loc="upper right", fontsize=7)
+    fig.suptitle(
+        f"social force scenarios (o start, x goal, faded x original robot goal; dots every 1 s at dt={params.dt:.3g} s)",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    fig.savefig(path, format="png", dpi=110)
+    plt.close(fig)
+
+
+def load_simulation(out_dir) -> tuple[pa.Table, dict]:
+    """Read a directory written by :func:`write_simulation`: (table, sidecar parameters)."""
+    out = Path(out_dir)
+    parquet, sidecar_path = out / PARQUET_NAME, out / SIDECAR_NAME
+    if not out.is_dir():
+        raise DatasetError(f"simulation directory {out} does not exist; create it with `huron-data simulate -o {out}`")
+    for path in (parquet, sidecar_path):
+        if not path.is_file():
+            raise DatasetError(
+                f"{path} is missing: {out} is not a social force simulation; "
+                f"regenerate it with `huron-data simulate -o {out}`"
+            )
+    try:
+        sidecar = json.loads(sidecar_path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise DatasetError(f"{sidecar_path} is not valid JSON ({err}); regenerate it with `huron-data simulate`") from err
+    if not isinstance(sidecar, dict) or sidecar.get("format") != FORMAT:
+        found = sidecar.get("format") if isinstance(sidecar, dict) else type(sidecar).__name__
+        raise DatasetError(f"{sidecar_path} declares format {found!r}, expected {FORMAT!r}; this is a foreign file")
+    if sidecar.get("format_version") != FORMAT_VERSION:
+        raise DatasetError(
+            f"{sidecar_path} has format_version {sidecar.get('format_version')!r}; this huron-data reads "
+            f"version {FORMAT_VERSION}: regenerate it with `huron-data simulate`"
+        )
+    try:
+        table = pq.read_table(parquet)
+    except (OSError, pa.ArrowException) as err:
+        raise DatasetError(f"{parquet} could not be read as Parquet ({err}); regenerate it with `huron-data simulate`") from err
+    try:
+        check_table(table, TABLE_NAME, where=str(parquet))
+    except HuronError as err:
+        raise DatasetError(f"{err}; regenerate it with `huron-data simulate`") from err
+    rows = sidecar.get("counts", {}).get("rows")
+    if rows != len(table):
+        raise DatasetError(f"{parquet} has {len(table)} rows but {sidecar_path} records {rows}; the files do not belong together")
+    return table, sidecar
