@@ -50,6 +50,11 @@ def _time_ours(config: SimulationConfig, repeat: int):
 
 def _import_psf(workdir: str):
     """Import pysocialforce from ``workdir`` (it opens ./file.log at import) and quieten its root-level logging."""
+    import matplotlib  # imported first, so its import is not logged at PySocialForce's DEBUG level
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401
+
     here = os.getcwd()
     os.chdir(workdir)
     try:
@@ -139,12 +144,12 @@ def main(argv=None) -> int:
 
     print(f"social force benchmark: {args.scenarios} scenarios x {args.steps} steps, 2 agents, dt = {config.dt:.4f} s")
     print(f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()} {platform.processor() or ''}".rstrip())
-    head = f"{'simulator':42s} {'scenes run':>10s} {'time run [s]':>12s} {'time 10k-equiv [s]':>19s} {'vs ours':>8s} {'median min gap [m]':>19s}"
+    head = f"{'simulator':42s} {'scenes run':>10s} {'time run [s]':>12s} {'time all [s]':>13s} {'ours faster by':>14s} {'median min gap [m]':>19s}"
     print(head)
     print("-" * len(head))
     for label, n_run, secs, full, gaps in rows:
         ratio = full / ours_s
-        print(f"{label:42s} {n_run:10d} {secs:12.3f} {full:19.2f} {ratio:7.1f}x {np.median(gaps):19.3f}")
+        print(f"{label:42s} {n_run:10d} {secs:12.3f} {full:13.2f} {ratio:13.1f}x {np.median(gaps):19.3f}")
     print(f"(PySocialForce times are for {args.psf_sample} scenes run one by one, scaled by {args.scenarios}/{args.psf_sample};"
           f" 'median min gap' is over the first {args.psf_sample} scenarios)")
     for note in notes:

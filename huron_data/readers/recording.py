@@ -117,15 +117,15 @@ class Recording:
             self.warnings.extend(source.warnings)
             for conn in source.conns:
                 resolver = self._resolvers.get(conn.encoding)
-                if resolver is None or conn.definition_format == "none":
+                if resolver is None or conn.definition_format == "none" or not conn.definition.strip():
                     continue
                 typs = types_from_embedded(conn.definition_format, conn.definition, conn.msgtype, f"{source.path} topic {conn.topic}")
                 if conn.msgtype in typs:
                     resolver.add_embedded(typs, f"{source.path} topic {conn.topic}")
                     self._embedded_ok.add(conn.key)
-        for resolver in self._resolvers.values():
+        for encoding, resolver in self._resolvers.items():
             try:
-                resolver.build()
+                resolver.build({c.msgtype for c in self._conns.values() if c.encoding == encoding})
             except (TypesysError, ValueError, KeyError) as err:
                 raise ReaderError(f"{', '.join(map(str, paths))}: message definitions could not be combined ({err})") from err
             self.warnings.extend(resolver.conflicts)

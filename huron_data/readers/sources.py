@@ -307,9 +307,10 @@ class McapSource(Source):
         text = schema.data.decode("utf-8", "replace") if fmt != "none" else ""
         return Conn(keys.take(), channel.topic, ros1scan.normalize_msgtype(schema.name), count, fmt if text else "none", text, encoding, channel.id)
 
-    def _stream(self) -> Iterator[object]:
-        self._file.seek(0)
-        return StreamReader(self._file, record_size_limit=1 << 31).records
+    @staticmethod
+    def _stream(f: BinaryIO) -> Iterator[object]:
+        f.seek(0)
+        return StreamReader(f, record_size_limit=1 << 31).records
 
     def _count_by_streaming(self):
         schemas: dict[int, Schema] = {}
@@ -320,7 +321,7 @@ class McapSource(Source):
         total = 0
         complete = False
         try:
-            for record in self._stream():
+            for record in self._stream(self._file):
                 if isinstance(record, Schema):
                     schemas[record.id] = record
                 elif isinstance(record, Channel):
@@ -355,21 +356,27 @@ class McapSource(Source):
             yield from self._iter_streaming(wanted)
             return
         topics = sorted({c.topic for c in conns})
-        try:
-            reader = SeekingReader(self._file)
-            for _, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
-                key = wanted.get(channel.id)
-                if key is not None:
-                    yield message.log_time, key, message.data
-        except _MCAP_ERRORS as err:
-            raise ReaderError(f"{self.path}: MCAP messages could not be read ({type(err).__name__}: {err}); the file is corrupt") from err
+        # Each iteration reads through its own handle, so several may run at once.
+        with self.path.open("rb") as f:
+            try:
+                reader = SeekingReader(f)
+                for _, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
+                    key = wanted.get(channel.id)
+                    if key is not None:
+                        yield message.log_time, key, message.data
+            except _MCAP_ERRORS as err:
+                raise ReaderError(f"{self.path}: MCAP messages could not be read ({type(err).__name__}: {err}); the file is corrupt") from err
 
     def _iter_streaming(self, wanted: dict[int, int]) -> Iterator[tuple[int, int, bytes]]:
+        with self.path.open("rb") as f:
+            yield from self._iter_stream_file(f, wanted)
+
+    def _iter_stream_file(self, f: BinaryIO, wanted: dict[int, int]) -> Iterator[tuple[int, int, bytes]]:
         heap: list[tuple[int, int, int, bytes]] = []
         running_max = -1
         seen = 0
         try:
-            for record in self._stream():
+            for record in self._stream(f):
                 if not isinstance(record, McapMessage):
                     continue
                 if self._stream_limit is not None and seen >= self._stream_limit:

@@ -100,6 +100,8 @@ class TypeResolver:
     conflicts: list[str] = field(default_factory=list)
     _store: Typestore | None = None
     _sources: dict[str, str] = field(default_factory=dict)
+    _combined: dict[str, tuple] = field(default_factory=dict)
+    _needed: set[str] = field(default_factory=set)
 
     def add_embedded(self, typs: dict[str, tuple], where: str) -> None:
         for name, definition in typs.items():
@@ -109,8 +111,8 @@ class TypeResolver:
             elif have != definition:
                 self.conflicts.append(f"{where}: {name} is defined twice with different fields; the first definition is used")
 
-    def build(self) -> None:
-        """Merge built-in, shipped and embedded types (later ones win) into one store."""
+    def build(self, msgtypes: Iterable[str]) -> None:
+        """Merge built-in, shipped and embedded types (later ones win); register what ``msgtypes`` need."""
         combined: dict[str, tuple] = {}
         sources: dict[str, str] = {}
         layers: list[tuple[str, dict[str, tuple]]] = []
@@ -123,41 +125,47 @@ class TypeResolver:
             for name, definition in typs.items():
                 combined[name] = definition
                 sources[name] = source
-        store = get_typestore(Stores.EMPTY)
-        store.register({k: v for k, v in combined.items() if k not in store.fielddefs})
-        self._store = store
+        needed: set[str] = set()
+        for msgtype in msgtypes:
+            _closure(msgtype, combined, needed)
+        self._needed = needed
         self._sources = sources
+        self._combined = combined
 
     @property
     def store(self) -> Typestore:
+        """The decoding store, registered on first use (creating the message classes is the costly part)."""
         if self._store is None:
-            self.build()
+            store = get_typestore(Stores.EMPTY)
+            try:
+                store.register({k: self._combined[k] for k in sorted(self._needed) if k not in store.fielddefs})
+            except (TypesysError, ValueError, KeyError) as err:
+                raise ReaderError(f"message definitions could not be combined into one type store ({err})") from err
+            self._store = store
         return self._store
 
     def source_of(self, msgtype: str, *, embedded: bool) -> str:
         """``embedded`` | ``shipped`` | ``typestore`` | ``unknown`` for a topic's message type."""
-        if self._store is None:
-            self.build()
         if embedded:
             return "embedded"
         source = self._sources.get(msgtype)
-        if source is None or not self._complete(msgtype, set()):
+        if source is None or not _closure(msgtype, self._combined, set()):
             return "unknown"
         return source
 
-    def _complete(self, msgtype: str, seen: set[str]) -> bool:
-        """Whether ``msgtype`` and every type it refers to are defined."""
-        if msgtype in seen:
-            return True
-        seen.add(msgtype)
-        fielddefs = self.store.fielddefs
-        if msgtype not in fielddefs:
-            return False
-        for _, desc in fielddefs[msgtype][1]:
-            for ref in _referenced(desc):
-                if not self._complete(ref, seen):
-                    return False
+
+def _closure(msgtype: str, typs: dict[str, tuple], seen: set[str]) -> bool:
+    """Add ``msgtype`` and every type it refers to into ``seen``; False if one of them is undefined."""
+    if msgtype in seen:
         return True
+    if msgtype not in typs:
+        return False
+    seen.add(msgtype)
+    complete = True
+    for _, desc in typs[msgtype][1]:
+        for ref in _referenced(desc):
+            complete = _closure(ref, typs, seen) and complete
+    return complete
 
 
 def _referenced(desc: tuple) -> list[str]:

@@ -1,0 +1,239 @@
+"""A minimal reader of TensorFlow frozen graphs (``GraphDef`` protobuf) and an OpenCV text-graph writer.
+
+TensorFlow is not needed: the protobuf wire format is decoded here for the few
+messages a frozen graph uses (GraphDef, NodeDef, AttrValue, TensorShapeProto,
+TensorProto). :func:`ssd_text_graph` prunes an Object Detection API SSD graph to
+its feature extractor and box predictors, so that ``cv2.dnn.readNetFromTensorflow``
+runs it; anchor generation, box decoding and NMS are done in numpy
+(:mod:`huron_data.processors.pedestrians.ssd`), which OpenCV's importer cannot run
+from the graph's own while-loops.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass, field
+
+from huron_data.errors import ProcessingError
+
+DTYPES = {1: "DT_FLOAT", 2: "DT_DOUBLE", 3: "DT_INT32", 4: "DT_UINT8", 5: "DT_INT16", 6: "DT_INT8", 7: "DT_STRING",
+          9: "DT_INT64", 10: "DT_BOOL", 19: "DT_HALF"}
+
+
+def _varint(buf: bytes, pos: int) -> tuple[int, int]:
+    result = shift = 0
+    while True:
+        if pos >= len(buf):
+            raise ProcessingError("truncated protobuf varint")
+        b = buf[pos]
+        pos += 1
+        result |= (b & 0x7F) << shift
+        if not b & 0x80:
+            return result, pos
+        shift += 7
+
+
+def iter_fields(buf: bytes):
+    """(field number, wire type, value) of one protobuf message; length-delimited values are bytes."""
+    pos, n = 0, len(buf)
+    while pos < n:
+        key, pos = _varint(buf, pos)
+        num, wt = key >> 3, key & 7
+        if wt == 0:
+            val, pos = _varint(buf, pos)
+        elif wt == 1:
+            val, pos = buf[pos:pos + 8], pos + 8
+        elif wt == 2:
+            ln, pos = _varint(buf, pos)
+            val, pos = buf[pos:pos + ln], pos + ln
+        elif wt == 5:
+            val, pos = buf[pos:pos + 4], pos + 4
+        else:
+            raise ProcessingError(f"unsupported protobuf wire type {wt} (field {num})")
+        if pos > n:
+            raise ProcessingError("truncated protobuf message")
+        yield num, wt, val
+
+
+def _packed_varints(val, wt) -> list[int]:
+    if wt == 0:
+        return [val]
+    out, pos = [], 0
+    while pos < len(val):
+        v, pos = _varint(val, pos)
+        out.append(v)
+    return out
+
+
+def _signed(v: int) -> int:
+    return v - (1 << 64) if v >= 1 << 63 else v
+
+
+def _packed_floats(val, wt) -> list[float]:
+    if wt == 5:
+        return [struct.unpack("<f", val)[0]]
+    return list(struct.unpack(f"<{len(val) // 4}f", val))
+
+
+@dataclass
+class Node:
+    name: str
+    op: str
+    inputs: list[str] = field(default_factory=list)
+    attr: dict = field(default_factory=dict)  # key -> (kind, value)
+
+
+def _shape(buf: bytes) -> list[int] | None:
+    dims, unknown = [], False
+    for num, wt, val in iter_fields(buf):
+        if num == 2:
+            size = -1
+            for n2, w2, v2 in iter_fields(val):
+                if n2 == 1:
+                    size = _signed(v2)
+            dims.append(size)
+        elif num == 3 and val:
+            unknown = True
+    return None if unknown else dims
+
+
+def _attr_value(buf: bytes):
+    for num, wt, val in iter_fields(buf):
+        if num == 1:
+            lst = {"s": [], "i": [], "f": [], "b": [], "type": [], "shape": []}
+            for n2, w2, v2 in iter_fields(val):
+                if n2 == 2:
+                    lst["s"].append(bytes(v2))
+                elif n2 == 3:
+                    lst["i"] += [_signed(x) for x in _packed_varints(v2, w2)]
+                elif n2 == 4:
+                    lst["f"] += _packed_floats(v2, w2)
+                elif n2 == 5:
+                    lst["b"] += [bool(x) for x in _packed_varints(v2, w2)]
+                elif n2 == 6:
+                    lst["type"] += _packed_varints(v2, w2)
+                elif n2 == 7:
+                    lst["shape"].append(_shape(v2))
+            return "list", lst
+        if num == 2:
+            return "s", bytes(val)
+        if num == 3:
+            return "i", _signed(val)
+        if num == 4:
+            return "f", struct.unpack("<f", val)[0]
+        if num == 5:
+            return "b", bool(val)
+        if num == 6:
+            return "type", val
+        if num == 7:
+            return "shape", _shape(val)
+        if num == 8:
+            return "tensor", bytes(val)
+    return "list", {"s": [], "i": [], "f": [], "b": [], "type": [], "shape": []}
+
+
+def parse_graph_def(data: bytes, where: str = "graph") -> list[Node]:
+    """The nodes of a serialized ``GraphDef``."""
+    nodes = []
+    try:
+        for num, _, val in iter_fields(data):
+            if num != 1:
+                continue
+            node = Node("", "")
+            for n2, _, v2 in iter_fields(val):
+                if n2 == 1:
+                    node.name = v2.decode()
+                elif n2 == 2:
+                    node.op = v2.decode()
+                elif n2 == 3:
+                    node.inputs.append(v2.decode())
+                elif n2 == 5:
+                    key, value = None, None
+                    for n3, _, v3 in iter_fields(v2):
+                        if n3 == 1:
+                            key = v3.decode()
+                        elif n3 == 2:
+                            value = _attr_value(v3)
+                    if key is not None and value is not None:
+                        node.attr[key] = value
+            nodes.append(node)
+    except (UnicodeDecodeError, struct.error, IndexError) as err:
+        raise ProcessingError(f"{where} is not a TensorFlow GraphDef ({err}); reinstall the model package") from err
+    if not nodes:
+        raise ProcessingError(f"{where} holds no graph nodes; reinstall the model package")
+    return nodes
+
+
+def tensor_values(buf: bytes):
+    """(dtype, shape, values) of a serialized TensorProto (float and int tensors only)."""
+    import numpy as np
+
+    dtype, shape, content, fvals, ivals = 1, [], b"", [], []
+    for num, wt, val in iter_fields(buf):
+        if num == 1:
+            dtype = val
+        elif num == 2:
+            shape = _shape(val) or []
+        elif num == 4:
+            content = bytes(val)
+        elif num == 5:
+            fvals += _packed_floats(val, wt)
+        elif num == 7:
+            ivals += [_signed(x) for x in _packed_varints(val, wt)]
+    np_dtype = {1: np.float32, 3: np.int32, 9: np.int64}.get(dtype)
+    if np_dtype is None:
+        return dtype, shape, None
+    if content:
+        arr = np.frombuffer(content, dtype=np_dtype)
+    else:
+        arr = np.array(fvals if dtype == 1 else ivals, dtype=np_dtype)
+    count = int(np.prod(shape)) if shape else 1
+    if arr.size == 1 and count > 1:
+        arr = np.full(count, arr[0], dtype=np_dtype)
+    return dtype, shape, arr.reshape(shape) if arr.size == count else arr
+
+
+def _text_attr(key: str, kind: str, value) -> str | None:
+    def q(b: bytes) -> str:
+        return '"' + b.decode("latin-1").replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+    if kind == "s":
+        body = f"s: {q(value)}"
+    elif kind == "i":
+        body = f"i: {value}"
+    elif kind == "f":
+        body = f"f: {value!r}"
+    elif kind == "b":
+        body = f"b: {'true' if value else 'false'}"
+    elif kind == "type":
+        body = f"type: {DTYPES.get(value, 'DT_FLOAT')}"
+    elif kind == "shape":
+        if value is None:
+            body = "shape { unknown_rank: true }"
+        else:
+            body = "shape { " + " ".join(f"dim {{ size: {d} }}" for d in value) + " }"
+    elif kind == "list":
+        parts = [f"s: {q(s)}" for s in value["s"]] + [f"i: {i}" for i in value["i"]]
+        parts += [f"f: {f!r}" for f in value["f"]] + [f"b: {'true' if b else 'false'}" for b in value["b"]]
+        parts += [f"type: {DTYPES.get(t, 'DT_FLOAT')}" for t in value["type"]]
+        body = "list { " + " ".join(parts) + " }"
+    else:
+        return None
+    return f'  attr {{ key: "{key}" value {{ {body} }} }}'
+
+
+def write_text_graph(nodes: list[Node]) -> str:
+    """Nodes as a protobuf text-format GraphDef (what ``cv2.dnn`` reads as its ``config``)."""
+    lines = []
+    for node in nodes:
+        lines.append("node {")
+        lines.append(f'  name: "{node.name}"')
+        lines.append(f'  op: "{node.op}"')
+        for inp in node.inputs:
+            lines.append(f'  input: "{inp}"')
+        for key in sorted(node.attr):
+            text = _text_attr(key, *node.attr[key])
+            if text is not None:
+                lines.append(text)
+        lines.append("}")
+    return "\n".join(lines) + "\n"

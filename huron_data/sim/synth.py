@@ -1,0 +1,702 @@
+"""Synthetic HuRoN-like recordings with exact ground truth.
+
+``synthesize`` writes, per episode ("day"), one bag with the HuRoN topics and a
+ground-truth folder beside it::
+
+    OUT/
+      world.json                  walls, tags, route (the same for every episode)
+      world.png                   top-down map: route, tags, episode 0 path and a pedestrian snapshot
+      episode_000.bag             (--format ros1) or episode_000/ (ros2-mcap: metadata.yaml + .mcap)
+      episode_000.truth/
+        robot.parquet             true robot pose at every odometry stamp (table truth_robot)
+        pedestrians.parquet       pedestrians at every theta camera stamp (table truth_pedestrians)
+        tags.parquet              tag world poses (table truth_tags)
+        truth.json                T_world_odom, seed, parameters, camera models, extrinsics, topics
+
+Episodes are seed-deterministic: numpy Generators from ``SeedSequence([seed, episode])``.
+See docs/SYNTH.md for every convention.
+"""
+
+from __future__ import annotations
+
+import heapq
+import json
+import os
+import shutil
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from huron_data.errors import UsageError
+from huron_data.format.schema import check_table
+from huron_data.geometry import (
+    matrix_to_quat,
+    se2_to_se3,
+    se3_from_pose,
+    se3_inverse,
+    wrap_angle,
+    yaw_to_quat,
+)
+from huron_data.sim.render import Figure, FisheyeCamera, LaserScanner, PanoramaRenderer
+from huron_data.sim.synth_bag import FORMATS, BagWriter
+from huron_data.sim.synth_sim import KINDS, MODES, EpisodeSim, SynthParams, simulate_episode
+from huron_data.sim.world import World, cast_rays, default_world, line_of_sight
+
+FORMAT_VERSION = "huron-synth/1"
+T0_NS = 1_700_000_000 * 1_000_000_000  # start of day 0 (2023-11-14T22:13:20Z)
+DAY_NS = 86_400 * 1_000_000_000
+
+TOPICS = {
+    "theta": ("/theta/image/compressed", "sensor_msgs/msg/CompressedImage"),
+    "fisheye": ("/fisheye_image/compressed", "sensor_msgs/msg/CompressedImage"),
+    "scan": ("/scan", "sensor_msgs/msg/LaserScan"),
+    "odometry": ("/odometry", "nav_msgs/msg/Odometry"),
+    "bumper": ("/bumper", "ca_msgs/msg/Bumper"),
+    "ar": ("/ar_pose_marker", "ar_track_alvar_msgs/msg/AlvarMarkers"),
+    "cmd_vel": ("/cmd_vel", "geometry_msgs/msg/Twist"),
+    "tf_static": ("/tf_static", "tf2_msgs/msg/TFMessage"),
+}
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Rates, stamp offsets (from the start of the episode) and camera/LiDAR models."""
+
+    camera_fps: float = 3.0
+    theta_offset_s: float = 0.010
+    fisheye_offset_s: float = 0.060
+    scan_hz: float = 10.0
+    scan_offset_s: float = 0.030
+    bumper_hz: float = 10.0
+    bumper_offset_s: float = 0.005
+    cmd_offset_s: float = 0.002  # cmd_vel is sent at the 10 Hz controller ticks
+    theta_width: int = 960
+    theta_height: int = 480
+    fisheye_width: int = 640
+    fisheye_height: int = 480
+    fisheye_f: float = 155.0
+    fisheye_cx: float = 320.0
+    fisheye_cy: float = 240.0
+    fisheye_fov_deg: float = 170.0
+    jpeg_quality: int = 85
+    scan_beams: int = 720
+    scan_range_min: float = 0.1
+    scan_range_max: float = 12.0
+    scan_noise_sigma: float = 0.01
+    scan_dropout: float = 0.002  # probability of a NaN return per beam
+    log_delay_s: tuple = (0.0005, 0.005)  # log time = stamp + uniform delay in this range
+    ar_max_distance: float = 4.0
+    ar_max_view_angle_deg: float = 70.0
+    ar_sigma_pos: tuple = (0.008, 0.004)  # sigma = a + b * distance [m]
+    ar_sigma_rot_deg: tuple = (1.0, 0.3)  # sigma = a + b * distance [deg]
+
+
+def extrinsics() -> dict[str, np.ndarray]:
+    """Sensor frames as 4x4 ``T_parent_child`` (REP-103; fisheye_optical is z forward, x right, y down)."""
+    r_opt = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # columns: optical axes in link
+    T_link_opt = np.eye(4)
+    T_link_opt[:3, :3] = r_opt
+    out = {
+        "T_base_link_theta_link": se3_from_pose([0.0, 0.0, 0.35], [0, 0, 0, 1]),
+        "T_base_link_fisheye_link": se3_from_pose([0.10, 0.0, 0.30], [0, 0, 0, 1]),
+        "T_fisheye_link_fisheye_optical": T_link_opt,
+        "T_base_link_laser": se3_from_pose([0.0, 0.0, 0.20], [0, 0, 0, 1]),
+    }
+    out["T_base_link_fisheye_optical"] = out["T_base_link_fisheye_link"] @ T_link_opt
+    return out
+
+
+_TF_EDGES = [
+    ("base_link", "theta_link", "T_base_link_theta_link"),
+    ("base_link", "fisheye_link", "T_base_link_fisheye_link"),
+    ("fisheye_link", "fisheye_optical", "T_fisheye_link_fisheye_optical"),
+    ("base_link", "laser", "T_base_link_laser"),
+]
+
+
+def _episode_name(i: int) -> str:
+    return f"episode_{i:03d}"
+
+
+def _lighting(rng) -> dict:
+    brightness = float(rng.uniform(0.75, 1.2))
+    colour = rng.uniform(0.88, 1.12, 3)
+    gain = np.clip(brightness * colour, 0.4, 1.6)
+    return {"brightness": brightness, "colour_gain_bgr": colour.round(6).tolist(), "gain_bgr": gain.round(6).tolist()}
+
+
+class _Sampler:
+    """State of an EpisodeSim at arbitrary times (linear in x, y; shortest arc in yaw)."""
+
+    def __init__(self, sim: EpisodeSim, dt: float):
+        self.sim, self.dt = sim, dt
+
+    def _idx(self, t_s):
+        f = t_s / self.dt
+        k = int(np.floor(f))
+        k = min(max(k, 0), len(self.sim.t_s) - 2)
+        return k, float(np.clip(f - k, 0.0, 1.0))
+
+    def robot(self, t_s):
+        k, w = self._idx(t_s)
+        a, b = self.sim.pose[k], self.sim.pose[k + 1]
+        return np.array([a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1]), wrap_angle(a[2] + w * wrap_angle(b[2] - a[2]))])
+
+    def pedestrians(self, t_s):
+        """List of (ped_id, x, y, vx, vy, heading, phase, standing) present at ``t_s``."""
+        s = self.sim
+        k, w = self._idx(t_s)
+        out = []
+        for i in range(s.ped_id.shape[1]):
+            pa_, pb = s.ped_id[k, i], s.ped_id[k + 1, i]
+            if pa_ < 0 and pb < 0:
+                continue
+            if pa_ >= 0 and pb == pa_:
+                p = s.ped_pos[k, i] + w * (s.ped_pos[k + 1, i] - s.ped_pos[k, i])
+                v = s.ped_vel[k, i] + w * (s.ped_vel[k + 1, i] - s.ped_vel[k, i])
+                h = wrap_angle(s.ped_heading[k, i] + w * wrap_angle(s.ped_heading[k + 1, i] - s.ped_heading[k, i]))
+                dph = (s.ped_phase[k + 1, i] - s.ped_phase[k, i]) % (2 * np.pi)
+                ph = s.ped_phase[k, i] + w * dph
+                out.append((int(pa_), p[0], p[1], v[0], v[1], h, ph, bool(s.ped_standing[k, i])))
+            else:
+                j = k if (w < 0.5 and pa_ >= 0) or pb < 0 else k + 1
+                pid = s.ped_id[j, i]
+                if pid < 0 or np.isnan(s.ped_pos[j, i, 0]):
+                    continue
+                p, v = s.ped_pos[j, i], s.ped_vel[j, i]
+                out.append((int(pid), p[0], p[1], v[0], v[1], s.ped_heading[j, i], s.ped_phase[j, i],
+                            bool(s.ped_standing[j, i])))
+        return out
+
+
+def _figures(sim: EpisodeSim, peds) -> list[Figure]:
+    figs = []
+    for pid, x, y, vx, vy, h, ph, _st in peds:
+        a = sim.peds[pid]
+        figs.append(Figure(x=x, y=y, heading=h, phase=ph, height=a["height"], shirt=a["shirt"],
+                           trousers=a["trousers"], skin=a["skin"], hair=a["hair"], speed=float(np.hypot(vx, vy))))
+    return figs
+
+
+def leg_circles(fig: Figure) -> np.ndarray:
+    """The two leg cylinders of a figure at LiDAR height as [2, 3] (cx, cy, r), as drawn by the cameras."""
+    from huron_data.sim.render import figure_parts
+
+    legs = [p for p in figure_parts(fig) if p[0] == "cyl" and p[4] == 0.0 and p[5] > 0.5]
+    return np.array([[p[1], p[2], p[3]] for p in legs])
+
+
+class Timings:
+    """Wall-clock seconds per stage of one episode."""
+
+    def __init__(self):
+        self.sim = self.render = self.jpeg = self.scan = self.bag = self.other = 0.0
+
+    def as_dict(self):
+        return dict(sim=self.sim, render=self.render, jpeg=self.jpeg, scan=self.scan, bag=self.bag, other=self.other)
+
+
+def synthesize_episode(out_dir, episode: int, minutes: float, seed: int, fmt: str = "ros1",
+                       params: SynthParams | None = None, sensors: SensorConfig | None = None,
+                       progress=None, timings: Timings | None = None) -> Path:
+    """Simulate and write one episode (bag + truth folder) atomically; returns the bag path."""
+    from time import perf_counter as clock
+
+    if fmt not in FORMATS:
+        raise UsageError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    if not minutes > 0:
+        raise UsageError(f"--minutes must be positive, got {minutes!r}")
+    params = params or SynthParams()
+    sensors = sensors or SensorConfig()
+    timings = timings if timings is not None else Timings()
+    out_dir = Path(out_dir)
+    name = _episode_name(episode)
+    bag_final = out_dir / (f"{name}.bag" if fmt == "ros1" else name)
+    truth_final = out_dir / f"{name}.truth"
+    for p in (bag_final, truth_final):
+        if p.exists():
+            raise UsageError(f"{p} exists already; write to a new -o directory or delete the old episode first")
+    stage = out_dir / f".partial_{name}"
+    if stage.exists():
+        shutil.rmtree(stage)
+    stage.mkdir(parents=True)
+
+    world = default_world()
+    seqs = np.random.SeedSequence([int(seed), int(episode)]).spawn(8)
+    rng_sim, rng_ped, rng_odom, rng_scan, rng_ar, rng_delay, rng_misc, rng_bump = (np.random.default_rng(s) for s in seqs)
+    busy = episode % 2 == 0
+    lighting = _lighting(rng_misc)
+    gain = tuple(lighting["gain_bgr"])
+    t_start_ns = T0_NS + episode * DAY_NS + int(rng_misc.integers(8 * 3600, 18 * 3600)) * 1_000_000_000
+
+    t = clock()
+    sim = simulate_episode(world, minutes, rng_sim, rng_ped, rng_odom, params, busy)
+    timings.sim += clock() - t
+    sampler = _Sampler(sim, params.dt)
+    duration_s = minutes * 60.0
+    ext = extrinsics()
+    theta = PanoramaRenderer(world, sensors.theta_width, sensors.theta_height)
+    fisheye = FisheyeCamera(world, sensors.fisheye_width, sensors.fisheye_height, sensors.fisheye_f,
+                            sensors.fisheye_cx, sensors.fisheye_cy, sensors.fisheye_fov_deg,
+                            pano_width=sensors.theta_width, pano_height=sensors.theta_height)
+    lidar = LaserScanner(world, sensors.scan_beams, -np.pi, sensors.scan_range_min, sensors.scan_range_max,
+                         sensors.scan_noise_sigma, sensors.scan_dropout)
+    floor_marks = [tuple(o) for o in sim.obstacles]
+    jpeg_args = [cv2.IMWRITE_JPEG_QUALITY, int(sensors.jpeg_quality)]
+
+    def ns(t_s):
+        return t_start_ns + int(round(t_s * 1e9))
+
+    # the event list: (stamp offset s, order, kind, index)
+    events = []
+    cam_period = 1.0 / sensors.camera_fps
+    n_cam = int(np.floor((duration_s - max(sensors.theta_offset_s, sensors.fisheye_offset_s)) / cam_period)) + 1
+    events += [(sensors.theta_offset_s + i * cam_period, 0, "theta", i) for i in range(n_cam)]
+    events += [(sensors.fisheye_offset_s + i * cam_period, 1, "fisheye", i) for i in range(n_cam)]
+    n_scan = int(np.floor((duration_s - sensors.scan_offset_s) * sensors.scan_hz)) + 1
+    events += [(sensors.scan_offset_s + i / sensors.scan_hz, 2, "scan", i) for i in range(n_scan)]
+    n_odom = int(np.floor(duration_s / params.dt)) + 1
+    n_odom = min(n_odom, len(sim.t_s))
+    events += [(k * params.dt, 3, "odometry", k) for k in range(n_odom)]
+    n_bump = int(np.floor((duration_s - sensors.bumper_offset_s) * sensors.bumper_hz)) + 1
+    events += [(sensors.bumper_offset_s + i / sensors.bumper_hz, 4, "bumper", i) for i in range(n_bump)]
+    events += [(sensors.cmd_offset_s + k * params.dt, 5, "cmd_vel", k) for k in range(0, n_odom, 2)]
+    events = [e for e in events if e[0] < duration_s]
+    events.sort()
+
+    bag_tmp = stage / bag_final.name
+    truth_tmp = stage / truth_final.name
+    truth_tmp.mkdir()
+    ped_rows = []
+    n_markers = [0]
+    heap = []
+    counter = [0]
+
+    def push(topic_key, stamp_ns, data):
+        delay = int(rng_delay.uniform(*sensors.log_delay_s) * 1e9)
+        counter[0] += 1
+        heapq.heappush(heap, (stamp_ns + delay, counter[0], TOPICS[topic_key][0], data))
+
+    with BagWriter(bag_tmp, fmt) as bag:
+        for key, (topic, msgtype) in TOPICS.items():
+            bag.add(topic, msgtype, latched=(key == "tf_static"))
+        M = bag.msg
+        # tf_static
+        ts = []
+        for parent, child, key in _TF_EDGES:
+            T = ext[key]
+            q = matrix_to_quat(T[:3, :3])
+            ts.append(M("geometry_msgs/msg/TransformStamped")(
+                header=bag.header("/tf_static", t_start_ns, parent), child_frame_id=child,
+                transform=M("geometry_msgs/msg/Transform")(
+                    translation=M("geometry_msgs/msg/Vector3")(x=T[0, 3], y=T[1, 3], z=T[2, 3]),
+                    rotation=M("geometry_msgs/msg/Quaternion")(x=q[0], y=q[1], z=q[2], w=q[3]))))
+        push("tf_static", t_start_ns, bag.serialize("/tf_static", M("tf2_msgs/msg/TFMessage")(transforms=ts)))
+        last_second = 0
+        for t_s, _o, kind, i in events:
+            stamp = ns(t_s)
+            t0 = clock()
+            if kind in ("theta", "fisheye"):
+                rp = sampler.robot(t_s)
+                peds = sampler.pedestrians(t_s)
+                figs = _figures(sim, peds)
+                if kind == "theta":
+                    for pid, x, y, vx, vy, h, _ph, st in peds:
+                        a = sim.peds[pid]
+                        ped_rows.append((stamp, pid, x, y, vx, vy, h, "standing" if st else "walking", a["kind"], a["height"]))
+                    img = theta.render(rp[0], rp[1], 0.35, rp[2], figs, floor_marks, gain)
+                    frame = "theta_link"
+                else:
+                    c, s = np.cos(rp[2]), np.sin(rp[2])
+                    img = fisheye.render(rp[0] + 0.10 * c, rp[1] + 0.10 * s, 0.30, rp[2], figs, floor_marks, gain)
+                    frame = "fisheye_optical"
+                t1 = clock()
+                timings.render += t1 - t0
+                ok, buf = cv2.imencode(".jpg", img, jpeg_args)
+                t2 = clock()
+                timings.jpeg += t2 - t1
+                topic = TOPICS[kind][0]
+                msg = M("sensor_msgs/msg/CompressedImage")(header=bag.header(topic, stamp, frame), format="jpeg",
+                                                           data=buf.reshape(-1))
+                push(kind, stamp, bag.serialize(topic, msg))
+                if kind == "fisheye":
+                    markers = _detect_tags(world, rp, peds, ext, sensors, rng_ar)
+                    n_markers[0] += len(markers)
+                    push("ar", stamp, bag.serialize("/ar_pose_marker", _markers_msg(bag, stamp, markers)))
+                timings.bag += clock() - t2
+            elif kind == "scan":
+                rp = sampler.robot(t_s)
+                circles = [leg_circles(f) for f in _figures(sim, sampler.pedestrians(t_s))]
+                circles = np.vstack(circles) if circles else None
+                ranges = lidar.scan(rp[0], rp[1], rp[2], circles, rng_scan)
+                t1 = clock()
+                timings.scan += t1 - t0
+                msg = M("sensor_msgs/msg/LaserScan")(
+                    header=bag.header("/scan", stamp, "laser"), angle_min=float(lidar.angle_min),
+                    angle_max=float(lidar.angle_min + (lidar.beams - 1) * lidar.angle_increment),
+                    angle_increment=float(lidar.angle_increment), time_increment=0.0, scan_time=1.0 / sensors.scan_hz,
+                    range_min=lidar.range_min, range_max=lidar.range_max, ranges=ranges,
+                    intensities=np.zeros(0, dtype=np.float32))
+                push("scan", stamp, bag.serialize("/scan", msg))
+                timings.bag += clock() - t1
+            elif kind == "odometry":
+                push("odometry", stamp, bag.serialize("/odometry", _odom_msg(bag, stamp, sim, i)))
+                timings.bag += clock() - t0
+            elif kind == "bumper":
+                k = min(int(round(t_s / params.dt)), len(sim.t_s) - 1)
+                push("bumper", stamp, bag.serialize("/bumper", _bumper_msg(bag, stamp, world, sim, k, params, rng_bump)))
+                timings.bag += clock() - t0
+            else:
+                v_cmd, w_cmd = sim.cmd[i]
+                V3 = M("geometry_msgs/msg/Vector3")
+                msg = M("geometry_msgs/msg/Twist")(linear=V3(x=float(v_cmd), y=0.0, z=0.0), angular=V3(x=0.0, y=0.0, z=float(w_cmd)))
+                push("cmd_vel", stamp, bag.serialize("/cmd_vel", msg))
+                timings.bag += clock() - t0
+            t0 = clock()
+            while heap and heap[0][0] <= stamp:
+                t_log, _c, topic, data = heapq.heappop(heap)
+                bag.write(topic, t_log, data)
+            timings.bag += clock() - t0
+            if progress is not None and int(t_s) > last_second:
+                progress(int(t_s) - last_second)
+                last_second = int(t_s)
+        t0 = clock()
+        while heap:
+            t_log, _c, topic, data = heapq.heappop(heap)
+            bag.write(topic, t_log, data)
+        timings.bag += clock() - t0
+    if progress is not None and duration_s > last_second:
+        progress(duration_s - last_second)
+
+    t0 = clock()
+    _write_truth(truth_tmp, world, sim, params, sensors, seed, episode, minutes, fmt, lighting, t_start_ns,
+                 n_odom, ped_rows, n_markers[0])
+    os.replace(truth_tmp, truth_final)
+    os.replace(bag_tmp, bag_final)
+    shutil.rmtree(stage)
+    timings.other += clock() - t0
+    return bag_final
+
+
+def _odom_msg(bag: BagWriter, stamp, sim: EpisodeSim, k):
+    M = bag.msg
+    x, y, yaw = sim.odom_pose[k]
+    vm, wm = sim.odom_twist[k]
+    q = yaw_to_quat(yaw)
+    cov = np.zeros(36)
+    cov[[0, 7, 14, 21, 28, 35]] = [1e-3, 1e-3, 1e6, 1e6, 1e6, 1e-2]
+    tcov = np.zeros(36)
+    tcov[[0, 7, 14, 21, 28, 35]] = [1e-3, 1e-3, 1e6, 1e6, 1e6, 1e-2]
+    V3 = M("geometry_msgs/msg/Vector3")
+    return M("nav_msgs/msg/Odometry")(
+        header=bag.header("/odometry", stamp, "odom"), child_frame_id="base_link",
+        pose=M("geometry_msgs/msg/PoseWithCovariance")(
+            pose=M("geometry_msgs/msg/Pose")(position=M("geometry_msgs/msg/Point")(x=float(x), y=float(y), z=0.0),
+                                             orientation=M("geometry_msgs/msg/Quaternion")(x=0.0, y=0.0, z=float(q[2]), w=float(q[3]))),
+            covariance=cov),
+        twist=M("geometry_msgs/msg/TwistWithCovariance")(
+            twist=M("geometry_msgs/msg/Twist")(linear=V3(x=float(vm), y=0.0, z=0.0), angular=V3(x=0.0, y=0.0, z=float(wm))),
+            covariance=tcov))
+
+
+_LIGHT_BEARINGS = np.radians([60.0, 30.0, 10.0, -10.0, -30.0, -60.0])  # left ... right
+
+
+def _bumper_msg(bag: BagWriter, stamp, world: World, sim: EpisodeSim, k, params: SynthParams, rng):
+    x, y, yaw = sim.pose[k]
+    a = yaw + _LIGHT_BEARINGS
+    dirs = np.stack([np.cos(a), np.sin(a)], axis=1)
+    dist, _, _ = cast_rays((x, y), dirs, world.walls)
+    if len(sim.obstacles):
+        rel = sim.obstacles[:, :2] - np.array([x, y])
+        proj = dirs @ rel.T
+        perp2 = (rel ** 2).sum(1)[None] - proj ** 2
+        r2 = (sim.obstacles[:, 2] ** 2)[None]
+        t = np.where((perp2 < r2) & (proj > 0), proj - np.sqrt(np.maximum(r2 - perp2, 0)), np.inf)
+        dist = np.minimum(dist, t.min(axis=1))
+    edge = dist - params.robot_radius
+    seen = edge < 0.15
+    signal = np.where(seen, np.clip(3000.0 * np.exp(-np.maximum(edge, 0) / 0.05), 0, 4095), rng.integers(0, 12, 6))
+    sig = [int(v) for v in signal]
+    left, right = (bool(b) for b in sim.bumper[k])
+    return bag.msg("ca_msgs/msg/Bumper")(
+        header=bag.header("/bumper", stamp, "base_link"), is_left_pressed=left, is_right_pressed=right,
+        is_light_left=bool(seen[0]), is_light_front_left=bool(seen[1]), is_light_center_left=bool(seen[2]),
+        is_light_center_right=bool(seen[3]), is_light_front_right=bool(seen[4]), is_light_right=bool(seen[5]),
+        light_signal_left=sig[0], light_signal_front_left=sig[1], light_signal_center_left=sig[2],
+        light_signal_center_right=sig[3], light_signal_front_right=sig[4], light_signal_right=sig[5])
+
+
+def T_world_fisheye_optical(robot_pose, ext=None) -> np.ndarray:
+    """World pose of the fisheye optical frame for a planar robot pose (x, y, yaw)."""
+    ext = ext or extrinsics()
+    return se2_to_se3(np.asarray(robot_pose, dtype=float)) @ ext["T_base_link_fisheye_optical"]
+
+
+def visible_tags(world: World, robot_pose, peds=(), sensors: SensorConfig | None = None):
+    """Tags the fisheye detector sees from ``robot_pose``: list of (tag, T_cam_tag, distance, view angle)."""
+    sensors = sensors or SensorConfig()
+    T_wc = T_world_fisheye_optical(robot_pose)
+    T_cw = se3_inverse(T_wc)
+    cam = T_wc[:3, 3]
+    out = []
+    for tag in world.tags:
+        T_ct = T_cw @ tag.T_world_tag
+        p = T_ct[:3, 3]
+        d = float(np.linalg.norm(p))
+        if d > sensors.ar_max_distance or d < 0.2:
+            continue
+        theta = np.degrees(np.arctan2(np.hypot(p[0], p[1]), p[2]))
+        if theta > sensors.fisheye_fov_deg / 2.0 - 3.0:
+            continue
+        to_cam = cam - tag.position
+        view = np.degrees(np.arccos(np.clip(to_cam @ tag.T_world_tag[:3, 2] / np.linalg.norm(to_cam), -1, 1)))
+        if view > sensors.ar_max_view_angle_deg:
+            continue
+        if not line_of_sight(cam[:2], tag.position[:2], world.walls, tolerance=0.02):
+            continue
+        blocked = False
+        for _pid, x, y, *_rest in peds:
+            a, b = cam[:2], tag.position[:2]
+            e = b - a
+            u = np.clip(np.dot(np.array([x, y]) - a, e) / np.dot(e, e), 0, 1)
+            if np.hypot(*(a + u * e - np.array([x, y]))) < 0.22:
+                blocked = True
+                break
+        if blocked:
+            continue
+        out.append((tag, T_ct, d, float(view)))
+    return out
+
+
+def _detect_tags(world, robot_pose, peds, ext, sensors: SensorConfig, rng):
+    out = []
+    for tag, T_ct, d, view in visible_tags(world, robot_pose, peds, sensors):
+        sp = sensors.ar_sigma_pos[0] + sensors.ar_sigma_pos[1] * d
+        sr = np.radians(sensors.ar_sigma_rot_deg[0] + sensors.ar_sigma_rot_deg[1] * d)
+        pos = T_ct[:3, 3] + rng.normal(0, sp, 3)
+        rv = rng.normal(0, sr, 3)
+        ang = np.linalg.norm(rv)
+        R = cv2.Rodrigues(rv.reshape(3, 1))[0] if ang > 0 else np.eye(3)
+        q = matrix_to_quat(R @ T_ct[:3, :3])
+        conf = int(np.clip(round(100 * (1 - d / sensors.ar_max_distance) * np.cos(np.radians(view))), 1, 100))
+        out.append((tag.tag_id, pos, q, conf))
+    return out
+
+
+def _markers_msg(bag: BagWriter, stamp, markers):
+    M = bag.msg
+    items = []
+    for tag_id, pos, q, conf in markers:
+        pose = M("geometry_msgs/msg/PoseStamped")(
+            header=bag.header("/ar_pose_marker#pose", stamp, "fisheye_optical"),
+            pose=M("geometry_msgs/msg/Pose")(
+                position=M("geometry_msgs/msg/Point")(x=float(pos[0]), y=float(pos[1]), z=float(pos[2])),
+                orientation=M("geometry_msgs/msg/Quaternion")(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))))
+        items.append(M("ar_track_alvar_msgs/msg/AlvarMarker")(
+            header=bag.header("/ar_pose_marker#marker", stamp, "fisheye_optical"), id=int(tag_id), confidence=int(conf), pose=pose))
+    return M("ar_track_alvar_msgs/msg/AlvarMarkers")(header=bag.header("/ar_pose_marker", stamp, "fisheye_optical"), markers=items)
+
+
+def camera_models(sensors: SensorConfig | None = None) -> dict:
+    s = sensors or SensorConfig()
+    return {
+        "theta": {"model": "equirectangular", "width": s.theta_width, "height": s.theta_height, "frame_id": "theta_link",
+                  "bearing": "phi = (W/2 - u) * 2*pi/W, CCW from +x of theta_link, u the integer column index (pixel centre)",
+                  "elevation": "el = (H/2 - v) * pi/H, v the integer row index (pixel centre)"},
+        "fisheye": {"model": "equidistant", "width": s.fisheye_width, "height": s.fisheye_height, "f": s.fisheye_f,
+                    "cx": s.fisheye_cx, "cy": s.fisheye_cy, "fov_deg": s.fisheye_fov_deg, "frame_id": "fisheye_optical",
+                    "projection": "r = f * theta, r = |(x - cx, y - cy)| in px with integer pixel centres; "
+                                  "theta from the optical z axis; (x - cx, y - cy) parallel to (X, Y) of the ray"},
+        "laser": {"beams": s.scan_beams, "angle_min": -np.pi, "angle_increment": 2 * np.pi / s.scan_beams,
+                  "range_min": s.scan_range_min, "range_max": s.scan_range_max, "noise_sigma": s.scan_noise_sigma,
+                  "dropout": "NaN", "dropout_probability": s.scan_dropout, "beyond_range": "inf"},
+    }
+
+
+def _write_truth(dst: Path, world: World, sim: EpisodeSim, params, sensors, seed, episode, minutes, fmt,
+                 lighting, t_start_ns, n_odom, ped_rows, n_markers):
+    t_ns = np.array([t_start_ns + int(round(k * params.dt * 1e9)) for k in range(n_odom)], dtype=np.int64)
+    robot = pa.table({
+        "t_ns": pa.array(t_ns, pa.int64()),
+        "x": pa.array(sim.pose[:n_odom, 0], pa.float64()),
+        "y": pa.array(sim.pose[:n_odom, 1], pa.float64()),
+        "yaw": pa.array(sim.pose[:n_odom, 2], pa.float64()),
+        "v": pa.array(sim.v[:n_odom], pa.float64()),
+        "omega": pa.array(sim.omega[:n_odom], pa.float64()),
+        "bumper": pa.array(sim.bumper[:n_odom].any(axis=1), pa.bool_()),
+        "bumper_left": pa.array(sim.bumper[:n_odom, 0], pa.bool_()),
+        "bumper_right": pa.array(sim.bumper[:n_odom, 1], pa.bool_()),
+        "mode": pa.array([MODES[m] for m in sim.mode[:n_odom]], pa.string()),
+    })
+    cols = list(zip(*ped_rows)) if ped_rows else [[] for _ in range(10)]
+    peds = pa.table({
+        "t_ns": pa.array(cols[0], pa.int64()), "ped_id": pa.array(cols[1], pa.int32()),
+        "x": pa.array(cols[2], pa.float64()), "y": pa.array(cols[3], pa.float64()),
+        "vx": pa.array(cols[4], pa.float64()), "vy": pa.array(cols[5], pa.float64()),
+        "heading": pa.array(cols[6], pa.float64()), "state": pa.array(cols[7], pa.string()),
+        "kind": pa.array(cols[8], pa.string()), "height": pa.array(cols[9], pa.float64()),
+    })
+    tags = pa.table({
+        "tag_id": pa.array([t.tag_id for t in world.tags], pa.int32()),
+        **{k: pa.array([float(t.position[i]) for t in world.tags], pa.float64()) for i, k in enumerate("xyz")},
+        **{k: pa.array([float(t.quat[i]) for t in world.tags], pa.float64()) for i, k in enumerate(("qx", "qy", "qz", "qw"))},
+        "size": pa.array([t.size for t in world.tags], pa.float64()),
+    })
+    for table, name in ((robot, "truth_robot"), (peds, "truth_pedestrians"), (tags, "truth_tags")):
+        check_table(table, name, where=str(dst.name))
+    pq.write_table(robot, dst / "robot.parquet")
+    pq.write_table(peds, dst / "pedestrians.parquet")
+    pq.write_table(tags, dst / "tags.parquet")
+    x, y, yaw = sim.T_world_odom
+    ext = extrinsics()
+    doc = {
+        "format_version": FORMAT_VERSION,
+        "episode": episode, "seed": seed, "minutes": minutes, "bag_format": fmt,
+        "t_start_ns": t_start_ns, "busy": bool(sim.busy), "lighting": lighting,
+        "T_world_odom": {"x": float(x), "y": float(y), "yaw": float(yaw), "matrix": se2_to_se3(sim.T_world_odom).tolist()},
+        "odometry_drift": sim.odom_drift,
+        "low_obstacles": [{"x": float(o[0]), "y": float(o[1]), "radius": float(o[2]), "height": params.obstacle_height}
+                          for o in sim.obstacles],
+        "pedestrians": {str(k): {"kind": v["kind"], "height": v["height"], "desired_speed": v["desired_speed"]}
+                        for k, v in sim.peds.items()},
+        "counts": {"pedestrians": len(sim.peds), "bumps": int(np.sum(np.diff(sim.bumper[:n_odom].any(1).astype(int)) == 1)),
+                   "ar_detections": n_markers},
+        "parameters": {"sim": params.to_json(), "sensors": sensors.__dict__},
+        "camera_models": camera_models(sensors),
+        "extrinsics": {k: v.round(12).tolist() for k, v in ext.items()},
+        "topics": {k: {"topic": v[0], "type": v[1]} for k, v in TOPICS.items()},
+        "rates_hz": {"theta": sensors.camera_fps, "fisheye": sensors.camera_fps, "ar": sensors.camera_fps,
+                     "scan": sensors.scan_hz, "odometry": 1.0 / params.dt, "bumper": sensors.bumper_hz,
+                     "cmd_vel": 1.0 / (2 * params.dt)},
+        "truth_times": {"robot": "odometry header stamps", "pedestrians": "theta camera header stamps"},
+        "world": "../world.json",
+    }
+    with open(dst / "truth.json", "w") as fh:
+        json.dump(doc, fh, indent=1, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+
+
+def load_truth(episode_truth_dir) -> dict:
+    """Ground truth of one episode: ``{"robot", "pedestrians", "tags": pyarrow.Table, "truth": dict}``."""
+    d = Path(episode_truth_dir)
+    need = ["robot.parquet", "pedestrians.parquet", "tags.parquet", "truth.json"]
+    missing = [n for n in need if not (d / n).is_file()]
+    if missing:
+        raise UsageError(f"{d} is not a synthetic ground-truth folder (missing {', '.join(missing)}); "
+                         "pass an OUT/episode_XXX.truth directory written by `huron-data synth`")
+    with open(d / "truth.json") as fh:
+        doc = json.load(fh)
+    if doc.get("format_version") != FORMAT_VERSION:
+        raise UsageError(f"{d / 'truth.json'} has format_version {doc.get('format_version')!r}, "
+                         f"this huron-data reads {FORMAT_VERSION}; regenerate it with `huron-data synth`")
+    out = {"truth": doc}
+    for stem, name in (("robot", "truth_robot"), ("pedestrians", "truth_pedestrians"), ("tags", "truth_tags")):
+        table = pq.read_table(d / f"{stem}.parquet")
+        check_table(table, name, where=str(d / f"{stem}.parquet"))
+        out[stem] = table
+    return out
+
+
+def _run_one(args):
+    out_dir, episode, minutes, seed, fmt, queue = args
+    cb = (lambda n: queue.put(n)) if queue is not None else None
+    timings = Timings()
+    path = synthesize_episode(out_dir, episode, minutes, seed, fmt, progress=cb, timings=timings)
+    return path, timings.as_dict()
+
+
+def synthesize(out_dir, episodes=2, minutes=1.0, seed=0, fmt="ros1", workers=1, progress=True) -> list[Path]:
+    """Write ``episodes`` synthetic recordings of ``minutes`` each into ``out_dir``; returns the bag paths."""
+    if fmt not in FORMATS:
+        raise UsageError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    if int(episodes) < 1:
+        raise UsageError(f"--episodes must be at least 1, got {episodes!r}")
+    if not minutes > 0:
+        raise UsageError(f"--minutes must be positive, got {minutes!r}")
+    if int(workers) < 1:
+        raise UsageError(f"--workers must be at least 1, got {workers!r}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    for i in range(int(episodes)):
+        name = _episode_name(i)
+        for p in (out / f"{name}.bag", out / name, out / f"{name}.truth"):
+            if p.exists():
+                raise UsageError(f"{p} exists already; write to a new -o directory or delete the old episodes first")
+    world = default_world()
+    world.save_json(out / "world.json")
+    from tqdm import tqdm
+
+    bar = tqdm(total=episodes * minutes * 60.0, unit="s", desc="synth (recorded seconds)", disable=not progress,
+               bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s [{elapsed}<{remaining}]")
+    paths: list[Path] = []
+    if int(workers) == 1 or int(episodes) == 1:
+        for i in range(int(episodes)):
+            paths.append(synthesize_episode(out, i, minutes, seed, fmt, progress=bar.update))
+    else:
+        import multiprocessing as mp
+
+        with mp.Manager() as manager:
+            queue = manager.Queue()
+            with ProcessPoolExecutor(max_workers=min(int(workers), int(episodes))) as pool:
+                futures = [pool.submit(_run_one, (out, i, minutes, seed, fmt, queue)) for i in range(int(episodes))]
+                pending = set(futures)
+                while pending:
+                    while not queue.empty():
+                        bar.update(queue.get())
+                    pending = {f for f in pending if not f.done()}
+                    if pending:
+                        import time
+
+                        time.sleep(0.1)
+                while not queue.empty():
+                    bar.update(queue.get())
+                paths = [f.result()[0] for f in futures]
+    bar.close()
+    _plot_world(out, world)
+    return paths
+
+
+def _plot_world(out: Path, world: World) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(11, 7))
+    for (a, b) in world.walls:
+        ax.plot([a[0], b[0]], [a[1], b[1]], color="0.2", lw=2)
+    r = np.vstack([world.route, world.route[:1]])
+    ax.plot(r[:, 0], r[:, 1], "--", color="tab:blue", lw=1, label="route (counter-clockwise)")
+    for tag in world.tags:
+        p, n = tag.position, tag.T_world_tag[:3, 2]
+        ax.plot(p[0], p[1], "s", color="k", ms=6)
+        ax.annotate(f"tag {tag.tag_id}", (p[0] + 0.8 * n[0], p[1] + 0.8 * n[1]), fontsize=7, ha="center")
+    truth_dir = out / "episode_000.truth"
+    if truth_dir.is_dir():
+        t = load_truth(truth_dir)
+        rb = t["robot"]
+        ax.plot(rb["x"].to_numpy(), rb["y"].to_numpy(), color="tab:red", lw=1.2, label="episode 0 robot path")
+        for o in t["truth"]["low_obstacles"]:
+            ax.add_patch(plt.Circle((o["x"], o["y"]), o["radius"], color="tab:brown"))
+        ped = t["pedestrians"]
+        if ped.num_rows:
+            ts = ped["t_ns"].to_numpy()
+            mid = np.unique(ts)[len(np.unique(ts)) // 2]
+            sel = ts == mid
+            ax.plot(ped["x"].to_numpy()[sel], ped["y"].to_numpy()[sel], "o", color="tab:green", ms=5,
+                    label="pedestrians (episode 0, mid-episode snapshot)")
+            k = int(np.argmin(np.abs(rb["t_ns"].to_numpy() - mid)))
+            ax.plot(rb["x"].to_numpy()[k], rb["y"].to_numpy()[k], "^", color="tab:red", ms=9)
+    ax.set_aspect("equal")
+    ax.set_xlabel("world x [m]")
+    ax.set_ylabel("world y [m]")
+    ax.legend(loc="upper right", fontsize=7)
+    ax.set_title("huron-data synthetic world")
+    fig.tight_layout()
+    fig.savefig(out / "world.png", dpi=100)
+    plt.close(fig)

@@ -1,0 +1,27 @@
+# Format of a topic-role profile (schemas/profiles/*.yaml), checked by huron_data.readers.load_profile.
+name: {type: string, required: false, default: "file stem"}
+description: {type: string, required: false}
+require_any: {type: "list of role names", required: false, doc: "a recording that binds none of them is an error"}
+roles:
+  type: "mapping role name -> role"
+  required: true
+  role:
+    kind: {type: string, required: true, one_of: [camera, scan, odometry, bumper, ar_tags, twist, tf]}
+    topics: {type: "list of topic names (start with /)", required: true, doc: "candidate names, preferred first"}
+    types: {type: "non-empty list of pkg/msg/Type (or pkg/Type)", required: true}
+    required: {type: bool, default: false}
+    by_type: {type: bool, default: true, doc: "allow binding a topic of an accepted type under another name"}
+    description: {type: string, required: false}
+cameras:
+  type: "mapping camera role -> intrinsics"
+  required: false
+  camera:
+    model: {one_of: [equirectangular, equidistant, pinhole], required: true}
+    width: {type: "positive int", required: true}
+    height: {type: "positive int", required: true}
+    frame_id: {type: string, required: true}
+    other keys: "model parameters (fov_deg, fx, fy, cx, cy, mount_height_m), passed through"
+extrinsics:
+  type: "list of transforms T_parent_child, used when a recording has no /tf_static"
+  item: {parent: string, child: string, xyz: "3 numbers, m", rpy: "3 numbers, rad (or) quat: 4 numbers x y z w"}
+ar_tags: {type: mapping, doc: "frame_id: frame of AlvarMarkers poses unless the message header names one"}
