@@ -270,6 +270,7 @@ def scan_bag(f: BinaryIO, path: Path) -> ScanResult:
     start_ns = None
     end_ns = 0
     offset = header.end_offset
+    in_index = False
     f.seek(offset)
     while offset < file_size:
         op = None
@@ -309,11 +310,12 @@ def scan_bag(f: BinaryIO, path: Path) -> ScanResult:
                 result.message_count += kept
                 result.chunks.append(ScannedChunk(offset, data_offset, dlen, compression, uncompressed, kept))
             elif op == OP_CONNECTION:
+                in_index = True
                 f.seek(data_offset)
                 conn = _connection(fields, _read_exact(f, dlen, where), where)
                 result.connections.setdefault(conn.conn_id, conn)
             elif op == OP_CHUNK_INFO:
-                result.has_index = True
+                result.has_index = in_index = True
             elif op == OP_INDEX_DATA and fields.get("ver") == b"\x01\x00\x00\x00":
                 expected = 12 * _field_u32(fields, "count", where)
                 if expected != dlen:
@@ -326,7 +328,8 @@ def scan_bag(f: BinaryIO, path: Path) -> ScanResult:
         except BagDamaged as err:
             result.damaged_at = offset
             result.damage = str(err)
-            result.partial_chunk = op in (None, OP_CHUNK)
+            # A record whose header is unreadable is taken for a chunk unless the index region has begun.
+            result.partial_chunk = op == OP_CHUNK or (op is None and not in_index)
             break
     result.start_ns = start_ns if start_ns is not None else 0
     result.end_ns = end_ns

@@ -30,6 +30,8 @@ def typestore_for(fmt: str):
         if not path.is_file():
             raise UsageError(f"message definition {path} is missing; reinstall huron-data (schemas/msg ships it)")
         types.update(get_types_from_msg(path.read_text(), name))
+    if "tf2_msgs/msg/TFMessage" not in store.types:  # the ROS 1 store lacks tf2_msgs
+        types.update(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
     store.register(types)
     return store
 
@@ -85,7 +87,7 @@ class BagWriter:
         Time = self.store.types["builtin_interfaces/msg/Time"]
         stamp = Time(sec=int(stamp_ns // 1_000_000_000), nanosec=int(stamp_ns % 1_000_000_000))
         if self.fmt == "ros1":
-            self._seq[topic] += 1
+            self._seq[topic] = self._seq.get(topic, 0) + 1
             return Header(seq=self._seq[topic], stamp=stamp, frame_id=frame_id)
         return Header(stamp=stamp, frame_id=frame_id)
 

@@ -46,10 +46,12 @@ roles:
     by_type: true
   cmd_vel:
     kind: twist
-    topics: [/cmd_vel]
+    # commands are found by name only: many robots publish several Twist topics
+    # (muxer inputs, teleop, controller outputs) and a measured velocity is not a command
+    topics: [/cmd_vel, /husky/cmd_vel, /mobile_base/commands/velocity, /cmd_vel_mux/input/navi, /turtle1/cmd_vel]
     types: [geometry_msgs/msg/Twist, geometry_msgs/msg/TwistStamped]
     required: false
-    by_type: true
+    by_type: false
   tf:
     kind: tf
     topics: [/tf]

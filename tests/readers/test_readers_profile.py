@@ -35,13 +35,13 @@ def test_name_match_on_real_bag(realbags):
     assert roles["tf"].msgtype == "tf/msg/tfMessage"
 
 
-def test_encoder_name_match_and_ambiguous_twist(realbags):
+def test_encoder_name_match_and_commands_by_name_only(realbags):
     with open_recording(realbags / "husky_gps_data.bag") as rec:
-        with pytest.raises(ProfileError, match=r"role cmd_vel is ambiguous in .*husky_gps_data\.bag: /comp_cmd_vel \(geometry_msgs/msg/Twist, 758 msgs\), /husky/cmd_vel .*choose with --topic cmd_vel=/comp_cmd_vel"):
-            resolve_roles(rec, load_profile("huron"))
-        roles = resolve_roles(rec, load_profile("huron"), {"cmd_vel": "/husky/cmd_vel"})
+        roles = resolve_roles(rec, load_profile("huron"))
+        assert roles["cmd_vel"].topic == "/husky/cmd_vel" and roles["cmd_vel"].how == "name"
+        override = resolve_roles(rec, load_profile("huron"), {"cmd_vel": "/comp_cmd_vel"})
     assert roles["odometry"].topic == "/encoder" and roles["odometry"].how == "name"
-    assert roles["cmd_vel"].how == "override"
+    assert override["cmd_vel"].how == "override" and override["cmd_vel"].topic == "/comp_cmd_vel"
 
 
 def test_type_match(tmp_path):

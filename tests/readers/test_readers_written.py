@@ -252,3 +252,12 @@ def test_directory_without_metadata(tmp_path):
     (bag / "metadata.yaml").unlink()
     with pytest.raises(ReaderError, match=r"has no metadata\.yaml.*pass those files directly"):
         open_recording(bag)
+
+
+def test_bag_cut_inside_its_index_keeps_every_chunk(tmp_path):
+    path, chunks = _chunked_bag(tmp_path)
+    cut = tmp_path / "tail.bag"
+    cut.write_bytes(path.read_bytes()[:-30])
+    with open_recording(cut) as rec:
+        assert rec.message_count == sum(n for _, n in chunks)
+        assert any(f"kept {len(chunks)} of {len(chunks)} chunks" in w for w in rec.warnings)

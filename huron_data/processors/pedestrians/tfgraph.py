@@ -237,3 +237,43 @@ def write_text_graph(nodes: list[Node]) -> str:
                 lines.append(text)
         lines.append("}")
     return "\n".join(lines) + "\n"
+
+
+def prune_for_opencv(nodes: list[Node], outputs: list[str], input_name: str, new_input: str = "input") -> list[Node]:
+    """The sub-graph that computes ``outputs`` from ``input_name``, ready for ``cv2.dnn``.
+
+    ``input_name`` (a node of the graph) becomes a ``Placeholder`` called ``new_input``;
+    ``Const`` nodes are left out (OpenCV takes their values from the binary graph by
+    name) and ``Identity`` nodes are bypassed.
+    """
+    by_name = {n.name: n for n in nodes}
+    missing = [o for o in outputs + [input_name] if o not in by_name]
+    if missing:
+        raise ProcessingError(f"graph has no node {missing[0]!r}; it is not the expected SSD graph")
+
+    def resolve(name: str) -> str:
+        base = name.lstrip("^").split(":")[0]
+        seen = 0
+        while base in by_name and by_name[base].op == "Identity" and base != input_name and seen < 100:
+            base = by_name[base].inputs[0].lstrip("^").split(":")[0]
+            seen += 1
+        return base
+
+    keep: dict[str, Node] = {}
+    stack = list(outputs)
+    while stack:
+        name = resolve(stack.pop())
+        if name in keep or name not in by_name:
+            continue
+        node = by_name[name]
+        if name == input_name:
+            keep[name] = Node(new_input, "Placeholder", [], {"dtype": ("type", 1)})
+            continue
+        if node.op == "Const":
+            continue
+        inputs = [resolve(i) for i in node.inputs if not i.startswith("^")]
+        attr = {k: v for k, v in node.attr.items() if not k.startswith("_")}
+        keep[name] = Node(name, node.op, [new_input if i == input_name else i for i in inputs], attr)
+        stack.extend(i for i in inputs)
+    order = {n.name: i for i, n in enumerate(nodes)}
+    return sorted(keep.values(), key=lambda n: -1 if n.op == "Placeholder" else order[n.name])

@@ -1,0 +1,33 @@
+"""``huron-data synth``: write synthetic HuRoN-like bags with exact ground truth."""
+
+from __future__ import annotations
+
+import click
+
+from cli.common import workers_option
+
+
+@click.command("synth")
+@click.option("-o", "--out", "out_dir", required=True, type=click.Path(file_okay=False),
+              help="Output directory (created); episodes already there are never overwritten.")
+@click.option("--episodes", type=click.IntRange(1, 10_000), default=2, show_default=True,
+              help="Number of episodes (days) over the same route.")
+@click.option("--minutes", type=click.FloatRange(0.05, 600.0), default=1.0, show_default=True,
+              help="Recorded minutes per episode.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed; episode i uses SeedSequence([seed, i]).")
+@click.option("--format", "fmt", type=click.Choice(["ros1", "ros2-mcap"]), default="ros1", show_default=True,
+              help="ros1: OUT/episode_XXX.bag; ros2-mcap: OUT/episode_XXX/ (rosbag2, mcap storage).")
+@workers_option
+@click.option("--no-progress", is_flag=True, help="Hide the progress bar.")
+def command(out_dir, episodes, minutes, seed, fmt, workers, no_progress):
+    """Synthesize EPISODES recordings of a HuRoN-like world (cameras, LiDAR, odometry, bumper, AR tags).
+
+    Ground truth (robot and pedestrian poses, tag poses, T_world_odom) lies beside each
+    bag in OUT/episode_XXX.truth/; see docs/SYNTH.md.
+    """
+    from huron_data.sim.synth import synthesize
+
+    paths = synthesize(out_dir, episodes=episodes, minutes=minutes, seed=seed, fmt=fmt, workers=workers,
+                       progress=not no_progress)
+    for p in paths:
+        click.echo(str(p))

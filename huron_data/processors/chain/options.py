@@ -1,0 +1,65 @@
+"""Options of the chaining (anchors, matches, pairs); recorded in the manifest under ``derived.chains``."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+
+from huron_data.errors import UsageError
+
+
+@dataclass(frozen=True)
+class ChainOptions:
+    """Every tunable of ``huron-data chain``; two runs with equal options give equal tables."""
+
+    nm: int = 18  # N_m: largest offset n_cr, n_gr in frames at ``rate``
+    rate: float = 3.0  # frames per second at which offsets are counted
+    camera: str = "spherical"  # camera whose frame indices the anchors and pairs refer to
+    laps: bool = False  # also match passes of one tag within one episode (laps)
+    pass_gap_s: float = 3.0  # detections of one tag further apart than this start a new pass
+    min_range_m: float = 0.3  # detections closer than this (camera to tag) are not used
+    max_range_m: float = 6.0  # ... nor farther than this
+    max_view_angle_deg: float = 70.0  # angle between the tag normal and the direction to the camera
+    min_detections: int = 3  # usable detections a pass needs to give an anchor
+    outlier_position_m: float = 0.30  # a detection whose implied tag position (odom frame) is farther from the pass median is an outlier
+    outlier_angle_deg: float = 15.0  # ... or whose tag orientation differs more from the pass medoid
+    average: bool = True  # anchor on the score-weighted mean of the inliers (odom frame) rather than the best one
+    max_tilt_deg: float = 8.0  # matches whose relative pose tilts more are dropped
+    max_dz_m: float = 0.20  # ... or whose relative pose has a larger z offset
+    frame_tolerance_s: float = 0.0  # nearest frame must lie this close to the wanted time; 0 means 0.5 / rate
+    pose_tolerance_s: float = 0.5  # no odometry interpolation across gaps longer than this
+    min_ahead_m: float = 0.0  # a pair is kept when the subgoal's x in the current frame exceeds this
+
+    def __post_init__(self):
+        problems = []
+        if self.nm < 0:
+            problems.append(f"nm must be >= 0, got {self.nm}")
+        if not self.rate > 0:
+            problems.append(f"rate must be > 0 frames/s, got {self.rate}")
+        if not 0 <= self.min_range_m < self.max_range_m:
+            problems.append(f"need 0 <= min_range_m < max_range_m, got {self.min_range_m}, {self.max_range_m}")
+        if self.min_detections < 1:
+            problems.append(f"min_detections must be >= 1, got {self.min_detections}")
+        if not self.pass_gap_s > 0:
+            problems.append(f"pass_gap_s must be > 0, got {self.pass_gap_s}")
+        if problems:
+            raise UsageError("invalid chain options: " + "; ".join(problems))
+
+    @property
+    def frame_tolerance_ns(self) -> int:
+        tol = self.frame_tolerance_s if self.frame_tolerance_s > 0 else 0.5 / self.rate
+        return int(round(tol * 1e9))
+
+    @property
+    def pose_tolerance_ns(self) -> int:
+        return int(round(self.pose_tolerance_s * 1e9))
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, d: dict) -> "ChainOptions":
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in known})
+
+    def with_(self, **kw) -> "ChainOptions":
+        return replace(self, **kw)
