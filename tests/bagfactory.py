@@ -96,7 +96,7 @@ def _messages(ts, spec: BagSpec, ros1: bool):
                 ),
                 covariance=np.zeros(36),
             )
-            stamp = t_ns - (30_000_000 if (spec.stamp_jitter_back and i % 7 == 3) else 0)
+            stamp = t_ns - (80_000_000 if (spec.stamp_jitter_back and i % 7 == 3) else 0)
             msg = T["nav_msgs/msg/Odometry"](header=_header(ts, stamp, "odom", ros1), child_frame_id="base_link", pose=pose, twist=twist)
             out.append((topics["odometry"], "nav_msgs/msg/Odometry", t_ns, msg))
             if i < spec.duplicate_odometry:

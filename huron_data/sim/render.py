@@ -264,12 +264,15 @@ class PanoramaRenderer:
             if not keep.any():
                 continue
             idx, t, chord, perp = idx[keep], t[keep], chord[keep], perp[keep]
-            if kind == "sph":
-                za, zb = z0 - chord, z1 + chord
+            if kind == "sph":  # exact silhouette: the ray plane cuts the sphere in a circle of radius chord
+                h = dc * np.cos(delta[keep])
+                e_mid = np.arctan2(z0 - z, h)
+                half = np.arcsin(np.clip(chord / np.hypot(h, z0 - z), 0.0, 1.0))
+                v_top = H / 2.0 - (e_mid + half) * H / np.pi
+                v_bot = H / 2.0 - (e_mid - half) * H / np.pi
             else:
-                za, zb = np.full(len(idx), z0), np.full(len(idx), z1)
-            v_top = H / 2.0 - np.arctan2(zb - z, t) * H / np.pi
-            v_bot = H / 2.0 - np.arctan2(za - z, t) * H / np.pi
+                v_top = H / 2.0 - np.arctan2(z1 - z, t) * H / np.pi
+                v_bot = H / 2.0 - np.arctan2(z0 - z, t) * H / np.pi
             r0 = max(0, int(np.floor(v_top.min())))
             r1 = min(H - 1, int(np.ceil(v_bot.max())))
             if r1 < r0:

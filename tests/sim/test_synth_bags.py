@@ -1,0 +1,185 @@
+"""Synthetic bags: topics, rates, stamps, AR tag poses, odometry drift, determinism."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+
+from huron_data.errors import UsageError
+from huron_data.geometry import (
+    interpolate_poses, matrix_to_quat, quat_to_matrix, quat_to_yaw, se2_compose, se2_to_se3, se3_from_pose,
+    se3_inverse,
+)
+from huron_data.sim.synth import load_truth, synthesize, synthesize_episode
+from huron_data.sim.synth_bag import typestore_for
+
+MINUTES = 0.5
+RATES = {"/theta/image/compressed": 3, "/fisheye_image/compressed": 3, "/ar_pose_marker": 3, "/scan": 10,
+         "/odometry": 20, "/bumper": 10, "/cmd_vel": 10}
+
+
+def _read(path, fmt="ros1"):
+    out = defaultdict(list)
+    with AnyReader([path], default_typestore=typestore_for(fmt)) as reader:
+        for con, t_ns, raw in reader.messages():
+            out[con.topic].append((t_ns, reader.deserialize(raw, con.msgtype)))
+    return out
+
+
+@pytest.fixture(scope="session")
+def synth_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("synth")
+    paths = synthesize(out, episodes=2, minutes=MINUTES, seed=11, fmt="ros1", workers=2, progress=False)
+    return out, paths
+
+
+@pytest.fixture(scope="session")
+def episode0(synth_dir):
+    out, paths = synth_dir
+    return _read(paths[0]), load_truth(out / "episode_000.truth")
+
+
+def _stamp(msg):
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def test_layout_and_topics_at_rates(synth_dir, episode0):
+    out, paths = synth_dir
+    assert [p.name for p in paths] == ["episode_000.bag", "episode_001.bag"]
+    assert (out / "world.json").is_file() and (out / "world.png").is_file()
+    assert not list(out.glob(".partial_*"))
+    msgs, truth = episode0
+    assert set(msgs) == set(RATES) | {"/tf_static"}
+    assert len(msgs["/tf_static"]) == 1
+    duration = MINUTES * 60
+    for topic, hz in RATES.items():
+        assert abs(len(msgs[topic]) - hz * duration) <= 1, topic
+    for topic in set(RATES) - {"/cmd_vel"}:
+        t = np.array([m[0] for m in msgs[topic]])
+        s = np.array([_stamp(m[1]) for m in msgs[topic]])
+        delay = t - s
+        assert np.all(delay > 0) and np.all(delay <= 5_000_000), topic
+        assert np.allclose(np.diff(s), 1e9 / RATES[topic], atol=1000), topic
+    theta = msgs["/theta/image/compressed"][0][1]
+    assert theta.format == "jpeg" and theta.header.frame_id == "theta_link"
+    import cv2
+
+    img = cv2.imdecode(np.frombuffer(bytes(theta.data), np.uint8), cv2.IMREAD_COLOR)
+    assert img.shape == (480, 960, 3)
+    fe = msgs["/fisheye_image/compressed"][0][1]
+    assert cv2.imdecode(np.frombuffer(bytes(fe.data), np.uint8), cv2.IMREAD_COLOR).shape == (480, 640, 3)
+    scan = msgs["/scan"][0][1]
+    assert len(scan.ranges) == 720 and scan.angle_min == pytest.approx(-np.pi) and scan.header.frame_id == "laser"
+    odo = msgs["/odometry"][0][1]
+    assert odo.header.frame_id == "odom" and odo.child_frame_id == "base_link"
+    robot = truth["robot"]
+    assert robot.num_rows == len(msgs["/odometry"])
+    assert np.array_equal(robot["t_ns"].to_numpy(), [_stamp(m) for _, m in msgs["/odometry"]])
+
+
+def _tf_static(msgs):
+    T = {}
+    for tr in msgs["/tf_static"][0][1].transforms:
+        q = tr.transform.rotation
+        p = tr.transform.translation
+        T[(tr.header.frame_id, tr.child_frame_id)] = se3_from_pose([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])
+    return T
+
+
+def test_tag_poses_match_world(episode0):
+    msgs, truth = episode0
+    tf = _tf_static(msgs)
+    T_base_opt = tf[("base_link", "fisheye_link")] @ tf[("fisheye_link", "fisheye_optical")]
+    assert np.allclose(T_base_opt[:3, 3], [0.10, 0.0, 0.30])
+    robot = truth["robot"]
+    tags = truth["tags"].to_pylist()
+    tag_T = {t["tag_id"]: se3_from_pose([t["x"], t["y"], t["z"]], [t["qx"], t["qy"], t["qz"], t["qw"]]) for t in tags}
+    n = 0
+    for _t, m in msgs["/ar_pose_marker"]:
+        assert m.header.frame_id == "fisheye_optical"
+        for mk in m.markers:
+            stamp = _stamp(mk.pose)
+            x, y, yaw, ok = interpolate_poses(np.array([stamp]), robot["t_ns"].to_numpy(), robot["x"].to_numpy(),
+                                              robot["y"].to_numpy(), robot["yaw"].to_numpy())
+            assert ok[0]
+            p, q = mk.pose.pose.position, mk.pose.pose.orientation
+            T_cam_tag = se3_from_pose([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])
+            est = se2_to_se3(np.array([x[0], y[0], yaw[0]])) @ T_base_opt @ T_cam_tag
+            gt = tag_T[mk.id]
+            d = np.linalg.norm(T_cam_tag[:3, 3])
+            assert d <= 4.0 + 0.1
+            assert np.linalg.norm(est[:3, 3] - gt[:3, 3]) <= 5 * (0.008 + 0.004 * d) * np.sqrt(3)
+            cos = (np.trace(est[:3, :3].T @ gt[:3, :3]) - 1) / 2
+            assert np.degrees(np.arccos(np.clip(cos, -1, 1))) <= 5 * (1.0 + 0.3 * d) * np.sqrt(3)
+            n += 1
+    assert n >= 5
+
+
+def test_odometry_drifts_plausibly_and_limits(episode0):
+    msgs, truth = episode0
+    robot = truth["robot"]
+    doc = truth["truth"]
+    T = doc["T_world_odom"]
+    odo = [m for _, m in msgs["/odometry"]]
+    pose = np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
+                      quat_to_yaw(0.0, 0.0, m.pose.pose.orientation.z, m.pose.pose.orientation.w)] for m in odo])
+    world_est = se2_compose(np.broadcast_to([T["x"], T["y"], T["yaw"]], pose.shape), pose)
+    gt = np.stack([robot["x"].to_numpy(), robot["y"].to_numpy()], axis=1)
+    err = np.hypot(*(world_est[:, :2] - gt).T)
+    travelled = np.sum(np.abs(robot["v"].to_numpy())) * 0.05
+    assert travelled > 3.0
+    assert err.max() > 1e-3  # odometry is not the truth
+    assert err.max() < 0.05 * travelled + 0.2
+    assert np.all(np.abs(robot["v"].to_numpy()) <= 0.5 + 1e-9)
+    assert np.all(np.abs(robot["omega"].to_numpy()) <= 1.0 + 1e-9)
+    meas_v = np.array([m.twist.twist.linear.x for m in odo])
+    assert np.all(np.abs(meas_v) <= 0.5 * 1.02 + 1e-9)
+    cmd = np.array([[m.linear.x, m.angular.z] for _, m in msgs["/cmd_vel"]])
+    assert np.all(np.abs(cmd[:, 0]) <= 0.5) and np.all(np.abs(cmd[:, 1]) <= 1.0)
+    # bumper messages agree with the truth flag at the same time
+    bt = np.array([_stamp(m) for _, m in msgs["/bumper"]])
+    pressed = np.array([m.is_left_pressed or m.is_right_pressed for _, m in msgs["/bumper"]])
+    k = np.clip(np.searchsorted(robot["t_ns"].to_numpy(), bt), 0, robot.num_rows - 1)
+    near = np.abs(robot["t_ns"].to_numpy()[k] - bt) < 10_000_000
+    assert np.array_equal(pressed[near], robot["bumper"].to_numpy()[k][near])
+
+
+def test_pedestrians_truth(episode0):
+    _msgs, truth = episode0
+    ped = truth["pedestrians"]
+    assert ped.num_rows > 0
+    speeds = np.hypot(ped["vx"].to_numpy(), ped["vy"].to_numpy())
+    assert np.all(speeds < 2.0)
+    assert set(ped["state"].to_pylist()) <= {"walking", "standing"}
+    pairs = list(zip(ped["t_ns"].to_pylist(), ped["ped_id"].to_pylist()))
+    assert len(pairs) == len(set(pairs))
+
+
+def test_determinism_and_episodes_differ(synth_dir, tmp_path):
+    out, paths = synth_dir
+    a = synthesize_episode(tmp_path / "a", 0, 0.1, seed=5)
+    b = synthesize_episode(tmp_path / "b", 0, 0.1, seed=5)
+    ta, tb = load_truth(tmp_path / "a" / "episode_000.truth"), load_truth(tmp_path / "b" / "episode_000.truth")
+    for name in ("robot", "pedestrians", "tags"):
+        assert ta[name].equals(tb[name])
+    ia = [bytes(m.data) for _, m in _read(a)["/theta/image/compressed"]]
+    ib = [bytes(m.data) for _, m in _read(b)["/theta/image/compressed"]]
+    assert ia == ib
+    t0, t1 = load_truth(out / "episode_000.truth"), load_truth(out / "episode_001.truth")
+    assert not np.allclose(t0["robot"]["x"].to_numpy()[:50], t1["robot"]["x"].to_numpy()[:50])
+    assert t0["truth"]["lighting"] != t1["truth"]["lighting"]
+    assert t0["tags"].equals(t1["tags"])
+
+
+def test_ros2_mcap_and_errors(tmp_path):
+    path = synthesize_episode(tmp_path, 0, 0.1, seed=1, fmt="ros2-mcap")
+    assert path.is_dir() and list(path.glob("*.mcap"))
+    msgs = _read(path, "ros2-mcap")
+    assert set(msgs) == set(RATES) | {"/tf_static"}
+    with pytest.raises(UsageError, match="exists already"):
+        synthesize_episode(tmp_path, 0, 0.1, seed=1, fmt="ros2-mcap")
+    with pytest.raises(UsageError, match="--format"):
+        synthesize(tmp_path / "x", fmt="ros3")
