@@ -260,8 +260,7 @@ def synthesize_episode(out_dir, episode: int, minutes: float, seed: int, fmt: st
     events += [(sensors.fisheye_offset_s + i * cam_period, 1, "fisheye", i) for i in range(n_cam)]
     n_scan = int(np.floor((duration_s - sensors.scan_offset_s) * sensors.scan_hz)) + 1
     events += [(sensors.scan_offset_s + i / sensors.scan_hz, 2, "scan", i) for i in range(n_scan)]
-    n_odom = int(np.floor(duration_s / params.dt)) + 1
-    n_odom = min(n_odom, len(sim.t_s))
+    n_odom = min(int(np.ceil(duration_s / params.dt - 1e-9)), len(sim.t_s))  # stamps k * dt < duration
     events += [(k * params.dt, 3, "odometry", k) for k in range(n_odom)]
     n_bump = int(np.floor((duration_s - sensors.bumper_offset_s) * sensors.bumper_hz)) + 1
     events += [(sensors.bumper_offset_s + i / sensors.bumper_hz, 4, "bumper", i) for i in range(n_bump)]

@@ -75,6 +75,7 @@ class ChainIndex:
         self.match_id = np.asarray(matches["match_id"], dtype=np.int32)
         self.match_cur = np.asarray([row_of[int(a)] for a in matches["current_anchor_id"]], dtype=np.int64).reshape(-1)
         self.match_goal = np.asarray([row_of[int(a)] for a in matches["goal_anchor_id"]], dtype=np.int64).reshape(-1)
+        self.match_tag_id = np.asarray(matches["tag_id"] if "tag_id" in matches else np.zeros(len(self.match_id)), dtype=np.uint32)
         self.T_c_g = np.stack([np.asarray(matches[c], dtype=float) for c in ("x", "y", "yaw")], axis=-1).reshape(-1, 3)
         self.n_valid = self._count_valid()
         self.usable = np.flatnonzero(self.n_valid > 0)
@@ -106,7 +107,7 @@ class ChainIndex:
             "frame_t_ns": anchors["frame_t_ns"].to_numpy(),
         }
         if isinstance(matches, pa.Table):
-            m = {c: matches[c].to_numpy() for c in ("match_id", "current_anchor_id", "goal_anchor_id", "x", "y", "yaw")}
+            m = {c: matches[c].to_numpy() for c in ("match_id", "tag_id", "current_anchor_id", "goal_anchor_id", "x", "y", "yaw")}
         else:
             m = matches
         return cls(episodes, a, m, frames, options)

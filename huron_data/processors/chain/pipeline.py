@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from huron_data.errors import ProcessingError, UsageError
 from huron_data.processors.chain.anchors import ANCHOR_COLUMNS, anchors_table, camera_frames, episode_anchors
@@ -41,14 +42,13 @@ def episode_frames(ds, episodes, camera: str) -> dict[str, dict]:
         if camera not in ds.episode_meta(eid).get("cameras", {}):
             continue
         t = ds.table("frames", eid, columns=["camera", "frame_index", "t_ns", "x", "y", "yaw"])
-        t = t.filter(pa.compute.equal(t["camera"], camera))
+        t = t.filter(pc.equal(t["camera"], camera))
         out[eid] = camera_frames(t)
     return out
 
 
 def compute_chain(ds, options: ChainOptions, progress: bool = False) -> ChainResult:
     """Anchors of every episode and their matches, in memory."""
-    import pyarrow.compute  # noqa: F401  (pa.compute used below)
     from tqdm import tqdm
 
     cols: dict[str, list] = {c: [] for c in ANCHOR_COLUMNS}
@@ -91,11 +91,10 @@ def pairs_table(index, k: int, rng) -> pa.Table:
     p = index.materialize(k, rng)
     n = len(p["match_id"])
     eps = np.asarray(index.episodes, dtype=object)
-    tag_of_match = getattr(index, "match_tag_id", None)
     data = {
         "pair_id": np.arange(n, dtype=np.int32),
         "match_id": p["match_id"],
-        "tag_id": tag_of_match[p["match_id"]] if tag_of_match is not None else np.zeros(n, dtype=np.uint32),
+        "tag_id": index.match_tag_id[p["match_id"]],
         "current_episode_id": eps[p["current_episode_idx"]].tolist() if n else [],
         "current_frame": p["current_frame"], "current_t_ns": p["current_t_ns"],
         "goal_episode_id": eps[p["goal_episode_idx"]].tolist() if n else [],
@@ -135,7 +134,6 @@ def run_chain(ds, options: ChainOptions, materialize: int = 1, seed: int = 0, pr
     result = compute_chain(ds, options, progress=progress)
     frames = episode_frames(ds, sorted(set(result.anchors["episode_id"].to_pylist())), options.camera)
     index = ChainIndex.from_tables(ds.episode_ids, result.anchors, result.matches, frames, options)
-    index.match_tag_id = np.asarray(result.matches["tag_id"].to_numpy(), dtype=np.uint32)
     pairs = pairs_table(index, materialize, np.random.default_rng(seed))
     for name, table in (("chain_anchors", result.anchors), ("chain_matches", result.matches), ("chain_pairs", pairs)):
         ds.write_table(name, table)

@@ -1,0 +1,77 @@
+"""Time ``huron-data export --format gnm`` on a synthetic dataset.
+
+    python benchmarks/bench_export.py [--episodes 4] [--duration 50] [--workers 1 4] [--full-size 640x480]
+
+Builds ROS 1 bags the same way the tests do (tests/exports/test_export_gnm.py:
+odometry at 20 Hz, JPEG fisheye frames at ~10 Hz with a frame counter drawn
+in, driving forward / stop / reverse / forward), converts them, and exports at
+4 Hz twice per worker count: once resizing full-size frames (decode, INTER_AREA,
+JPEG 95) and once copying the 160x120 training-size copies made at convert time.
+Reports camera frames in the dataset, exported images, and exported images/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from huron_data.convert import ConvertOptions, convert  # noqa: E402
+from huron_data.exports.gnm import export_gnm  # noqa: E402
+
+
+def _bagmaker():
+    spec = importlib.util.spec_from_file_location("_gnm_bags", ROOT / "tests" / "exports" / "test_export_gnm.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", type=int, default=4)
+    ap.add_argument("--duration", type=float, default=50.0, help="seconds per episode (10 fps -> 10 frames/s)")
+    ap.add_argument("--workers", type=int, nargs="+", default=[1, 4])
+    ap.add_argument("--full-size", default="640x480", help="full-size frame WxH")
+    args = ap.parse_args(argv)
+
+    bags = _bagmaker()
+    w, h = (int(v) for v in args.full_size.split("x"))
+    bags.FULL_W, bags.FULL_H = w, h
+    # repeat the forward / stop / reverse / forward pattern over the whole duration
+    bags.PHASES = bags.PHASES * int(args.duration // 16 + 1)
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        (tmp / "bags").mkdir()
+        for i in range(args.episodes):
+            bags.write_drive_bag(tmp / "bags" / f"bench-{chr(97 + i)}.bag", x0=i, yaw0=0.3 * i, duration_s=args.duration,
+                                 seed=i)
+        t0 = time.perf_counter()
+        convert([tmp / "bags"], tmp / "ds", options=ConvertOptions(image_sizes={"fisheye": (160, 120)}), progress=False)
+        t_convert = time.perf_counter() - t0
+        from huron_data.format.reader import Dataset
+
+        n_frames = sum(Dataset(tmp / "ds").manifest["counts"]["frames"].values())
+        print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}")
+        print(f"dataset: {args.episodes} episodes, {n_frames} fisheye frames {w}x{h} (convert {t_convert:.1f} s)")
+        print("| images | workers | exported images | seconds | images/s |")
+        print("|---|---|---|---|---|")
+        for mode, size in (("resized from full size", "128x96"), ("copied 160x120 training copies", "160x120")):
+            for workers in args.workers:
+                out = tmp / f"out-{size}-{workers}"
+                t0 = time.perf_counter()
+                report = export_gnm(tmp / "ds", out, image_size=size, workers=workers, progress=False, min_length=10)
+                dt = time.perf_counter() - t0
+                print(f"| {mode} | {workers} | {report.frames} | {dt:.2f} | {report.frames / dt:.0f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,190 @@
+"""Topological graph of an episode (SACSoN "Data collection" and appendix "Localization with Long-term Anchors").
+
+Nodes are camera frames subsampled by time at ``fps`` (0.5 in the paper): node k is the
+frame nearest to ``t_first + step / fps`` within ``tolerance_s``; a time-grid step with
+no frame that close is skipped, so the edge over the gap spans several steps. Edges
+join consecutive nodes with their temporal distance (seconds and grid steps) and
+odometry path length. The AR association list holds, per pass of each tag (its
+chain anchor), ``{tag id, tag pose in the robot frame, node number}``: the node closest
+in time to the anchor detection and the tag pose re-expressed in that node's
+``base_link`` through the odometry.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from huron_data.errors import ProcessingError, UsageError
+from huron_data.geometry import se2_to_se3, se3_inverse
+from huron_data.processors.chain.anchors import episode_anchors, nearest_index
+from huron_data.processors.chain.options import ChainOptions
+from huron_data.processors.chain.se3 import flatten_se3, unflatten_se3
+
+GRAPH_TABLES = ("graph_nodes", "graph_edges", "graph_tags")
+
+
+@dataclass
+class EpisodeGraph:
+    episode_id: str
+    camera: str
+    fps: float
+    nodes: pa.Table
+    edges: pa.Table
+    tags: pa.Table
+
+    def to_json(self) -> dict:
+        nodes = self.nodes.to_pylist()
+        for n in nodes:
+            n["image"] = f"{n['node']}.jpg"
+        tags = self.tags.to_pylist()
+        for t in tags:
+            t["T_base_tag"] = np.asarray(t["T_base_tag"]).reshape(4, 4).tolist()
+        return {"episode_id": self.episode_id, "camera": self.camera, "fps": self.fps,
+                "frame": "nodes: odom frame of the episode; tags: base_link of their node (REP-103)",
+                "nodes": nodes, "edges": self.edges.to_pylist(), "tags": tags}
+
+
+def _typed(name: str, data: dict) -> pa.Table:
+    from huron_data.format.schema import table_spec
+
+    schema = table_spec(name).arrow_schema()
+    arrays = []
+    for f in schema:
+        v = data[f.name]
+        if pa.types.is_fixed_size_list(f.type):
+            flat = pa.array(np.asarray(v, dtype=float).reshape(-1), type=pa.float64())
+            arrays.append(pa.FixedSizeListArray.from_arrays(flat, f.type.list_size))
+        else:
+            arrays.append(pa.array(v, type=f.type))
+    return pa.Table.from_arrays(arrays, schema=schema)
+
+
+def graph_nodes(frames: pa.Table, fps: float = 0.5, tolerance_s: float = 0.5) -> dict[str, np.ndarray]:
+    """Node columns from the frames of one camera: the frame nearest to each step of a ``fps`` time grid."""
+    if not fps > 0:
+        raise UsageError(f"--fps must be > 0, got {fps}")
+    t = np.asarray(frames["t_ns"].to_numpy(), dtype=np.int64)
+    order = np.argsort(t, kind="stable")
+    t = t[order]
+    if not len(t):
+        return {"step": np.zeros(0, dtype=np.int64), "row": np.zeros(0, dtype=np.int64)}
+    period = 1e9 / fps
+    steps = np.arange(int((t[-1] - t[0]) // period) + 1, dtype=np.int64)
+    pick = nearest_index(t, t[0] + np.round(steps * period).astype(np.int64), int(round(tolerance_s * 1e9)))
+    keep = pick >= 0
+    steps, pick = steps[keep], pick[keep]
+    first = np.ones(len(pick), dtype=bool)
+    first[1:] = pick[1:] != pick[:-1]
+    return {"step": steps[first], "row": order[pick[first]]}
+
+
+def build_graph(episode_id: str, frames: pa.Table, anchors: dict, camera: str, fps: float = 0.5,
+                tolerance_s: float = 0.5) -> EpisodeGraph:
+    """The graph of one episode from its camera frames and its chain anchors (columns of :func:`episode_anchors`)."""
+    sel = graph_nodes(frames, fps, tolerance_s)
+    rows = sel["row"]
+    n = len(rows)
+    f = frames.take(pa.array(rows, type=pa.int64()))
+    t_ns = np.asarray(f["t_ns"].to_numpy(), dtype=np.int64)
+    pose_cols = {c: f[c].to_pylist() for c in ("x", "y", "yaw")}
+    nodes = _typed("graph_nodes", {
+        "node": np.arange(n, dtype=np.int32), "step": sel["step"].astype(np.int32), "camera": [camera] * n,
+        "frame_index": f["frame_index"].to_numpy(), "t_ns": t_ns, **pose_cols,
+    })
+    # odometry path length along every frame with a pose, to measure each edge
+    ft = np.asarray(frames["t_ns"].to_numpy(), dtype=np.int64)
+    has = np.asarray(frames["x"].is_valid()) & np.asarray(frames["y"].is_valid())
+    o = np.argsort(ft[has], kind="stable")
+    px = np.asarray(frames["x"].to_numpy(zero_copy_only=False), dtype=float)[has][o]
+    py = np.asarray(frames["y"].to_numpy(zero_copy_only=False), dtype=float)[has][o]
+    pt = ft[has][o]
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(px), np.diff(py)))]) if len(pt) else np.zeros(0)
+    node_has = np.asarray([v is not None for v in pose_cols["x"]], dtype=bool)
+    dist = [None] * max(n - 1, 0)
+    if len(pt):
+        at = np.searchsorted(pt, t_ns)
+        at = np.clip(at, 0, len(pt) - 1)
+        for i in range(n - 1):
+            if node_has[i] and node_has[i + 1]:
+                dist[i] = float(cum[at[i + 1]] - cum[at[i]])
+    edges = _typed("graph_edges", {
+        "source": np.arange(max(n - 1, 0), dtype=np.int32), "target": np.arange(1, max(n, 1), dtype=np.int32),
+        "dt_s": np.diff(t_ns) * 1e-9, "steps": np.diff(sel["step"]).astype(np.int32), "distance_m": dist,
+    })
+    tag_rows: dict[str, list] = {k: [] for k in ("tag_id", "node", "pass_index", "t_ns", "node_dt_s", "px", "py", "pz", "yaw", "T_base_tag")}
+    if n and anchors["tag_id"]:
+        a_t = np.asarray(anchors["t_ns"], dtype=np.int64)
+        hi = np.clip(np.searchsorted(t_ns, a_t), 0, n - 1)
+        lo = np.clip(hi - 1, 0, n - 1)
+        node = np.where(np.abs(t_ns[lo] - a_t) <= np.abs(t_ns[hi] - a_t), lo, hi)
+        T_mc = unflatten_se3(np.asarray(anchors["T_base_tag"], dtype=float))
+        T_odom_anchor = se2_to_se3(np.stack([anchors["odom_x"], anchors["odom_y"], anchors["odom_yaw"]], axis=-1))
+        for i, k in enumerate(node):
+            if not node_has[k]:
+                continue
+            T_odom_node = se2_to_se3(np.array([pose_cols["x"][k], pose_cols["y"][k], pose_cols["yaw"][k]]))
+            T = se3_inverse(T_odom_node) @ T_odom_anchor[i] @ T_mc[i]
+            tag_rows["tag_id"].append(int(anchors["tag_id"][i]))
+            tag_rows["node"].append(int(k))
+            tag_rows["pass_index"].append(int(anchors["pass_index"][i]))
+            tag_rows["t_ns"].append(int(a_t[i]))
+            tag_rows["node_dt_s"].append(float((t_ns[k] - a_t[i]) * 1e-9))
+            tag_rows["px"].append(float(T[0, 3]))
+            tag_rows["py"].append(float(T[1, 3]))
+            tag_rows["pz"].append(float(T[2, 3]))
+            tag_rows["yaw"].append(float(np.arctan2(T[1, 2], T[0, 2])))
+            tag_rows["T_base_tag"].append(flatten_se3(T))
+    if not tag_rows["T_base_tag"]:
+        tag_rows["T_base_tag"] = np.zeros((0, 16))
+    tags = _typed("graph_tags", tag_rows)
+    return EpisodeGraph(episode_id, camera, fps, nodes, edges, tags)
+
+
+def episode_graph(ds, episode: str, fps: float = 0.5, camera: str = "spherical",
+                  options: ChainOptions | None = None, tolerance_s: float = 0.5) -> EpisodeGraph:
+    """The topological graph of one episode of ``ds`` (anchors by the chaining's pass logic and ``options``)."""
+    cams = ds.episode_meta(episode).get("cameras", {})
+    if camera not in cams:
+        raise ProcessingError(
+            f"episode {episode!r} of {ds.root} has no camera {camera!r} (it has: {', '.join(cams) or 'none'}); "
+            "pass --camera with one of those"
+        )
+    options = (options or ChainOptions()).with_(camera=camera)
+    frames = ds.frames(episode, camera)
+    anchors = episode_anchors(episode, ds.table("ar_detections", episode), ds.table("odometry", episode),
+                              frames.select(["frame_index", "t_ns", "x", "y", "yaw"]), options)
+    return build_graph(episode, frames, anchors, camera, fps, tolerance_s)
+
+
+def write_graph(ds, graph: EpisodeGraph) -> None:
+    for name, table in zip(GRAPH_TABLES, (graph.nodes, graph.edges, graph.tags)):
+        ds.write_table(name, table, graph.episode_id)
+
+
+def export_graph(ds, graph: EpisodeGraph, out_dir) -> Path:
+    """``out_dir/<episode>/<node>.jpg`` for every node plus ``graph.json`` (nodes, edges, tags)."""
+    import cv2
+
+    from huron_data.format.reader import decode_image
+
+    dest = Path(out_dir) / graph.episode_id
+    dest.mkdir(parents=True, exist_ok=True)
+    frames = ds.frames(graph.episode_id, graph.camera)
+    fmt = dict(zip(frames["frame_index"].to_pylist(), frames["image_format"].to_pylist()))
+    for node, fi in zip(graph.nodes["node"].to_pylist(), graph.nodes["frame_index"].to_pylist()):
+        data = ds.image(graph.episode_id, graph.camera, fi)
+        if fmt.get(fi) != "jpeg":
+            rgb = decode_image(data, where=f"{graph.episode_id}/{graph.camera}/{fi}")
+            ok, enc = cv2.imencode(".jpg", rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 95])
+            if not ok:
+                raise ProcessingError(f"could not encode node {node} of {graph.episode_id} as JPEG")
+            data = enc.tobytes()
+        (dest / f"{node}.jpg").write_bytes(data)
+    (dest / "graph.json").write_text(json.dumps(graph.to_json(), indent=1))
+    return dest
+

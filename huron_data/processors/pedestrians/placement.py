@@ -1,0 +1,124 @@
+"""Placing camera boxes on the ground plane of base_link.
+
+A box's bearing comes from the camera model (equirectangular column, or the
+equidistant fisheye model) and the camera's extrinsics; its range from, in order:
+
+1. ``lidar_cluster``: the nearest LiDAR person candidate whose bearing (seen from the
+   camera) lies inside the box's bearing span;
+2. ``lidar_beams``: the LiDAR returns inside the span: the median of those within
+   0.3 m of their 10th percentile (the person is the foreground);
+3. ``ground``: the box's bottom edge (the feet) intersected with the floor, from the
+   camera's height (0.35 m for the spherical camera).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from huron_data.errors import ProcessingError
+from huron_data.geometry import wrap_angle
+
+
+@dataclass
+class CameraGeometry:
+    """Pixel -> ray in base_link for one camera of one episode."""
+
+    name: str
+    model: str
+    width: int
+    height: int
+    T_base_cam: np.ndarray
+    fx: float = 0.0
+    cx: float = 0.0
+    cy: float = 0.0
+
+    @classmethod
+    def from_dataset(cls, ds, episode: str, camera: str) -> "CameraGeometry":
+        m = ds.camera_model(episode, camera)
+        frame = m.get("frame_id")
+        if not frame:
+            raise ProcessingError(f"episode {episode!r}: camera {camera!r} has no frame_id; re-convert with a profile that names it")
+        T = ds.transform(episode, "base_link", frame)
+        model = m.get("model")
+        if model == "equirectangular":
+            return cls(camera, model, int(m["width"]), int(m["height"]), T)
+        if model == "equidistant":
+            return cls(camera, model, int(m["width"]), int(m["height"]), T, float(m.get("fx", m.get("f", 0.0))),
+                       float(m["cx"]), float(m["cy"]))
+        raise ProcessingError(f"episode {episode!r}: camera {camera!r} has model {model!r}; "
+                              "pedestrians supports equirectangular and equidistant cameras")
+
+    @property
+    def origin(self) -> np.ndarray:
+        return self.T_base_cam[:3, 3]
+
+    def rays(self, u, v) -> np.ndarray:
+        """Unit rays [N, 3] in base_link through pixels (u, v)."""
+        u, v = np.atleast_1d(np.asarray(u, float)), np.atleast_1d(np.asarray(v, float))
+        if self.model == "equirectangular":
+            phi = (self.width / 2.0 - u) * 2.0 * np.pi / self.width
+            el = (self.height / 2.0 - v) * np.pi / self.height
+            d = np.stack([np.cos(el) * np.cos(phi), np.cos(el) * np.sin(phi), np.sin(el)], axis=-1)
+        else:
+            dx, dy = u - self.cx, v - self.cy
+            theta = np.hypot(dx, dy) / self.fx
+            psi = np.arctan2(dy, dx)
+            d = np.stack([np.sin(theta) * np.cos(psi), np.sin(theta) * np.sin(psi), np.cos(theta)], axis=-1)
+        return d @ self.T_base_cam[:3, :3].T
+
+    def bearing(self, u, v=None) -> np.ndarray:
+        """Bearing in base_link (from the camera origin) of pixel column(s) ``u`` (at row ``v``, default the centre)."""
+        v = self.height / 2.0 if v is None else v
+        r = self.rays(u, np.broadcast_to(v, np.shape(u)) if np.ndim(u) else v)
+        return np.arctan2(r[:, 1], r[:, 0])
+
+    def ground_point(self, u, v) -> np.ndarray | None:
+        """Where the ray through (u, v) meets the floor z = 0 (base_link xy), or None above the horizon."""
+        r = self.rays(u, v)[0]
+        if r[2] > -1e-3:
+            return None
+        s = -self.origin[2] / r[2]
+        p = self.origin + s * r
+        return p[:2]
+
+
+def box_span(geom: CameraGeometry, u0, v0, u1, v1) -> tuple[float, float, float]:
+    """(bearing of the centre, half-width of the span) in base_link, and the row of the box middle."""
+    vm = 0.5 * (v0 + v1)
+    b = geom.bearing(np.array([u0, 0.5 * (u0 + u1), u1]), vm)
+    half = 0.5 * abs(float(wrap_angle(b[0] - b[2])))
+    return float(b[1]), half, vm
+
+
+def place_box(geom: CameraGeometry, box, lidar_xy: np.ndarray | None, beams_xy: np.ndarray | None,
+              margin: float = np.radians(2.0)):
+    """(x, y) in base_link, range source, bearing, horizontal range from the camera, and the lidar candidate used."""
+    bc, half, _ = box_span(geom, box.u0, box.v0, box.u1, box.v1)
+    o = geom.origin[:2]
+    if lidar_xy is not None and len(lidar_xy):
+        rel = lidar_xy - o
+        bb = np.arctan2(rel[:, 1], rel[:, 0])
+        inside = np.abs(wrap_angle(bb - bc)) <= half + margin
+        if inside.any():
+            d = np.hypot(rel[:, 0], rel[:, 1])
+            j = int(np.flatnonzero(inside)[np.argmin(d[inside])])
+            return lidar_xy[j], "lidar_cluster", bc, float(d[j]), j
+    if beams_xy is not None and len(beams_xy):
+        rel = beams_xy - o
+        bb = np.arctan2(rel[:, 1], rel[:, 0])
+        inside = np.abs(wrap_angle(bb - bc)) <= 0.5 * half
+        if inside.sum() >= 2:
+            d = np.sort(np.hypot(rel[inside, 0], rel[inside, 1]))
+            d10 = d[int(0.1 * (len(d) - 1))]
+            rng = float(np.median(d[d <= d10 + 0.3]))
+            g = geom.ground_point(0.5 * (box.u0 + box.u1), box.v1)
+            g_rng = float(np.hypot(*(g - o))) if g is not None else None
+            if g_rng is None or rng < 2.0 * g_rng + 1.0:
+                return o + rng * np.array([np.cos(bc), np.sin(bc)]), "lidar_beams", bc, rng, -1
+    g = geom.ground_point(0.5 * (box.u0 + box.u1), box.v1)
+    if g is None:
+        return None, "none", bc, None, -1
+    rng = float(np.hypot(*(g - o)))
+    return o + rng * np.array([np.cos(bc), np.sin(bc)]), "ground", bc, rng, -1

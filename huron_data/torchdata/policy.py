@@ -1,0 +1,232 @@
+"""Policy samples: image context, subgoal image and labels (goal pose, future poses, velocities, bumper, pedestrian).
+
+Two sources, mixed per batch by :class:`~huron_data.torchdata.mixing.MixedBatchSampler`:
+``same`` (subgoal k steps ahead on the same trajectory, the goal pose from odometry) and
+``chained`` (subgoal on another trajectory through the chaining, the goal pose T_gt).
+Construction computes index arrays only; images are read (one pread each) and labels
+computed on access.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from huron_data.errors import ProcessingError
+from huron_data.geometry import points_to_frame_2d, se2_relative, wrap_angle
+from huron_data.torchdata.episodes import EpisodeFrames, read_tracks
+from huron_data.torchdata.options import TorchOptions
+from huron_data.torchdata.sampling import grid_anchors, select_pedestrians, window
+
+_NO_CHAIN_WARNED: set = set()
+
+
+def velocities_between(poses: np.ndarray, dt: float) -> np.ndarray:
+    """(v, omega) [N, 2] of the unicycle arcs joining consecutive planar poses [N + 1, 3] in ``dt`` each.
+
+    omega = dyaw / dt; v is the chord projected on the mid-arc heading divided by
+    dt * sinc(dyaw / 2), so integrating (v, omega) along arcs reproduces the poses
+    (exactly when the motion between them is an arc; v < 0 when reversing).
+    """
+    rel = se2_relative(poses[:-1], poses[1:])
+    dyaw = wrap_angle(rel[:, 2])
+    half = dyaw / 2.0
+    proj = rel[:, 0] * np.cos(half) + rel[:, 1] * np.sin(half)
+    v = proj / (dt * np.sinc(half / np.pi))
+    return np.stack([v, dyaw / dt], axis=-1)
+
+
+class _EpisodeRows:
+    """Per-anchor rows of one episode: context, future, robot past and the pedestrian."""
+
+    def __init__(self, fr: EpisodeFrames, tracks, anchors: np.ndarray, opts: TorchOptions):
+        p, tol = opts.period_ns, opts.tolerance_ns
+        t = fr.t_ns[anchors]
+        fut, fut_ok = window(fr.t_ns, fr.pose_valid, t, np.arange(1, opts.n_future + 1), p, tol)
+        keep = fut_ok.all(axis=1) & fr.pose_valid[anchors]
+        self.keep = keep
+        self.anchors, t, fut = anchors[keep], t[keep], fut[keep]
+        self.future = fut
+        ctx, ctx_ok = window(fr.t_ns, np.ones(len(fr.t_ns), bool), t, -np.arange(opts.context + 1), p, tol)
+        ctx[:, 0], ctx_ok[:, 0] = self.anchors, True
+        for k in range(1, ctx.shape[1]):  # a missing past frame repeats the next newer one (as the released code at start)
+            ctx[:, k] = np.where(ctx_ok[:, k], ctx[:, k], ctx[:, k - 1])
+        self.context, self.context_ok = ctx, ctx_ok
+        past_off = np.arange(-opts.n_past, 1)
+        past, past_ok = window(fr.t_ns, fr.pose_valid, t, past_off, p, tol)
+        self.robot_past = past
+        n = len(self.anchors)
+        self.track_id = np.full(n, -1, dtype=np.int64)
+        self.ped_rows = np.zeros((n, len(past_off)), dtype=np.int64)
+        self.ped_ok = np.zeros(n, dtype=bool)
+        full = past_ok.all(axis=1)
+        if tracks is not None and len(tracks) and full.any():
+            sel = np.flatnonzero(full)
+            tid, rows, found = select_pedestrians(
+                tracks, t[sel], fr.pose[self.anchors[sel], :2], past_off, p, tol,
+                opts.ped_max_distance, opts.min_displacement, opts.min_speed,
+            )
+            self.track_id[sel], self.ped_rows[sel], self.ped_ok[sel] = tid, rows, found
+
+
+class PolicyIndex:
+    """Same-trajectory and chained samples of the split's episodes."""
+
+    def __init__(self, ds, episode_ids: list[str], all_episode_ids: list[str], opts: TorchOptions):
+        self.opts = opts
+        self.episode_ids = list(episode_ids)
+        rng = np.random.default_rng([int(opts.seed), 0x601])
+        self.frames, self.track_xy = [], []
+        self.notes: list[str] = []
+        same = {k: [] for k in ("ep", "row", "goal_row", "goal_k")}
+        self.rows: list[_EpisodeRows] = []
+        lo, hi = opts.goal_range
+        ks = np.arange(lo, hi + 1)
+        for e, eid in enumerate(self.episode_ids):
+            fr = EpisodeFrames.read(ds, eid, opts.camera)
+            tracks = read_tracks(ds, eid)
+            self.frames.append(fr)
+            self.track_xy.append(tracks.xy if tracks is not None else np.zeros((0, 2)))
+            anchors = grid_anchors(fr.t_ns, opts.period_ns, opts.tolerance_ns)
+            er = _EpisodeRows(fr, tracks, anchors, opts)
+            self.rows.append(er)
+            g, g_ok = window(fr.t_ns, fr.pose_valid, fr.t_ns[er.anchors], ks, opts.period_ns, opts.tolerance_ns)
+            count = g_ok.sum(axis=1)
+            have = np.flatnonzero(count > 0)
+            pick = np.floor(rng.random(len(have)) * count[have]).astype(np.int64)
+            rank = np.cumsum(g_ok[have], axis=1) - 1
+            col = np.argmax((rank == pick[:, None]) & g_ok[have], axis=1)
+            same["ep"].append(np.full(len(have), e, dtype=np.int32))
+            same["row"].append(have.astype(np.int32))
+            same["goal_row"].append(g[have, col].astype(np.int32))
+            same["goal_k"].append(ks[col].astype(np.int32))
+        for k, v in same.items():
+            setattr(self, f"same_{k}", np.concatenate(v) if v else np.zeros(0, dtype=np.int32))
+        self._build_chained(ds, all_episode_ids, rng)
+
+    # -------------------------------------------------------------- chained goals
+    def _build_chained(self, ds, all_episode_ids, rng) -> None:
+        opts = self.opts
+        n_want = len(self.same_ep) if opts.chain_samples is None else int(opts.chain_samples)
+        self.chain = {k: np.zeros(0, dtype=np.int32) for k in ("ep", "cur_row", "goal_ep", "goal_row", "match_id")}
+        self.chain["T_gt_xyyaw"] = np.zeros((0, 3))
+        self.chain["T_gt"] = np.zeros((0, 4, 4))
+        if opts.chain_ratio == 0 or n_want == 0:
+            return
+        from huron_data.processors.chain import ChainIndex
+
+        index = ChainIndex.from_dataset(ds, nm=opts.chain_nm, rate=opts.rate, camera=opts.camera)
+        if index.n_matches == 0:
+            self._note_no_chain(ds, "the dataset has no chained pairs (no AR tag seen on two trajectories)")
+            return
+        local = {eid: i for i, eid in enumerate(self.episode_ids)}
+        to_local = np.array([local.get(eid, -1) for eid in index.episodes], dtype=np.int64)
+        got = {k: [] for k in ("ep", "cur_row", "goal_ep", "goal_row", "match_id", "T_gt_xyyaw", "T_gt")}
+        have = 0
+        for _ in range(20):
+            try:
+                b = index.sample_batch(max(4 * (n_want - have), 256), rng)
+            except ProcessingError as err:
+                self._note_no_chain(ds, str(err))
+                return
+            ce, ge = to_local[b["current_episode_idx"]], to_local[b["goal_episode_idx"]]
+            ok = (ce >= 0) & (ge >= 0)
+            sel = np.flatnonzero(ok)
+            cur_rows = np.asarray(b["current_frame"])[sel]
+            keep = np.zeros(len(sel), dtype=bool)
+            for e in np.unique(ce[sel]):
+                m = ce[sel] == e
+                keep[m] = _EpisodeRows(self.frames[e], None, cur_rows[m].astype(np.int64), opts).keep
+            sel = sel[keep][: n_want - have]
+            got["ep"].append(ce[sel]), got["cur_row"].append(np.asarray(b["current_frame"])[sel])
+            got["goal_ep"].append(ge[sel]), got["goal_row"].append(np.asarray(b["goal_frame"])[sel])
+            got["match_id"].append(np.asarray(b["match_id"])[sel])
+            got["T_gt_xyyaw"].append(np.asarray(b["T_gt_xyyaw"])[sel]), got["T_gt"].append(np.asarray(b["T_gt"])[sel])
+            have += len(sel)
+            if have >= n_want:
+                break
+        if have == 0:
+            self._note_no_chain(ds, f"no chained pair has both trajectories in this split ({len(self.episode_ids)} episodes)")
+            return
+        self.chain = {k: np.concatenate(v) for k, v in got.items()}
+        for k in ("ep", "cur_row", "goal_ep", "goal_row", "match_id"):
+            self.chain[k] = self.chain[k].astype(np.int32)
+        # context, robot past and pedestrian rows of the chained current frames
+        self.chain_rows = {}
+        for e in np.unique(self.chain["ep"]):
+            m = np.flatnonzero(self.chain["ep"] == e)
+            fr = self.frames[e]
+            tracks = read_tracks(ds, self.episode_ids[e])
+            cur = self.chain["cur_row"][m].astype(np.int64)
+            er = _EpisodeRows(fr, tracks, cur, opts)
+            self.chain_rows[int(e)] = (m, er)
+        self._chain_lookup = np.zeros((len(self.chain["ep"]), 2), dtype=np.int64)
+        for e, (m, er) in self.chain_rows.items():
+            self._chain_lookup[m, 0] = e
+            self._chain_lookup[m, 1] = np.arange(len(m))
+
+    def _note_no_chain(self, ds, why: str) -> None:
+        msg = f"{ds.root}: {why}; policy goals come from the same trajectory only (sample['goal_chained'] is 0)"
+        self.notes.append(msg)
+        key = (str(ds.root), why)
+        if key not in _NO_CHAIN_WARNED:
+            _NO_CHAIN_WARNED.add(key)
+            warnings.warn(msg, stacklevel=4)
+
+    # -------------------------------------------------------------- access
+    @property
+    def n_same(self) -> int:
+        return len(self.same_ep)
+
+    @property
+    def n_chained(self) -> int:
+        return len(self.chain["ep"])
+
+    def __len__(self) -> int:
+        return self.n_same + self.n_chained
+
+    def labels(self, i: int) -> dict:
+        """Everything of sample ``i`` but the images: rows to read and the labels (REP-103, robot frame at t)."""
+        opts = self.opts
+        if i < self.n_same:
+            e, r = int(self.same_ep[i]), int(self.same_row[i])
+            er = self.rows[e]
+            fr = self.frames[e]
+            goal_ep, goal_row = e, int(self.same_goal_row[i])
+            pose0 = fr.pose[er.anchors[r]]
+            goal_pose = se2_relative(pose0, fr.pose[goal_row])
+            chained, goal_k, match_id = 0, int(self.same_goal_k[i]), -1
+        else:
+            j = i - self.n_same
+            e, r = (int(v) for v in self._chain_lookup[j])
+            er = self.chain_rows[e][1]
+            fr = self.frames[e]
+            goal_ep, goal_row = int(self.chain["goal_ep"][j]), int(self.chain["goal_row"][j])
+            pose0 = fr.pose[er.anchors[r]]
+            goal_pose = self.chain["T_gt_xyyaw"][j]
+            chained, goal_k, match_id = 1, -1, int(self.chain["match_id"][j])
+        anchor = int(er.anchors[r])
+        future = se2_relative(pose0, fr.pose[er.future[r]])
+        path = np.concatenate([np.zeros((1, 3)), future])
+        vel = velocities_between(path, 1.0 / opts.rate)
+        ped_ok = bool(er.ped_ok[r])
+        if ped_ok:
+            ped_past = points_to_frame_2d(pose0, self.track_xy[e][er.ped_rows[r]])
+            robot_past = points_to_frame_2d(pose0, fr.pose[er.robot_past[r], :2])
+        else:
+            ped_past = np.zeros((opts.n_past + 1, 2))
+            robot_past = np.zeros((opts.n_past + 1, 2))
+        fut_rows = er.future[r]
+        return {
+            "episode": e, "context_rows": er.context[r], "context_mask": er.context_ok[r],
+            "goal_episode": goal_ep, "goal_row": goal_row,
+            "goal_pose": np.asarray(goal_pose, dtype=np.float32), "future_poses": future.astype(np.float32),
+            "velocities": vel.astype(np.float32),
+            "bumper": np.float32(fr.bumper[anchor]), "bumper_future": fr.bumper[fut_rows].astype(np.float32),
+            "bumper_valid": bool(fr.bumper_valid[anchor] and fr.bumper_valid[fut_rows].all()),
+            "ped_past": ped_past.astype(np.float32), "robot_past": robot_past.astype(np.float32), "ped_mask": ped_ok,
+            "track_id": int(er.track_id[r]) if ped_ok else -1,
+            "goal_chained": chained, "goal_steps": goal_k, "match_id": match_id,
+            "frame_index": anchor, "t_ns": int(fr.t_ns[anchor]),
+        }
