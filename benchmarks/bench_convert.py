@@ -28,6 +28,7 @@ import cv2
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
 IMAGES = REPO.parent / "shared" / "data" / "images"
 
 
@@ -46,7 +47,7 @@ def _jpeg_variants(size, n, quality=90):
 
 def make_big_bag(path: Path, size_gb: float) -> Path:
     """An image-heavy ROS 1 bag of about ``size_gb`` GB (cached by name)."""
-    if path.exists() and path.stat().st_size >= size_gb * 1e9 * 0.95:
+    if path.exists() and path.stat().st_size >= size_gb * 1e9:
         return path
     from rosbags.rosbag1 import Writer
     from rosbags.typesys import Stores, get_typestore
@@ -56,7 +57,7 @@ def make_big_bag(path: Path, size_gb: float) -> Path:
     sph = _jpeg_variants((1920, 960), 24)
     fis = _jpeg_variants((640, 480), 24)
     per_second = 15 * (np.mean([len(j) for j in sph]) + np.mean([len(j) for j in fis]))
-    seconds = int(size_gb * 1e9 / per_second) + 1
+    seconds = int(size_gb * 1.03e9 / per_second) + 1
     tmp = path.with_suffix(".part")
     tmp.unlink(missing_ok=True)
     start = 1_700_000_000_000_000_000

@@ -62,15 +62,15 @@ def main(argv=None) -> None:
         n_frames = sum(Dataset(tmp / "ds").manifest["counts"]["frames"].values())
         print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}")
         print(f"dataset: {args.episodes} episodes, {n_frames} fisheye frames {w}x{h} (convert {t_convert:.1f} s)")
-        print("| images | workers | exported images | seconds | images/s |")
-        print("|---|---|---|---|---|")
+        print("| images | workers | exported images | seconds | images/s | dataset frames/s |")
+        print("|---|---|---|---|---|---|")
         for mode, size in (("resized from full size", "128x96"), ("copied 160x120 training copies", "160x120")):
             for workers in args.workers:
                 out = tmp / f"out-{size}-{workers}"
                 t0 = time.perf_counter()
                 report = export_gnm(tmp / "ds", out, image_size=size, workers=workers, progress=False, min_length=10)
                 dt = time.perf_counter() - t0
-                print(f"| {mode} | {workers} | {report.frames} | {dt:.2f} | {report.frames / dt:.0f} |")
+                print(f"| {mode} | {workers} | {report.frames} | {dt:.2f} | {report.frames / dt:.0f} | {n_frames / dt:.0f} |")
 
 
 if __name__ == "__main__":

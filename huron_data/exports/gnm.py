@@ -22,7 +22,8 @@ has no pose, the robot moves slower than ``stop_speed`` over the sample
 interval, or the displacement projected on the heading is negative (their
 loader assumes forward motion); segments shorter than ``min_length`` are
 dropped. Every segment folder is written under ``.staging/`` and renamed into
-place; the splits and the marker's ``complete`` status are written last.
+place; file data is flushed once (``os.sync``) before the splits and the marker's
+``complete`` status, which are written last.
 """
 
 from __future__ import annotations
@@ -271,11 +272,12 @@ def export_image(data: bytes, size: tuple[int, int], quality: int = JPEG_QUALITY
     return enc.tobytes(), False
 
 
-def _write_file(path: Path, data: bytes) -> None:
+def _write_file(path: Path, data: bytes, durable: bool = True) -> None:
     with open(path, "wb") as f:
         f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
+        if durable:
+            f.flush()
+            os.fsync(f.fileno())
 
 
 def _write_segment(task: dict) -> dict:
@@ -299,9 +301,8 @@ def _write_segment(task: dict) -> dict:
                 data, was_copied = export_image(src, task["image_size"], task["quality"], where=where)
             copied += was_copied
             nbytes += len(data)
-            _write_file(staging / f"{i}.jpg", data)
-        _write_file(staging / TRAJ_DATA, traj_data_bytes(task["position"], task["yaw"]))
-        fsync_dir(staging)
+            _write_file(staging / f"{i}.jpg", data, durable=False)
+        _write_file(staging / TRAJ_DATA, traj_data_bytes(task["position"], task["yaw"]), durable=False)
         if final.exists():
             trash = out / STAGING / f"{name}.old.{os.getpid()}.{time.time_ns()}"
             os.replace(final, trash)
@@ -576,6 +577,9 @@ def export_gnm(
     _write_text_atomic(out / "datasets.yaml", _datasets_text(name, out))
     report.seconds = time.perf_counter() - started
     _write_text_atomic(out / "README.md", _readme_text(report, root, command, ds))
+    # segment files are not fsynced one by one (3-4 ms each); one flush makes them durable
+    # before the marker says complete, so a crash before this point leaves an "incomplete" export
+    os.sync()
     _write_splits(out, name, train, test)
     marker.update(
         status="complete", finished_ns=time.time_ns(), segments=sorted(new_names),

@@ -1,7 +1,8 @@
-"""Simulation: the social force model and the SACSoN social force dataset.
+"""Simulation: the social force model, the SACSoN social force dataset, and the synthetic HuRoN world.
 
 ``social_force`` holds the vectorised model (numpy only); ``simulate`` builds the
-paper's robot-pedestrian scenarios and writes/reads them. Importing this package
+paper's robot-pedestrian scenarios and writes/reads them; ``synth`` renders a
+HuRoN-like world into real bags with ground truth. Importing this package
 is cheap: the submodules load on first use.
 """
 
@@ -18,6 +19,13 @@ _LAZY = {
     "write_simulation": "huron_data.sim.simulate",
     "load_simulation": "huron_data.sim.simulate",
     "simulation_arrays": "huron_data.sim.simulate",
+    "synthesize": "huron_data.sim.synth",
+    "synthesize_episode": "huron_data.sim.synth",
+    "load_truth": "huron_data.sim.synth",
+    "SensorConfig": "huron_data.sim.synth",
+    "SynthParams": "huron_data.sim.synth_sim",
+    "default_world": "huron_data.sim.world",
+    "World": "huron_data.sim.world",
 }
 
 

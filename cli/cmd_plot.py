@@ -1,0 +1,30 @@
+"""huron-data plot DATASET (--episode E | --chain ID) -o FILE.png"""
+
+from __future__ import annotations
+
+import click
+
+from huron_data.errors import UsageError
+
+
+@click.command("plot")
+@click.argument("dataset", type=click.Path())
+@click.option("--episode", help="Draw one episode: robot path, pedestrian tracks, AR tags.")
+@click.option("--chain", "chain_id", type=int, help="Draw one chained pair (an id of derived/chain_pairs).")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="PNG file to write.")
+def command(dataset, episode, chain_id, output):
+    """Draw an episode or a chained pair as a PNG."""
+    from huron_data.format.reader import Dataset
+
+    if (episode is None) == (chain_id is None):
+        raise UsageError("give exactly one of --episode E or --chain ID")
+    ds = Dataset(dataset)
+    if episode is not None:
+        from huron_data.processors.pedestrians.plot import plot_episode
+
+        path = plot_episode(ds, episode, output)
+    else:
+        from huron_data.processors.chain import plot_chain
+
+        path = plot_chain(ds, chain_id, output)
+    click.echo(f"wrote {path}")
