@@ -40,7 +40,6 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from huron_data import __version__
 from huron_data.errors import DatasetError, HuronError, ProcessingError, UsageError

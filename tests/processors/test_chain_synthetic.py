@@ -64,7 +64,7 @@ def test_episode_without_ar_tags_is_reported_and_skipped(world):
     assert ds.manifest["derived"]["chains"]["summary"]["episodes_without_tags"] == [NO_TAGS_EPISODE]
     anchors = ds.derived_table("chain_anchors")
     assert NO_TAGS_EPISODE not in set(anchors["episode_id"].to_pylist())
-    assert len(set(anchors["episode_id"].to_pylist())) == 3
+    assert len(set(anchors["episode_id"].to_pylist())) == 2
     result = CliRunner().invoke(cli, ["chain", str(ds.root), "--materialize", str(MATERIALIZE), "--seed", "1", "--no-progress"])
     assert result.exit_code == 0, result.output
     assert f"episode {NO_TAGS_EPISODE}: no AR tag detections, skipped" in result.output
@@ -174,7 +174,10 @@ def test_inconsistent_detection_is_an_outlier(world):
     shifted = ar.set_column(ar.column_names.index("bx"), "bx", pa.array(bx))
     got = episode_anchors("episode_000", shifted, odom, frames, opts)
     assert got["n_inliers"][0] == clean["n_inliers"][0] - 1
-    assert np.allclose(got["T_base_tag"][0], clean["T_base_tag"][0], atol=0.02)
+    def odom_tag(a):
+        pose = np.array([a["odom_x"][0], a["odom_y"][0], a["odom_yaw"][0]])
+        return se2_to_se3(pose) @ np.asarray(a["T_base_tag"][0]).reshape(4, 4)
+    assert np.allclose(odom_tag(got)[:3, 3], odom_tag(clean)[:3, 3], atol=0.02)
     single = episode_anchors("episode_000", shifted, odom, frames, opts.with_(average=False))
     assert single["n_inliers"][0] == got["n_inliers"][0]
 

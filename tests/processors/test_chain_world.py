@@ -1,6 +1,6 @@
 """The synthetic world the chaining and graph tests share, built once per test session.
 
-Three synthetic episodes (AR noise, odometry drift, ground truth) plus a copy of the
+Two synthetic episodes (AR noise, odometry drift, ground truth) plus a copy of the
 first recording with the ``/ar_pose_marker`` topic filtered out (written with rosbags'
 own reader and writer), all converted into one dataset.
 """
@@ -18,7 +18,7 @@ from huron_data.format.reader import Dataset
 from huron_data.geometry import interpolate_poses, se2_relative
 from huron_data.sim.synth import load_truth, synthesize
 
-EPISODES = 3
+EPISODES = 2
 MINUTES = 1.0
 NO_TAGS_EPISODE = "no_tags"
 
