@@ -105,15 +105,23 @@ def file_digest(path: Path) -> dict:
     return {"path": str(path.resolve()), "name": path.name, "size": size, "mtime_ns": path.stat().st_mtime_ns, "sha256": h.hexdigest()}
 
 
-def inventory(directory: Path) -> dict[str, dict]:
-    """Size and sha256 of every file below ``directory`` (relative paths), for ``validate``."""
+def inventory(directory: Path, known: dict[str, str] | None = None) -> dict[str, dict]:
+    """Size and sha256 of every file below ``directory`` (relative paths), for ``validate``.
+
+    ``known`` gives digests already computed while writing (the image files).
+    """
+    known = known or {}
     out = {}
     for p in sorted(q for q in Path(directory).rglob("*") if q.is_file() and q.name != EPISODE_META):
-        h = hashlib.sha256()
-        with open(p, "rb") as f:
-            while chunk := f.read(8 * 1024 * 1024):
-                h.update(chunk)
-        out[p.relative_to(directory).as_posix()] = {"size": p.stat().st_size, "sha256": h.hexdigest()}
+        rel = p.relative_to(directory).as_posix()
+        digest = known.get(rel)
+        if digest is None:
+            h = hashlib.sha256()
+            with open(p, "rb") as f:
+                while chunk := f.read(8 * 1024 * 1024):
+                    h.update(chunk)
+            digest = h.hexdigest()
+        out[rel] = {"size": p.stat().st_size, "sha256": digest}
     return out
 
 
@@ -219,7 +227,7 @@ def run_episode_task(task: EpisodeTask, progress: Callable[[float], None] | None
         with open_recording([Path(s) for s in task.sources], recover=task.options.recover) as rec:
             bindings = resolve_roles(rec, profile, task.topic_overrides or None)
             meta = _convert_into(staging, task, rec, profile, bindings, progress)
-        meta["files"] = inventory(staging)
+        meta["files"] = inventory(staging, meta.pop("_digests"))
         meta["seconds"] = round(time.perf_counter() - started, 3)
         write_json_atomic(staging / EPISODE_META, meta)
         fsync_dir(staging)
@@ -366,6 +374,9 @@ def _convert_into(staging: Path, task: EpisodeTask, rec, profile, bindings, prog
                 _note_stamp(st, stamp)
         image_locations = {cam: w.close() for cam, w in image_writers.items()}
         small_locations = {cam: w.close() for cam, w in small_writers.items()}
+        digests = {
+            w.path.relative_to(staging).as_posix(): w.sha256 for w in [*image_writers.values(), *small_writers.values()]
+        }
     except BaseException:
         for w in list(image_writers.values()) + list(small_writers.values()):
             w.abort()
@@ -445,6 +456,7 @@ def _convert_into(staging: Path, task: EpisodeTask, rec, profile, bindings, prog
         "labels": dict(task.labels),
         "options": opts.to_json(),
         "warnings": warnings,
+        "_digests": digests,
     }
 
 
@@ -460,7 +472,7 @@ def _write_image(msg, rec, writer: ImageFileWriter, small: ImageFileWriter | Non
     """Copy one camera message into the image files; returns (stamp_ns, format)."""
     if msg.msgtype.endswith("CompressedImage") and msg.encoding == "ros1":
         stamp, _fid, fmt, off, n = _parse_ros1_compressed_image(msg.rawdata)
-        raw = bytes(msg.rawdata)
+        raw = bytes(msg.rawdata)  # one copy: the reader's buffer is reused
         writer.add_raw_ros1(msg.t_ns, stamp, raw, off, n)
         payload = memoryview(raw)[off : off + n]
         fmt = _image_format(fmt)

@@ -9,11 +9,17 @@ message indexes, so the official ``mcap`` tools and Foxglove open them as usual.
 
 from __future__ import annotations
 
+import hashlib
 import os
+import queue
 import struct
+import threading
 from pathlib import Path
 
-from mcap.writer import CompressionType, IndexType, Writer
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import Channel, ChunkIndex, DataEnd, Footer, Header, Schema, Statistics, SummaryOffset
+from mcap.writer import MCAP0_MAGIC
 
 from huron_data import __version__
 from huron_data.errors import DatasetError
@@ -27,6 +33,12 @@ COMPRESSED_IMAGE_DEF = (
 _CHUNK_RECORDS_FIXED = 1 + 8 + 8 + 8 + 8 + 4 + 4 + 8  # opcode, length, start, end, size, crc, str len, records len
 _MESSAGE_PREFIX = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel, sequence, log time, publish time
 _OP_MESSAGE_INDEX = 0x07
+_OP_MESSAGE = 0x05
+_OP_CHUNK = 0x06
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log time, publish time
+# opcode, length, start, end, uncompressed size, crc (0: not computed), compression "" (length 0), records length
+_CHUNK_HEAD = struct.Struct("<BQQQQIIQ")
+_PAIR = struct.Struct("<QQ")
 
 
 def serialize_compressed_image_ros1(stamp_ns: int, frame_id: str, fmt: str, data, seq: int = 0) -> tuple[bytes, int]:
@@ -39,65 +51,158 @@ def serialize_compressed_image_ros1(stamp_ns: int, frame_id: str, fmt: str, data
 
 
 class ImageFileWriter:
-    """Writes one camera stream of one episode; use as a context manager.
+    """Writes one camera stream of one episode as MCAP; use as a context manager.
 
-    ``add`` returns nothing; ``locations()`` after close gives, per frame in
-    write order, (absolute payload offset, payload length).
+    A small streaming writer of our own (the records are the MCAP spec's): each
+    chunk's records are collected as references and written once, behind their
+    chunk header, so image bytes are copied once and their absolute offsets are
+    known as they are added. The sha256 of the whole file is computed alongside,
+    in a background thread (hashlib releases the GIL), so ``validate`` has a
+    checksum without re-reading the file. Summary records (schema, channel,
+    statistics, chunk indexes, summary offsets, footer) come from the ``mcap``
+    package's record classes, and the official reader opens the result.
     """
 
     def __init__(self, path: Path, topic: str, frame_id: str, chunk_size: int = 8 * 1024 * 1024):
         self.path = Path(path)
         self.topic = topic
         self.frame_id = frame_id
-        self._file = open(self.path, "wb")
-        self._writer = Writer(
-            self._file, chunk_size=chunk_size, compression=CompressionType.NONE, index_types=IndexType.ALL
-        )
-        self._writer.start(profile="ros1", library=f"huron-data/{__version__}")
-        schema_id = self._writer.register_schema(COMPRESSED_IMAGE_SCHEMA, "ros1msg", COMPRESSED_IMAGE_DEF.encode())
-        self._channel = self._writer.register_channel(topic, "ros1", schema_id)
-        self._payload_offsets: list[int] = []
-        self._payload_lengths: list[int] = []
+        self.chunk_size = chunk_size
+        self._file = open(self.path, "wb", buffering=0)
+        self._pos = 0
+        self._hasher = _BackgroundHash()
+        self._chunk: list = []
+        self._chunk_len = 0
+        self._chunk_index_records: list[tuple[int, int]] = []  # (log_time, offset in chunk records)
+        self._chunk_start_t = None
+        self._chunk_end_t = None
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._locations: list[tuple[int, int]] = []
         self._count = 0
+        self._t_min = None
+        self._t_max = None
         self._closed = False
+        self.sha256: str | None = None
+        self._schema = Schema(id=1, name=COMPRESSED_IMAGE_SCHEMA, encoding="ros1msg", data=COMPRESSED_IMAGE_DEF.encode())
+        self._channel = Channel(id=1, schema_id=1, topic=topic, message_encoding="ros1", metadata={})
+        rb = RecordBuilder()
+        rb.write(MCAP0_MAGIC)
+        Header(profile="ros1", library=f"huron-data/{__version__}").write(rb)
+        self._schema.write(rb)
+        self._channel.write(rb)
+        self._emit(rb.end())
+
+    def _emit(self, data) -> None:
+        self._file.write(data)
+        self._hasher.update(data)
+        self._pos += len(data)
 
     def add(self, t_ns: int, stamp_ns: int, fmt: str, data) -> None:
         raw, payload_offset = serialize_compressed_image_ros1(stamp_ns, self.frame_id, fmt, data, seq=self._count)
-        self._writer.add_message(self._channel, log_time=int(t_ns), data=raw, publish_time=int(stamp_ns), sequence=self._count)
-        self._payload_offsets.append(payload_offset)
-        self._payload_lengths.append(len(data))
-        self._count += 1
+        self.add_raw_ros1(t_ns, stamp_ns, raw, payload_offset, len(data))
 
-    def add_raw_ros1(self, t_ns: int, stamp_ns: int, raw: bytes, payload_offset: int, payload_length: int) -> None:
-        """Add an already ROS 1-serialized CompressedImage (copied from a ROS 1 bag as is)."""
-        self._writer.add_message(self._channel, log_time=int(t_ns), data=raw, publish_time=int(stamp_ns), sequence=self._count)
-        self._payload_offsets.append(payload_offset)
-        self._payload_lengths.append(payload_length)
+    def add_raw_ros1(self, t_ns: int, stamp_ns: int, raw, payload_offset: int, payload_length: int) -> None:
+        """Add a ROS 1-serialized CompressedImage (copied from a ROS 1 bag as is)."""
+        t_ns, stamp_ns = int(t_ns), int(stamp_ns)
+        if self._chunk_start_t is None:
+            self._chunk_start_t = t_ns
+        self._chunk_start_t = min(self._chunk_start_t, t_ns)
+        self._chunk_end_t = t_ns if self._chunk_end_t is None else max(self._chunk_end_t, t_ns)
+        n = len(raw)
+        prefix = _MESSAGE_HEAD.pack(_OP_MESSAGE, 22 + n, 1, self._count, t_ns, stamp_ns)
+        # absolute offset: current file position + chunk header + records so far + message prefix
+        offset_in_records = self._chunk_len
+        self._locations.append((self._pos + _CHUNK_HEAD.size + offset_in_records + _MESSAGE_PREFIX + payload_offset, payload_length))
+        self._chunk_index_records.append((t_ns, offset_in_records))
+        self._chunk.append(prefix)
+        self._chunk.append(raw)
+        self._chunk_len += len(prefix) + n
         self._count += 1
+        self._t_min = t_ns if self._t_min is None else min(self._t_min, t_ns)
+        self._t_max = t_ns if self._t_max is None else max(self._t_max, t_ns)
+        if self._chunk_len >= self.chunk_size:
+            self._finish_chunk()
+
+    def _finish_chunk(self) -> None:
+        if not self._chunk:
+            return
+        start = self._pos
+        head = _CHUNK_HEAD.pack(
+            _OP_CHUNK, _CHUNK_HEAD.size - 9 + self._chunk_len, self._chunk_start_t, self._chunk_end_t,
+            self._chunk_len, 0, 0, self._chunk_len,
+        )
+        self._emit(head)
+        for part in self._chunk:
+            self._emit(part)
+        chunk_length = self._pos - start
+        index_start = self._pos
+        pairs = b"".join(_PAIR.pack(t, o) for t, o in self._chunk_index_records)
+        self._emit(struct.pack("<BQHI", _OP_MESSAGE_INDEX, 2 + 4 + len(pairs), 1, len(pairs)) + pairs)
+        self._chunk_indexes.append(
+            ChunkIndex(
+                message_start_time=self._chunk_start_t, message_end_time=self._chunk_end_t,
+                chunk_start_offset=start, chunk_length=chunk_length, message_index_offsets={1: index_start},
+                message_index_length=self._pos - index_start, compression="", compressed_size=self._chunk_len,
+                uncompressed_size=self._chunk_len,
+            )
+        )
+        self._chunk = []
+        self._chunk_len = 0
+        self._chunk_index_records = []
+        self._chunk_start_t = self._chunk_end_t = None
 
     @property
     def count(self) -> int:
         return self._count
 
     def close(self) -> list[tuple[int, int]]:
-        if not self._closed:
-            self._writer.finish()
-            self._file.flush()
-            os.fsync(self._file.fileno())
-            self._file.close()
-            self._closed = True
-        return self.locations()
+        """Finish the file (summary, footer), fsync it; returns the payload locations."""
+        if self._closed:
+            return self._locations
+        self._finish_chunk()
+        rb = RecordBuilder()
+        DataEnd(data_section_crc=0).write(rb)
+        self._emit(rb.end())
+        summary_start = self._pos
+        rb = RecordBuilder()
+        groups = []
+        for opcode, records in (
+            (Opcode.SCHEMA, [self._schema]),
+            (Opcode.CHANNEL, [self._channel]),
+            (Opcode.STATISTICS, [self._statistics()]),
+            (Opcode.CHUNK_INDEX, self._chunk_indexes),
+        ):
+            group_start = rb.count
+            for r in records:
+                r.write(rb)
+            groups.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + group_start, group_length=rb.count - group_start))
+        summary_offset_start = summary_start + rb.count
+        for g in groups:
+            g.write(rb)
+        Footer(summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=0).write(rb)
+        rb.write(MCAP0_MAGIC)
+        self._emit(rb.end())
+        os.fsync(self._file.fileno())
+        self._file.close()
+        self.sha256 = self._hasher.hexdigest()
+        self._closed = True
+        return self._locations
+
+    def _statistics(self) -> Statistics:
+        return Statistics(
+            message_count=self._count, schema_count=1, channel_count=1, attachment_count=0, metadata_count=0,
+            chunk_count=len(self._chunk_indexes), message_start_time=self._t_min or 0, message_end_time=self._t_max or 0,
+            channel_message_counts={1: self._count},
+        )
 
     def abort(self) -> None:
         if not self._closed:
             self._file.close()
+            self._hasher.hexdigest()
             self._closed = True
 
     def locations(self) -> list[tuple[int, int]]:
-        starts = message_data_offsets(self.path, self._channel)
-        if len(starts) != self._count:
-            raise DatasetError(f"{self.path}: indexed {len(starts)} messages, wrote {self._count}")
-        return [(s + o, n) for s, o, n in zip(starts, self._payload_offsets, self._payload_lengths)]
+        return list(self._locations)
 
     def __enter__(self):
         return self
@@ -107,6 +212,31 @@ class ImageFileWriter:
             self.close()
         else:
             self.abort()
+
+
+class _BackgroundHash:
+    """sha256 of a byte stream, computed in a worker thread fed through a bounded queue."""
+
+    def __init__(self, depth: int = 64):
+        self._h = hashlib.sha256()
+        self._q: queue.Queue = queue.Queue(maxsize=depth)
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self) -> None:
+        while True:
+            item = self._q.get()
+            if item is None:
+                return
+            self._h.update(item)
+
+    def update(self, data) -> None:
+        self._q.put(data)
+
+    def hexdigest(self) -> str:
+        self._q.put(None)
+        self._t.join()
+        return self._h.hexdigest()
 
 
 def message_data_offsets(path: Path, channel_id: int) -> list[int]:

@@ -8,6 +8,7 @@ per role, candidate topic names in preference order and the accepted message typ
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +49,7 @@ class RoleBinding:
     how: str
 
 
-@dataclass(slots=True)
+@dataclass(slots=True, frozen=True)
 class Profile:
     """A loaded, validated profile."""
 
@@ -134,11 +135,26 @@ def _check_extrinsics(raw: Any, problems: list[str]) -> list[dict[str, Any]]:
     return out
 
 
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 def load_profile(name_or_path: str | Path) -> Profile:
-    """A profile by built-in name (``huron``) or YAML path, validated; every problem is reported at once."""
+    """A profile by built-in name (``huron``) or YAML path, validated; every problem is reported at once.
+
+    Profiles are cached per file and modification time (a convert run loads one many times).
+    """
     path = profile_path(name_or_path)
     try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+        stat = path.stat()
+    except OSError as err:
+        raise ProfileError(f"profile {path} could not be read ({err})") from err
+    return _load_profile(path.resolve(), stat.st_mtime_ns, stat.st_size)
+
+
+@lru_cache(maxsize=32)
+def _load_profile(path: Path, _mtime_ns: int, _size: int) -> Profile:
+    try:
+        doc = yaml.load(path.read_text(encoding="utf-8"), Loader=_YAML_LOADER)
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
         raise ProfileError(f"profile {path} could not be read as YAML ({err}); fix the file") from err
     if not isinstance(doc, dict):

@@ -87,7 +87,7 @@ def detect_file(path: Path) -> str:
 def _read_metadata(directory: Path) -> dict:
     meta_path = directory / "metadata.yaml"
     try:
-        doc = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
+        doc = yaml.load(meta_path.read_text(encoding="utf-8"), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
         raise ReaderError(f"{meta_path} could not be read as YAML ({err}); restore it or pass the storage files directly") from err
     info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None

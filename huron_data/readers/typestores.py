@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
+from importlib import import_module
 from pathlib import Path
 
 from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg, get_typestore
@@ -117,8 +119,8 @@ class TypeResolver:
         sources: dict[str, str] = {}
         layers: list[tuple[str, dict[str, tuple]]] = []
         if self.base is not Stores.LATEST and self.base is not Stores.ROS1_NOETIC:
-            layers.append(("typestore", dict(get_typestore(Stores.LATEST).fielddefs)))
-        layers.append(("typestore", dict(get_typestore(self.base).fielddefs)))
+            layers.append(("typestore", builtin_fielddefs(Stores.LATEST)))
+        layers.append(("typestore", builtin_fielddefs(self.base)))
         layers.append(("shipped", load_msg_dirs([msg_dir(), *self.extra_msg_dirs])))
         layers.append(("embedded", self.embedded))
         for source, typs in layers:
@@ -152,6 +154,22 @@ class TypeResolver:
         if source is None or not _closure(msgtype, self._combined, set()):
             return "unknown"
         return source
+
+
+@lru_cache(maxsize=None)
+def _builtin_fielddefs(store: Stores) -> dict[str, tuple]:
+    # the stores' modules hold the field definitions; building a Typestore from
+    # them would also create ~350 message classes, which costs half a second
+    name = Stores.ROS2_KILTED if store is Stores.LATEST else store
+    try:
+        return dict(import_module(f"rosbags.typesys.stores.{name.value}").FIELDDEFS)
+    except (ImportError, AttributeError):
+        return dict(get_typestore(store).fielddefs)
+
+
+def builtin_fielddefs(store: Stores) -> dict[str, tuple]:
+    """Field definitions of a built-in rosbags store (cached; no message classes are created)."""
+    return _builtin_fielddefs(store)
 
 
 def _closure(msgtype: str, typs: dict[str, tuple], seen: set[str]) -> bool:

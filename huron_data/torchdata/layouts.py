@@ -50,28 +50,38 @@ def sacson_columns(width: int) -> np.ndarray:
     return (np.arange(width) + q) % width
 
 
-_SACSON_COLS = sacson_columns(SACSON_SIZE[0])
+def _planes_rgb(img_bgr: np.ndarray):
+    b, g, r = cv2.split(img_bgr)
+    return r, g, b
 
 
 def sacson_images(images_bgr: list[np.ndarray]) -> np.ndarray:
     """Decoded BGR images [H, W, 3] (any size) as float32 [6 * len, 128, 128] in [-1, 1], front then back half each."""
     w, h = SACSON_SIZE
-    buf = np.empty((len(images_bgr), h, w, 3), dtype=np.uint8)
+    q = w // 4
+    u = np.empty((len(images_bgr), 2, 3, h, w // 2), dtype=np.uint8)
     for i, img in enumerate(images_bgr):
         if img.shape[0] != h or img.shape[1] != w:
             img = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
-        buf[i] = img
-    # [n, H, W, BGR] -> columns reordered, channels to RGB -> [n, H, 2, W/2, 3] -> [n, 2, 3, H, W/2]
-    x = buf[:, :, _SACSON_COLS, ::-1].reshape(len(images_bgr), h, 2, w // 2, 3).transpose(0, 2, 4, 1, 3)
-    out = np.empty((len(images_bgr) * 6, h, w // 2), dtype=np.float32)
-    np.multiply(x.reshape(out.shape), np.float32(1.0 / 127.5), out=out, casting="unsafe")
+        for c, plane in enumerate(_planes_rgb(img)):
+            u[i, 0, c] = plane[:, q : 3 * q]  # front: columns [W/4, 3W/4), forward at W/2
+            u[i, 1, c, :, :q] = plane[:, 3 * q :]  # back: [3W/4, W) then [0, W/4)
+            u[i, 1, c, :, q:] = plane[:, :q]
+    out = u.reshape(len(images_bgr) * 6, h, w // 2).astype(np.float32)
+    out *= np.float32(1.0 / 127.5)
     out -= np.float32(1.0)
     return out
 
 
 def default_images(images_bgr: list[np.ndarray]) -> np.ndarray:
-    """Decoded BGR images [H, W, 3] (one size) as float32 RGB [n, 3, H, W] in [0, 1]."""
-    x = np.stack(images_bgr)[..., ::-1].transpose(0, 3, 1, 2)
-    out = np.empty(x.shape, dtype=np.float32)
-    np.multiply(x, np.float32(1.0 / 255.0), out=out, casting="unsafe")
+    """Decoded BGR images [H, W, 3] as float32 RGB [n, 3, H, W] in [0, 1], at the size of the first one."""
+    h, w = images_bgr[0].shape[:2]
+    u = np.empty((len(images_bgr), 3, h, w), dtype=np.uint8)
+    for i, img in enumerate(images_bgr):
+        if img.shape[0] != h or img.shape[1] != w:
+            img = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
+        for c, plane in enumerate(_planes_rgb(img)):
+            u[i, c] = plane
+    out = u.astype(np.float32)
+    out *= np.float32(1.0 / 255.0)
     return out

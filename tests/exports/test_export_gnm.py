@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
+from PIL import Image
 from rosbags.rosbag1 import Writer
 from rosbags.typesys import Stores, get_typestore
 
@@ -329,6 +330,8 @@ def test_loads_like_their_loader(default_export):
         assert traj["position"].shape == (T, 2) and traj["yaw"].shape == (T,)
         for i in range(T):
             assert (Path(datasets["data_folder"]) / name / f"{i}.jpg").is_file()
+        with Image.open(Path(datasets["data_folder"]) / name / f"{T - 1}.jpg") as img:  # their img_path_to_data
+            assert img.mode == "RGB" and img.size == (160, 120)
         assert not (Path(datasets["data_folder"]) / name / f"{T}.jpg").exists()
         for cur in range(context, T - end_slack - horizon):
             pos = traj["position"][cur : cur + horizon + 1]

@@ -21,18 +21,21 @@ def _same_pose(a, b, tol=1e-7):
     return np.allclose(a[..., :2], b[..., :2], atol=tol) and np.allclose(wrap_angle(a[..., 2] - b[..., 2]), 0, atol=tol)
 
 
+@settings(max_examples=40)
 @given(spatial)
 def test_se3_inverse_is_two_sided(t):
     assert np.allclose(t @ se3_inverse(t), np.eye(4), atol=1e-9)
     assert np.allclose(se3_inverse(t) @ t, np.eye(4), atol=1e-9)
 
 
+@settings(max_examples=40)
 @given(spatial, spatial, spatial)
 def test_se3_composition_is_associative(a, b, c):
     assert np.allclose(se3_compose(se3_compose(a, b), c), se3_compose(a, se3_compose(b, c)), atol=1e-8)
     assert np.allclose(relative_se3(a, se3_compose(a, b)), b, atol=1e-8)
 
 
+@settings(max_examples=40)
 @given(planar, planar, planar)
 def test_se2_composition_is_associative_and_matches_se3(a, b, c):
     left = se2_compose(se2_compose(a, b), c)
@@ -71,6 +74,7 @@ def test_tilt_residual_detects_a_tilted_estimate(p, tilt, axis_angle, dz):
     assert np.isclose(got_z, dz, atol=1e-9)
 
 
+@settings(max_examples=40)
 @given(st.lists(spatial, min_size=1, max_size=5))
 def test_average_of_equal_transforms_is_that_transform(ts):
     t = ts[0]

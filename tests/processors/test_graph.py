@@ -1,0 +1,84 @@
+"""Topological graph of synthetic episodes: nodes 2 s apart, edges, AR association list, export."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from cli.main import cli
+from huron_data.errors import ProcessingError
+from huron_data.format.reader import Dataset
+from huron_data.format.schema import schema_problems
+from huron_data.processors.graph import episode_graph, write_graph
+
+_spec = importlib.util.spec_from_file_location("_chain_world_for_graph", Path(__file__).with_name("test_chain_world.py"))
+_world = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_world)
+
+
+@pytest.fixture(scope="module")
+def ds(tmp_path_factory):
+    return Dataset(_world.build_chain_world(tmp_path_factory.getbasetemp() / "chain_world")["dataset"])
+
+
+def test_nodes_are_two_seconds_apart_and_edges_link_them(ds):
+    g = episode_graph(ds, "episode_000", fps=0.5)
+    t = g.nodes["t_ns"].to_numpy()
+    dt = np.diff(t) * 1e-9
+    assert len(t) >= 25
+    assert np.all(np.abs(dt - 2.0 * np.diff(g.nodes["step"].to_numpy())) <= 0.5 / 3.0 + 1e-3)
+    assert np.median(dt) == pytest.approx(2.0, abs=0.02)
+    assert g.edges.num_rows == len(t) - 1
+    assert np.allclose(g.edges["dt_s"].to_numpy(), dt)
+    assert (g.edges["target"].to_numpy() - g.edges["source"].to_numpy() == 1).all()
+    frames = ds.frames("episode_000", "spherical")
+    ft = dict(zip(frames["frame_index"].to_pylist(), frames["t_ns"].to_pylist()))
+    assert all(ft[f] == tt for f, tt in zip(g.nodes["frame_index"].to_pylist(), t))
+    faster = episode_graph(ds, "episode_000", fps=1.0)
+    assert faster.nodes.num_rows == pytest.approx(2 * g.nodes.num_rows, abs=2)
+
+
+def test_tag_associations_point_at_the_nearest_node(ds):
+    g = episode_graph(ds, "episode_000")
+    tags = g.tags
+    assert tags.num_rows >= 1
+    t_nodes = g.nodes["t_ns"].to_numpy()
+    for row in tags.to_pylist():
+        assert row["node"] == int(np.argmin(np.abs(t_nodes - row["t_ns"])))
+        assert abs(row["node_dt_s"]) <= 2.0  # within one node period (the last node may precede the detection)
+        T = np.asarray(row["T_base_tag"]).reshape(4, 4)
+        assert np.allclose(T[:3, 3], [row["px"], row["py"], row["pz"]])
+        assert 0.2 < np.hypot(row["px"], row["py"]) < 8.0
+        assert 0.2 < row["pz"] < 0.8
+    assert episode_graph(ds, _world.NO_TAGS_EPISODE).tags.num_rows == 0
+
+
+def test_graph_tables_are_stored_with_their_declared_schemas(ds):
+    g = episode_graph(ds, "episode_001")
+    write_graph(ds, g)
+    for name, table in (("graph_nodes", g.nodes), ("graph_edges", g.edges), ("graph_tags", g.tags)):
+        stored = ds.table(name, "episode_001")
+        assert schema_problems(stored.schema, name) == []
+        assert stored.equals(table)
+
+
+def test_cli_exports_node_images_and_graph_json(ds, tmp_path):
+    out = tmp_path / "topomap"
+    result = CliRunner().invoke(cli, ["graph", str(ds.root), "--episode", "episode_000", "--export-images", str(out), "--no-progress"])
+    assert result.exit_code == 0, result.output
+    doc = json.loads((out / "episode_000" / "graph.json").read_text())
+    assert {"nodes", "edges", "tags"} <= set(doc)
+    assert len(doc["edges"]) == len(doc["nodes"]) - 1
+    for n in doc["nodes"]:
+        assert (out / "episode_000" / f"{n['node']}.jpg").read_bytes()[:2] == b"\xff\xd8"
+    assert Dataset(ds.root).manifest["derived"]["graph"]["episodes"]["episode_000"]["nodes"] == len(doc["nodes"])
+
+
+def test_missing_camera_is_a_processing_error(ds):
+    with pytest.raises(ProcessingError, match="has no camera 'nope'"):
+        episode_graph(ds, "episode_000", camera="nope")

@@ -1,0 +1,137 @@
+"""Camera detectors on real photographs, the LiDAR leg detector and the tracker on constructed input."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from huron_data.processors.pedestrians.detectors import Box, HogDetector, SsdLiteDetector, decode_yolo, make_detector
+from huron_data.processors.pedestrians.lidar import detect_people
+from huron_data.processors.pedestrians.tracker import Measurement, MultiTracker, rts_smooth
+from huron_data.errors import UsageError
+
+# people in vtest_0000.jpg, boxes read off the image by eye (u0, v0, u1, v1)
+PEOPLE_0000 = [(249, 218, 286, 311), (499, 158, 531, 234), (640, 240, 685, 322)]
+
+
+def _rgb(path):
+    return np.ascontiguousarray(cv2.imread(str(path))[:, :, ::-1])
+
+
+def _iou(a, b):
+    iw = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    ih = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = iw * ih
+    return inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
+
+
+def _found(boxes, truth, iou=0.4):
+    return sum(any(_iou((b.u0, b.v0, b.u1, b.v1), t) >= iou for b in boxes) for t in truth)
+
+
+@pytest.fixture(scope="module")
+def ssd():
+    return SsdLiteDetector()
+
+
+def test_ssdlite_finds_people_in_real_photographs(ssd, real_images):
+    total = 0
+    for name in ("vtest_0000.jpg", "vtest_0150.jpg", "vtest_0300.jpg"):
+        boxes = ssd.detect(_rgb(real_images / name))
+        assert len(boxes) >= 2, name
+        for b in boxes:  # upright people, a few tens of pixels tall in this scene
+            assert 40 <= b.v1 - b.v0 <= 200 and (b.v1 - b.v0) > 1.3 * (b.u1 - b.u0)
+            assert 0.0 <= b.score <= 1.0
+        total += len(boxes)
+    assert total >= 10
+    assert _found(ssd.detect(_rgb(real_images / "vtest_0000.jpg")), PEOPLE_0000[:2]) == 2
+
+
+def test_hog_finds_people_in_real_photographs(real_images):
+    hog = HogDetector()
+    boxes = hog.detect(_rgb(real_images / "vtest_0000.jpg"))
+    assert _found(boxes, PEOPLE_0000, iou=0.3) >= 2
+    assert len(hog.detect(_rgb(real_images / "vtest_0150.jpg"))) >= 3
+
+
+def test_panorama_seam_person_is_whole(ssd, real_images):
+    img = _rgb(real_images / "vtest_0000.jpg")
+    person = img[200:330, 235:300]
+    pano = np.full((480, 960, 3), 128, np.uint8)
+    big = cv2.resize(person, (130, 260))
+    pano[110:370, 895:960] = big[:, :65]  # right half of the figure at the right edge ...
+    pano[110:370, 0:65] = big[:, 65:]  # ... left half wraps to the left edge
+    boxes = HogDetector(upscale=1.0).detect(pano)
+    seam = [b for b in boxes if b.u0 < 0 or b.u1 > 960]
+    assert boxes, "the person across the seam should be found once it is wrap-padded"
+    assert seam and all(-130 < b.u0 < 960 for b in seam)
+
+
+def test_detector_errors_name_the_option():
+    with pytest.raises(UsageError, match="--weights"):
+        make_detector("yolo")
+    with pytest.raises(UsageError, match="--onnx"):
+        make_detector("onnx")
+    with pytest.raises(UsageError, match="one of"):
+        make_detector("rcnn")
+    with pytest.raises(UsageError, match="RGB uint8"):
+        HogDetector().detect(np.zeros((10, 10), np.uint8))
+
+
+def test_decode_yolo_v8_layout():
+    out = np.zeros((1, 6, 8), np.float32)  # 4 box + 2 classes, 8 candidates (real heads have 8400)
+    out[0, :, 0] = [100, 100, 20, 60, 0.9, 0.1]
+    out[0, :, 1] = [50, 50, 10, 10, 0.1, 0.8]
+    boxes = decode_yolo(out, person_class=0, threshold=0.5)
+    assert boxes == [(90.0, 70.0, 110.0, 130.0, pytest.approx(0.9))]
+    v5 = np.zeros((1, 8, 7), np.float32)  # YOLOv5: [1, N, 5 + C]
+    v5[0, 0] = [100, 100, 20, 60, 0.9, 0.9, 0.1]
+    assert decode_yolo(v5, 0, 0.5) == [(90.0, 70.0, 110.0, 130.0, pytest.approx(0.81))]
+
+
+def _scan_with_legs(legs, beams=720):
+    a = -np.pi + np.arange(beams) * 2 * np.pi / beams
+    d = np.stack([np.cos(a), np.sin(a)], axis=1)
+    r = np.full(beams, 6.0)  # a round room
+    for cx, cy, rad in legs:
+        proj = d @ np.array([cx, cy])
+        perp2 = cx * cx + cy * cy - proj ** 2
+        hit = (perp2 < rad * rad) & (proj > 0)
+        t = np.where(hit, proj - np.sqrt(np.maximum(rad * rad - perp2, 0)), np.inf)
+        r = np.minimum(r, t)
+    return r.astype(np.float32)
+
+
+def test_lidar_pairs_legs_into_one_person():
+    r = _scan_with_legs([(2.0, 0.09, 0.06), (2.0, -0.09, 0.06), (-1.0, 2.5, 0.06), (-1.2, 2.5, 0.06)])
+    dets = detect_people(r, -np.pi, 2 * np.pi / 720, 0.1, 12.0)
+    legs = sorted((d for d in dets if d.kind == "legs"), key=lambda d: d.x, reverse=True)
+    assert len(legs) == 2
+    assert np.hypot(legs[0].x - 2.0, legs[0].y) < 0.06
+    assert np.hypot(legs[1].x + 1.1, legs[1].y - 2.5) < 0.06
+    assert not [d for d in dets if d.kind == "body"]
+
+
+def test_lidar_ignores_walls_and_wraps_the_seam():
+    r = _scan_with_legs([(-2.0, 0.09, 0.06), (-2.0, -0.09, 0.06)])  # behind the robot: beams 0 and 719
+    dets = detect_people(r, -np.pi, 2 * np.pi / 720, 0.1, 12.0)
+    assert [d.kind for d in dets] == ["legs"]
+    assert abs(dets[0].x + 2.0) < 0.06
+
+
+def test_tracker_keeps_identity_through_occlusion_and_smooths():
+    tr = MultiTracker()
+    rng = np.random.default_rng(0)
+    for k in range(60):  # 6 s at 10 Hz, two people crossing paths, with a 0.8 s gap
+        t = int(k * 1e8)
+        meas = []
+        if not 25 <= k < 33:
+            meas.append(Measurement(np.array([0.1 * k, 0.0]) + rng.normal(0, 0.05, 2), np.eye(2) * 0.0025, "lidar"))
+        meas.append(Measurement(np.array([6.0 - 0.1 * k, 1.0]) + rng.normal(0, 0.05, 2), np.eye(2) * 0.0025, "lidar"))
+        tr.step(t, meas)
+    tracks = tr.finish()
+    assert len(tracks) == 2
+    xs, _ = rts_smooth(tracks[0].history)
+    assert np.allclose(xs[10:-10, 2], 1.0, atol=0.25)  # smoothed speed ~1 m/s
+    assert all(len(t.history) >= 55 for t in tracks)
