@@ -311,7 +311,6 @@ def convert(
     bar = _progress_bar(progress, total=sum(_size(files) for files in recordings))
     try:
         for eid, files in zip(ids, recordings):
-            digests = [file_digest(p) for p in files]
             task = EpisodeTask(
                 episode_id=eid,
                 sources=[str(p) for p in files],
@@ -320,23 +319,35 @@ def convert(
                 topic_overrides=dict(topics or {}),
                 labels={**_sidecar_labels(files), **(labels or {})},
                 options=options,
-                source_digests=digests,
             )
             existing = manifest["episodes"].get(eid)
-            if (
-                existing
-                and existing.get("status") == "complete"
-                and existing.get("task_key") == task.key()
-                and (root / EPISODES_DIR / eid).is_dir()
-            ):
-                outcomes.append(EpisodeOutcome(eid, task.sources, "skipped", "already converted from the same bytes"))
-                bar.update(_size(files))
-                continue
+            if _may_be_unchanged(existing, files) and (root / EPISODES_DIR / eid).is_dir():
+                # same paths, sizes and mtimes: hash to be sure the bytes are the same
+                task.source_digests = [file_digest(p) for p in files]
+                if existing.get("task_key") == task.key():
+                    outcomes.append(EpisodeOutcome(eid, task.sources, "skipped", "already converted from the same bytes"))
+                    bar.update(_size(files))
+                    continue
+            # otherwise the task hashes its sources itself, alongside the conversion
             tasks.append(task)
         outcomes.extend(_run_tasks(root, tasks, workers, keep_going, bar))
     finally:
         bar.close()
     return ConvertReport(root, outcomes)
+
+
+def _may_be_unchanged(entry: dict | None, files: list[Path]) -> bool:
+    if not entry or entry.get("status") != "complete":
+        return False
+    recorded = entry.get("sources", [])
+    if len(recorded) != len(files):
+        return False
+    for rec, p in zip(recorded, files):
+        st = p.stat()
+        size = _size([p])
+        if rec.get("path") != str(p.resolve()) or rec.get("size") != size or rec.get("mtime_ns") != st.st_mtime_ns:
+            return False
+    return True
 
 
 def _size(files: list[Path]) -> int:
@@ -353,6 +364,11 @@ def _progress_bar(enabled: bool, total: int):
 
 
 def _failure_entry(task: EpisodeTask, reason: str) -> dict:
+    if not task.source_digests:
+        try:
+            task.source_digests = [file_digest(Path(p)) for p in task.sources]
+        except OSError:
+            task.source_digests = []
     return {
         "episode_id": task.episode_id,
         "status": "failed",
@@ -367,7 +383,7 @@ def _run_tasks(root: Path, tasks: list[EpisodeTask], workers: int, keep_going: b
     outcomes: list[EpisodeOutcome] = []
 
     def done(task: EpisodeTask, meta: dict | None, err: HuronError | None, seconds: float) -> None:
-        size = sum(d["size"] for d in task.source_digests)
+        size = _size([Path(p) for p in task.sources])
         if err is None:
             _record(root, meta)
             outcomes.append(EpisodeOutcome(task.episode_id, task.sources, "converted", seconds=seconds, bytes=size, warnings=meta.get("warnings", [])))
@@ -377,7 +393,7 @@ def _run_tasks(root: Path, tasks: list[EpisodeTask], workers: int, keep_going: b
 
     if workers <= 1 or len(tasks) <= 1:
         for task in tasks:
-            size = sum(d["size"] for d in task.source_digests)
+            size = _size([Path(p) for p in task.sources])
             reported = [0]
 
             def progress(frac, size=size, reported=reported):
@@ -418,7 +434,7 @@ def _run_tasks(root: Path, tasks: list[EpisodeTask], workers: int, keep_going: b
                     if not keep_going:
                         stop = True
                         queue.clear()
-                bar.update(sum(d["size"] for d in task.source_digests))
+                bar.update(_size([Path(p) for p in task.sources]))
     return outcomes
 
 

@@ -14,6 +14,7 @@ import json
 import os
 import struct
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -220,6 +221,12 @@ def run_episode_task(task: EpisodeTask, progress: Callable[[float], None] | None
     staging = root / STAGING_DIR / f"{task.episode_id}.{os.getpid()}.{time.time_ns()}"
     final = root / EPISODES_DIR / task.episode_id
     started = time.perf_counter()
+    hashing = None
+    if not task.source_digests:
+        # hash the sources on the other core while converting (hashlib releases the GIL)
+        pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="source-sha256")
+        hashing = pool.submit(lambda: [file_digest(Path(s)) for s in task.sources])
+        pool.shutdown(wait=False)
     try:
         staging.mkdir(parents=True)
         (staging / IMAGES_DIR).mkdir()
@@ -227,6 +234,10 @@ def run_episode_task(task: EpisodeTask, progress: Callable[[float], None] | None
         with open_recording([Path(s) for s in task.sources], recover=task.options.recover) as rec:
             bindings = resolve_roles(rec, profile, task.topic_overrides or None)
             meta = _convert_into(staging, task, rec, profile, bindings, progress)
+        if hashing is not None:
+            task.source_digests = hashing.result()
+        meta["sources"] = task.source_digests
+        meta["task_key"] = task.key()
         meta["files"] = inventory(staging, meta.pop("_digests"))
         meta["seconds"] = round(time.perf_counter() - started, 3)
         write_json_atomic(staging / EPISODE_META, meta)
@@ -428,8 +439,6 @@ def _convert_into(staging: Path, task: EpisodeTask, rec, profile, bindings, prog
     return {
         "episode_id": task.episode_id,
         "status": "complete",
-        "sources": task.source_digests,
-        "task_key": task.key(),
         "tool_version": __version__,
         "kind": rec.kind,
         "start_ns": int(rec.start_ns),

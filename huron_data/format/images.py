@@ -39,6 +39,7 @@ _MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, l
 # opcode, length, start, end, uncompressed size, crc (0: not computed), compression "" (length 0), records length
 _CHUNK_HEAD = struct.Struct("<BQQQQIIQ")
 _PAIR = struct.Struct("<QQ")
+_SYNC_EVERY = 64 * 1024 * 1024
 
 
 def serialize_compressed_image_ros1(stamp_ns: int, frame_id: str, fmt: str, data, seq: int = 0) -> tuple[bytes, int]:
@@ -71,6 +72,8 @@ class ImageFileWriter:
         self._file = open(self.path, "wb", buffering=0)
         self._pos = 0
         self._hasher = _BackgroundHash()
+        self._syncer = _BackgroundSync(self._file.fileno())
+        self._unsynced = 0
         self._chunk: list = []
         self._chunk_len = 0
         self._chunk_index_records: list[tuple[int, int]] = []  # (log_time, offset in chunk records)
@@ -96,6 +99,10 @@ class ImageFileWriter:
         self._file.write(data)
         self._hasher.update(data)
         self._pos += len(data)
+        self._unsynced += len(data)
+        if self._unsynced >= _SYNC_EVERY:
+            self._syncer.request()
+            self._unsynced = 0
 
     def add(self, t_ns: int, stamp_ns: int, fmt: str, data) -> None:
         raw, payload_offset = serialize_compressed_image_ros1(stamp_ns, self.frame_id, fmt, data, seq=self._count)
@@ -182,6 +189,7 @@ class ImageFileWriter:
         Footer(summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=0).write(rb)
         rb.write(MCAP0_MAGIC)
         self._emit(rb.end())
+        self._syncer.stop()
         os.fsync(self._file.fileno())
         self._file.close()
         self.sha256 = self._hasher.hexdigest()
@@ -197,6 +205,7 @@ class ImageFileWriter:
 
     def abort(self) -> None:
         if not self._closed:
+            self._syncer.stop()
             self._file.close()
             self._hasher.hexdigest()
             self._closed = True
@@ -212,6 +221,37 @@ class ImageFileWriter:
             self.close()
         else:
             self.abort()
+
+
+class _BackgroundSync:
+    """Flushes written data to disk in a worker thread while writing goes on, so the
+    final fsync that makes an episode durable has little left to do."""
+
+    def __init__(self, fd: int):
+        self._fd = fd
+        self._wanted = threading.Event()
+        self._done = False
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self) -> None:
+        while True:
+            self._wanted.wait()
+            self._wanted.clear()
+            if self._done:
+                return
+            try:
+                os.fdatasync(self._fd)
+            except OSError:
+                return  # the final fsync on close reports real errors
+
+    def request(self) -> None:
+        self._wanted.set()
+
+    def stop(self) -> None:
+        self._done = True
+        self._wanted.set()
+        self._t.join()
 
 
 class _BackgroundHash:

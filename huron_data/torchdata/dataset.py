@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 import torch
 import torch.utils.data
+from torch.utils.data import default_collate
 
 from huron_data.errors import DatasetError, UsageError
 from huron_data.format.reader import Dataset
@@ -29,6 +30,30 @@ from huron_data.torchdata.mixing import MixedBatchSampler
 from huron_data.torchdata.options import LAYOUTS, SPLITS, TASKS, assign_splits, make_options, split_mask, verify_str_arg
 from huron_data.torchdata.policy import PolicyIndex
 from huron_data.torchdata.predictor import RealPredictorIndex, SimPredictorIndex, warn_missing_pedestrians
+
+
+IMAGE_KEYS = ("image", "context", "goal_image")
+
+
+def scale_images(x: torch.Tensor, layout: str) -> torch.Tensor:
+    """uint8 images of ``image_dtype="uint8"`` as the float32 values of ``layout`` (on any device)."""
+    scale, offset = layouts.IMAGE_SCALING[verify_str_arg(layout, "layout", LAYOUTS)]
+    return x.to(torch.float32).mul_(scale).add_(offset)
+
+
+def _scaled_stack(items: list[torch.Tensor], scale: float, offset: float) -> torch.Tensor:
+    shape = (len(items), *items[0].shape)
+    if torch.utils.data.get_worker_info() is not None:
+        elem = torch.empty(0, dtype=torch.float32)
+        storage = elem._typed_storage()._new_shared(int(np.prod(shape)), device="cpu")
+        out = elem.new(storage).resize_(*shape)
+    else:
+        out = torch.empty(shape, dtype=torch.float32)
+    for o, t in zip(out, items):
+        torch.mul(t, scale, out=o)
+        if offset:
+            o.add_(offset)
+    return out
 
 
 def _cv2_single_thread() -> None:
@@ -176,14 +201,14 @@ class TorchDataset(torch.utils.data.Dataset):
         bgr += self._read_images(ids[lab["goal_episode"]], [lab["goal_row"]])
         out: dict = {}
         if self.layout == "sacson":
-            out["image"] = torch.from_numpy(layouts.sacson_images(bgr))
+            out["image"] = torch.from_numpy(layouts.sacson_images(bgr, self.options.image_dtype))
             out["goal_pose"] = torch.from_numpy(layouts.pose_to_camera_4x4(lab["goal_pose"]))
             out["future_traj"] = torch.from_numpy(layouts.flatten_xz(lab["future_poses"][:, :2]))
             out["vw"] = torch.from_numpy(np.ascontiguousarray(lab["velocities"].reshape(-1)))
             out["ped_past"] = torch.from_numpy(layouts.flatten_xz(lab["ped_past"][::-1]))
             out["robot_past"] = torch.from_numpy(layouts.flatten_xz(lab["robot_past"][::-1]))
         else:
-            imgs = layouts.default_images(bgr)
+            imgs = layouts.default_images(bgr, self.options.image_dtype)
             out["context"] = torch.from_numpy(imgs[:-1])
             out["goal_image"] = torch.from_numpy(imgs[-1])
             out["goal_pose"] = torch.from_numpy(lab["goal_pose"])
@@ -210,6 +235,20 @@ class TorchDataset(torch.utils.data.Dataset):
         return MixedBatchSampler(self.lengths[0], self.lengths[1], batch_size, ratio=self.mix_ratio,
                                  seed=self.options.seed if seed is None else seed, num_batches=num_batches,
                                  num_replicas=num_replicas, rank=rank)
+
+    def collate(self, samples: list[dict]) -> dict:
+        """``default_collate``, and with ``image_dtype="uint8"`` the images scaled to float32 once per batch.
+
+        ``DataLoader(tds, batch_sampler=..., collate_fn=tds.collate)`` then yields the same float
+        tensors as ``image_dtype="float32"`` while each sample carries a quarter of the bytes; in a
+        worker the float batch is written straight into shared memory, as ``default_collate`` does.
+        """
+        keys = [k for k in IMAGE_KEYS if samples and k in samples[0]] if self.options.image_dtype == "uint8" else []
+        images = {k: [s[k] for s in samples] for k in keys}
+        batch = default_collate([{k: v for k, v in s.items() if k not in images} for s in samples])
+        for k, items in images.items():
+            batch[k] = _scaled_stack(items, *layouts.IMAGE_SCALING[self.layout])
+        return batch
 
     @staticmethod
     def worker_init_fn(worker_id: int) -> None:

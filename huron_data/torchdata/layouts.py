@@ -55,8 +55,11 @@ def _planes_rgb(img_bgr: np.ndarray):
     return r, g, b
 
 
-def sacson_images(images_bgr: list[np.ndarray]) -> np.ndarray:
-    """Decoded BGR images [H, W, 3] (any size) as float32 [6 * len, 128, 128] in [-1, 1], front then back half each."""
+def sacson_images(images_bgr: list[np.ndarray], dtype: str = "float32") -> np.ndarray:
+    """Decoded BGR images [H, W, 3] (any size) as float32 [6 * len, 128, 128] in [-1, 1], front then back half each.
+
+    ``dtype="uint8"`` returns the same layout unscaled (0..255); :func:`scale_images` scales it later.
+    """
     w, h = SACSON_SIZE
     q = w // 4
     u = np.empty((len(images_bgr), 2, 3, h, w // 2), dtype=np.uint8)
@@ -67,14 +70,20 @@ def sacson_images(images_bgr: list[np.ndarray]) -> np.ndarray:
             u[i, 0, c] = plane[:, q : 3 * q]  # front: columns [W/4, 3W/4), forward at W/2
             u[i, 1, c, :, :q] = plane[:, 3 * q :]  # back: [3W/4, W) then [0, W/4)
             u[i, 1, c, :, q:] = plane[:, :q]
-    out = u.reshape(len(images_bgr) * 6, h, w // 2).astype(np.float32)
+    u = u.reshape(len(images_bgr) * 6, h, w // 2)
+    if dtype == "uint8":
+        return u
+    out = u.astype(np.float32)
     out *= np.float32(1.0 / 127.5)
     out -= np.float32(1.0)
     return out
 
 
-def default_images(images_bgr: list[np.ndarray]) -> np.ndarray:
-    """Decoded BGR images [H, W, 3] as float32 RGB [n, 3, H, W] in [0, 1], at the size of the first one."""
+def default_images(images_bgr: list[np.ndarray], dtype: str = "float32") -> np.ndarray:
+    """Decoded BGR images [H, W, 3] as float32 RGB [n, 3, H, W] in [0, 1], at the size of the first one.
+
+    ``dtype="uint8"`` returns them unscaled (0..255).
+    """
     h, w = images_bgr[0].shape[:2]
     u = np.empty((len(images_bgr), 3, h, w), dtype=np.uint8)
     for i, img in enumerate(images_bgr):
@@ -82,6 +91,12 @@ def default_images(images_bgr: list[np.ndarray]) -> np.ndarray:
             img = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
         for c, plane in enumerate(_planes_rgb(img)):
             u[i, c] = plane
+    if dtype == "uint8":
+        return u
     out = u.astype(np.float32)
     out *= np.float32(1.0 / 255.0)
     return out
+
+
+# layout -> (scale, offset) taking uint8 pixels p to the float values p * scale + offset
+IMAGE_SCALING = {"sacson": (1.0 / 127.5, -1.0), "default": (1.0 / 255.0, 0.0)}

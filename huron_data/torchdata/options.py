@@ -44,6 +44,7 @@ class TorchOptions:
     sim_root: str | None = None  # predictor only: social force simulation directory (`huron-data simulate -o`)
     sim_ratio: float = 0.5  # predictor: share of simulated samples in each batch when sim_root is given
     camera: str = "spherical"
+    image_dtype: str = "float32"  # policy images: "float32" (scaled) or "uint8" (scaled later: collate / scale_images)
     ped_max_distance: float = 10.0  # m: pedestrians farther from the robot are ignored (released code clamps at 10 m)
     min_displacement: float = 0.3  # m over the window: a pedestrian moving less ...
     min_speed: float = 0.2  # m/s mean speed over the window: ... and slower than this is stationary
@@ -58,7 +59,8 @@ class TorchOptions:
 
 
 PREDICTOR_ONLY = {"sim_root", "sim_ratio"}
-POLICY_ONLY = {"context", "goal_range", "chain_ratio", "chain_nm", "chain_samples"}
+POLICY_ONLY = {"context", "goal_range", "chain_ratio", "chain_nm", "chain_samples", "image_dtype"}
+IMAGE_DTYPES = ("float32", "uint8")
 
 
 def _is_int(v) -> bool:
@@ -122,6 +124,8 @@ def make_options(task: str, layout: str, options: dict) -> TorchOptions:
         v = getattr(o, name)
         if not _is_real(v) or v < 0:
             problems.append(f"{name} must be a number >= 0, got {v!r}")
+    if o.image_dtype not in IMAGE_DTYPES:
+        problems.append(f"image_dtype must be one of {', '.join(map(repr, IMAGE_DTYPES))}, got {o.image_dtype!r}")
     if not isinstance(o.camera, str):
         problems.append(f"camera must be a camera role such as 'spherical', got {o.camera!r}")
     if problems:

@@ -25,7 +25,6 @@ class ChainResult:
     dropped_matches: int = 0
     episodes_without_tags: list[str] = field(default_factory=list)
     episodes_without_camera: list[str] = field(default_factory=list)
-    passes_without_anchor: int = 0
 
 
 def _environments(ds) -> dict[str, str]:
@@ -53,7 +52,6 @@ def compute_chain(ds, options: ChainOptions, progress: bool = False) -> ChainRes
 
     cols: dict[str, list] = {c: [] for c in ANCHOR_COLUMNS}
     no_tags, no_camera = [], []
-    skipped_passes = 0
     known_cameras = ds.cameras()
     if ds.episode_ids and options.camera not in known_cameras:
         raise UsageError(
@@ -80,7 +78,7 @@ def compute_chain(ds, options: ChainOptions, progress: bool = False) -> ChainRes
     index = ChainIndex.from_tables(ds.episode_ids, anchors, {"match_id": np.arange(len(result)), **result.columns}, frames, options)
     return ChainResult(
         anchors=anchors, matches=matches_table(result, index.n_valid), dropped_matches=result.dropped,
-        episodes_without_tags=no_tags, episodes_without_camera=no_camera, passes_without_anchor=skipped_passes,
+        episodes_without_tags=no_tags, episodes_without_camera=no_camera,
     )
 
 
