@@ -57,7 +57,7 @@ def make_big_bag(path: Path, size_gb: float) -> Path:
     sph = _jpeg_variants((1920, 960), 24)
     fis = _jpeg_variants((640, 480), 24)
     per_second = 15 * (np.mean([len(j) for j in sph]) + np.mean([len(j) for j in fis]))
-    seconds = int(size_gb * 1.03e9 / per_second) + 1
+    seconds = int(size_gb * 1.06e9 / per_second) + 1
     tmp = path.with_suffix(".part")
     tmp.unlink(missing_ok=True)
     start = 1_700_000_000_000_000_000
@@ -147,44 +147,62 @@ def random_reads(bag: Path, dataset: Path, n: int = 200, seed: int = 0) -> tuple
     return ds_rate, bag_rate
 
 
+def _median_run(cmd: list[str], out: Path, repeat: int) -> tuple[float, float]:
+    """Median wall time and max peak RSS over ``repeat`` runs, each from a synced, warm page cache."""
+    times, rss = [], []
+    for _ in range(repeat):
+        shutil.rmtree(out, ignore_errors=True)
+        os.sync()  # no writeback of an earlier run may disturb this one
+        t, r = _measure([*cmd])
+        times.append(t)
+        rss.append(r)
+    times.sort()
+    return times[len(times) // 2], max(rss)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=float, nargs="+", default=None, help="recording sizes in GB (default 1)")
     ap.add_argument("--size-gb", type=float, default=1.0)
+    ap.add_argument("--repeat", type=int, default=3, help="runs per tool; the median is reported")
     ap.add_argument("--workdir", type=Path, default=Path(tempfile.gettempdir()) / "huron_bench")
-    ap.add_argument("--keep", action="store_true", help="keep the outputs")
+    ap.add_argument("--skip-resize", action="store_true", help="leave out the --image-size run")
     args = ap.parse_args()
     sizes = args.sizes or [args.size_gb]
     args.workdir.mkdir(parents=True, exist_ok=True)
     huron = [sys.executable, "-c", "from cli.main import main; main()"]
     rows = []
+    reads = []
     for size in sizes:
         bag = make_big_bag(args.workdir / f"big_{size:g}gb.bag", size)
         mb = bag.stat().st_size / 1e6
         _drop_caches_hint(bag)
-        out_rb = args.workdir / f"rosbags_out_{size:g}"
-        out_h = args.workdir / f"huron_out_{size:g}"
-        out_hs = args.workdir / f"huron_small_{size:g}"
-        for d in (out_rb, out_h, out_hs):
-            shutil.rmtree(d, ignore_errors=True)
-        t_rb, rss_rb = _measure(["rosbags-convert", "--src", str(bag), "--dst", str(out_rb), "--dst-storage", "mcap"])
-        t_h, rss_h = _measure([*huron, "convert", str(bag), "-o", str(out_h), "-q"])
-        t_hs, rss_hs = _measure([*huron, "convert", str(bag), "-o", str(out_hs), "-q", "--image-size", "spherical=256x128,fisheye=160x120"])
-        ds_rate, bag_rate = random_reads(bag, out_h)
-        rows.append((size, mb, t_rb, rss_rb, t_h, rss_h, t_hs, rss_hs, ds_rate, bag_rate))
-        if not args.keep:
-            for d in (out_rb, out_hs):
-                shutil.rmtree(d, ignore_errors=True)
-    print(f"\nconvert benchmark (image-heavy ROS 1 bag; {os.cpu_count()} cores)\n")
-    print(f"{'input':>8} | {'tool':<34} | {'s':>7} | {'MB/s':>7} | {'x rosbags':>9} | {'peak RSS MB':>11}")
-    print("-" * 92)
-    for size, mb, t_rb, rss_rb, t_h, rss_h, t_hs, rss_hs, _, _ in rows:
-        print(f"{mb:7.0f}M | {'rosbags-convert --dst-storage mcap':<34} | {t_rb:7.1f} | {mb / t_rb:7.1f} | {1.0:9.2f} | {rss_rb:11.0f}")
-        print(f"{'':>8} | {'huron-data convert':<34} | {t_h:7.1f} | {mb / t_h:7.1f} | {t_rb / t_h:9.2f} | {rss_h:11.0f}")
-        print(f"{'':>8} | {'huron-data convert --image-size':<34} | {t_hs:7.1f} | {mb / t_hs:7.1f} | {t_rb / t_hs:9.2f} | {rss_hs:11.0f}")
+        out = args.workdir / "out"
+        variants = [
+            ("rosbags-convert --dst-storage mcap", ["rosbags-convert", "--src", str(bag), "--dst", str(out), "--dst-storage", "mcap"]),
+            ("huron-data convert", [*huron, "convert", str(bag), "-o", str(out), "-q"]),
+            ("huron-data convert --no-sha256", [*huron, "convert", str(bag), "-o", str(out), "-q", "--no-sha256"]),
+            ("huron-data convert --no-sha256 --no-fsync", [*huron, "convert", str(bag), "-o", str(out), "-q", "--no-sha256", "--no-fsync"]),
+        ]
+        if not args.skip_resize:
+            variants.append(("huron-data convert --image-size", [*huron, "convert", str(bag), "-o", str(out), "-q", "--image-size", "spherical=256x128,fisheye=160x120"]))
+        base = None
+        for name, cmd in variants:
+            t, rss = _median_run(cmd, out, 1 if "image-size" in name else args.repeat)
+            base = base or t
+            rows.append((mb, name, t, rss, base / t))
+        shutil.rmtree(out, ignore_errors=True)
+        _measure([*huron, "convert", str(bag), "-o", str(out), "-q"])
+        reads.append((mb, *random_reads(bag, out)))
+        shutil.rmtree(out, ignore_errors=True)
+    print(f"\nconvert benchmark: image-heavy ROS 1 bag, {os.cpu_count()} cores, median of {args.repeat} runs (resize: 1 run)\n")
+    print(f"{'input':>8} | {'tool':<44} | {'s':>6} | {'MB/s':>6} | {'x rosbags':>9} | {'peak RSS MB':>11}")
+    print("-" * 102)
+    for mb, name, t, rss, ratio in rows:
+        print(f"{mb:7.0f}M | {name:<44} | {t:6.2f} | {mb / t:6.0f} | {ratio:9.2f} | {rss:11.0f}")
     print("\nrandom full-size image reads (spherical, 1920x960 JPEG)\n")
-    for size, mb, *_, ds_rate, bag_rate in rows:
-        print(f"{mb:7.0f}M | dataset (one pread) {ds_rate:9.0f} frames/s | source bag (rosbags Reader, time window) {bag_rate:7.1f} frames/s | ratio {ds_rate / bag_rate:6.1f}x")
+    for mb, ds_rate, bag_rate in reads:
+        print(f"{mb:7.0f}M | dataset (one pread) {ds_rate:8.0f} frames/s | source bag (rosbags Reader, time window) {bag_rate:7.0f} frames/s | ratio {ds_rate / bag_rate:5.1f}x")
 
 
 if __name__ == "__main__":

@@ -36,8 +36,10 @@ def parse_image_sizes(items) -> dict[str, tuple[int, int]]:
 @click.option("--keep-going", is_flag=True, help="Record a bad recording as a failed episode and go on.")
 @click.option("--recover", is_flag=True, help="Read ROS 1 bags with a broken index by scanning their chunks.")
 @click.option("--no-group-splits", is_flag=True, help="Do not join <name>_<N>.bag files into one recording.")
+@click.option("--no-sha256", is_flag=True, help="Skip the sha256 provenance digest of the sources (resuming still checks their bytes, by xxh3-128).")
+@click.option("--no-fsync", is_flag=True, help="Skip fsync (scratch outputs): still atomic against crashes, not against power loss.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
-def command(inputs, output, profile, topics, labels, image_sizes, workers, keep_going, recover, no_group_splits, quiet):
+def command(inputs, output, profile, topics, labels, image_sizes, workers, keep_going, recover, no_group_splits, no_sha256, no_fsync, quiet):
     """Convert raw recordings (ROS 1 .bag, ROS 2 sqlite3/MCAP, MCAP) into a dataset, one episode per recording.
 
     Re-running skips episodes already converted from the same bytes; an
@@ -47,7 +49,7 @@ def command(inputs, output, profile, topics, labels, image_sizes, workers, keep_
     from huron_data.errors import UsageError as _U
     from huron_data.readers import load_profile
 
-    options = ConvertOptions(image_sizes=parse_image_sizes(image_sizes), recover=recover)
+    options = ConvertOptions(image_sizes=parse_image_sizes(image_sizes), recover=recover, fsync=not no_fsync, source_sha256=not no_sha256)
     prof = load_profile(profile)
     roles = set(getattr(prof, "roles", {}) or {})
     topic_map = parse_key_values(topics, "--topic")

@@ -9,7 +9,7 @@ import click
 
 @click.command("validate")
 @click.argument("dataset", type=click.Path())
-@click.option("--no-checksums", is_flag=True, help="Skip the sha256 check of every file (faster).")
+@click.option("--no-checksums", is_flag=True, help="Skip the checksum (xxh3-128) of every file.")
 def command(dataset, no_checksums):
     """Check schemas, row counts, image locations and checksums; exit 1 listing every problem."""
     from huron_data.format.validate import validate_dataset

@@ -323,7 +323,7 @@ def convert(
             existing = manifest["episodes"].get(eid)
             if _may_be_unchanged(existing, files) and (root / EPISODES_DIR / eid).is_dir():
                 # same paths, sizes and mtimes: hash to be sure the bytes are the same
-                task.source_digests = [file_digest(p) for p in files]
+                task.source_digests = [file_digest(p, sha256=False) for p in files]
                 if existing.get("task_key") == task.key():
                     outcomes.append(EpisodeOutcome(eid, task.sources, "skipped", "already converted from the same bytes"))
                     bar.update(_size(files))
@@ -366,7 +366,7 @@ def _progress_bar(enabled: bool, total: int):
 def _failure_entry(task: EpisodeTask, reason: str) -> dict:
     if not task.source_digests:
         try:
-            task.source_digests = [file_digest(Path(p)) for p in task.sources]
+            task.source_digests = [file_digest(Path(p), sha256=False) for p in task.sources]
         except OSError:
             task.source_digests = []
     return {

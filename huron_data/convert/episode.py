@@ -14,6 +14,7 @@ import json
 import os
 import struct
 import time
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -27,8 +28,8 @@ import pyarrow.parquet as pq
 from huron_data import __version__
 from huron_data.convert.extrinsics import TransformTree
 from huron_data.errors import ConvertError, HuronError
-from huron_data.format.io import fsync_dir, remove_tree, write_json_atomic, write_parquet_atomic
-from huron_data.format.images import ImageFileWriter
+from huron_data.format.io import durability, fsync_dir, remove_tree, write_json_atomic, write_parquet_atomic
+from huron_data.format.images import CHECKSUM_NAME, ImageFileWriter, file_hasher
 from huron_data.format.layout import (
     CAMERA_ROLES,
     EPISODE_META,
@@ -53,9 +54,13 @@ class ConvertOptions:
     pose_tolerance_ns: int = 500_000_000  # no pose interpolation across odometry gaps longer than this
     scan_tolerance_ns: int = 150_000_000  # nearest scan must be this close to a frame
     recover: bool = False
+    fsync: bool = True  # durable against power loss; atomic against crashes either way
+    source_sha256: bool = True  # provenance digest of the sources (identity uses xxh3-128 regardless)
 
     def to_json(self) -> dict:
         d = asdict(self)
+        d.pop("fsync")  # how durably / how documented, not what: not part of an episode's identity
+        d.pop("source_sha256")
         d["image_sizes"] = {k: list(v) for k, v in sorted(self.image_sizes.items())}
         return d
 
@@ -75,7 +80,7 @@ class EpisodeTask:
         """Identity of the work: source bytes, options, profile, overrides, format."""
         h = hashlib.sha256()
         payload = {
-            "sources": [d["sha256"] for d in self.source_digests],
+            "sources": [d[CHECKSUM_NAME] for d in self.source_digests],
             "options": self.options.to_json(),
             "profile": _profile_digest(self.profile),
             "overrides": dict(sorted(self.topic_overrides.items())),
@@ -92,38 +97,50 @@ def _profile_digest(profile: str) -> str:
     return hashlib.sha256(profile_path(profile).read_bytes()).hexdigest()
 
 
-def file_digest(path: Path) -> dict:
-    """Size, mtime and sha256 of a source file (or of every file of a ROS 2 bag directory)."""
+def file_digest(path: Path, sha256: bool = True) -> dict:
+    """Size, mtime, xxh3-128 and (by default) sha256 of a source file, or of every file of a ROS 2 bag directory.
+
+    xxh3-128 identifies the bytes for resuming (it costs nothing next to reading);
+    sha256 is the provenance digest people publish and compare.
+    """
     path = Path(path)
     files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
-    h = hashlib.sha256()
+    fast = file_hasher()
+    slow = hashlib.sha256() if sha256 else None
     size = 0
     for p in files:
         with open(p, "rb") as f:
             while chunk := f.read(8 * 1024 * 1024):
-                h.update(chunk)
+                fast.update(chunk)
+                if slow is not None:
+                    slow.update(chunk)
                 size += len(chunk)
-    return {"path": str(path.resolve()), "name": path.name, "size": size, "mtime_ns": path.stat().st_mtime_ns, "sha256": h.hexdigest()}
+    out = {"path": str(path.resolve()), "name": path.name, "size": size, "mtime_ns": path.stat().st_mtime_ns, CHECKSUM_NAME: fast.hexdigest()}
+    if slow is not None:
+        out["sha256"] = slow.hexdigest()
+    return out
 
 
 def inventory(directory: Path, known: dict[str, str] | None = None) -> dict[str, dict]:
-    """Size and sha256 of every file below ``directory`` (relative paths), for ``validate``.
+    """Size and checksum (xxh3-128) of every file below ``directory`` (relative paths), for ``validate``.
 
-    ``known`` gives digests already computed while writing (the image files).
+    ``known`` gives checksums already computed while writing (the image files).
     """
     known = known or {}
     out = {}
     for p in sorted(q for q in Path(directory).rglob("*") if q.is_file() and q.name != EPISODE_META):
         rel = p.relative_to(directory).as_posix()
-        digest = known.get(rel)
-        if digest is None:
-            h = hashlib.sha256()
-            with open(p, "rb") as f:
-                while chunk := f.read(8 * 1024 * 1024):
-                    h.update(chunk)
-            digest = h.hexdigest()
-        out[rel] = {"size": p.stat().st_size, "sha256": digest}
+        digest = known.get(rel) or file_checksum(p)
+        out[rel] = {"size": p.stat().st_size, CHECKSUM_NAME: digest}
     return out
+
+
+def file_checksum(path: Path) -> str:
+    h = file_hasher()
+    with open(path, "rb") as f:
+        while chunk := f.read(8 * 1024 * 1024):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 # --------------------------------------------------------------------------- messages
@@ -174,25 +191,73 @@ def _raw_image_to_bgr(msg) -> np.ndarray:
     raise ConvertError(f"image encoding {msg.encoding!r} is not supported; record CompressedImage or rgb8/bgr8/mono8 Image")
 
 
+def jpeg_size(data) -> tuple[int, int] | None:
+    """(width, height) from a JPEG's frame header, without decoding it (None if not found)."""
+    mv = memoryview(data)
+    n = len(mv)
+    if n < 4 or mv[0] != 0xFF or mv[1] != 0xD8:
+        return None
+    i = 2
+    while i + 9 < n:
+        if mv[i] != 0xFF:
+            return None
+        marker = mv[i + 1]
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:
+            i += 2
+            continue
+        length = (mv[i + 2] << 8) | mv[i + 3]
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            h = (mv[i + 5] << 8) | mv[i + 6]
+            w = (mv[i + 7] << 8) | mv[i + 8]
+            return w, h
+        i += 2 + length
+    return None
+
+
+_REDUCED = ((8, cv2.IMREAD_REDUCED_COLOR_8), (4, cv2.IMREAD_REDUCED_COLOR_4), (2, cv2.IMREAD_REDUCED_COLOR_2))
+
+
 def _small_copy(payload, size: tuple[int, int], quality: int) -> bytes:
-    """Decode (at reduced resolution where possible), resize with area filtering, re-encode JPEG."""
+    """Decode at reduced resolution where JPEG allows, area-resize, re-encode JPEG."""
     buf = np.frombuffer(payload, dtype=np.uint8)
     w, h = size
-    img = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+    flag = cv2.IMREAD_COLOR
+    dims = jpeg_size(payload)
+    if dims is not None:
+        for factor, reduced in _REDUCED:
+            if dims[0] >= w * factor and dims[1] >= h * factor:
+                flag = reduced
+                break
+    img = cv2.imdecode(buf, flag)
     if img is None:
         raise ConvertError("an image could not be decoded for its training-size copy")
-    reduced = None
-    for factor, flag in ((8, cv2.IMREAD_REDUCED_COLOR_8), (4, cv2.IMREAD_REDUCED_COLOR_4), (2, cv2.IMREAD_REDUCED_COLOR_2)):
-        if img.shape[1] >= w * factor and img.shape[0] >= h * factor:
-            reduced = flag
-            break
-    if reduced is not None:
-        img = cv2.imdecode(buf, reduced)
-    small = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
+    small = img if img.shape[1] == w and img.shape[0] == h else cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
     ok, out = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, quality])
     if not ok:
         raise ConvertError("JPEG encoding of a training-size copy failed")
     return out.tobytes()
+
+
+class _SmallCopies:
+    """Makes training-size copies on a small thread pool (OpenCV releases the GIL) and
+    adds them to their file in frame order."""
+
+    def __init__(self, writer: ImageFileWriter, size: tuple[int, int], quality: int, pool: ThreadPoolExecutor):
+        self.writer, self.size, self.quality, self.pool = writer, size, quality, pool
+        self.pending: deque = deque()
+
+    def add(self, t_ns: int, stamp_ns: int, payload) -> None:
+        self.pending.append((t_ns, stamp_ns, self.pool.submit(_small_copy, payload, self.size, self.quality)))
+        while len(self.pending) > 16:
+            self._drain_one()
+
+    def _drain_one(self) -> None:
+        t_ns, stamp_ns, fut = self.pending.popleft()
+        self.writer.add(t_ns, stamp_ns, "jpeg", fut.result())
+
+    def finish(self) -> None:
+        while self.pending:
+            self._drain_one()
 
 
 class _StreamState:
@@ -215,6 +280,11 @@ def run_episode_task(task: EpisodeTask, progress: Callable[[float], None] | None
     Raises :class:`HuronError` subclasses for bad input; the staging directory is
     removed on any failure.
     """
+    with durability(task.options.fsync):
+        return _run_episode_task(task, progress)
+
+
+def _run_episode_task(task: EpisodeTask, progress: Callable[[float], None] | None) -> dict:
     from huron_data.readers import load_profile, open_recording, resolve_roles
 
     root = Path(task.dataset_root)
@@ -224,8 +294,8 @@ def run_episode_task(task: EpisodeTask, progress: Callable[[float], None] | None
     hashing = None
     if not task.source_digests:
         # hash the sources on the other core while converting (hashlib releases the GIL)
-        pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="source-sha256")
-        hashing = pool.submit(lambda: [file_digest(Path(s)) for s in task.sources])
+        pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="source-digest")
+        hashing = pool.submit(lambda: [file_digest(Path(s), task.options.source_sha256) for s in task.sources])
         pool.shutdown(wait=False)
     try:
         staging.mkdir(parents=True)
@@ -291,6 +361,8 @@ def _convert_into(staging: Path, task: EpisodeTask, rec, profile, bindings, prog
             small_writers[cam] = ImageFileWriter(
                 staging / IMAGES_DIR / f"{cam}_{w}x{h}.mcap", f"{bindings[cam].topic}/{w}x{h}", frame_id
             )
+    pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="small-copies") if small_writers else None
+    small_copies = {cam: _SmallCopies(w, opts.image_sizes[cam], opts.jpeg_quality, pool) for cam, w in small_writers.items()}
     tf_static_edges: list[dict] = []
     ar_raw: list[tuple] = []
     states: dict[str, _StreamState] = {}
@@ -314,7 +386,7 @@ def _convert_into(staging: Path, task: EpisodeTask, rec, profile, bindings, prog
                     progress(frac)
                     last_progress = frac
             if role in CAMERA_ROLES:
-                stamp, fmt = _write_image(msg, rec, image_writers[role], small_writers.get(role), opts.image_sizes.get(role), opts)
+                stamp, fmt = _write_image(msg, rec, image_writers[role], small_copies.get(role), opts)
                 rows = frame_rows[role]
                 rows["t_ns"].append(msg.t_ns)
                 rows["stamp_ns"].append(stamp)
@@ -383,14 +455,20 @@ def _convert_into(staging: Path, task: EpisodeTask, rec, profile, bindings, prog
                     )
             if role in ("odometry", "scan", "bumper", "ar_tags"):
                 _note_stamp(st, stamp)
+        for copies in small_copies.values():
+            copies.finish()
+        if pool is not None:
+            pool.shutdown(wait=True)
         image_locations = {cam: w.close() for cam, w in image_writers.items()}
         small_locations = {cam: w.close() for cam, w in small_writers.items()}
         digests = {
-            w.path.relative_to(staging).as_posix(): w.sha256 for w in [*image_writers.values(), *small_writers.values()]
+            w.path.relative_to(staging).as_posix(): w.checksum for w in [*image_writers.values(), *small_writers.values()]
         }
     except BaseException:
         for w in list(image_writers.values()) + list(small_writers.values()):
             w.abort()
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
         for w in writers.values():
             w.abort()
         raise
@@ -477,13 +555,13 @@ def _note_stamp(st: _StreamState, stamp) -> None:
     st.last_stamp = stamp
 
 
-def _write_image(msg, rec, writer: ImageFileWriter, small: ImageFileWriter | None, small_size, opts: ConvertOptions):
+def _write_image(msg, rec, writer: ImageFileWriter, small: "_SmallCopies | None", opts: ConvertOptions):
     """Copy one camera message into the image files; returns (stamp_ns, format)."""
     if msg.msgtype.endswith("CompressedImage") and msg.encoding == "ros1":
         stamp, _fid, fmt, off, n = _parse_ros1_compressed_image(msg.rawdata)
-        raw = bytes(msg.rawdata)  # one copy: the reader's buffer is reused
+        raw = msg.rawdata if isinstance(msg.rawdata, bytes) else bytes(msg.rawdata)  # the writer keeps it until written
         writer.add_raw_ros1(msg.t_ns, stamp, raw, off, n)
-        payload = memoryview(raw)[off : off + n]
+        payload = memoryview(raw)[off : off + n] if small is not None else None
         fmt = _image_format(fmt)
     else:
         decoded = rec.deserialize(msg)
@@ -498,7 +576,7 @@ def _write_image(msg, rec, writer: ImageFileWriter, small: ImageFileWriter | Non
             payload, fmt = enc.tobytes(), "jpeg"
         writer.add(msg.t_ns, stamp, fmt, payload)
     if small is not None:
-        small.add(msg.t_ns, stamp, "jpeg", _small_copy(payload, small_size, opts.jpeg_quality))
+        small.add(msg.t_ns, stamp, payload)
     return stamp, fmt
 
 

@@ -9,11 +9,12 @@ message indexes, so the official ``mcap`` tools and Foxglove open them as usual.
 
 from __future__ import annotations
 
-import hashlib
 import os
 import queue
 import struct
 import threading
+
+import xxhash
 from pathlib import Path
 
 from mcap.data_stream import RecordBuilder
@@ -23,6 +24,7 @@ from mcap.writer import MCAP0_MAGIC
 
 from huron_data import __version__
 from huron_data.errors import DatasetError
+from huron_data.format.io import is_durable
 
 COMPRESSED_IMAGE_SCHEMA = "sensor_msgs/CompressedImage"
 COMPRESSED_IMAGE_DEF = (
@@ -71,8 +73,9 @@ class ImageFileWriter:
         self.chunk_size = chunk_size
         self._file = open(self.path, "wb", buffering=0)
         self._pos = 0
-        self._hasher = _BackgroundHash()
-        self._syncer = _BackgroundSync(self._file.fileno())
+        self._hasher = _BackgroundWriter(self._file)
+        self._durable = is_durable()
+        self._syncer = _BackgroundSync(self._file.fileno()) if self._durable else None
         self._unsynced = 0
         self._chunk: list = []
         self._chunk_len = 0
@@ -85,7 +88,7 @@ class ImageFileWriter:
         self._t_min = None
         self._t_max = None
         self._closed = False
-        self.sha256: str | None = None
+        self.checksum: str | None = None
         self._schema = Schema(id=1, name=COMPRESSED_IMAGE_SCHEMA, encoding="ros1msg", data=COMPRESSED_IMAGE_DEF.encode())
         self._channel = Channel(id=1, schema_id=1, topic=topic, message_encoding="ros1", metadata={})
         rb = RecordBuilder()
@@ -96,11 +99,14 @@ class ImageFileWriter:
         self._emit(rb.end())
 
     def _emit(self, data) -> None:
-        self._file.write(data)
-        self._hasher.update(data)
-        self._pos += len(data)
-        self._unsynced += len(data)
-        if self._unsynced >= _SYNC_EVERY:
+        self._emit_parts([data])
+
+    def _emit_parts(self, parts: list) -> None:
+        self._hasher.write(parts)
+        n = sum(len(p) for p in parts)
+        self._pos += n
+        self._unsynced += n
+        if self._syncer is not None and self._unsynced >= _SYNC_EVERY:
             self._syncer.request()
             self._unsynced = 0
 
@@ -138,9 +144,7 @@ class ImageFileWriter:
             _OP_CHUNK, _CHUNK_HEAD.size - 9 + self._chunk_len, self._chunk_start_t, self._chunk_end_t,
             self._chunk_len, 0, 0, self._chunk_len,
         )
-        self._emit(head)
-        for part in self._chunk:
-            self._emit(part)
+        self._emit_parts([head, *self._chunk])
         chunk_length = self._pos - start
         index_start = self._pos
         pairs = b"".join(_PAIR.pack(t, o) for t, o in self._chunk_index_records)
@@ -189,10 +193,11 @@ class ImageFileWriter:
         Footer(summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=0).write(rb)
         rb.write(MCAP0_MAGIC)
         self._emit(rb.end())
-        self._syncer.stop()
-        os.fsync(self._file.fileno())
+        self.checksum = self._hasher.finish()
+        if self._syncer is not None:
+            self._syncer.stop()
+            os.fsync(self._file.fileno())
         self._file.close()
-        self.sha256 = self._hasher.hexdigest()
         self._closed = True
         return self._locations
 
@@ -205,9 +210,10 @@ class ImageFileWriter:
 
     def abort(self) -> None:
         if not self._closed:
-            self._syncer.stop()
+            self._hasher.finish()
+            if self._syncer is not None:
+                self._syncer.stop()
             self._file.close()
-            self._hasher.hexdigest()
             self._closed = True
 
     def locations(self) -> list[tuple[int, int]]:
@@ -254,12 +260,16 @@ class _BackgroundSync:
         self._t.join()
 
 
-class _BackgroundHash:
-    """sha256 of a byte stream, computed in a worker thread fed through a bounded queue."""
+class _BackgroundWriter:
+    """Writes and checksums (xxh3-128) a byte stream in a worker thread fed through a
+    bounded queue: file writes and hashing release the GIL, so they overlap with
+    the reading and parsing of the next messages."""
 
-    def __init__(self, depth: int = 64):
-        self._h = hashlib.sha256()
+    def __init__(self, f, depth: int = 8):
+        self._f = f
+        self._h = file_hasher()
         self._q: queue.Queue = queue.Queue(maxsize=depth)
+        self._error: BaseException | None = None
         self._t = threading.Thread(target=self._run, daemon=True)
         self._t.start()
 
@@ -268,15 +278,45 @@ class _BackgroundHash:
             item = self._q.get()
             if item is None:
                 return
-            self._h.update(item)
+            if self._error is None:
+                try:
+                    _write_all(self._f.fileno(), item)
+                    for part in item:
+                        self._h.update(part)
+                except OSError as err:
+                    self._error = err
 
-    def update(self, data) -> None:
-        self._q.put(data)
+    def write(self, parts: list) -> None:
+        """Queue a list of buffers, written with one writev (one GIL hand-over per chunk, not per image)."""
+        if self._error is not None:
+            raise self._error
+        self._q.put(parts)
 
-    def hexdigest(self) -> str:
+    def finish(self) -> str:
         self._q.put(None)
         self._t.join()
+        if self._error is not None:
+            raise self._error
         return self._h.hexdigest()
+
+
+def _write_all(fd: int, parts: list) -> None:
+    views = [memoryview(p).cast("B") for p in parts if len(p)]
+    while views:
+        n = os.writev(fd, views[:512])
+        while views and n >= len(views[0]):
+            n -= len(views[0])
+            views.pop(0)
+        if n and views:
+            views[0] = views[0][n:]
+
+
+def file_hasher():
+    """The checksum of dataset files (xxh3-128: fast enough to compute while writing)."""
+    return xxhash.xxh3_128()
+
+
+CHECKSUM_NAME = "xxh3_128"
 
 
 def message_data_offsets(path: Path, channel_id: int) -> list[int]:

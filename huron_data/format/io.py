@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -20,7 +21,28 @@ def _public(tmp: str) -> None:
     os.chmod(tmp, 0o666 & ~_UMASK)
 
 
+_DURABLE = True
+
+
+@contextlib.contextmanager
+def durability(enabled: bool):
+    """Within the block, fsync (enabled, the default) or not. Without fsync, renames still
+    make every write atomic against a crash of the process, but not against power loss."""
+    global _DURABLE
+    previous, _DURABLE = _DURABLE, bool(enabled)
+    try:
+        yield
+    finally:
+        _DURABLE = previous
+
+
+def is_durable() -> bool:
+    return _DURABLE
+
+
 def fsync_dir(path: Path) -> None:
+    if not _DURABLE:
+        return
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -29,6 +51,8 @@ def fsync_dir(path: Path) -> None:
 
 
 def fsync_file(path: Path) -> None:
+    if not _DURABLE:
+        return
     with open(path, "rb") as f:
         os.fsync(f.fileno())
 
@@ -44,7 +68,8 @@ def write_json_atomic(path: Path, obj) -> None:
             json.dump(obj, f, indent=2, sort_keys=False, default=_json_default)
             f.write("\n")
             f.flush()
-            os.fsync(f.fileno())
+            if _DURABLE:
+                os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -5,13 +5,13 @@ Every problem is collected, then reported at once.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
 import pyarrow.parquet as pq
 
 from huron_data.errors import DatasetError, SchemaError
+from huron_data.format.images import CHECKSUM_NAME, file_hasher
 from huron_data.format.layout import EPISODE_META, EPISODES_TABLE, STAGING_DIR, episode_dir
 from huron_data.format.manifest import read_manifest
 from huron_data.format.schema import schema_problems, table_spec
@@ -19,8 +19,8 @@ from huron_data.format.schema import schema_problems, table_spec
 _COUNT_OF = {"odometry": "odometry", "scan": "scan", "bumper": "bumper", "ar_detections": "ar_markers", "cmd_vel": "cmd_vel"}
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
+def _checksum(path: Path) -> str:
+    h = file_hasher()
     with open(path, "rb") as f:
         while chunk := f.read(8 * 1024 * 1024):
             h.update(chunk)
@@ -56,8 +56,8 @@ def validate_dataset(root, checksums: bool = True, progress=None) -> list[str]:
                 problems.append(f"{where}: file {rel} is missing")
             elif path.stat().st_size != info["size"]:
                 problems.append(f"{where}: file {rel} has {path.stat().st_size} bytes, expected {info['size']}")
-            elif checksums and _sha256(path) != info["sha256"]:
-                problems.append(f"{where}: file {rel} fails its sha256 checksum (corrupted or modified)")
+            elif checksums and _checksum(path) != info.get(CHECKSUM_NAME):
+                problems.append(f"{where}: file {rel} fails its {CHECKSUM_NAME} checksum (corrupted or modified)")
         counts = meta.get("counts", {})
         for table in meta.get("tables", []):
             path = edir / f"{table}.parquet"

@@ -113,6 +113,7 @@ class Recording:
             "cdr": TypeResolver(ros2_store, tuple(msg_paths)),
         }
         self._embedded_ok: set[int] = set()
+        self._decodable: dict[tuple[str, str], bool] = {}
         for source in sources:
             self.warnings.extend(source.warnings)
             for conn in source.conns:
@@ -211,7 +212,11 @@ class Recording:
         resolver = self._resolvers.get(msg.encoding)
         if resolver is None:
             raise ReaderError(f"topic {msg.topic} in {self.paths[0]} uses encoding {msg.encoding!r}; only ros1 and cdr can be decoded")
-        if resolver.source_of(msg.msgtype, embedded=False) == "unknown" and not self._embedded(msg.topic):
+        key = (msg.encoding, msg.topic)
+        known = self._decodable.get(key)
+        if known is None:
+            known = self._decodable[key] = resolver.source_of(msg.msgtype, embedded=False) != "unknown" or self._embedded(msg.topic)
+        if not known:
             raise ReaderError(
                 f"topic {msg.topic} in {self.paths[0]} has type {msg.msgtype}, whose definition is neither in the recording, "
                 f"nor in the shipped schemas/msg, nor in the ROS type store; pass its .msg with "

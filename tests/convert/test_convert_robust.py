@@ -236,7 +236,7 @@ def test_validate_finds_corruption(tmp_path, capsys):
     (tmp_path / "ds" / "episodes" / "v" / "bumper.parquet").unlink()
     code, _, err = run_cli(["validate", tmp_path / "ds"], capsys)
     assert code == 1
-    assert "spherical.mcap fails its sha256" in err and "bumper.parquet is missing" in err
+    assert "spherical.mcap fails its xxh3_128" in err and "bumper.parquet is missing" in err
     code, _, err = run_cli(["validate", tmp_path / "nothing"], capsys)
     assert code == 1 and "does not exist" in err
 

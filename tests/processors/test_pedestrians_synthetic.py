@@ -24,7 +24,7 @@ PROFILE = Path(__file__).resolve().parents[2] / "schemas" / "profiles" / "huron.
 @pytest.fixture(scope="session")
 def synth_bags(tmp_path_factory):
     out = tmp_path_factory.mktemp("ped_synth")
-    return out, synthesize(out, episodes=2, minutes=1.0, seed=3, workers=2, progress=False)
+    return out, synthesize(out, episodes=2, minutes=1.0, seed=3, workers=1, progress=False)
 
 
 @pytest.fixture(scope="session")

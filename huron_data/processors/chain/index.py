@@ -137,14 +137,22 @@ class ChainIndex:
         return out
 
     def valid_grid(self, m) -> np.ndarray:
-        """[len(m), N_m + 1, N_m + 1] bool: offsets (n_cr, n_gr) with both frames present and the subgoal ahead."""
+        """[len(m), N_m + 1, N_m + 1] bool: offsets (n_cr, n_gr) with both frames present and the subgoal ahead.
+
+        Only T_gt.x is needed: x = a.x + cos(a.yaw) c.x - sin(a.yaw) c.y with a = T_oc[n_cr] and
+        c = T_c_g . T_og[n_gr], so the trigonometry stays on [len(m), N_m + 1].
+        """
         m = np.asarray(m)
-        K = self.nm + 1
-        kc = np.arange(K)[None, :, None]
-        kg = np.arange(K)[None, None, :]
+        a = self.cur_rel[self.match_cur[m]]
+        b = self.T_c_g[m][:, None, :]
+        g = self.goal_rel[self.match_goal[m]]
+        cb, sb = np.cos(b[..., 2]), np.sin(b[..., 2])
+        cx = b[..., 0] + cb * g[..., 0] - sb * g[..., 1]
+        cy = b[..., 1] + sb * g[..., 0] + cb * g[..., 1]
+        ca, sa = np.cos(a[..., 2])[:, :, None], np.sin(a[..., 2])[:, :, None]
         with np.errstate(invalid="ignore"):
-            x = self._compose(m[:, None, None], kc, kg)[..., 0]
-            return (x > self.options.min_ahead_m) & np.isfinite(x)
+            x = a[..., 0][:, :, None] + ca * cx[:, None, :] - sa * cy[:, None, :]
+            return x > self.options.min_ahead_m
 
     # ---------------------------------------------------------------- sampling
     def __len__(self) -> int:
@@ -217,10 +225,15 @@ class ChainIndex:
         for s in range(0, len(self.match_id), _CHUNK):
             m = np.arange(s, min(s + _CHUNK, len(self.match_id)))
             valid = self.valid_grid(m).reshape(len(m), K * K)
-            keys = np.where(valid, rng.random(valid.shape), np.inf)
+            keys = np.where(valid, rng.random(valid.shape, dtype=np.float32), np.float32(np.inf))
             take = min(int(k), K * K)
-            pick = np.argpartition(keys, take - 1, axis=1)[:, :take] if take < K * K else np.tile(np.arange(K * K), (len(m), 1))
-            pick = np.take_along_axis(pick, np.argsort(np.take_along_axis(keys, pick, 1), axis=1), 1)
+            if take == 0:
+                continue
+            if take == 1:
+                pick = np.argmin(keys, axis=1)[:, None]
+            else:
+                pick = np.argpartition(keys, take - 1, axis=1)[:, :take] if take < K * K else np.tile(np.arange(K * K), (len(m), 1))
+                pick = np.take_along_axis(pick, np.argsort(np.take_along_axis(keys, pick, 1), axis=1), 1)
             good = np.isfinite(np.take_along_axis(keys, pick, 1))
             rows = np.broadcast_to(m[:, None], pick.shape)[good]
             flat = pick[good]

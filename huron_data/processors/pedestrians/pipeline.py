@@ -497,7 +497,10 @@ def run_pedestrians(root, options: PedestrianOptions | None = None, *, episodes=
                 record(eid, summ)
             bar.update(1)
     else:
-        with ProcessPoolExecutor(max_workers=min(workers, len(todo))) as pool:
+        import multiprocessing as mp
+
+        # spawn, not fork: a parent that already ran OpenCV (its thread pool) can deadlock forked children
+        with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=mp.get_context("spawn")) as pool:
             futs = {pool.submit(_work, str(ds.root), eid, options, threads): eid for eid in todo}
             for fut in as_completed(futs):
                 eid = futs[fut]

@@ -1,0 +1,91 @@
+"""Benchmark of ``huron-data pedestrians``: detector speed, real-time factor, accuracy against synthetic truth.
+
+    python benchmarks/bench_pedestrians.py [--episodes 4] [--minutes 2] [--workers 2] [--out DIR]
+
+1. frames per second of each camera detector on a 960x480 synthetic panorama (one thread)
+   and of the LiDAR detector per scan;
+2. the whole fused extraction (ssdlite + LiDAR, 3 fps camera, 10 Hz scan) with ``--workers``
+   processes: recorded seconds / wall seconds (target >= 3x on 2 cores);
+3. against the ground truth, in the robot frame at each truth instant (docs/PEDESTRIANS.md):
+   position RMSE (target <= 0.25 m within 5 m), recall within 5 m (>= 0.9),
+   identity switches per 100 matched track-seconds (<= 1), for --detector lidar and fused.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", type=int, default=4)
+    ap.add_argument("--minutes", type=float, default=2.0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=11)
+    ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--skip-fused", action="store_true", help="only the LiDAR extraction (fast)")
+    a = ap.parse_args(argv)
+
+    from huron_data.convert import convert
+    from huron_data.format.reader import Dataset
+    from huron_data.processors.pedestrians import PedestrianOptions, run_pedestrians
+    from huron_data.processors.pedestrians.detectors import HogDetector, SsdLiteDetector
+    from huron_data.processors.pedestrians.evaluate import combine, evaluate_episode
+    from huron_data.processors.pedestrians.lidar import detect_people
+    from huron_data.sim.synth import synthesize
+
+    work = a.out or Path(tempfile.mkdtemp(prefix="bench_ped_"))
+    synth_dir = work / "synth"
+    if not synth_dir.is_dir():
+        synthesize(synth_dir, episodes=a.episodes, minutes=a.minutes, seed=a.seed, workers=a.workers, progress=False)
+    bags = sorted(synth_dir.glob("episode_*.bag"))
+    results = {"episodes": len(bags), "minutes": a.minutes, "workers": a.workers}
+    base = work / "ds"
+    if not base.is_dir():
+        convert(bags, base, progress=False)
+    ds = Dataset(base)
+    e0 = ds.episode_ids[0]
+
+    # 1. detector speed (one thread)
+    cv2.setNumThreads(1)
+    imgs = [ds.image(e0, "spherical", i, decode=True) for i in range(0, 30, 3)]
+    speed = {}
+    for det in (SsdLiteDetector(), HogDetector()):
+        det.detect(imgs[0])
+        t = time.perf_counter()
+        for img in imgs:
+            det.detect(img)
+        speed[det.name] = len(imgs) / (time.perf_counter() - t)
+    scan = ds.table("scan", e0).slice(0, 200).to_pydict()
+    t = time.perf_counter()
+    for k in range(len(scan["t_ns"])):
+        detect_people(scan["ranges"][k], scan["angle_min"][k], scan["angle_increment"][k], scan["range_min"][k],
+                      scan["range_max"][k])
+    speed["lidar_scans"] = len(scan["t_ns"]) / (time.perf_counter() - t)
+    results["fps_one_thread"] = speed
+
+    recorded_s = sum(ds.episode_meta(e).get("duration_s", 0.0) for e in ds.episode_ids)
+    modes = [("lidar", PedestrianOptions(detector="lidar"))]
+    if not a.skip_fused:
+        modes.append(("fused", PedestrianOptions(detector="fused")))
+    for name, opts in modes:
+        t = time.perf_counter()
+        res = run_pedestrians(base, opts, workers=a.workers, force=True, progress=False, threads=1)
+        wall = time.perf_counter() - t
+        ds = Dataset(base)
+        scores = [evaluate_episode(ds, e, synth_dir / f"{e}.truth") for e in ds.episode_ids]
+        results[name] = {"wall_s": wall, "recorded_s": recorded_s, "x_real_time": recorded_s / wall,
+                         **combine(scores), "summary": res["summary"]}
+    print(json.dumps(results, indent=1, default=float))
+    return results
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,247 @@
+"""Policy samples: images, labels recomputed from the Parquet files, chained goals, layouts, mixing, workers."""
+
+from __future__ import annotations
+
+import warnings
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from _torch_helpers import read_episode_tables, to_robot_frame
+from torch.utils.data import DataLoader, default_collate
+
+from huron_data import TorchDataset
+from huron_data.errors import UsageError
+from huron_data.format.reader import Dataset
+from huron_data.torchdata import integrate_unicycle, layouts
+from huron_data.torchdata.dataset import scale_images
+
+PERIOD_NS = int(round(1e9 / 3.0))
+
+
+@pytest.fixture(scope="module")
+def pol(synth_dataset):
+    return TorchDataset(synth_dataset, task="policy", split="all")
+
+
+@pytest.fixture(scope="module")
+def pol_sacson(synth_dataset):
+    return TorchDataset(synth_dataset, task="policy", split="all", layout="sacson")
+
+
+def test_default_layout_shapes_and_ranges(pol):
+    assert pol.lengths[0] > 100 and pol.lengths[1] == pol.lengths[0]  # chain pool as large as the same-trajectory set
+    for i in (0, pol.lengths[0] - 1, pol.lengths[0], len(pol) - 1):
+        s = pol[i]
+        assert s["context"].shape == (6, 3, 128, 256) and s["context"].dtype == torch.float32
+        assert s["goal_image"].shape == (3, 128, 256)
+        assert 0.0 <= float(s["context"].min()) and float(s["context"].max()) <= 1.0
+        assert s["goal_pose"].shape == (3,) and s["future_poses"].shape == (8, 3) and s["velocities"].shape == (8, 2)
+        assert s["context_mask"].shape == (6,) and s["context_mask"].dtype == torch.bool and s["context_mask"][0]
+        assert s["ped_past"].shape == (8, 2) and s["robot_past"].shape == (8, 2) and s["ped_mask"].dtype == torch.bool
+        assert s["bumper"].shape == () and s["bumper_future"].shape == (8,)
+        assert bool(s["goal_chained"]) == (i >= pol.lengths[0])
+
+
+def test_sacson_layout_shapes_and_ranges(pol_sacson):
+    for i in (0, len(pol_sacson) - 1):
+        s = pol_sacson[i]
+        assert s["image"].shape == (48, 128, 128) and s["image"].dtype == torch.float32
+        assert -1.0 <= float(s["image"].min()) and float(s["image"].max()) <= 1.0
+        assert s["goal_pose"].shape == (4, 4) and s["future_traj"].shape == (16,) and s["vw"].shape == (16,)
+        assert s["ped_past"].shape == (16,) and s["robot_past"].shape == (16,) and s["context_mask"].shape == (7,)
+        g = s["goal_pose"]
+        assert torch.allclose(g[3], torch.tensor([0.0, 0.0, 0.0, 1.0]))
+        assert torch.allclose(g[1], torch.tensor([0.0, 1.0, 0.0, 0.0]), atol=1e-6)  # planar: y_cam (down) untouched
+
+
+def test_sacson_matches_default_labels(pol, pol_sacson):
+    for i in (5, len(pol) - 5):
+        a, b = pol[i], pol_sacson[i]
+        x, y, yaw = a["goal_pose"].tolist()
+        g = b["goal_pose"]
+        # camera axes: x right (= -y), z forward (= x); yaw about the down axis
+        assert g[0, 3].item() == pytest.approx(-y, abs=1e-5) and g[2, 3].item() == pytest.approx(x, abs=1e-5)
+        assert g[2, 2].item() == pytest.approx(np.cos(yaw), abs=1e-5) and g[0, 2].item() == pytest.approx(-np.sin(yaw), abs=1e-5)
+        fp = a["future_poses"]
+        assert torch.allclose(b["future_traj"][:8], -fp[:, 1]) and torch.allclose(b["future_traj"][8:], fp[:, 0])
+        assert torch.allclose(b["vw"][0::2], a["velocities"][:, 0]) and torch.allclose(b["vw"][1::2], a["velocities"][:, 1])
+
+
+def test_labels_recomputed_from_parquet(pol, synth_dataset):
+    ds = Dataset(synth_dataset)
+    for i in range(0, pol.lengths[0], max(1, pol.lengths[0] // 10)):
+        s = pol[i]
+        eid = ds.episode_ids[int(s["episode_idx"])]
+        f = read_episode_tables(synth_dataset, eid)["frames"]
+        ft = f["t_ns"].to_numpy()
+        fx, fy, fyaw = (f[c].to_numpy(zero_copy_only=False) for c in ("x", "y", "yaw"))
+        j0 = int(s["frame_index"])
+        assert ft[j0] == int(s["t_ns"])
+        jg = int(s["goal_frame_index"])
+        k = int(s["goal_steps"])
+        assert 2 <= k <= 20 and abs(int(ft[jg]) - (int(ft[j0]) + k * PERIOD_NS)) <= 100_000_000
+        gx, gy = to_robot_frame(fx[j0], fy[j0], fyaw[j0], fx[jg], fy[jg])
+        gyaw = (fyaw[jg] - fyaw[j0] + np.pi) % (2 * np.pi) - np.pi
+        np.testing.assert_allclose(s["goal_pose"].numpy(), [gx, gy, gyaw], atol=1e-5)
+        fut = [int(np.argmin(np.abs(ft - (ft[j0] + m * PERIOD_NS)))) for m in range(1, 9)]
+        xy = to_robot_frame(fx[j0], fy[j0], fyaw[j0], fx[fut], fy[fut])
+        np.testing.assert_allclose(s["future_poses"][:, :2].numpy(), xy, atol=1e-5)
+        # the velocity labels integrate back to the future poses
+        poses = integrate_unicycle(s["velocities"][:, 0].double(), s["velocities"][:, 1].double(), dt=1 / 3)
+        np.testing.assert_allclose(poses[:, 2].numpy(), s["future_poses"][:, 2].numpy(), atol=1e-4)
+        assert float((poses[:, :2] - s["future_poses"][:, :2].double()).norm(dim=-1).max()) < 0.03
+        bl, br = f["bumper_left"].to_numpy(zero_copy_only=False), f["bumper_right"].to_numpy(zero_copy_only=False)
+        assert s["bumper"].item() == float(bool(bl[j0]) or bool(br[j0]))
+
+
+def test_context_images_are_the_stored_frames(pol, synth_dataset):
+    ds = Dataset(synth_dataset)
+    s = pol[40]
+    eid = ds.episode_ids[int(s["episode_idx"])]
+    j0 = int(s["frame_index"])
+    for k in range(6):
+        rgb = ds.image(eid, "spherical", j0 - k, size="small", decode=True)
+        ref = torch.from_numpy(rgb).permute(2, 0, 1).float() / 255.0
+        assert s["context_mask"][k]
+        assert torch.allclose(s["context"][k], ref, atol=1e-6), k
+
+
+def test_context_at_episode_start_is_padded_and_masked(pol):
+    first = [i for i in range(pol.lengths[0]) if int(pol[i]["frame_index"]) < 3][:1]
+    s = pol[first[0]]
+    j0 = int(s["frame_index"])
+    mask = s["context_mask"]
+    assert mask[: j0 + 1].all() and not mask[j0 + 1 :].any()
+    for k in range(j0 + 1, 6):
+        assert torch.equal(s["context"][k], s["context"][j0])  # oldest available frame repeated
+
+
+def test_chained_goals(pol, synth_dataset):
+    from huron_data.processors.chain import ChainIndex
+
+    ds = Dataset(synth_dataset)
+    index = ChainIndex.from_dataset(ds, nm=18, rate=3.0, camera="spherical")
+    n_same = pol.lengths[0]
+    for i in range(n_same, len(pol), 97):
+        s = pol[i]
+        assert bool(s["goal_chained"]) and int(s["goal_steps"]) == -1
+        assert int(s["goal_episode_idx"]) != int(s["episode_idx"])
+        assert float(s["goal_pose"][0]) > 0  # the subgoal lies ahead
+        m = int(s["match_id"])
+        assert m in set(index.match_id.tolist())
+        goal_img = ds.image(pol.episode_ids[int(s["goal_episode_idx"])], "spherical", int(s["goal_frame_index"]),
+                            size="small", decode=True)
+        assert torch.allclose(s["goal_image"], torch.from_numpy(goal_img).permute(2, 0, 1).float() / 255.0)
+
+
+def test_half_chained_in_every_batch(pol):
+    loader = DataLoader(pol, batch_sampler=pol.batch_sampler(batch_size=20, num_batches=4), num_workers=0)
+    for batch in loader:
+        assert int(batch["goal_chained"].sum()) == 10
+    quarter = TorchDataset(pol.root, task="policy", split="all", chain_ratio=0.25)
+    batch = next(iter(DataLoader(quarter, batch_sampler=quarter.batch_sampler(batch_size=20))))
+    assert int(batch["goal_chained"].sum()) == 5
+
+
+def test_no_chained_pairs_warns_once_and_uses_same_trajectory(bare_dataset):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        d = TorchDataset(bare_dataset, task="policy", split="all")
+        TorchDataset(bare_dataset, task="policy", split="all")
+    said = [w for w in caught if "same trajectory only" in str(w.message)]
+    assert len(said) == 1
+    assert d.lengths[1] == 0 and "same trajectory only" in repr(d)
+    batch = next(iter(DataLoader(d, batch_sampler=d.batch_sampler(batch_size=8))))
+    assert not batch["goal_chained"].any() and not batch["ped_mask"].any()
+
+
+def test_front_half_is_the_forward_direction():
+    w, h = 256, 128
+    img = np.zeros((h, w, 3), np.uint8)  # BGR
+    img[:, w // 2 - 4 : w // 2 + 4] = (0, 0, 255)  # red stripe at column W/2: straight ahead
+    img[:, :4] = (255, 0, 0)  # blue stripes at columns 0 and W-1: straight behind
+    img[:, -4:] = (255, 0, 0)
+    img[:, w // 4 + 8 : w // 4 + 12] = (0, 255, 0)  # green: left (bearing +90 deg) lies at column W/4
+    out = layouts.sacson_images([img])
+    assert out.shape == (6, 128, 128)
+    front, back = out[:3], out[3:]
+    red_cols = np.flatnonzero(front[0, 0] > 0.9)  # channel 0 = R of the front half
+    assert red_cols.min() == 60 and red_cols.max() == 67  # centred on column 64 of the 128-wide half
+    blue_cols = np.flatnonzero(back[2, 0] > 0.9)  # channel 5 = B of the back half
+    assert set(blue_cols) == set(range(60, 68))  # columns W-4..W-1 and 0..3 meet in the middle of the back half
+    assert np.flatnonzero(front[1, 0] > 0.9).min() == 8  # left of forward appears at the left of the front half
+    assert float(out.min()) == -1.0 and float(out.max()) == 1.0
+
+
+def test_sacson_front_half_of_a_stored_frame(pol_sacson, synth_dataset):
+    ds = Dataset(synth_dataset)
+    s = pol_sacson[10]
+    eid = ds.episode_ids[int(s["episode_idx"])]
+    rgb = ds.image(eid, "spherical", int(s["frame_index"]), size="small", decode=True).astype(np.float32)
+    scaled = (rgb - 127.5) / 127.5
+    front = scaled[:, 64:192].transpose(2, 0, 1)
+    back = np.concatenate([scaled[:, 192:], scaled[:, :64]], axis=1).transpose(2, 0, 1)
+    np.testing.assert_allclose(s["image"][:3].numpy(), front, atol=1e-6)
+    np.testing.assert_allclose(s["image"][3:6].numpy(), back, atol=1e-6)
+    goal = ds.image(pol_sacson.episode_ids[int(s["goal_episode_idx"])], "spherical", int(s["goal_frame_index"]),
+                    size="small", decode=True).astype(np.float32)
+    np.testing.assert_allclose(s["image"][42:45].numpy(), ((goal - 127.5) / 127.5)[:, 64:192].transpose(2, 0, 1), atol=1e-6)
+
+
+def test_uint8_images_with_collate_equal_float(synth_dataset, pol_sacson):
+    u8 = TorchDataset(synth_dataset, task="policy", split="all", layout="sacson", image_dtype="uint8")
+    idx = [0, 7, len(u8) - 1]
+    assert u8[0]["image"].dtype == torch.uint8
+    a = u8.collate([u8[i] for i in idx])
+    b = default_collate([pol_sacson[i] for i in idx])
+    assert torch.equal(a["image"], b["image"])
+    assert torch.equal(scale_images(u8[7]["image"], "sacson"), pol_sacson[7]["image"])
+
+
+def test_two_workers_give_the_same_samples(synth_dataset):
+    d = TorchDataset(synth_dataset, task="policy", split="all", layout="sacson", image_dtype="uint8")
+    sampler = list(d.batch_sampler(batch_size=8, num_batches=4, seed=2))
+    a = list(DataLoader(d, batch_sampler=sampler, num_workers=0, collate_fn=d.collate))
+    b = list(DataLoader(d, batch_sampler=sampler, num_workers=2, collate_fn=d.collate, worker_init_fn=d.worker_init_fn))
+    for x, y in zip(a, b):
+        for k in x:
+            assert torch.equal(x[k], y[k]), k
+
+
+def test_split_episodes_are_disjoint(synth_dataset):
+    splits = {s: set(TorchDataset(synth_dataset, task="policy", split=s, chain_ratio=0.0,
+                                  split_fractions=(0.34, 0.33, 0.33)).episode_ids) for s in ("train", "val", "test")}
+    assert all(len(v) == 1 for v in splits.values())
+    assert len(set.union(*splits.values())) == 3
+
+
+def test_repr(pol):
+    text = repr(pol)
+    assert "TorchDataset policy (default layout)" in text and "chained goals (N_m=18)" in text
+    assert "Context: now + 5 past images" in text
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"goal_range": (0, 5)}, r"goal_range must be integers \(lo, hi\) with 1 <= lo <= hi"),
+        ({"chain_ratio": -0.1}, r"chain_ratio must be in \[0, 1\]"),
+        ({"sim_root": "x"}, r"option 'sim_root' applies to task='predictor' only"),
+        ({"image_dtype": "float16"}, r"image_dtype must be one of 'float32', 'uint8'"),
+        ({"layout": "sacson", "camera": "fisheye"}, r"layout='sacson' needs an equirectangular"),
+    ],
+)
+def test_invalid_policy_options(synth_dataset, kwargs, match):
+    with pytest.raises(UsageError, match=match):
+        TorchDataset(synth_dataset, task="policy", **kwargs)
+
+
+def test_fisheye_camera_default_layout(synth_dataset):
+    d = TorchDataset(synth_dataset, task="policy", split="all", camera="fisheye", chain_ratio=0.0)
+    s = d[0]
+    assert s["context"].shape == (6, 3, 120, 160)
+    img = cv2.cvtColor(Dataset(synth_dataset).image(d.episode_ids[int(s["episode_idx"])], "fisheye", int(s["frame_index"]),
+                                                    size="small", decode=True), cv2.COLOR_RGB2BGR)
+    assert torch.allclose(s["context"][0], torch.from_numpy(img[..., ::-1].copy()).permute(2, 0, 1).float() / 255.0)
