@@ -162,7 +162,7 @@ def main(argv=None):
         b = index.sample_batch(args.samples, srng)
         dt = time.perf_counter() - ts
         best = max(best, args.samples / dt)
-    print(f"sample_batch({args.samples}): {best:,.0f} pairs/s (best of 3); min subgoal x {b['T_gt_xyyaw'][:, 0].min():.3f} m")
+    print(f"sample_batch({args.samples}): {best:,.0f} pairs/s (best of 3); min subgoal x {b['T_gt_xyyaw'][:, 0].min():.2e} m (must be > 0)")
     ts = time.perf_counter()
     for _ in range(200):
         index.sample_batch(256, srng)

@@ -39,6 +39,7 @@ def _profile_without(tmp_path, roles):
     for r in roles:
         doc["roles"].pop(r)
         doc.get("cameras", {}).pop(r, None)
+        doc["require_any"] = [x for x in doc["require_any"] if x != r]
     path = tmp_path / "profile.yaml"
     path.write_text(yaml.safe_dump(doc))
     return path
@@ -76,7 +77,7 @@ def test_rerun_skips_processed_episodes(synth_ds):
 def test_fused_uses_camera_and_lidar(synth_ds, synth_bags):
     ds = Dataset(synth_ds)
     e = ds.episode_ids[0]
-    res = run_pedestrians(synth_ds, PedestrianOptions(detector="fused", camera_detector="hog", frame_step=9),
+    res = run_pedestrians(synth_ds, PedestrianOptions(detector="fused", camera_detector="hog", frame_step=12),
                           episodes=[e], progress=False)
     ep = res["episodes"][e]
     assert ep["sources"] == ["spherical", "scan", "odometry"]

@@ -90,11 +90,9 @@ class ChainIndex:
 
         options = options or ChainOptions(nm=nm, rate=rate, camera=camera, laps=laps)
         stored = stored_chain(ds, options)
-        if stored is not None:
-            anchors, matches = stored
-        else:
-            result = compute_chain(ds, options, progress=progress)
-            anchors, matches = result.anchors, result.matches
+        if stored is None:
+            return compute_chain(ds, options, progress=progress).index
+        anchors, matches = stored
         frames = episode_frames(ds, sorted(set(anchors["episode_id"].to_pylist())), options.camera)
         return cls.from_tables(ds.episode_ids, anchors, matches, frames, options)
 

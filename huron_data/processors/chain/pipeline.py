@@ -25,6 +25,7 @@ class ChainResult:
     dropped_matches: int = 0
     episodes_without_tags: list[str] = field(default_factory=list)
     episodes_without_camera: list[str] = field(default_factory=list)
+    index: object = None  # the ChainIndex the matches' n_valid_pairs were counted with
 
 
 def _environments(ds) -> dict[str, str]:
@@ -78,7 +79,7 @@ def compute_chain(ds, options: ChainOptions, progress: bool = False) -> ChainRes
     index = ChainIndex.from_tables(ds.episode_ids, anchors, {"match_id": np.arange(len(result)), **result.columns}, frames, options)
     return ChainResult(
         anchors=anchors, matches=matches_table(result, index.n_valid), dropped_matches=result.dropped,
-        episodes_without_tags=no_tags, episodes_without_camera=no_camera,
+        episodes_without_tags=no_tags, episodes_without_camera=no_camera, index=index,
     )
 
 
@@ -123,15 +124,12 @@ def stored_chain(ds, options: ChainOptions):
 
 def run_chain(ds, options: ChainOptions, materialize: int = 1, seed: int = 0, progress: bool = False) -> dict:
     """Compute and store the chain tables of ``ds`` and record options + summary under ``derived.chains``."""
-    from huron_data.processors.chain.index import ChainIndex
-
     if materialize < 0:
         raise UsageError(f"--materialize must be >= 0, got {materialize}")
     if not ds.episode_ids:
         raise ProcessingError(f"dataset {ds.root} has no complete episode; convert recordings into it first")
     result = compute_chain(ds, options, progress=progress)
-    frames = episode_frames(ds, sorted(set(result.anchors["episode_id"].to_pylist())), options.camera)
-    index = ChainIndex.from_tables(ds.episode_ids, result.anchors, result.matches, frames, options)
+    index = result.index
     pairs = pairs_table(index, materialize, np.random.default_rng(seed))
     for name, table in (("chain_anchors", result.anchors), ("chain_matches", result.matches), ("chain_pairs", pairs)):
         ds.write_table(name, table)
