@@ -9,6 +9,8 @@ as soon as it is known, so an interrupted run loses nothing that finished.
 
 from __future__ import annotations
 
+import multiprocessing
+
 import glob
 import json
 import re
@@ -414,7 +416,8 @@ def _run_tasks(root: Path, tasks: list[EpisodeTask], workers: int, keep_going: b
             bar.update(size - reported[0])
         return outcomes
 
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    # spawn, not fork: a forked child of a process that already used OpenCV's thread pool can deadlock
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         pending = {}
         queue = list(tasks)
         stop = False

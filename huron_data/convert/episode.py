@@ -27,7 +27,7 @@ import pyarrow.parquet as pq
 
 from huron_data import __version__
 from huron_data.convert.extrinsics import TransformTree
-from huron_data.errors import ConvertError, HuronError
+from huron_data.errors import ConvertError, HuronError, SchemaError
 from huron_data.format.io import durability, fsync_dir, remove_tree, write_json_atomic, write_parquet_atomic
 from huron_data.format.images import CHECKSUM_NAME, ImageFileWriter, file_hasher
 from huron_data.format.layout import (
@@ -38,7 +38,7 @@ from huron_data.format.layout import (
     STAGING_DIR,
     STREAM_TABLES,
 )
-from huron_data.format.schema import check_table
+from huron_data.format.schema import check_table, parquet_problems
 from huron_data.format.tables import TableWriter
 from huron_data.geometry import interpolate_poses, quat_to_yaw, se3_from_pose, velocities_from_poses, matrix_to_quat
 
@@ -489,16 +489,21 @@ def _convert_into(staging: Path, task: EpisodeTask, rec, profile, bindings, prog
 
     counts = {name: w.close() for name, w in writers.items()}
     # Empty role tables are still written so every episode has the same files.
-    tables = {}
     for name in writers:
-        tables[name] = pq.read_table(staging / f"{name}.parquet") if counts[name] else None
+        problems = parquet_problems(staging / f"{name}.parquet", name, where=task.episode_id)
+        if problems:
+            raise SchemaError("; ".join(problems))
+    # only the columns the frames table needs: a scan table can be hundreds of MB
+    needed = {"odometry": None, "scan": ["t_ns"], "bumper": ["t_ns", "left", "right"]}
+    tables = {
+        name: pq.read_table(staging / f"{name}.parquet", columns=cols)
+        for name, cols in needed.items()
+        if name in writers and counts[name]
+    }
 
     frames = _build_frames(staging, cameras, frame_rows, image_locations, small_locations, opts, tables)
     check_table(frames, "frames", where=task.episode_id)
     write_parquet_atomic(staging / "frames.parquet", frames, compression="zstd")
-    for name, table in tables.items():
-        if table is not None:
-            check_table(table, name, where=task.episode_id)
 
     odo = tables.get("odometry")
     distance = 0.0

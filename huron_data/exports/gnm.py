@@ -28,6 +28,8 @@ place; file data is flushed once (``os.sync``) before the splits and the marker'
 
 from __future__ import annotations
 
+import multiprocessing
+
 import io
 import json
 import os
@@ -605,7 +607,7 @@ def _run(tasks: list[dict], workers: int, progress: bool) -> list[dict]:
                 results.append(_write_segment(task))
                 bar.update(results[-1]["frames"])
             return results
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
             queue = list(reversed(tasks))
             pending = set()
             while queue or pending:

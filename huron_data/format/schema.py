@@ -132,6 +132,28 @@ def schema_problems(schema: pa.Schema, name: str, where: str = "") -> list[str]:
     return problems
 
 
+def parquet_problems(path, name: str, where: str = "") -> list[str]:
+    """Schema mismatches and nulls in non-nullable columns of a Parquet file, read from its
+    footer (schema and row-group statistics) without loading the data."""
+    import pyarrow.parquet as pq
+
+    pf = pq.ParquetFile(path)
+    problems = schema_problems(pf.schema_arrow, name, where)
+    label = f"{where}: " if where else ""
+    spec = table_spec(name)
+    required = {f.name for f in spec.fields if not f.nullable}
+    meta = pf.metadata
+    for rg in range(meta.num_row_groups):
+        group = meta.row_group(rg)
+        for ci in range(group.num_columns):
+            col = group.column(ci)
+            top = col.path_in_schema.split(".")[0]
+            stats = col.statistics
+            if top in required and stats is not None and stats.has_null_count and stats.null_count and "." not in col.path_in_schema:
+                problems.append(f"{label}table {name!r} column {top!r} has nulls but is declared non-nullable")
+    return sorted(set(problems))
+
+
 def check_table(table: pa.Table, name: str, where: str = "") -> None:
     """Raise :class:`SchemaError` listing every mismatch between ``table`` and its declaration."""
     problems = schema_problems(table.schema, name, where)

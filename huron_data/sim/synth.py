@@ -19,6 +19,8 @@ See docs/SYNTH.md for every convention.
 
 from __future__ import annotations
 
+import multiprocessing
+
 import heapq
 import json
 import os
@@ -641,7 +643,7 @@ def synthesize(out_dir, episodes=2, minutes=1.0, seed=0, fmt="ros1", workers=1, 
 
         with mp.Manager() as manager:
             queue = manager.Queue()
-            with ProcessPoolExecutor(max_workers=min(int(workers), int(episodes))) as pool:
+            with ProcessPoolExecutor(max_workers=min(int(workers), int(episodes)), mp_context=multiprocessing.get_context("spawn")) as pool:
                 futures = [pool.submit(_run_one, (out, i, minutes, seed, fmt, queue)) for i in range(int(episodes))]
                 pending = set(futures)
                 while pending:
