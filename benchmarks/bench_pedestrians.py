@@ -1,6 +1,7 @@
 """Benchmark of ``huron-data pedestrians``: detector speed, real-time factor, accuracy against synthetic truth.
 
     python benchmarks/bench_pedestrians.py [--episodes 4] [--minutes 2] [--workers 2] [--out DIR]
+                                           [--camera-gate M] [--gate-check]
 
 1. frames per second of each camera detector on a 960x480 synthetic panorama (one thread)
    and of the LiDAR detector per scan;
@@ -8,7 +9,11 @@
    processes: recorded seconds / wall seconds (target >= 3x on 2 cores);
 3. against the ground truth, in the robot frame at each truth instant (docs/PEDESTRIANS.md):
    position RMSE (target <= 0.25 m within 5 m), recall within 5 m (>= 0.9),
-   identity switches per 100 matched track-seconds (<= 1), for --detector lidar and fused.
+   identity switches per 100 matched track-seconds (<= 1), for --detector lidar and fused
+   (fused with LiDAR gating at ``--camera-gate`` metres, the default of ``huron-data pedestrians``);
+4. with ``--gate-check``: what the LiDAR gating costs where the camera does find the synthetic people
+   (hog, which fires on them, unlike ssdlite): the fused hog run with and without the gate on every
+   ``--gate-check-step``-th frame: camera boxes within 5 m of the robot kept/lost, network passes, recall.
 """
 
 from __future__ import annotations
@@ -31,6 +36,10 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--skip-fused", action="store_true", help="only the LiDAR extraction (fast)")
+    ap.add_argument("--camera-gate", type=float, default=8.0, help="fused LiDAR gating range in m (0 = off)")
+    ap.add_argument("--ungated", action="store_true", help="also time the fused run with the gate off")
+    ap.add_argument("--gate-check", action="store_true", help="measure the gating's cost with the hog detector")
+    ap.add_argument("--gate-check-step", type=int, default=3, help="frame step of the --gate-check runs")
     a = ap.parse_args(argv)
 
     from huron_data.convert import convert
@@ -74,7 +83,13 @@ def main(argv=None):
     recorded_s = sum(ds.episode_meta(e).get("duration_s", 0.0) for e in ds.episode_ids)
     modes = [("lidar", PedestrianOptions(detector="lidar"))]
     if not a.skip_fused:
-        modes.append(("fused", PedestrianOptions(detector="fused")))
+        modes.append(("fused", PedestrianOptions(detector="fused", camera_gate_m=a.camera_gate)))
+        if a.ungated and a.camera_gate > 0:
+            modes.append(("fused_ungated", PedestrianOptions(detector="fused", camera_gate_m=0.0)))
+    if a.gate_check:
+        for gate in (0.0, a.camera_gate or 8.0):
+            modes.append((f"gate_check_hog_{gate:g}m", PedestrianOptions(
+                detector="fused", camera_detector="hog", frame_step=a.gate_check_step, camera_gate_m=gate)))
     for name, opts in modes:
         t = time.perf_counter()
         res = run_pedestrians(base, opts, workers=a.workers, force=True, progress=False, threads=1)
@@ -82,9 +97,23 @@ def main(argv=None):
         ds = Dataset(base)
         scores = [evaluate_episode(ds, e, synth_dir / f"{e}.truth") for e in ds.episode_ids]
         results[name] = {"wall_s": wall, "recorded_s": recorded_s, "x_real_time": recorded_s / wall,
-                         **combine(scores), "summary": res["summary"]}
+                         **combine(scores), "camera": _camera_counts(ds, res), "summary": res["summary"]}
     print(json.dumps(results, indent=1, default=float))
     return results
+
+
+def _camera_counts(ds, res) -> dict:
+    """Camera frames run / gated out, network passes, and camera boxes (all, within 5 m of the robot)."""
+    out = {"frames": 0, "detected": 0, "gated_out": 0, "passes": 0, "boxes": 0, "boxes_within_5m": 0}
+    for e, ep in res["episodes"].items():
+        for k in ("frames", "detected", "gated_out", "passes"):
+            out[k] += int(ep.get("camera_frames", {}).get(k, 0))
+        det = ds.table("detections", e, columns=["sensor", "x_base", "y_base"]).to_pydict()
+        for s, x, y in zip(det["sensor"], det["x_base"], det["y_base"]):
+            if s != "scan":
+                out["boxes"] += 1
+                out["boxes_within_5m"] += int(x is not None and np.hypot(x, y) <= 5.0)
+    return out
 
 
 if __name__ == "__main__":

@@ -33,10 +33,12 @@ def command(dataset, as_json):
         click.echo("frames    " + "  ".join(f"{k} {v}" for k, v in s["frames"].items()))
     if s.get("interaction_metrics"):
         m = s["interaction_metrics"]
-        click.echo("Table IV  " + "  ".join(f"{k} {v:.3f}" if isinstance(v, (int, float)) else f"{k} {v}" for k, v in m.items()))
+        click.echo("Table IV  " + "  ".join(f"{k} {v:.3f}" if isinstance(v, (int, float)) else f"{k} n/a" for k, v in m.items()))
     for name, summ in s["derived"].items():
-        if name != "pedestrians" and summ:
-            click.echo(f"{name:<9} " + "  ".join(f"{k} {v}" for k, v in summ.items()))
+        if name != "pedestrians" and isinstance(summ, dict):
+            scalars = {k: v for k, v in summ.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+            if scalars:
+                click.echo(f"{name:<9} " + "  ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in scalars.items()))
     if s["failed"]:
         click.echo(f"failed    {len(s['failed'])}")
         for eid, reason in s["failed"].items():

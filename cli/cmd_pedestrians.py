@@ -20,17 +20,21 @@ from cli.common import workers_option
 @click.option("--score", type=float, default=None, help="Camera detector score threshold (default per detector).")
 @click.option("--frame-step", type=click.IntRange(1, 1000), default=1, show_default=True,
               help="Run the image detector on every n-th frame.")
+@click.option("--camera-gate", "camera_gate", type=click.FloatRange(min=0.0), default=8.0, show_default=True,
+              help="fused: run the image detector only where the LiDAR sees a person candidate within this many "
+                   "metres of the camera (0 = on every frame, everywhere).")
 @click.option("--episode", "episodes", multiple=True, help="Only these episodes (repeatable).")
 @workers_option
 @click.option("--force", is_flag=True, help="Redo episodes already processed with the same options.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
-def command(dataset, detector, camera, camera_detector, weights, onnx_path, score, frame_step, episodes, workers,
-            force, no_progress):
+def command(dataset, detector, camera, camera_detector, weights, onnx_path, score, frame_step, camera_gate, episodes,
+            workers, force, no_progress):
     """Pedestrian tracks (the paper's Table IV metrics and interaction count) for every episode."""
     from huron_data.processors.pedestrians import PedestrianOptions, run_pedestrians
 
     opts = PedestrianOptions(detector=detector, camera=camera, camera_detector=camera_detector, weights=weights,
-                             onnx=onnx_path, score_threshold=score, frame_step=frame_step)
+                             onnx=onnx_path, score_threshold=score, frame_step=frame_step,
+                             camera_gate_m=camera_gate)
     res = run_pedestrians(dataset, opts, episodes=episodes or None, workers=workers, force=force,
                           progress=not no_progress, log=lambda m: click.echo(f"huron-data: {m}", err=True))
     s = res.get("summary", {})

@@ -12,11 +12,12 @@ Pixel conventions (integer pixel index = pixel centre, as OpenCV):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
 
-from huron_data.sim.world import World, cast_rays
+from huron_data.sim.world import World, cast_fan, cast_rays
 
 TWO_PI = 2.0 * np.pi
 
@@ -73,11 +74,111 @@ def figure_parts(fig: Figure):
     return parts
 
 
+# Floor and ceiling patterns are textures in world coordinates, point-sampled (nearest texel, as
+# the former per-pixel evaluation of the pattern was) through integer texel coordinates that wrap
+# by a bit mask (power-of-two periods). Floor: 1 m (2 x 2 tiles of 0.5 m) = 256 texels of 3.9 mm,
+# grout 0.025 m ~ 6 texels. Ceiling: light panels 0.75 m x 0.6 m on a 3 m (x) x 1.5 m (y) grid,
+# 2 periods in x = 256 texels (11.7 mm), 1 period in y = 128 texels (11.7 mm).
+_FLOOR_TEX = (256.0, 256.0)  # texels per metre in world x, y
+_FLOOR_WRAP = (255, 255)  # texture size - 1 (x, y)
+_CEIL_TEX = (256.0 / 6.0, 128.0 / 1.5)
+_CEIL_WRAP = (255, 127)
+_FLOOR_LEVELS = (0.50, 0.62, 0.32)  # even tile, odd tile, grout (intensity before shading)
+_FLOOR_TINT = (0.80, 0.86, 0.92)  # B, G, R
+_CEIL_TINT = (0.92, 0.93, 0.90)
+_MAX_FLOOR_R = 120.0  # beyond these distances (never visible) texel coordinates would leave int16
+_MAX_CEIL_R = 340.0
+
+
+@lru_cache(maxsize=None)
+def _floor_texture() -> np.ndarray:
+    """1 x 1 m of floor (BGR uint8; texel (j, i) spans world [i, i + 1) x [j, j + 1) / 256 m): level / 0.62 * 255."""
+    n = int(_FLOOR_TEX[0])
+    i = np.arange(n)
+    per_tile = n // 2  # 0.5 m tiles
+    grout_1d = (i % per_tile) < round(0.05 * per_tile)
+    tile = i // per_tile
+    grout = grout_1d[None, :] | grout_1d[:, None]
+    checker = (tile[None, :] + tile[:, None]) & 1
+    even, odd, grout_level = _FLOOR_LEVELS
+    level = np.where(grout, grout_level, np.where(checker == 1, odd, even))
+    tex = np.rint(level / max(_FLOOR_LEVELS) * 255.0).astype(np.uint8)
+    out = np.ascontiguousarray(np.repeat(tex[..., None], 3, axis=2))
+    out.setflags(write=False)
+    return out
+
+
+@lru_cache(maxsize=None)
+def _lamp_mask() -> np.ndarray:
+    """6 m (x, 256 texels) x 1.5 m (y, 128 texels) of ceiling: True on the light panels."""
+    i = np.arange(_CEIL_WRAP[0] + 1)
+    j = np.arange(_CEIL_WRAP[1] + 1)
+    lamp_x = (i % round(3.0 * _CEIL_TEX[0])) < round(0.75 * _CEIL_TEX[0])  # 3 m period, 0.75 m panel
+    lamp_y = j < round(0.6 * _CEIL_TEX[1])  # 1.5 m period, 0.6 m panel
+    out = lamp_y[:, None] & lamp_x[None, :]
+    out.setflags(write=False)
+    return out
+
+
+def _texel_map(px, py, c, s, scale, ox, oy, wrap):
+    """Texel coordinates (int16 x, y pairs for remap) of camera-frame plane points [m] turned by the heading
+    (c, s = cos, sin), scaled to texels, shifted by (ox, oy) texels and wrapped by the bit masks ``wrap``."""
+    sx, sy = scale
+    mx = cv2.addWeighted(px, c * sx, py, -s * sx, ox, dtype=cv2.CV_16S)  # rounded: the nearest texel
+    my = cv2.addWeighted(px, s * sy, py, c * sy, oy, dtype=cv2.CV_16S)
+    m = cv2.merge([mx, my])
+    np.bitwise_and(m, np.array(wrap, dtype=np.int16), out=m)
+    return m
+
+
+class _PlaneTables:
+    """Per (camera height, gain) tables of a renderer: ground-plane coordinates and shading per pixel."""
+
+    def __init__(self, r: "PanoramaRenderer", z: float, gain255: np.ndarray):
+        f32 = np.float32
+        tan = r.tan_e.astype(np.float64)
+        cu, su = np.cos(r.phi), np.sin(r.phi)
+        C = len(r.columns)
+        vf, vc = r.v_floor0, r.v_ceil1
+        # floor rows: camera-frame ground point (forward, left) per pixel, in texels
+        rf = z / -tan[vf:]
+        rfc = np.clip(rf, -_MAX_FLOOR_R, _MAX_FLOOR_R)
+        self.fx = (rfc[:, None] * cu[None, :]).astype(f32)  # metres; the texel scale is in the weights
+        self.fy = (rfc[:, None] * su[None, :]).astype(f32)
+        shade_f = (1.0 / (1.0 + 0.06 * rf.astype(f32))).astype(np.float64)
+        s_raw = shade_f[:, None] * (np.asarray(_FLOOR_TINT) * gain255 * max(_FLOOR_LEVELS))[None, :]
+        sigma = max(1.0, float(s_raw.max()) / 255.0) if s_raw.size else 1.0
+        self.floor_scale = sigma / 255.0  # floor = texture * shade_f * floor_scale
+        s_u8 = np.clip(np.rint(s_raw / sigma), 0, 255).astype(np.uint8)
+        self.shade_f = np.ascontiguousarray(np.broadcast_to(s_u8[:, None, :], (len(rf), C, 3)))
+        # ceiling rows
+        rc = (r.world.wall_height - z) / tan[:vc]
+        rcc = np.clip(rc, -_MAX_CEIL_R, _MAX_CEIL_R)
+        self.cx = (rcc[:, None] * cu[None, :]).astype(f32)
+        self.cy = (rcc[:, None] * su[None, :]).astype(f32)
+        tint_c = np.asarray(_CEIL_TINT) * gain255
+        shade_c = (0.75 / (1.0 + 0.05 * rc.astype(f32))).astype(np.float64)
+        c_u8 = np.clip(np.rint(shade_c[:, None] * tint_c[None, :]), 0, 255).astype(np.uint8)
+        self.shade_c = np.ascontiguousarray(np.broadcast_to(c_u8[:, None, :], (len(rc), C, 3)))
+        lamp = np.clip(np.rint(tint_c), 0, 255).astype(np.uint8)
+        self.lamp_tex = np.ascontiguousarray(np.where(_lamp_mask()[..., None], lamp[None, None, :], np.uint8(0)))
+        self.horizon = np.clip(np.rint(0.5 * tint_c), 0, 255).astype(np.uint8)
+        self.mark = np.clip(np.array([0.10, 0.14, 0.22]) * gain255, 0, 255).astype(np.uint8)
+
+
 class PanoramaRenderer:
     """Renders an equirectangular image (or a column window of one) of the world by ray casting.
 
     ``width``/``height`` define the full panorama grid; ``columns`` (default all) selects
     the column indices actually rendered, so the fisheye camera renders only its front window.
+
+    Per column one 2D ray cast gives the wall (distance, which wall, where along it); the
+    wall occupies the rows whose ray meets it between the floor and ``wall_height``, found
+    per column from the row elevations. The floor and ceiling are textures in world
+    coordinates looked up (nearest texel) at each pixel's ground-plane point, which is a
+    per-pixel table in the camera frame (computed once per camera height) rotated and
+    shifted by the pose; shading by distance is a per-row factor. Pedestrians are painted
+    far to near inside their own rows and columns.
     """
 
     def __init__(self, world: World, width: int, height: int, columns=None):
@@ -101,6 +202,23 @@ class PanoramaRenderer:
         self.wall_normal = np.stack([-self.wall_dir[:, 1], self.wall_dir[:, 0]], axis=1)
         self.wall_colors = world.wall_colors.astype(np.float32)
         self.wall_offset = np.cumsum(np.concatenate([[0.0], self.wall_len[:-1]]))  # texture phase per wall
+        self._neg_tan = -self.tan_e.astype(np.float64)  # increasing with the row: searchsorted per column
+        self._row_col = v.astype(np.int32)[:, None]
+        self._fan = len(self.columns) > 1 and bool(np.all(np.diff(self.columns) == 1))
+        self._tag_walls = np.array([t.wall for t in world.tags], dtype=np.int64)
+        self._tables_key = None
+        self._tables = None
+
+    def _plane(self, z, gain255) -> _PlaneTables:
+        key = (float(z), tuple(float(g) for g in gain255))
+        if key != self._tables_key:  # one camera height and lighting per renderer in practice
+            self._tables = _PlaneTables(self, float(z), np.asarray(gain255, dtype=np.float64))
+            self._tables_key = key
+        return self._tables
+
+    def _rows_where(self, threshold, side):
+        """Per column, the first row whose elevation tangent is below ``threshold`` (``side`` as searchsorted)."""
+        return np.searchsorted(self._neg_tan, -threshold, side=side)
 
     def render(self, x, y, z, yaw, figures=(), floor_marks=(), gain=(1.0, 1.0, 1.0)) -> np.ndarray:
         """BGR uint8 image [H, len(columns), 3] seen from (x, y, z) with heading ``yaw``.
@@ -109,68 +227,76 @@ class PanoramaRenderer:
         ``gain``: per-channel (B, G, R) lighting multipliers.
         """
         world = self.world
-        H = self.height
+        H, C = self.height, len(self.columns)
+        wh = world.wall_height
+        gain = np.asarray(gain, dtype=np.float32) * np.float32(255.0)
+        tab = self._plane(z, gain)
         ang = yaw + self.phi
         cu, su = np.cos(ang), np.sin(ang)
-        dist, widx, along = cast_rays((x, y), np.stack([cu, su], axis=1), world.walls)
+        if self._fan:
+            dist, widx, along = cast_fan((x, y), ang, world.walls)
+        else:
+            dist, widx, along = cast_rays((x, y), np.stack([cu, su], axis=1), world.walls)
         dist = np.where(np.isfinite(dist), dist, 1e3)
         widx = np.maximum(widx, 0)
-        d32 = dist.astype(np.float32)
-        zh = z + self.tan_e[:, None] * d32[None, :]  # height where each pixel's ray meets the wall
-        wall_mask = (zh >= 0.0) & (zh <= world.wall_height)
-
-        f32 = np.float32
-        gain = np.asarray(gain, dtype=f32) * f32(255.0)
-        C = len(self.columns)
-        # floor and ceiling as one intensity plane with a per-region tint
-        plane = np.empty((H, C), dtype=f32)
-        vf = self.v_floor0
-        rf = (z / -self.tan_e[vf:]).astype(f32)
-        fx = rf[:, None] * cu[None, :].astype(f32)
-        fx += f32(x)
-        fy = rf[:, None] * su[None, :].astype(f32)
-        fy += f32(y)
-        gx, gy = fx * f32(2.0), fy * f32(2.0)
-        ix, iy = np.floor(gx), np.floor(gy)
-        checker = ((ix + iy).astype(np.int32) & 1).astype(f32)
-        grout = ((gx - ix) < 0.05) | ((gy - iy) < 0.05)
-        shade_f = (1.0 / (1.0 + 0.06 * rf))[:, None].astype(f32)
-        base = (f32(0.50) + f32(0.12) * checker) * shade_f
-        plane[vf:] = np.where(grout, f32(0.32) * shade_f, base)
-        vc = self.v_ceil1
-        rc = ((world.wall_height - z) / self.tan_e[:vc]).astype(f32)
-        cx_ = rc[:, None] * (cu[None, :] / 3.0).astype(f32)
-        cx_ += f32(x / 3.0)
-        cy_ = rc[:, None] * (su[None, :] / 1.5).astype(f32)
-        cy_ += f32(y / 1.5)
-        lamp = (_frac(cx_) < 0.25) & (_frac(cy_) < 0.4)
-        shade_c = (0.75 / (1.0 + 0.05 * rc))[:, None].astype(f32)
-        plane[:vc] = np.where(lamp, f32(1.0), shade_c)
+        # wall rows per column: row v shows the wall when 0 <= z + tan_e[v] * dist <= wall height
+        vt = self._rows_where((wh - z) / dist, "left")
+        vb = self._rows_where(-z / dist, "right") - 1
+        img = np.empty((H, C, 3), dtype=np.uint8)
+        vf, vc = self.v_floor0, self.v_ceil1
+        inside = 0.0 < z < wh  # then rows between the highest wall top and the horizon are all wall
+        top = min(vc, int(vt.max())) if inside else vc
+        bot = max(vf, int(vb.min()) + 1) if inside else vf
+        c, s = float(np.cos(yaw)), float(np.sin(yaw))
+        if top > 0:  # ceiling: light panels (3 m x 1.5 m grid) on a shaded ceiling
+            tx, ty = _CEIL_TEX
+            ox = tx * (x % 6.0) - 0.5  # texel i spans [i, i + 1): rounding x - 0.5 picks floor(x)
+            oy = ty * (y % 1.5) - 0.5
+            m = _texel_map(tab.cx[:top], tab.cy[:top], c, s, _CEIL_TEX, ox, oy, _CEIL_WRAP)
+            dst = img[:top]
+            cv2.remap(tab.lamp_tex, m, None, cv2.INTER_NEAREST, dst=dst, borderMode=cv2.BORDER_REPLICATE)
+            cv2.max(dst, tab.shade_c[:top], dst=dst)
         if vc < vf:
-            plane[vc:vf] = 0.5
+            img[vc:vf] = tab.horizon
+        if bot < H:  # floor: 0.5 m checker tiles with grout, shaded by distance
+            t = _FLOOR_TEX[0]
+            i0 = bot - vf
+            m = _texel_map(tab.fx[i0:], tab.fy[i0:], c, s, _FLOOR_TEX, t * (x % 1.0) - 0.5, t * (y % 1.0) - 0.5,
+                           _FLOOR_WRAP)
+            dst = img[bot:]
+            cv2.remap(_floor_texture(), m, None, cv2.INTER_NEAREST, dst=dst, borderMode=cv2.BORDER_REPLICATE)
+            cv2.multiply(dst, tab.shade_f[i0:], dst=dst, scale=tab.floor_scale)
         # walls: colour per wall, incidence and depth shading, panel joints, skirting and a rail
         inc = np.abs(self.wall_normal[widx, 0] * cu + self.wall_normal[widx, 1] * su)
         tex_s = along + self.wall_offset[widx]
         joint = _frac(tex_s / 1.25) < 0.032
         col_shade = (0.45 + 0.55 * inc) / (1.0 + 0.04 * dist)
         col_shade = np.where(joint, col_shade * 0.6, col_shade)
-        wcol = (self.wall_colors[widx] * col_shade[:, None]).astype(f32) * gain[None, :]  # [C, 3]
-        hfac = np.where(zh < 0.10, f32(0.45), f32(1.0))
-        hfac = np.where((zh > 0.92) & (zh < 0.98), f32(1.25), hfac)
-        tints = (np.array([[0.80, 0.86, 0.92], [0.92, 0.93, 0.90]], dtype=f32) * gain[None, :])
-        region = np.zeros((H, 1), dtype=bool)
-        region[vf:] = True  # floor tint below the horizon, ceiling tint above
-        chans = []
-        for c in range(3):
-            fc = plane * np.where(region, tints[0, c], tints[1, c]).astype(f32)
-            chans.append(np.where(wall_mask, hfac * wcol[None, :, c], fc))
-        img = cv2.merge([cv2.convertScaleAbs(ch) for ch in chans])
-        for (mx, my, mr) in floor_marks:
-            self._draw_floor_mark(img, x, y, z, yaw, mx, my, mr, dist, gain)
-        self._draw_tags(img, widx, along, zh, gain)
+        wcol = (self.wall_colors[widx] * col_shade[:, None]).astype(np.float32) * gain[None, :]  # [C, 3]
+        self._paint_band(img, vt, vb, wcol)
+        skirt0 = self._rows_where((0.10 - z) / dist, "right")  # zh < 0.10
+        self._paint_band(img, np.maximum(skirt0, vt), vb, wcol * np.float32(0.45))
+        rail0 = self._rows_where((0.98 - z) / dist, "right")  # 0.92 < zh < 0.98
+        rail1 = self._rows_where((0.92 - z) / dist, "left") - 1
+        self._paint_band(img, np.maximum(rail0, vt), np.minimum(rail1, vb), wcol * np.float32(1.25))
+        for (mx_, my_, mr) in floor_marks:
+            self._draw_floor_mark(img, x, y, z, yaw, mx_, my_, mr, dist, tab.mark)
+        self._draw_tags(img, widx, along, z, dist.astype(np.float32), gain)
         if figures:
             self._draw_figures(img, figures, x, y, z, yaw, dist, gain)
         return img
+
+    def _paint_band(self, img, lo, hi, colour):
+        """Paint rows lo[u]..hi[u] (inclusive) of every column u with colour[u] (float, rounded and saturated)."""
+        ok = lo <= hi
+        if not ok.any():
+            return
+        r0, r1 = int(lo[ok].min()), int(hi[ok].max())
+        rows = self._row_col[r0:r1 + 1]
+        mask = (rows >= lo[None, :]) & (rows <= hi[None, :])
+        col = np.clip(np.rint(colour), 0, 255).astype(np.uint8)
+        block = np.ascontiguousarray(np.broadcast_to(col[None, :, :], (r1 - r0 + 1, len(col), 3)))
+        cv2.copyTo(block, mask.view(np.uint8), img[r0:r1 + 1])
 
     def _column_range(self, bearing, half_width):
         """Indices of rendered columns within ``half_width`` of world-relative ``bearing`` (camera frame)."""
@@ -183,7 +309,7 @@ class PanoramaRenderer:
             return idx[(idx >= 0) & (idx < ncols)]
         return idx % self.width
 
-    def _draw_floor_mark(self, img, x, y, z, yaw, mx, my, mr, wall_dist, gain):
+    def _draw_floor_mark(self, img, x, y, z, yaw, mx, my, mr, wall_dist, colour):
         dm = float(np.hypot(mx - x, my - y))
         if dm <= mr or dm > 10.0:
             return
@@ -202,14 +328,16 @@ class PanoramaRenderer:
         py = y + r[:, None] * np.sin(ang)[None, :]
         m = ((px - mx) ** 2 + (py - my) ** 2 < mr * mr) & (r[:, None] < wall_dist[idx][None, :])
         block = img[v0:v1 + 1, idx]
-        block[m] = np.clip(np.array([0.10, 0.14, 0.22]) * gain, 0, 255).astype(np.uint8)
+        block[m] = colour
         img[v0:v1 + 1, idx] = block
 
-    def _draw_tags(self, img, widx, along, zh, gain):
+    def _draw_tags(self, img, widx, along, z, d32, gain):
+        seen = np.zeros(len(self.world.walls), dtype=bool)
+        seen[widx] = True
         for tag in self.world.tags:
-            cols = np.nonzero(widx == tag.wall)[0]
-            if len(cols) == 0:
+            if not seen[tag.wall]:
                 continue
+            cols = np.nonzero(widx == tag.wall)[0]
             half = tag.size / 2.0
             margin = 0.02
             t_world = tag.T_world_tag
@@ -222,7 +350,8 @@ class PanoramaRenderer:
             if not sel.any():
                 continue
             cols, lx = cols[sel], lx[sel]
-            ly = zh[:, cols] - t_world[2, 3]  # [H, c]
+            zh = z + self.tan_e[:, None] * d32[None, cols]  # height where each pixel's ray meets the wall
+            ly = zh - t_world[2, 3]  # [H, c]
             inside = np.abs(ly) <= half + margin
             if not inside.any():
                 continue
@@ -237,54 +366,81 @@ class PanoramaRenderer:
             img[:, cols] = block
 
     def _draw_figures(self, img, figures, x, y, z, yaw, wall_dist, gain):
+        """Paint the figures' parts far to near; every (part, column) pair is evaluated at once."""
         H = self.height
         parts = []
         for fig in figures:
             parts.extend(figure_parts(fig))
         if not parts:
             return
-        centres = np.array([[p[1], p[2]] for p in parts])
-        dc_all = np.hypot(centres[:, 0] - x, centres[:, 1] - y)
+        is_sph = np.array([p[0] == "sph" for p in parts])
+        geo = np.array([p[1:6] for p in parts], dtype=np.float64)
+        colour = np.array([p[6] for p in parts], dtype=np.float64)
+        px, py, r, z0, z1 = geo.T
+        dc_all = np.hypot(px - x, py - y)
         order = np.argsort(-dc_all)
-        for i in order:
-            kind, px, py, r, z0, z1, color = parts[i]
-            dc = dc_all[i]
-            if dc <= r + 0.05 or dc > 25.0:
-                continue
-            b = np.arctan2(py - y, px - x) - yaw
-            idx = self._column_range(b, np.arcsin(min(1.0, r / dc)))
-            if len(idx) == 0:
-                continue
-            delta = (b - self.phi[idx] + np.pi) % TWO_PI - np.pi
-            perp = dc * np.sin(delta)
-            chord2 = np.maximum(r * r - perp * perp, 0.0)
-            chord = np.sqrt(chord2)
-            t = dc * np.cos(delta) - chord
-            keep = (t > 0.05) & (t < wall_dist[idx])
-            if not keep.any():
-                continue
-            idx, t, chord, perp = idx[keep], t[keep], chord[keep], perp[keep]
-            if kind == "sph":  # exact silhouette: the ray plane cuts the sphere in a circle of radius chord
-                h = dc * np.cos(delta[keep])
-                e_mid = np.arctan2(z0 - z, h)
-                half = np.arcsin(np.clip(chord / np.hypot(h, z0 - z), 0.0, 1.0))
-                v_top = H / 2.0 - (e_mid + half) * H / np.pi
-                v_bot = H / 2.0 - (e_mid - half) * H / np.pi
-            else:
-                v_top = H / 2.0 - np.arctan2(z1 - z, t) * H / np.pi
-                v_bot = H / 2.0 - np.arctan2(z0 - z, t) * H / np.pi
-            r0 = max(0, int(np.floor(v_top.min())))
-            r1 = min(H - 1, int(np.ceil(v_bot.max())))
+        order = order[(dc_all[order] > r[order] + 0.05) & (dc_all[order] <= 25.0)]
+        if len(order) == 0:
+            return
+        b = np.arctan2(py - y, px - x) - yaw
+        half = np.arcsin(np.minimum(1.0, r / dc_all))
+        u_c = ((self.phi[0] - b) % TWO_PI) / self.dphi
+        lo = np.ceil(u_c - half / self.dphi).astype(np.int64)
+        hi = np.floor(u_c + half / self.dphi).astype(np.int64)
+        n_col = np.maximum(hi - lo + 1, 0)[order]
+        pid = np.repeat(order, n_col)  # pairs in painting order, grouped by part
+        col = lo[pid] + (np.arange(len(pid)) - np.repeat(np.cumsum(n_col) - n_col, n_col))
+        if len(self.columns) < self.width:
+            ok = (col >= 0) & (col < len(self.columns))
+            pid, col = pid[ok], col[ok]
+        else:
+            col = col % self.width
+        if len(pid) == 0:
+            return
+        dc, rp = dc_all[pid], r[pid]
+        delta = (b[pid] - self.phi[col] + np.pi) % TWO_PI - np.pi
+        perp = dc * np.sin(delta)
+        chord = np.sqrt(np.maximum(rp * rp - perp * perp, 0.0))
+        along_ray = dc * np.cos(delta)
+        t = along_ray - chord
+        keep = (t > 0.05) & (t < wall_dist[col])
+        if not keep.any():
+            return
+        pid, col, t, chord, perp, along_ray, rp = (a[keep] for a in (pid, col, t, chord, perp, along_ray, rp))
+        dz0, dz1 = z0[pid] - z, z1[pid] - z
+        sph = is_sph[pid]
+        k = H / np.pi
+        v_top = H / 2.0 - np.arctan2(dz1, t) * k
+        v_bot = H / 2.0 - np.arctan2(dz0, t) * k
+        if sph.any():  # exact silhouette: the ray plane cuts the sphere in a circle of radius chord
+            h, dz, ch = along_ray[sph], dz0[sph], chord[sph]
+            e_mid = np.arctan2(dz, h)
+            half_s = np.arcsin(np.clip(ch / np.hypot(h, dz), 0.0, 1.0))
+            v_top[sph] = H / 2.0 - (e_mid + half_s) * k
+            v_bot[sph] = H / 2.0 - (e_mid - half_s) * k
+        row0 = np.maximum(np.ceil(v_top - 0.5), 0).astype(np.int64)  # rows v_top - 0.5 <= v <= v_bot + 0.5
+        row1 = np.minimum(np.floor(v_bot + 0.5), H - 1).astype(np.int64)
+        lam = np.sqrt(np.clip(1.0 - (perp / rp) ** 2, 0.0, 1.0))
+        shade = (0.55 + 0.45 * lam) / (1.0 + 0.03 * t)
+        colv = np.clip(colour[pid] * shade[:, None] * gain[None, :], 0, 255).astype(np.uint8)
+        starts = np.concatenate([[0], np.flatnonzero(np.diff(pid)) + 1, [len(pid)]])
+        for g in range(len(starts) - 1):
+            i, j = starts[g], starts[g + 1]
+            a0, a1 = row0[i:j], row1[i:j]
+            r0, r1 = int(a0.min()), int(a1.max())
             if r1 < r0:
                 continue
-            rr = np.arange(r0, r1 + 1)[:, None]
-            mask = (rr >= v_top[None, :] - 0.5) & (rr <= v_bot[None, :] + 0.5)
-            lam = np.sqrt(np.clip(1.0 - (perp / r) ** 2, 0.0, 1.0))
-            shade = (0.55 + 0.45 * lam) / (1.0 + 0.03 * t)
-            colv = np.clip(np.asarray(color)[None, :] * shade[:, None] * gain[None, :], 0, 255).astype(np.uint8)
-            block = img[r0:r1 + 1, idx]
-            block = np.where(mask[..., None], colv[None, :, :], block)
-            img[r0:r1 + 1, idx] = block
+            cols = col[i:j]
+            rows = self._row_col[r0:r1 + 1]
+            mask = (rows >= a0[None, :]) & (rows <= a1[None, :])
+            c0, n = int(cols[0]), j - i
+            if int(cols[-1]) - c0 == n - 1:  # contiguous columns (no seam, no wall cut): paint a view
+                block = np.ascontiguousarray(np.broadcast_to(colv[None, i:j], (r1 - r0 + 1, n, 3)))
+                cv2.copyTo(block, mask.view(np.uint8), img[r0:r1 + 1, c0:c0 + n])
+            else:
+                sub = img[r0:r1 + 1, cols]
+                np.copyto(sub, colv[None, i:j], where=mask[..., None])
+                img[r0:r1 + 1, cols] = sub
 
 
 class FisheyeCamera:

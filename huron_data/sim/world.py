@@ -151,6 +151,71 @@ def cast_rays(origin, dirs, walls, max_range=np.inf):
     return dist, np.where(hit, idx, -1), np.where(hit, along, np.nan)
 
 
+def cast_fan(origin, angles, walls):
+    """``cast_rays`` for a fan of rays at evenly spaced ``angles`` [R] (radians, a slice of a full turn).
+
+    ``angles[k] = angles[0] + k * step`` with ``2*pi / |step|`` an integer (a full-turn grid, as the
+    LiDAR beams and panorama columns are). Returns exactly what ``cast_rays(origin, [cos, sin](angles),
+    walls)`` returns, but tests each ray only against the walls whose angular extent seen from
+    ``origin`` contains it (a few per ray instead of all), so it costs a fraction of the brute force.
+    Falls back to ``cast_rays`` for any other set of angles.
+    """
+    a = np.asarray(angles, dtype=np.float64)
+    n = len(a)
+    o = np.asarray(origin, dtype=np.float64)
+    d = np.stack([np.cos(a), np.sin(a)], axis=1)
+    step = float(a[1] - a[0]) if n > 1 else 0.0
+    period = 2.0 * np.pi / abs(step) if step != 0.0 else 0.0
+    n_turn = int(round(period))
+    if n < 2 or n_turn < n or abs(period - n_turn) > 1e-6 * n_turn or \
+            np.max(np.abs(np.diff(a) - step)) > 1e-9 * max(1.0, abs(step)):
+        return cast_rays(o, d, walls)
+    wa = walls[:, 0, :]
+    e = walls[:, 1, :] - wa
+    # angular extent of every wall seen from the origin: the shorter arc between its end points
+    rel_a, rel_b = wa - o, walls[:, 1, :] - o
+    th_a = np.arctan2(rel_a[:, 1], rel_a[:, 0])
+    width = np.arctan2(rel_b[:, 1], rel_b[:, 0]) - th_a
+    width = (width + np.pi) % (2.0 * np.pi) - np.pi
+    start = np.where(width < 0.0, th_a + width, th_a)
+    width = np.abs(width)
+    # ray index k (in full-turn units from angles[0], in the direction of the step) of the arc
+    if step > 0:
+        k0 = ((start - a[0]) % (2.0 * np.pi)) / step
+    else:
+        k0 = ((a[0] - (start + width)) % (2.0 * np.pi)) / -step
+    lo = np.floor(k0).astype(np.int64) - 1  # one ray of margin on each side against round-off
+    cnt = np.ceil(width / abs(step)).astype(np.int64) + 4
+    cnt = np.minimum(cnt, n_turn)
+    total = int(cnt.sum())
+    wall_of = np.repeat(np.arange(len(walls)), cnt)
+    first = np.cumsum(cnt) - cnt
+    k = (np.arange(total) - np.repeat(first - lo, cnt)) % n_turn
+    sel = k < n
+    ray, wall_of = k[sel], wall_of[sel]
+    # the same arithmetic as cast_rays, on the candidate (ray, wall) pairs only
+    dx, dy = d[ray, 0], d[ray, 1]
+    ex, ey = e[wall_of, 0], e[wall_of, 1]
+    aox, aoy = wa[wall_of, 0] - o[0], wa[wall_of, 1] - o[1]
+    den = dx * ey - dy * ex
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / den
+        t = (aox * ey - aoy * ex) * inv
+        s = (aox * dy - aoy * dx) * inv
+    ok = (np.abs(den) > 1e-12) & (t > 1e-9) & (s >= 0.0) & (s <= 1.0)
+    ray, wall_of, t, s = ray[ok], wall_of[ok], t[ok], s[ok]
+    dist = np.full(n, np.inf)
+    np.minimum.at(dist, ray, t)
+    best = t == dist[ray]  # ties: the lowest wall index wins, as argmin does
+    idx = np.full(n, len(walls), dtype=np.int64)
+    np.minimum.at(idx, ray[best], wall_of[best])
+    hit = idx < len(walls)
+    along = np.full(n, np.nan)
+    pick = best & (wall_of == idx[ray])
+    along[ray[pick]] = s[pick] * np.linalg.norm(e[wall_of[pick]], axis=1)
+    return dist, np.where(hit, idx, -1), np.where(hit, along, np.nan)
+
+
 def segment_distance(p, walls):
     """Distance from point ``p`` [2] to each segment [W, 2, 2]."""
     a = walls[:, 0, :]

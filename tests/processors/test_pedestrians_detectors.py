@@ -135,3 +135,54 @@ def test_tracker_keeps_identity_through_occlusion_and_smooths():
     xs, _ = rts_smooth(tracks[0].history)
     assert np.allclose(xs[10:-10, 2], 1.0, atol=0.25)  # smoothed speed ~1 m/s
     assert all(len(t.history) >= 55 for t in tracks)
+
+
+def _pano_with_person(real_images, u_left):
+    img = _rgb(real_images / "vtest_0000.jpg")
+    pano = np.full((480, 960, 3), 128, np.uint8)
+    pano[110:370, u_left:u_left + 130] = cv2.resize(img[200:330, 235:300], (130, 260))
+    return pano
+
+
+def test_ssdlite_regions_run_only_the_tiles_that_hold_them(ssd, real_images):
+    pano = _pano_with_person(real_images, 400)
+    p0 = ssd.passes
+    full = ssd.detect(pano)
+    assert ssd.passes - p0 == 3  # wrap-padded 1200x480: three 480x480 tiles
+    assert any(380 < 0.5 * (b.u0 + b.u1) < 550 for b in full)
+    p0 = ssd.passes
+    assert ssd.detect(pano, regions=[]) == [] and ssd.passes == p0  # nothing to look at: no network pass
+    gated = ssd.detect(pano, regions=[(380.0, 550.0)])
+    assert ssd.passes - p0 == 1
+    near = [b for b in full if 380 < 0.5 * (b.u0 + b.u1) < 550]
+    assert [(round(b.u0, 3), round(b.v1, 3), round(b.score, 4)) for b in gated] == \
+        [(round(b.u0, 3), round(b.v1, 3), round(b.score, 4)) for b in near]
+    # a region across the seam (its centre at u = -10 wraps to 950) needs the last tile only
+    p0 = ssd.passes
+    ssd.detect(pano, regions=[(-60.0, 40.0)])
+    assert ssd.passes - p0 == 1
+
+
+def test_tile_selection_prefers_one_tile_that_holds_the_region():
+    tiles = [(0, 480), (360, 840), (720, 1200)]
+    sel = SsdLiteDetector._select_tiles
+    assert sel(tiles, None) == tiles
+    assert sel(tiles, []) == []
+    assert sel(tiles, [(380, 460)]) == [(360, 840)]  # held by two: the one whose centre is nearer
+    assert sel(tiles, [(100, 200), (380, 460)]) == [(0, 480)]  # one tile holds both
+    assert sel(tiles, [(300, 900)]) == tiles  # wider than any tile: every tile it overlaps
+
+
+def test_gate_regions_follow_the_lidar_candidates():
+    from huron_data.processors.pedestrians.placement import CameraGeometry, gate_regions
+
+    geom = CameraGeometry("spherical", "equirectangular", 960, 480, np.eye(4))
+    assert gate_regions(geom, None, 8.0) == []
+    assert gate_regions(geom, np.array([[9.0, 0.0]]), 8.0) == []  # beyond the camera's useful range
+    (a, b), = gate_regions(geom, np.array([[3.0, 0.0]]), 8.0)  # straight ahead: the image centre
+    assert a < 480 < b and 0.5 * (a + b) == pytest.approx(480, abs=1.0)
+    assert b - a == pytest.approx(2 * (np.arctan2(0.4, 3.0) + np.radians(3.0)) * 960 / (2 * np.pi), rel=1e-6)
+    (a, b), = gate_regions(geom, np.array([[-2.0, 0.01]]), 8.0)  # behind: at the seam
+    assert min(abs(0.5 * (a + b)), abs(0.5 * (a + b) - 960)) < 2.0
+    fish = CameraGeometry("fisheye", "equidistant", 640, 640, np.eye(4), 200.0, 320.0, 320.0)
+    assert gate_regions(fish, np.array([[3.0, 0.0]]), 8.0) == [(0.0, 640.0)]  # not a panorama: whole frame

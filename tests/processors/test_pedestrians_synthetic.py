@@ -82,6 +82,8 @@ def test_fused_uses_camera_and_lidar(synth_ds, synth_bags):
     ep = res["episodes"][e]
     assert ep["sources"] == ["spherical", "scan", "odometry"]
     assert ep["image_detector"] == "hog" and ep["detections"]["camera"] > 0
+    cf = ep["camera_frames"]  # LiDAR gating (default 8 m): a frame is either looked at or gated out
+    assert cf["frames"] == cf["detected"] + cf["gated_out"] and cf["detected"] > 0 and cf["passes"] == cf["detected"]
     det = Dataset(synth_ds).table("detections", e).to_pydict()
     cam = [i for i, s in enumerate(det["sensor"]) if s == "spherical"]
     assert {det["range_source"][i] for i in cam} <= {"lidar_cluster", "lidar_beams", "ground", "none"}
@@ -100,6 +102,7 @@ def test_camera_only_dataset(synth_bags, tmp_path):
     res = run_pedestrians(root, PedestrianOptions(detector="fused", camera_detector="hog", frame_step=12), progress=False)
     ep = res["episodes"][ds.episode_ids[0]]
     assert ep["sources"] == ["spherical", "fisheye"][:1] + ["odometry"] and ep["lidar_detector"] is False
+    assert ep["camera_frames"]["gated_out"] == 0 and ep["camera_frames"]["detected"] == ep["camera_frames"]["frames"]
     det = Dataset(root).table("detections", ds.episode_ids[0]).to_pydict()
     assert set(det["range_source"]) <= {"ground", "none"} and set(det["sensor"]) == {"spherical"}
     with pytest.raises(ProcessingError, match="needs a scan"):
@@ -128,3 +131,12 @@ def test_real_scan_without_odometry(realbags, tmp_path):
     t = pq.read_table(root / "episodes" / ds.episode_ids[0] / "pedestrians.parquet")
     check_table(t, "pedestrians")
     assert np.all(np.isfinite(t["distance"].to_numpy()))
+
+
+def test_camera_gate_option_is_checked():
+    from huron_data.errors import UsageError
+
+    with pytest.raises(UsageError, match="--camera-gate"):
+        PedestrianOptions(camera_gate_m=-1.0).check()
+    assert PedestrianOptions().camera_gate_m == 8.0
+    assert PedestrianOptions(camera_gate_m=0.0).key != PedestrianOptions().key  # re-run when the gate changes

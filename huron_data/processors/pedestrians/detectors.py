@@ -12,6 +12,11 @@ Images wider than twice their height (equirectangular panoramas) are wrap-padded
 horizontally before detection, so a person standing across the seam is whole; box
 columns are returned in the padded image's coordinates shifted back (``u0`` may be
 negative or ``u1`` beyond the width: the caller wraps bearings).
+
+``detect(..., regions=[(u0, u1), ...])`` restricts a tiled detector (``ssdlite``) to the
+tiles that hold those column intervals (the fused pipeline passes where the LiDAR sees
+person candidates); ``regions=[]`` runs nothing. Detectors that look at the whole image
+at once run on all of it when any region is given. ``passes`` counts network passes.
 """
 
 from __future__ import annotations
@@ -52,19 +57,31 @@ class Detector:
     def __init__(self, score_threshold: float = 0.4, nms_iou: float = 0.45):
         self.score_threshold = float(score_threshold)
         self.nms_iou = float(nms_iou)
+        self.passes = 0  # network passes (tiles) run so far
 
-    def detect(self, image_rgb: np.ndarray, panorama: bool | None = None) -> list[Box]:
+    def detect(self, image_rgb: np.ndarray, panorama: bool | None = None, regions=None) -> list[Box]:
+        """Person boxes in ``image_rgb``; ``regions`` (column intervals, may pass the panorama seam) limits where to look."""
         img = np.asarray(image_rgb)
         if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
             raise UsageError(f"{self.name} detector expects an RGB uint8 image [H, W, 3], got {img.dtype} {img.shape}")
+        if regions is not None and len(regions) == 0:
+            return []
         h, w = img.shape[:2]
         if panorama is None:
             panorama = w >= 2 * h
         if not panorama:
-            return self._merge(self._detect_plain(img))
+            regs = None if regions is None else [(max(0.0, float(a)), min(float(w), float(b))) for a, b in regions]
+            return self._merge(self._detect_plain(img, regs))
         pad = w // 8
         padded = np.concatenate([img[:, w - pad:], img, img[:, :pad]], axis=1)
-        boxes = [Box(b.u0 - pad, b.v0, b.u1 - pad, b.v1, b.score) for b in self._detect_plain(padded)]
+        regs = None
+        if regions is not None:
+            # each region where its centre lies in [0, W) (the copy whose boxes are kept), in padded columns
+            regs = []
+            for a, b in regions:
+                c, half = (0.5 * (a + b)) % w, 0.5 * (b - a)
+                regs.append((max(0.0, pad + c - half), min(float(w + 2 * pad), pad + c + half)))
+        boxes = [Box(b.u0 - pad, b.v0, b.u1 - pad, b.v1, b.score) for b in self._detect_plain(padded, regs)]
         # a person seen twice (once near each edge of the padding) keeps the copy whose centre lies in [0, W)
         boxes = [b for b in boxes if 0.0 <= 0.5 * (b.u0 + b.u1) < w]
         return self._merge(boxes)
@@ -79,8 +96,9 @@ class Detector:
         keep = nms(arr, np.array([b.score for b in boxes]), self.nms_iou)
         return [boxes[i] for i in sorted(keep, key=lambda i: -boxes[i].score)]
 
-    def _detect_plain(self, image_rgb: np.ndarray) -> list[Box]:
-        raise NotImplementedError
+    def _detect_plain(self, image_rgb: np.ndarray, regions=None) -> list[Box]:
+        """Boxes in a plain (already padded) image; ``regions`` may be ignored by detectors that do not tile."""
+        raise NotImplementedError(f"{type(self).__name__} must implement _detect_plain")
 
     def _tiles(self, w: int, h: int) -> list[tuple[int, int]]:
         """Square-ish column windows (u0, u1) covering a wide image with overlap."""
@@ -89,6 +107,22 @@ class Detector:
         n = int(np.ceil((w - h) / (0.75 * h))) + 1
         starts = np.linspace(0, w - h, n).round().astype(int)
         return [(int(s), int(s) + h) for s in starts]
+
+    @staticmethod
+    def _select_tiles(tiles: list[tuple[int, int]], regions) -> list[tuple[int, int]]:
+        """The fewest tiles that hold each region whole (else every tile it overlaps); all tiles when ``regions`` is None."""
+        if regions is None:
+            return list(tiles)
+        chosen: set[int] = set()
+        for a, b in sorted(regions, key=lambda r: r[0] - r[1]):  # widest first
+            holders = [i for i, (t0, t1) in enumerate(tiles) if t0 <= a and b <= t1]
+            if any(i in chosen for i in holders):
+                continue
+            if holders:
+                chosen.add(min(holders, key=lambda i: abs(0.5 * (tiles[i][0] + tiles[i][1]) - 0.5 * (a + b))))
+            else:
+                chosen.update(i for i, (t0, t1) in enumerate(tiles) if t0 < b and a < t1)
+        return [tiles[i] for i in sorted(chosen)]
 
 
 # --------------------------------------------------------------------- SSDLite
@@ -156,38 +190,61 @@ class SsdLiteDetector(Detector):
         self._anchors = None
         self._ssd_anchors = ssd_anchors
 
-    def _forward(self, tile: np.ndarray):
+    INPUT = 300
+
+    def _forward(self, tiles: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(box encodings [N, 4], person scores [N]) per 300x300 tile, from one batched network pass."""
         import cv2
 
-        blob = cv2.dnn.blobFromImage(tile, 1.0 / 127.5, (300, 300), (127.5, 127.5, 127.5), swapRB=False)
+        blob = cv2.dnn.blobFromImages(tiles, 1.0 / 127.5, (self.INPUT, self.INPUT), (127.5, 127.5, 127.5), swapRB=False)
         self.net.setInput(blob)
         outs = self.net.forward(self.box_outputs + self.cls_outputs)
+        self.passes += len(tiles)
         k = len(self.box_outputs)
-        enc = np.concatenate([o.transpose(0, 2, 3, 1).reshape(-1, 4) for o in outs[:k]])
-        ncls = outs[k].shape[1] // (outs[k + 1].shape[1] // 2 if k > 1 else 1)
-        logits = [o.transpose(0, 2, 3, 1).reshape(-1, o.shape[1] // (p.shape[1] // 4)) for o, p in zip(outs[k:], outs[:k])]
-        del ncls
-        logits = np.concatenate(logits)
         if self._anchors is None:
             self._anchors = self._ssd_anchors([o.shape[2] for o in outs[:k]])
-        return enc, 1.0 / (1.0 + np.exp(-logits[:, 1]))
+        res = []
+        for n in range(len(tiles)):
+            enc = np.concatenate([o[n].transpose(1, 2, 0).reshape(-1, 4) for o in outs[:k]])
+            # classes per anchor = class channels / (box channels / 4)
+            logits = np.concatenate([o[n].transpose(1, 2, 0).reshape(-1, o.shape[1] // (p.shape[1] // 4))
+                                     for o, p in zip(outs[k:], outs[:k])])
+            res.append((enc, 1.0 / (1.0 + np.exp(-logits[:, 1]))))
+        return res
 
-    def _detect_plain(self, image_rgb):
+    def _detect_plain(self, image_rgb, regions=None):
+        import cv2
+
         from huron_data.processors.pedestrians.ssd import decode_boxes
 
         h, w = image_rgb.shape[:2]
+        tiles = self._select_tiles(self._tiles(w, h), regions)
+        if not tiles:
+            return []
+        s = self.INPUT / h
+        small = None
+        crops = []
+        for u0, u1 in tiles:
+            c0, c1 = round(u0 * s), round(u1 * s)
+            if u1 - u0 != h or c1 - c0 != self.INPUT:
+                crops.append(image_rgb[:, u0:u1])  # a non-square tile: blobFromImages resizes it
+                continue
+            if small is None:  # square tiles: resize the strip once to the network's height and crop
+                small = cv2.resize(image_rgb, (round(w * s), self.INPUT), interpolation=cv2.INTER_LINEAR)
+            crops.append(small[:, c0:c1])
         boxes = []
-        for u0, u1 in self._tiles(w, h):
-            tile = np.ascontiguousarray(image_rgb[:, u0:u1])
-            enc, scores = self._forward(tile)
+        # one pass per tile: batching the tiles (blobFromImages of 2-3) was not faster per tile with cv2.dnn
+        # 4.14 on one CPU thread (docs/PEDESTRIANS.md)
+        outs = [r for crop in crops for r in self._forward([crop])]
+        for (u0, u1), (enc, scores) in zip(tiles, outs):
             keep = scores >= self.score_threshold
             if not keep.any():
                 continue
             b = decode_boxes(enc[keep], self._anchors[keep])
             tw = u1 - u0
-            for (y0, x0, y1, x1), s in zip(b, scores[keep]):
+            for (y0, x0, y1, x1), sc in zip(b, scores[keep]):
                 boxes.append(Box(float(u0 + np.clip(x0, 0, 1) * tw), float(np.clip(y0, 0, 1) * h),
-                                 float(u0 + np.clip(x1, 0, 1) * tw), float(np.clip(y1, 0, 1) * h), float(s)))
+                                 float(u0 + np.clip(x1, 0, 1) * tw), float(np.clip(y1, 0, 1) * h), float(sc)))
         return boxes
 
 
@@ -209,9 +266,10 @@ class HogDetector(Detector):
         self.hog.setSVMDetector(cv2.HOGDescriptor_getDefaultPeopleDetector())
         self.upscale = float(upscale)
 
-    def _detect_plain(self, image_rgb):
+    def _detect_plain(self, image_rgb, regions=None):
         import cv2
 
+        self.passes += 1
         img = image_rgb
         if self.upscale != 1.0:
             img = cv2.resize(img, None, fx=self.upscale, fy=self.upscale, interpolation=cv2.INTER_LINEAR)
@@ -248,9 +306,10 @@ class OnnxDetector(Detector):
         self.person_class = int(person_class)
         self.path = path
 
-    def _detect_plain(self, image_rgb):
+    def _detect_plain(self, image_rgb, regions=None):
         import cv2
 
+        self.passes += 1
         h, w = image_rgb.shape[:2]
         s = self.input_size
         scale = min(s / w, s / h)
@@ -302,7 +361,8 @@ class YoloDetector(Detector):
 
         self.model = YOLO(str(weights))
 
-    def _detect_plain(self, image_rgb):
+    def _detect_plain(self, image_rgb, regions=None):
+        self.passes += 1
         res = self.model.predict(image_rgb[:, :, ::-1], classes=[0], conf=self.score_threshold, verbose=False)
         out = []
         for r in res:

@@ -38,6 +38,9 @@ class PedestrianOptions:
     onnx: str | None = None
     score_threshold: float | None = None
     frame_step: int = 1  # run the camera detector on every n-th frame
+    # fused: run the camera detector only where the frame's LiDAR scan has a person candidate within this
+    # range of the camera (only the tiles holding them); 0 = everywhere (docs/PEDESTRIANS.md, "LiDAR gating")
+    camera_gate_m: float = 8.0
     interaction_distance_m: float = 2.0
     interaction_min_s: float = 1.0
     moving_speed_mps: float = 0.3
@@ -54,6 +57,8 @@ class PedestrianOptions:
             raise UsageError(f"--camera-detector must be ssdlite, hog, yolo or onnx, got {self.camera_detector!r}")
         if self.frame_step < 1:
             raise UsageError(f"--frame-step must be at least 1, got {self.frame_step}")
+        if not self.camera_gate_m >= 0.0:
+            raise UsageError(f"--camera-gate must be a range >= 0 m (0 = off), got {self.camera_gate_m}")
 
     def to_json(self) -> dict:
         return json.loads(json.dumps(asdict(self)))
@@ -128,6 +133,16 @@ class _Poses:
         return np.stack([x, y, yaw], axis=1), ok
 
 
+def _decode_rgb(data: bytes, where: str) -> np.ndarray:
+    """JPEG/PNG bytes to RGB uint8 (cvtColor: ~5x faster than a contiguous copy of the channel-reversed view)."""
+    import cv2
+
+    bgr = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise ProcessingError(f"image {where} could not be decoded; run `huron-data validate` on the dataset")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
 def _cov_polar(bearing: float, rng: float, sigma_r: float, sigma_b: float) -> np.ndarray:
     c, s = np.cos(bearing), np.sin(bearing)
     Rm = np.array([[c, -s], [s, c]])
@@ -150,7 +165,7 @@ def episode_sources(ds, episode: str, options: PedestrianOptions) -> dict:
 
 def extract_episode(ds, episode: str, options: PedestrianOptions, detector=None, progress=None) -> dict:
     """Run detection and tracking on one episode; returns {"pedestrians", "detections": Table, "summary": dict}."""
-    from huron_data.processors.pedestrians.placement import CameraGeometry, place_box
+    from huron_data.processors.pedestrians.placement import CameraGeometry, gate_regions, place_box
 
     options.check()
     src = episode_sources(ds, episode, options)
@@ -216,6 +231,9 @@ def extract_episode(ds, episode: str, options: PedestrianOptions, detector=None,
 
     tracker = MultiTracker(options.tracker)
     box_areas: dict = {}
+    gate_on = options.detector == "fused" and use_lidar_det and options.camera_gate_m > 0
+    cam_frames = {"frames": 0, "detected": 0, "gated_out": 0}
+    passes0 = getattr(detector, "passes", 0)
     n_events = len(events)
     for ei, (t, _, kind, idx) in enumerate(events):
         pose, _ = poses.at(t)
@@ -237,12 +255,20 @@ def extract_episode(ds, episode: str, options: PedestrianOptions, detector=None,
             geom = cam_geoms[kind]
             fr = frames_by_cam[kind]
             fi = int(fr["frame_index"][idx])
-            img = ds.image(episode, kind, idx, decode=True)
-            boxes = detector.detect(img, panorama=geom.model == "equirectangular")
             si = fr["scan_index"][idx]
             si = int(si) if si is not None and si >= 0 and src["scan"] else -1
             lid = np.array([p for p, _ in lidar_dets[si]]) if si >= 0 and lidar_dets and lidar_dets[si] else None
             beams = scans_xy[si] if si >= 0 else None
+            # LiDAR gating: look only where the scan sees a person candidate the camera could detect
+            regions = gate_regions(geom, lid, options.camera_gate_m) if gate_on and si >= 0 else None
+            cam_frames["frames"] += 1
+            if regions is not None and not regions:
+                boxes = []
+                cam_frames["gated_out"] += 1
+            else:
+                img = _decode_rgb(ds.image(episode, kind, idx), f"{episode}/{kind}/{idx}")
+                boxes = detector.detect(img, panorama=geom.model == "equirectangular", regions=regions)
+                cam_frames["detected"] += 1
             used = set()
             for b in boxes:
                 xy_b, rsrc, bearing, rng, li = place_box(geom, b, lid, beams)
@@ -318,6 +344,7 @@ def extract_episode(ds, episode: str, options: PedestrianOptions, detector=None,
         "detections": {"camera": int(sum(1 for s in det_rows["sensor"] if s != "scan")),
                        "lidar": int(sum(1 for s in det_rows["sensor"] if s == "scan"))},
         "suppressed_static_tracks": suppressed,
+        "camera_frames": {**cam_frames, "passes": getattr(detector, "passes", 0) - passes0},
     })
     return {"pedestrians": ped_table, "detections": det_table, "summary": summary}
 

@@ -74,6 +74,14 @@ class CameraGeometry:
         r = self.rays(u, np.broadcast_to(v, np.shape(u)) if np.ndim(u) else v)
         return np.arctan2(r[:, 1], r[:, 0])
 
+    def column_bearings(self) -> np.ndarray:
+        """Bearing in base_link of every pixel column's centre at the middle row (cached)."""
+        cached = self.__dict__.get("_column_bearings")
+        if cached is None:
+            cached = self.bearing(np.arange(self.width) + 0.5)
+            self.__dict__["_column_bearings"] = cached
+        return cached
+
     def ground_point(self, u, v) -> np.ndarray | None:
         """Where the ray through (u, v) meets the floor z = 0 (base_link xy), or None above the horizon."""
         r = self.rays(u, v)[0]
@@ -122,3 +130,32 @@ def place_box(geom: CameraGeometry, box, lidar_xy: np.ndarray | None, beams_xy: 
         return None, "none", bc, None, -1
     rng = float(np.hypot(*(g - o)))
     return o + rng * np.array([np.cos(bc), np.sin(bc)]), "ground", bc, rng, -1
+
+
+PERSON_HALF_WIDTH_M = 0.4  # half the width of a walking person (arms, stride), with room for 50 ms of motion
+
+
+def gate_regions(geom: CameraGeometry, lidar_xy: np.ndarray | None, max_range: float,
+                 margin: float = np.radians(3.0)) -> list[tuple[float, float]]:
+    """Image column intervals where the LiDAR person candidates within ``max_range`` of the camera appear.
+
+    ``[]`` when there is none (the camera detector need not run); for a camera that is not an
+    equirectangular panorama, the whole width as soon as one candidate is in range.
+    """
+    if lidar_xy is None or not len(lidar_xy):
+        return []
+    rel = np.asarray(lidar_xy, float) - geom.origin[:2]
+    d = np.hypot(rel[:, 0], rel[:, 1])
+    near = d <= max_range
+    if not near.any():
+        return []
+    if geom.model != "equirectangular":
+        return [(0.0, float(geom.width))]
+    cols = geom.column_bearings()
+    px_per_rad = geom.width / (2.0 * np.pi)
+    out = []
+    for b, dist in zip(np.arctan2(rel[near, 1], rel[near, 0]), d[near]):
+        u = float(np.argmin(np.abs(wrap_angle(cols - b)))) + 0.5
+        half = (np.arctan2(PERSON_HALF_WIDTH_M, max(dist, 1e-3)) + margin) * px_per_rad
+        out.append((u - half, u + half))
+    return out
