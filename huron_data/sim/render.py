@@ -11,6 +11,7 @@ Pixel conventions (integer pixel index = pixel centre, as OpenCV):
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -76,23 +77,26 @@ def figure_parts(fig: Figure):
 
 # Floor and ceiling patterns are textures in world coordinates, point-sampled (nearest texel, as
 # the former per-pixel evaluation of the pattern was) through integer texel coordinates that wrap
-# by a bit mask (power-of-two periods). Floor: 1 m (2 x 2 tiles of 0.5 m) = 256 texels of 3.9 mm,
-# grout 0.025 m ~ 6 texels. Ceiling: light panels 0.75 m x 0.6 m on a 3 m (x) x 1.5 m (y) grid,
-# 2 periods in x = 256 texels (11.7 mm), 1 period in y = 128 texels (11.7 mm).
-_FLOOR_TEX = (256.0, 256.0)  # texels per metre in world x, y
-_FLOOR_WRAP = (255, 255)  # texture size - 1 (x, y)
-_CEIL_TEX = (256.0 / 6.0, 128.0 / 1.5)
-_CEIL_WRAP = (255, 127)
+# by a bit mask (power-of-two periods). The texel edges fall on the pattern's edges (exact) or
+# within 0.6 mm of them: floor 1 m (2 x 2 tiles of 0.5 m) = 512 texels, grout 0.025 m = 12.8 -> 13;
+# ceiling light panels 0.75 m x 0.6 m on a 3 m (x) x 1.5 m (y) grid: 6 m = 256 texels in x (panel
+# 32, exact), 1.5 m = 512 texels in y (panel 204.8 -> 205).
+_FLOOR_TEX = (512.0, 512.0)  # texels per metre in world x, y
+_FLOOR_WRAP = (511, 511)  # texture size - 1 (x, y)
+_CEIL_TEX = (256.0 / 6.0, 512.0 / 1.5)
+_CEIL_WRAP = (255, 511)
 _FLOOR_LEVELS = (0.50, 0.62, 0.32)  # even tile, odd tile, grout (intensity before shading)
 _FLOOR_TINT = (0.80, 0.86, 0.92)  # B, G, R
 _CEIL_TINT = (0.92, 0.93, 0.90)
-_MAX_FLOOR_R = 120.0  # beyond these distances (never visible) texel coordinates would leave int16
-_MAX_CEIL_R = 340.0
+# texel coordinates are int16: floor and ceiling points farther than this (never visible in a
+# building this size: the farthest wall is < 60 m away) are looked up at this distance instead
+_MAX_FLOOR_R = 60.0
+_MAX_CEIL_R = 90.0
 
 
 @lru_cache(maxsize=None)
 def _floor_texture() -> np.ndarray:
-    """1 x 1 m of floor (BGR uint8; texel (j, i) spans world [i, i + 1) x [j, j + 1) / 256 m): level / 0.62 * 255."""
+    """1 x 1 m of floor (uint8; texel (j, i) spans world [i, i + 1) x [j, j + 1) / 512 m): level / 0.62 * 255."""
     n = int(_FLOOR_TEX[0])
     i = np.arange(n)
     per_tile = n // 2  # 0.5 m tiles
@@ -102,20 +106,19 @@ def _floor_texture() -> np.ndarray:
     checker = (tile[None, :] + tile[:, None]) & 1
     even, odd, grout_level = _FLOOR_LEVELS
     level = np.where(grout, grout_level, np.where(checker == 1, odd, even))
-    tex = np.rint(level / max(_FLOOR_LEVELS) * 255.0).astype(np.uint8)
-    out = np.ascontiguousarray(np.repeat(tex[..., None], 3, axis=2))
+    out = np.rint(level / max(_FLOOR_LEVELS) * 255.0).astype(np.uint8)  # one channel: the cache holds it
     out.setflags(write=False)
     return out
 
 
 @lru_cache(maxsize=None)
 def _lamp_mask() -> np.ndarray:
-    """6 m (x, 256 texels) x 1.5 m (y, 128 texels) of ceiling: True on the light panels."""
+    """6 m (x, 256 texels) x 1.5 m (y, 512 texels) of ceiling (uint8): 255 on the light panels, else 0."""
     i = np.arange(_CEIL_WRAP[0] + 1)
     j = np.arange(_CEIL_WRAP[1] + 1)
     lamp_x = (i % round(3.0 * _CEIL_TEX[0])) < round(0.75 * _CEIL_TEX[0])  # 3 m period, 0.75 m panel
     lamp_y = j < round(0.6 * _CEIL_TEX[1])  # 1.5 m period, 0.6 m panel
-    out = lamp_y[:, None] & lamp_x[None, :]
+    out = np.where(lamp_y[:, None] & lamp_x[None, :], np.uint8(255), np.uint8(0))
     out.setflags(write=False)
     return out
 
@@ -127,7 +130,9 @@ def _texel_map(px, py, c, s, scale, ox, oy, wrap):
     mx = cv2.addWeighted(px, c * sx, py, -s * sx, ox, dtype=cv2.CV_16S)  # rounded: the nearest texel
     my = cv2.addWeighted(px, s * sy, py, c * sy, oy, dtype=cv2.CV_16S)
     m = cv2.merge([mx, my])
-    np.bitwise_and(m, np.array(wrap, dtype=np.int16), out=m)
+    packed = m.view(np.uint32)  # each (x, y) int16 pair as one word: wrap both in one pass
+    lo, hi = (wrap[0], wrap[1]) if sys.byteorder == "little" else (wrap[1], wrap[0])
+    np.bitwise_and(packed, np.uint32(lo | (hi << 16)), out=packed)
     return m
 
 
@@ -160,8 +165,7 @@ class _PlaneTables:
         shade_c = (0.75 / (1.0 + 0.05 * rc.astype(f32))).astype(np.float64)
         c_u8 = np.clip(np.rint(shade_c[:, None] * tint_c[None, :]), 0, 255).astype(np.uint8)
         self.shade_c = np.ascontiguousarray(np.broadcast_to(c_u8[:, None, :], (len(rc), C, 3)))
-        lamp = np.clip(np.rint(tint_c), 0, 255).astype(np.uint8)
-        self.lamp_tex = np.ascontiguousarray(np.where(_lamp_mask()[..., None], lamp[None, None, :], np.uint8(0)))
+        self.lamp = tuple(float(v) for v in np.clip(np.rint(tint_c), 0, 255)) + (0.0,)  # B, G, R (cv2 scalar)
         self.horizon = np.clip(np.rint(0.5 * tint_c), 0, 255).astype(np.uint8)
         self.mark = np.clip(np.array([0.10, 0.14, 0.22]) * gain255, 0, 255).astype(np.uint8)
 
@@ -203,7 +207,7 @@ class PanoramaRenderer:
         self.wall_colors = world.wall_colors.astype(np.float32)
         self.wall_offset = np.cumsum(np.concatenate([[0.0], self.wall_len[:-1]]))  # texture phase per wall
         self._neg_tan = -self.tan_e.astype(np.float64)  # increasing with the row: searchsorted per column
-        self._row_col = v.astype(np.int32)[:, None]
+        self._row16 = v.astype(np.int16)[:, None]
         self._fan = len(self.columns) > 1 and bool(np.all(np.diff(self.columns) == 1))
         self._tag_walls = np.array([t.wall for t in world.tags], dtype=np.int64)
         self._tables_key = None
@@ -254,7 +258,9 @@ class PanoramaRenderer:
             oy = ty * (y % 1.5) - 0.5
             m = _texel_map(tab.cx[:top], tab.cy[:top], c, s, _CEIL_TEX, ox, oy, _CEIL_WRAP)
             dst = img[:top]
-            cv2.remap(tab.lamp_tex, m, None, cv2.INTER_NEAREST, dst=dst, borderMode=cv2.BORDER_REPLICATE)
+            cv2.cvtColor(cv2.remap(_lamp_mask(), m, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE),
+                         cv2.COLOR_GRAY2BGR, dst=dst)
+            cv2.bitwise_and(dst, tab.lamp, dst=dst)  # lamp colour on the panels, 0 elsewhere
             cv2.max(dst, tab.shade_c[:top], dst=dst)
         if vc < vf:
             img[vc:vf] = tab.horizon
@@ -264,7 +270,8 @@ class PanoramaRenderer:
             m = _texel_map(tab.fx[i0:], tab.fy[i0:], c, s, _FLOOR_TEX, t * (x % 1.0) - 0.5, t * (y % 1.0) - 0.5,
                            _FLOOR_WRAP)
             dst = img[bot:]
-            cv2.remap(_floor_texture(), m, None, cv2.INTER_NEAREST, dst=dst, borderMode=cv2.BORDER_REPLICATE)
+            cv2.cvtColor(cv2.remap(_floor_texture(), m, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE),
+                         cv2.COLOR_GRAY2BGR, dst=dst)
             cv2.multiply(dst, tab.shade_f[i0:], dst=dst, scale=tab.floor_scale)
         # walls: colour per wall, incidence and depth shading, panel joints, skirting and a rail
         inc = np.abs(self.wall_normal[widx, 0] * cu + self.wall_normal[widx, 1] * su)
@@ -286,14 +293,21 @@ class PanoramaRenderer:
             self._draw_figures(img, figures, x, y, z, yaw, dist, gain)
         return img
 
+    def _run_mask(self, r0, r1, lo, hi):
+        """Mask [r1 - r0 + 1, n] of rows ``lo[k]..hi[k]`` (inclusive, image rows) in each of n columns."""
+        ok = lo <= hi
+        lo16 = np.where(ok, lo, 32000).astype(np.int16)
+        span = np.where(ok, hi - lo, 0).astype(np.uint16)
+        d = self._row16[r0:r1 + 1] - lo16[None, :]  # int16; negative (huge as uint16) above the run
+        return d.view(np.uint16) <= span[None, :]
+
     def _paint_band(self, img, lo, hi, colour):
         """Paint rows lo[u]..hi[u] (inclusive) of every column u with colour[u] (float, rounded and saturated)."""
         ok = lo <= hi
         if not ok.any():
             return
         r0, r1 = int(lo[ok].min()), int(hi[ok].max())
-        rows = self._row_col[r0:r1 + 1]
-        mask = (rows >= lo[None, :]) & (rows <= hi[None, :])
+        mask = self._run_mask(r0, r1, lo, hi)
         col = np.clip(np.rint(colour), 0, 255).astype(np.uint8)
         block = np.ascontiguousarray(np.broadcast_to(col[None, :, :], (r1 - r0 + 1, len(col), 3)))
         cv2.copyTo(block, mask.view(np.uint8), img[r0:r1 + 1])
@@ -337,7 +351,7 @@ class PanoramaRenderer:
         for tag in self.world.tags:
             if not seen[tag.wall]:
                 continue
-            cols = np.nonzero(widx == tag.wall)[0]
+            cols = np.flatnonzero(widx == tag.wall)
             half = tag.size / 2.0
             margin = 0.02
             t_world = tag.T_world_tag
@@ -350,8 +364,15 @@ class PanoramaRenderer:
             if not sel.any():
                 continue
             cols, lx = cols[sel], lx[sel]
-            zh = z + self.tan_e[:, None] * d32[None, cols]  # height where each pixel's ray meets the wall
-            ly = zh - t_world[2, 3]  # [H, c]
+            # rows whose ray meets the wall within the tag's height (one row of slack; exact test below)
+            d = d32[cols].astype(np.float64)
+            tz = t_world[2, 3]
+            r0 = max(int(self._rows_where(((tz + half + margin - z) / d).max(), "left")) - 1, 0)
+            r1 = min(int(self._rows_where(((tz - half - margin - z) / d).min(), "right")), self.height - 1)
+            if r1 < r0:
+                continue
+            zh = z + self.tan_e[r0:r1 + 1, None] * d32[None, cols]  # height where each pixel's ray meets the wall
+            ly = zh - tz  # [rows, c]
             inside = np.abs(ly) <= half + margin
             if not inside.any():
                 continue
@@ -361,9 +382,9 @@ class PanoramaRenderer:
             cell = pat[ri, cj[None, :]].astype(np.float32)
             core = (np.abs(ly) <= half) & (np.abs(lx)[None, :] <= half)
             val = np.where(core, cell * 0.95 + 0.03, 0.97)
-            block = img[:, cols]
+            block = img[r0:r1 + 1, cols]
             block[inside] = np.clip(val[inside][:, None] * gain[None, :], 0, 255).astype(np.uint8)
-            img[:, cols] = block
+            img[r0:r1 + 1, cols] = block
 
     def _draw_figures(self, img, figures, x, y, z, yaw, wall_dist, gain):
         """Paint the figures' parts far to near; every (part, column) pair is evaluated at once."""
@@ -423,21 +444,26 @@ class PanoramaRenderer:
         lam = np.sqrt(np.clip(1.0 - (perp / rp) ** 2, 0.0, 1.0))
         shade = (0.55 + 0.45 * lam) / (1.0 + 0.03 * t)
         colv = np.clip(colour[pid] * shade[:, None] * gain[None, :], 0, 255).astype(np.uint8)
-        starts = np.concatenate([[0], np.flatnonzero(np.diff(pid)) + 1, [len(pid)]])
-        for g in range(len(starts) - 1):
-            i, j = starts[g], starts[g + 1]
-            a0, a1 = row0[i:j], row1[i:j]
-            r0, r1 = int(a0.min()), int(a1.max())
+        # paint part by part, far to near: per part one mask of its rows per column and one copy
+        ok = row0 <= row1
+        lo16 = np.where(ok, row0, 32000).astype(np.int16)
+        span = np.where(ok, row1 - row0, 0).astype(np.uint16)
+        starts = np.concatenate([[0], np.flatnonzero(np.diff(pid)) + 1])
+        ends = np.append(starts[1:], len(pid))
+        g_r0 = np.minimum.reduceat(np.where(ok, row0, H), starts).tolist()
+        g_r1 = np.maximum.reduceat(np.where(ok, row1, -1), starts).tolist()
+        g_c0 = col[starts].tolist()
+        # contiguous columns (no seam, no wall cut): paint a view of the image
+        g_contig = (col[ends - 1] - col[starts] == ends - starts - 1).tolist()
+        for i, j, r0, r1, c0, contig in zip(starts.tolist(), ends.tolist(), g_r0, g_r1, g_c0, g_contig):
             if r1 < r0:
                 continue
-            cols = col[i:j]
-            rows = self._row_col[r0:r1 + 1]
-            mask = (rows >= a0[None, :]) & (rows <= a1[None, :])
-            c0, n = int(cols[0]), j - i
-            if int(cols[-1]) - c0 == n - 1:  # contiguous columns (no seam, no wall cut): paint a view
-                block = np.ascontiguousarray(np.broadcast_to(colv[None, i:j], (r1 - r0 + 1, n, 3)))
-                cv2.copyTo(block, mask.view(np.uint8), img[r0:r1 + 1, c0:c0 + n])
+            mask = (self._row16[r0:r1 + 1] - lo16[None, i:j]).view(np.uint16) <= span[None, i:j]
+            if contig:
+                block = np.ascontiguousarray(np.broadcast_to(colv[None, i:j], (r1 - r0 + 1, j - i, 3)))
+                cv2.copyTo(block, mask.view(np.uint8), img[r0:r1 + 1, c0:c0 + j - i])
             else:
+                cols = col[i:j]
                 sub = img[r0:r1 + 1, cols]
                 np.copyto(sub, colv[None, i:j], where=mask[..., None])
                 img[r0:r1 + 1, cols] = sub
@@ -501,8 +527,8 @@ class LaserScanner:
     def true_ranges(self, x, y, yaw, circles=None) -> np.ndarray:
         """Noise-free ranges (float64, ``inf`` where nothing is hit) to walls and circles [K, 3] (cx, cy, r)."""
         a = yaw + self.angles
+        dist, _, _ = cast_fan((x, y), a, self.world.walls)  # = cast_rays on these directions, faster
         d = np.stack([np.cos(a), np.sin(a)], axis=1)
-        dist, _, _ = cast_rays((x, y), d, self.world.walls)
         if circles is not None and len(circles):
             c = np.asarray(circles, dtype=float)
             rel = c[:, :2] - np.array([x, y])

@@ -56,10 +56,6 @@ def _scaled_stack(items: list[torch.Tensor], scale: float, offset: float) -> tor
     return out
 
 
-def _cv2_single_thread() -> None:
-    cv2.setNumThreads(1)
-
-
 class TorchDataset(torch.utils.data.Dataset):
     """Predictor or policy samples of a converted dataset, as dicts of tensors.
 
@@ -136,9 +132,21 @@ class TorchDataset(torch.utils.data.Dataset):
                         f"layout='sacson' needs an equirectangular (spherical) camera; camera {opts.camera!r} of "
                         f"episode {eid!r} is {model!r}: pass camera='spherical' or layout='default'"
                     )
+        sizes = {}
         for eid in self.episode_ids:
             # a training-size copy is required; this also warms the reader's frame index so workers inherit it
             self.ds.image_location(eid, opts.camera, 0, "small")
+            sizes[eid] = tuple(self.ds.camera_model(eid, opts.camera).get("small_size") or ())
+        want = {layouts.SACSON_SIZE} if self.layout == "sacson" else {next(iter(sizes.values()))}
+        wrong = {e: s for e, s in sizes.items() if s not in want}
+        if wrong:
+            eid, size = next(iter(wrong.items()))
+            w, h = next(iter(want))
+            raise UsageError(
+                f"layout={self.layout!r} reads the training-size copies at {w}x{h}, but episode {eid!r} camera "
+                f"{opts.camera!r} stores {'x'.join(map(str, size)) or 'none'} ({len(wrong)} episodes differ); "
+                f"re-convert with --image-size {opts.camera}={w}x{h}"
+            )
         self.policy = PolicyIndex(self.ds, self.episode_ids, all_ids, opts)
         self.notes.extend(self.policy.notes)
         self.lengths = (self.policy.n_same, self.policy.n_chained)
@@ -249,11 +257,6 @@ class TorchDataset(torch.utils.data.Dataset):
         for k, items in images.items():
             batch[k] = _scaled_stack(items, *layouts.IMAGE_SCALING[self.layout])
         return batch
-
-    @staticmethod
-    def worker_init_fn(worker_id: int) -> None:
-        """Optional ``DataLoader(worker_init_fn=...)``: one OpenCV thread per worker."""
-        _cv2_single_thread()
 
     # ------------------------------------------------------------------ description
     def __repr__(self) -> str:

@@ -45,9 +45,9 @@ class EpisodeFrames:
             )
         pose = np.stack([_column(t, c, np.nan).astype(float) for c in ("x", "y", "yaw")], axis=-1)
         left, right = t.column("bumper_left"), t.column("bumper_right")
-        bumper_valid = ~(np.asarray(left.is_null()) | np.asarray(right.is_null()))
+        bumper_valid = ~(np.asarray(left.is_null(), dtype=bool) | np.asarray(right.is_null(), dtype=bool))
         bumper = _column(t, "bumper_left", False).astype(bool) | _column(t, "bumper_right", False).astype(bool)
-        return cls(episode_id, t_ns, pose, np.isfinite(pose).all(axis=1), bumper, bumper_valid & np.ones(len(t_ns), bool))
+        return cls(episode_id, t_ns, pose, np.isfinite(pose).all(axis=1), bumper, bumper_valid)
 
 
 def read_tracks(ds, episode_id: str) -> Tracks | None:

@@ -6,8 +6,8 @@ The sacson conventions (docs/TORCH.md):
 - a trajectory is flattened as its n x_cam values then its n z_cam values; past trajectories
   run newest first (index 0 = now), future ones t+1 first;
 - a pose is a 4x4 in camera axes: ``C @ T_rep @ C.T`` with C mapping REP-103 to camera axes;
-- a spherical image (equirectangular, the robot's forward direction at column W/2) is resized
-  to 256x128 and split into the *front* half, columns [64, 192) (centred on forward), and the
+- a spherical image (equirectangular, the robot's forward direction at column W/2), its
+  stored 256x128 training-size copy, is split into the *front* half, columns [64, 192) (centred on forward), and the
   *back* half, columns [192, 256) followed by [0, 64) (centred on backward, wrapped); each half
   is 128x128 RGB, stacked front then back (6 channels: front R, G, B, back R, G, B), scaled to
   [-1, 1] as (p - 127.5) / 127.5.
@@ -18,6 +18,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from huron_data.errors import UsageError
 from huron_data.geometry import se2_to_se3
 
 SACSON_SIZE = (256, 128)  # W, H of the spherical image before the split
@@ -51,12 +52,13 @@ def sacson_columns(width: int) -> np.ndarray:
 
 
 def _planes_rgb(img_bgr: np.ndarray):
+    """R, G, B planes. cv2.split is a plain SIMD loop (no OpenCV thread pool), safe in forked workers."""
     b, g, r = cv2.split(img_bgr)
     return r, g, b
 
 
 def sacson_images(images_bgr: list[np.ndarray], dtype: str = "float32") -> np.ndarray:
-    """Decoded BGR images [H, W, 3] (any size) as float32 [6 * len, 128, 128] in [-1, 1], front then back half each.
+    """Decoded BGR images [H, W, 3] (256 x 128) as float32 [6 * len, 128, 128] in [-1, 1], front then back half each.
 
     ``dtype="uint8"`` returns the same layout unscaled (0..255); :func:`scale_images` scales it later.
     """
@@ -64,8 +66,8 @@ def sacson_images(images_bgr: list[np.ndarray], dtype: str = "float32") -> np.nd
     q = w // 4
     u = np.empty((len(images_bgr), 2, 3, h, w // 2), dtype=np.uint8)
     for i, img in enumerate(images_bgr):
-        if img.shape[0] != h or img.shape[1] != w:
-            img = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
+        if img.shape[:2] != (h, w):
+            raise UsageError(f"the sacson layout splits {w}x{h} spherical images, got {img.shape[1]}x{img.shape[0]}")
         for c, plane in enumerate(_planes_rgb(img)):
             u[i, 0, c] = plane[:, q : 3 * q]  # front: columns [W/4, 3W/4), forward at W/2
             u[i, 1, c, :, :q] = plane[:, 3 * q :]  # back: [3W/4, W) then [0, W/4)
@@ -80,15 +82,15 @@ def sacson_images(images_bgr: list[np.ndarray], dtype: str = "float32") -> np.nd
 
 
 def default_images(images_bgr: list[np.ndarray], dtype: str = "float32") -> np.ndarray:
-    """Decoded BGR images [H, W, 3] as float32 RGB [n, 3, H, W] in [0, 1], at the size of the first one.
+    """Decoded BGR images [H, W, 3] of one size as float32 RGB [n, 3, H, W] in [0, 1].
 
     ``dtype="uint8"`` returns them unscaled (0..255).
     """
     h, w = images_bgr[0].shape[:2]
     u = np.empty((len(images_bgr), 3, h, w), dtype=np.uint8)
     for i, img in enumerate(images_bgr):
-        if img.shape[0] != h or img.shape[1] != w:
-            img = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
+        if img.shape[:2] != (h, w):
+            raise UsageError(f"images of one sample differ in size: {img.shape[1]}x{img.shape[0]} and {w}x{h}")
         for c, plane in enumerate(_planes_rgb(img)):
             u[i, c] = plane
     if dtype == "uint8":

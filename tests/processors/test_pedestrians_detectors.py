@@ -168,7 +168,7 @@ def test_tile_selection_prefers_one_tile_that_holds_the_region():
     sel = SsdLiteDetector._select_tiles
     assert sel(tiles, None) == tiles
     assert sel(tiles, []) == []
-    assert sel(tiles, [(380, 460)]) == [(360, 840)]  # held by two: the one whose centre is nearer
+    assert sel(tiles, [(400, 470)]) == [(360, 840)]  # held by two: the one whose centre is nearer
     assert sel(tiles, [(100, 200), (380, 460)]) == [(0, 480)]  # one tile holds both
     assert sel(tiles, [(300, 900)]) == tiles  # wider than any tile: every tile it overlaps
 

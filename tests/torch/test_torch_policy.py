@@ -109,7 +109,7 @@ def test_context_images_are_the_stored_frames(pol, synth_dataset):
 
 
 def test_context_at_episode_start_is_padded_and_masked(pol):
-    first = [i for i in range(pol.lengths[0]) if int(pol[i]["frame_index"]) < 3][:1]
+    first = [i for i in range(pol.lengths[0]) if pol.policy.labels(i)["frame_index"] < 3][:1]
     s = pol[first[0]]
     j0 = int(s["frame_index"])
     mask = s["context_mask"]
@@ -204,7 +204,7 @@ def test_two_workers_give_the_same_samples(synth_dataset):
     d = TorchDataset(synth_dataset, task="policy", split="all", layout="sacson", image_dtype="uint8")
     sampler = list(d.batch_sampler(batch_size=8, num_batches=4, seed=2))
     a = list(DataLoader(d, batch_sampler=sampler, num_workers=0, collate_fn=d.collate))
-    b = list(DataLoader(d, batch_sampler=sampler, num_workers=2, collate_fn=d.collate, worker_init_fn=d.worker_init_fn))
+    b = list(DataLoader(d, batch_sampler=sampler, num_workers=2, collate_fn=d.collate))
     for x, y in zip(a, b):
         for k in x:
             assert torch.equal(x[k], y[k]), k

@@ -1,0 +1,128 @@
+"""Train a small pedestrian predictor f_psi (SACSoN's FC1/FC2 MLP) on real + social force samples.
+
+    python examples/train_predictor.py --dataset DATASET --sim SIM_DIR --steps 300
+
+Every batch is half real (the dataset's pedestrians tables) and half simulated (the
+social force scenarios). The model predicts the pedestrian's 8 future positions in the
+current robot frame from its past, the robot's past and the robot's future; its last
+layer is a tanh scaled to 1.5 m/s, integrated over the 1/3 s steps. Held-out metrics
+(Table III: MSE and cosine similarity, on real samples of the val split) are compared
+with a constant-velocity baseline. ``--out`` saves the weights for train_policy.py.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+from torch import nn
+from torch.utils.data import DataLoader
+
+from huron_data import TorchDataset
+from huron_data.torchdata import predictor_metrics
+
+NORM = 10.0  # the released code clamps positions to +-10 m and divides by 10
+SPEED_LIMIT = 1.5  # m/s
+DT = 1.0 / 3.0
+
+
+class PedestrianPredictor(nn.Module):
+    """FC1 encodes (pedestrian past, robot past); FC2 adds the robot future and outputs per-step displacements."""
+
+    def __init__(self, n_past: int = 8, n_future: int = 8, width: int = 64):
+        super().__init__()
+        self.n_future = n_future
+
+        def block(i, o):
+            return [nn.Linear(i, o), nn.BatchNorm1d(o), nn.ReLU()]
+
+        self.fc1 = nn.Sequential(*block(4 * n_past, width), *block(width, width), *block(width, 32))
+        self.fc2 = nn.Sequential(*block(32 + 2 * n_future, width), *block(width, 32), nn.Linear(32, 2 * n_future), nn.Tanh())
+
+    def forward(self, ped_past, robot_past, robot_future):
+        """Positions [B, 8, 2] in metres from inputs in metres (robot frame)."""
+        b = ped_past.shape[0]
+        p = (ped_past.clamp(-NORM, NORM) / NORM).reshape(b, -1)
+        r = (robot_past.clamp(-NORM, NORM) / NORM).reshape(b, -1)
+        f = (robot_future.clamp(-NORM, NORM) / NORM).reshape(b, -1)
+        z = self.fc1(torch.cat([p, r], dim=1))
+        step = self.fc2(torch.cat([z, f], dim=1)).reshape(b, self.n_future, 2) * (SPEED_LIMIT * DT)
+        return ped_past[:, -1:, :] + torch.cumsum(step, dim=1)
+
+
+def constant_velocity(ped_past, n_future: int = 8):
+    v = ped_past[:, -1] - ped_past[:, -2]
+    k = torch.arange(1, n_future + 1, dtype=ped_past.dtype)[None, :, None]
+    return ped_past[:, -1:, :] + k * v[:, None, :]
+
+
+@torch.no_grad()
+def evaluate(model, loader):
+    model.eval()
+    pred, cv, true, now = [], [], [], []
+    for b in loader:
+        pred.append(model(b["ped_past"], b["robot_past"], b["robot_future"]))
+        cv.append(constant_velocity(b["ped_past"]))
+        true.append(b["ped_future"])
+        now.append(b["ped_past"][:, -1])
+    model.train()
+    true, now = torch.cat(true), torch.cat(now)
+    return predictor_metrics(torch.cat(pred), true, now), predictor_metrics(torch.cat(cv), true, now), len(true)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--dataset", required=True, help="converted dataset with pedestrians tables")
+    ap.add_argument("--sim", help="social force simulation directory (huron-data simulate -o); omit for real data only")
+    ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument("--batch-size", type=int, default=80)
+    ap.add_argument("--lr", type=float, default=3e-3)
+    ap.add_argument("--workers", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--eval-split", default="val", choices=["val", "test"])
+    ap.add_argument("--out", help="save the trained weights here (state_dict)")
+    args = ap.parse_args(argv)
+    torch.manual_seed(args.seed)
+
+    t0 = time.time()
+    train = TorchDataset(args.dataset, task="predictor", split="train", sim_root=args.sim, seed=args.seed)
+    held = TorchDataset(args.dataset, task="predictor", split=args.eval_split, seed=args.seed)
+    print(train, "\n", held, sep="")
+    sampler = train.batch_sampler(args.batch_size, num_batches=args.steps)
+    loader = DataLoader(train, batch_sampler=sampler, num_workers=args.workers)
+    eval_loader = DataLoader(held, batch_size=256, shuffle=False)
+
+    model = PedestrianPredictor(train.options.n_past + 1, train.options.n_future)
+    opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=1e-4)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=args.lr, total_steps=args.steps, pct_start=0.1)
+    before, baseline, n_eval = evaluate(model, eval_loader)
+    print(f"held-out {args.eval_split}: {n_eval} real samples; untrained mse {before['mse']:.4f} m^2")
+    every = max(1, args.steps // 10)
+    running = []
+    for step, b in enumerate(loader, 1):
+        pred = model(b["ped_past"], b["robot_past"], b["robot_future"])
+        loss = nn.functional.mse_loss(pred / NORM, b["ped_future"] / NORM)  # the released code's units
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        running.append(loss.item())
+        if step % every == 0 or step == args.steps:
+            real = b["source"] == 0
+            print(f"step {step:5d}  loss {sum(running) / len(running):.5f}  (batch: {int(real.sum())} real, "
+                  f"{int((~real).sum())} sim)  {time.time() - t0:.1f} s")
+            running = []
+    after, baseline, _ = evaluate(model, eval_loader)
+    print(f"\nTable III metrics on the held-out {args.eval_split} split ({n_eval} real samples, 8 steps of 1/3 s):")
+    print(f"  {'':22s} {'MSE [m^2]':>10s} {'MSE (/10 m)':>12s} {'cos sim':>8s} {'cos sim (robot frame)':>22s}")
+    for name, m in (("constant velocity", baseline), ("predictor (ours)", after)):
+        print(f"  {name:22s} {m['mse']:10.4f} {m['mse_norm']:12.5f} {m['cos_sim']:8.3f} {m['cos_sim_robot']:22.3f}")
+    if args.out:
+        torch.save(model.state_dict(), args.out)
+        print(f"weights saved to {args.out}")
+    print(f"total {time.time() - t0:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
