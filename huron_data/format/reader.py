@@ -141,50 +141,59 @@ class Dataset:
         return t
 
     # ------------------------------------------------------------------ images
-    def _handle(self, path: Path):
+    def _fd(self, path: str) -> int:
+        """A read-only descriptor per file and per process (data-loader workers reopen theirs)."""
         key = (os.getpid(), path)
         f = self._handles.get(key)
         if f is None:
-            f = open(path, "rb")
-            self._handles[key] = f
-        return f
+            f = self._handles[key] = open(path, "rb")
+        return f.fileno()
+
+    def _locations(self, episode: str, camera: str, size: str):
+        """(files, file index per frame, offsets, lengths) of one camera stream, cached."""
+        key = (episode, camera, size)
+        cache = self.__dict__.setdefault("_loc_cache", {})
+        loc = cache.get(key)
+        if loc is not None:
+            return loc
+        if size not in ("full", "small"):
+            raise UsageError(f"size must be 'full' or 'small', not {size!r}")
+        prefix = "image" if size == "full" else "small"
+        t = self.frames(episode, camera).select([f"{prefix}_file", f"{prefix}_offset", f"{prefix}_length"])
+        rel = t[f"{prefix}_file"].to_pylist()
+        if size == "small" and (not rel or rel[0] is None):
+            raise UsageError(
+                f"episode {episode!r} camera {camera!r} has no training-size copies; convert with --image-size {camera}=WxH"
+            )
+        edir = episode_dir(self.root, episode)
+        files = sorted(set(rel))
+        index = {f: i for i, f in enumerate(files)}
+        loc = (
+            [str(edir / f) for f in files],
+            np.array([index[f] for f in rel], dtype=np.int32),
+            t[f"{prefix}_offset"].to_numpy(zero_copy_only=False).astype(np.int64),
+            t[f"{prefix}_length"].to_numpy(zero_copy_only=False).astype(np.int64),
+        )
+        cache[key] = loc
+        return loc
 
     def image_location(self, episode: str, camera: str, frame_index: int, size: str = "full") -> tuple[Path, int, int]:
-        frames = self._frame_index(episode, camera)
-        if not 0 <= frame_index < len(frames["image_offset"]):
-            raise UsageError(f"episode {episode!r} camera {camera!r} has {len(frames['image_offset'])} frames; no frame {frame_index}")
-        edir = episode_dir(self.root, episode)
-        if size == "full":
-            return edir / frames["image_file"][frame_index], int(frames["image_offset"][frame_index]), int(frames["image_length"][frame_index])
-        if size == "small":
-            if frames["small_file"][frame_index] is None:
-                raise UsageError(
-                    f"episode {episode!r} camera {camera!r} has no training-size copies; convert with --image-size {camera}=WxH"
-                )
-            return edir / frames["small_file"][frame_index], int(frames["small_offset"][frame_index]), int(frames["small_length"][frame_index])
-        raise UsageError(f"size must be 'full' or 'small', not {size!r}")
-
-    def _frame_index(self, episode: str, camera: str) -> dict:
-        cache = self.__dict__.setdefault("_frame_cache", {})
-        key = (episode, camera)
-        if key not in cache:
-            t = self.frames(episode, camera).select(["image_file", "image_offset", "image_length", "small_file", "small_offset", "small_length"])
-            cache[key] = {
-                "image_file": t["image_file"].to_pylist(),
-                "image_offset": t["image_offset"].to_numpy(),
-                "image_length": t["image_length"].to_numpy(),
-                "small_file": t["small_file"].to_pylist(),
-                "small_offset": t["small_offset"].to_numpy(zero_copy_only=False),
-                "small_length": t["small_length"].to_numpy(zero_copy_only=False),
-            }
-        return cache[key]
+        """(file, offset, length) of one frame's encoded bytes."""
+        files, file_idx, offsets, lengths = self._locations(episode, camera, size)
+        if not 0 <= frame_index < len(offsets):
+            raise UsageError(f"episode {episode!r} camera {camera!r} has {len(offsets)} frames; no frame {frame_index}")
+        return Path(files[file_idx[frame_index]]), int(offsets[frame_index]), int(lengths[frame_index])
 
     def image(self, episode: str, camera: str, frame_index: int, *, size: str = "full", decode: bool = False):
         """The encoded bytes of one frame, or with ``decode=True`` an RGB ``uint8`` array [H, W, 3]."""
-        path, offset, length = self.image_location(episode, camera, frame_index, size)
-        data = os.pread(self._handle(path).fileno(), length, offset)
+        files, file_idx, offsets, lengths = self._locations(episode, camera, size)
+        if not 0 <= frame_index < len(offsets):
+            raise UsageError(f"episode {episode!r} camera {camera!r} has {len(offsets)} frames; no frame {frame_index}")
+        path = files[file_idx[frame_index]]
+        length = int(lengths[frame_index])
+        data = os.pread(self._fd(path), length, int(offsets[frame_index]))
         if len(data) != length:
-            raise DatasetError(f"{path}: short read at {offset}; run `huron-data validate {self.root}`")
+            raise DatasetError(f"{path}: short read at {offsets[frame_index]}; run `huron-data validate {self.root}`")
         if not decode:
             return data
         return decode_image(data, where=f"{episode}/{camera}/{frame_index}")

@@ -194,9 +194,16 @@ def leg_circles(fig: Figure) -> np.ndarray:
 
 
 class Timings:
-    """Wall-clock seconds per stage of one episode."""
+    """Seconds per stage of one episode: wall clock, or with ``clock="cpu"`` this process's CPU time
+    (``time.process_time``; what a stage costs when other jobs share the machine)."""
 
-    def __init__(self):
+    def __init__(self, clock: str = "wall"):
+        from time import perf_counter, process_time
+
+        if clock not in ("wall", "cpu"):
+            raise UsageError(f"Timings clock must be 'wall' or 'cpu', got {clock!r}")
+        self.clock_name = clock
+        self.clock = perf_counter if clock == "wall" else process_time
         self.sim = self.render = self.jpeg = self.scan = self.bag = self.other = 0.0
 
     def as_dict(self):
@@ -206,9 +213,20 @@ class Timings:
 def synthesize_episode(out_dir, episode: int, minutes: float, seed: int, fmt: str = "ros1",
                        params: SynthParams | None = None, sensors: SensorConfig | None = None,
                        progress=None, timings: Timings | None = None) -> Path:
-    """Simulate and write one episode (bag + truth folder) atomically; returns the bag path."""
-    from time import perf_counter as clock
+    """Simulate and write one episode (bag + truth folder) atomically; returns the bag path.
 
+    OpenCV runs single-threaded meanwhile (restored afterwards): the per-frame work is small, so
+    threads would cost more CPU than they save, and ``synthesize(workers=N)`` runs N episodes at once.
+    """
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        return _synthesize_episode(out_dir, episode, minutes, seed, fmt, params, sensors, progress, timings)
+    finally:
+        cv2.setNumThreads(threads)
+
+
+def _synthesize_episode(out_dir, episode, minutes, seed, fmt, params, sensors, progress, timings) -> Path:
     if fmt not in FORMATS:
         raise UsageError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     if not minutes > 0:
@@ -216,6 +234,7 @@ def synthesize_episode(out_dir, episode: int, minutes: float, seed: int, fmt: st
     params = params or SynthParams()
     sensors = sensors or SensorConfig()
     timings = timings if timings is not None else Timings()
+    clock = timings.clock
     out_dir = Path(out_dir)
     name = _episode_name(episode)
     bag_final = out_dir / (f"{name}.bag" if fmt == "ros1" else name)

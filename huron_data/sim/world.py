@@ -194,13 +194,14 @@ def cast_fan(origin, angles, walls):
     sel = k < n
     ray, wall_of = k[sel], wall_of[sel]
     # the same arithmetic as cast_rays, on the candidate (ray, wall) pairs only
-    dx, dy = d[ray, 0], d[ray, 1]
-    ex, ey = e[wall_of, 0], e[wall_of, 1]
-    aox, aoy = wa[wall_of, 0] - o[0], wa[wall_of, 1] - o[1]
+    ao = wa - o
+    per_wall = np.stack([e[:, 0], e[:, 1], ao[:, 0], ao[:, 1], ao[:, 0] * e[:, 1] - ao[:, 1] * e[:, 0]], axis=1)
+    ex, ey, aox, aoy, t_num = per_wall[wall_of].T
+    dx, dy = d[ray].T
     den = dx * ey - dy * ex
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = 1.0 / den
-        t = (aox * ey - aoy * ex) * inv
+        t = t_num * inv
         s = (aox * dy - aoy * dx) * inv
     ok = (np.abs(den) > 1e-12) & (t > 1e-9) & (s >= 0.0) & (s <= 1.0)
     ray, wall_of, t, s = ray[ok], wall_of[ok], t[ok], s[ok]
