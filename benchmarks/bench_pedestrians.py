@@ -18,6 +18,11 @@
 
 from __future__ import annotations
 
+import sys as _sys
+from pathlib import Path as _Path
+
+_sys.path.insert(0, str(_Path(__file__).resolve().parent.parent))  # measure this checkout
+
 import argparse
 import json
 import tempfile
