@@ -145,10 +145,10 @@ class _PlaneTables:
         cu, su = np.cos(r.phi), np.sin(r.phi)
         C = len(r.columns)
         vf, vc = r.v_floor0, r.v_ceil1
-        # floor rows: camera-frame ground point (forward, left) per pixel, in texels
+        # floor rows: the pixel's ground point in the camera frame (forward, left) [m]
         rf = z / -tan[vf:]
         rfc = np.clip(rf, -_MAX_FLOOR_R, _MAX_FLOOR_R)
-        self.fx = (rfc[:, None] * cu[None, :]).astype(f32)  # metres; the texel scale is in the weights
+        self.fx = (rfc[:, None] * cu[None, :]).astype(f32)
         self.fy = (rfc[:, None] * su[None, :]).astype(f32)
         shade_f = (1.0 / (1.0 + 0.06 * rf.astype(f32))).astype(np.float64)
         s_raw = shade_f[:, None] * (np.asarray(_FLOOR_TINT) * gain255 * max(_FLOOR_LEVELS))[None, :]
@@ -156,7 +156,7 @@ class _PlaneTables:
         self.floor_scale = sigma / 255.0  # floor = texture * shade_f * floor_scale
         s_u8 = np.clip(np.rint(s_raw / sigma), 0, 255).astype(np.uint8)
         self.shade_f = np.ascontiguousarray(np.broadcast_to(s_u8[:, None, :], (len(rf), C, 3)))
-        # ceiling rows
+        # ceiling rows: the pixel's ceiling point in the camera frame [m]
         rc = (r.world.wall_height - z) / tan[:vc]
         rcc = np.clip(rc, -_MAX_CEIL_R, _MAX_CEIL_R)
         self.cx = (rcc[:, None] * cu[None, :]).astype(f32)
@@ -209,7 +209,6 @@ class PanoramaRenderer:
         self._neg_tan = -self.tan_e.astype(np.float64)  # increasing with the row: searchsorted per column
         self._row16 = v.astype(np.int16)[:, None]
         self._fan = len(self.columns) > 1 and bool(np.all(np.diff(self.columns) == 1))
-        self._tag_walls = np.array([t.wall for t in world.tags], dtype=np.int64)
         self._tables_key = None
         self._tables = None
 
@@ -221,7 +220,7 @@ class PanoramaRenderer:
         return self._tables
 
     def _rows_where(self, threshold, side):
-        """Per column, the first row whose elevation tangent is below ``threshold`` (``side`` as searchsorted)."""
+        """First row whose elevation tangent is <= ``threshold`` (side "left") or < ``threshold`` ("right")."""
         return np.searchsorted(self._neg_tan, -threshold, side=side)
 
     def render(self, x, y, z, yaw, figures=(), floor_marks=(), gain=(1.0, 1.0, 1.0)) -> np.ndarray:
@@ -288,7 +287,7 @@ class PanoramaRenderer:
         self._paint_band(img, np.maximum(rail0, vt), np.minimum(rail1, vb), wcol * np.float32(1.25))
         for (mx_, my_, mr) in floor_marks:
             self._draw_floor_mark(img, x, y, z, yaw, mx_, my_, mr, dist, tab.mark)
-        self._draw_tags(img, widx, along, z, dist.astype(np.float32), gain)
+        self._draw_tags(img, widx, along, x, y, z, yaw, dist.astype(np.float32), gain)
         if figures:
             self._draw_figures(img, figures, x, y, z, yaw, dist, gain)
         return img
@@ -309,8 +308,7 @@ class PanoramaRenderer:
         r0, r1 = int(lo[ok].min()), int(hi[ok].max())
         mask = self._run_mask(r0, r1, lo, hi)
         col = np.clip(np.rint(colour), 0, 255).astype(np.uint8)
-        block = np.ascontiguousarray(np.broadcast_to(col[None, :, :], (r1 - r0 + 1, len(col), 3)))
-        cv2.copyTo(block, mask.view(np.uint8), img[r0:r1 + 1])
+        cv2.copyTo(np.repeat(col[None], r1 - r0 + 1, axis=0), mask.view(np.uint8), img[r0:r1 + 1])
 
     def _column_range(self, bearing, half_width):
         """Indices of rendered columns within ``half_width`` of world-relative ``bearing`` (camera frame)."""
@@ -345,15 +343,25 @@ class PanoramaRenderer:
         block[m] = colour
         img[v0:v1 + 1, idx] = block
 
-    def _draw_tags(self, img, widx, along, z, d32, gain):
-        seen = np.zeros(len(self.world.walls), dtype=bool)
-        seen[widx] = True
+    def _draw_tags(self, img, widx, along, x, y, z, yaw, d32, gain):
+        ncols = len(self.columns)
+        margin = 0.02
         for tag in self.world.tags:
-            if not seen[tag.wall]:
+            # only columns within the tag's angular half-width (+ margin) of its centre can show it
+            rel = tag.T_world_tag[:2, 3] - (x, y)
+            d_t = float(np.hypot(rel[0], rel[1]))
+            reach = tag.size / 2.0 + margin
+            if d_t <= reach:
+                cols = np.flatnonzero(widx == tag.wall)
+            else:
+                u_c = ((self.phi[0] - (np.arctan2(rel[1], rel[0]) - yaw)) % TWO_PI) / self.dphi
+                k = np.arcsin(reach / d_t) / self.dphi + 1.0
+                near = np.arange(int(np.floor(u_c - k)), int(np.ceil(u_c + k)) + 1)
+                near = near[(near >= 0) & (near < ncols)] if ncols < self.width else near % self.width
+                cols = near[widx[near] == tag.wall]
+            if len(cols) == 0:
                 continue
-            cols = np.flatnonzero(widx == tag.wall)
             half = tag.size / 2.0
-            margin = 0.02
             t_world = tag.T_world_tag
             tx_axis = t_world[:2, 0]
             centre = t_world[:2, 3]
@@ -460,7 +468,7 @@ class PanoramaRenderer:
                 continue
             mask = (self._row16[r0:r1 + 1] - lo16[None, i:j]).view(np.uint16) <= span[None, i:j]
             if contig:
-                block = np.ascontiguousarray(np.broadcast_to(colv[None, i:j], (r1 - r0 + 1, j - i, 3)))
+                block = np.repeat(colv[None, i:j], r1 - r0 + 1, axis=0)
                 cv2.copyTo(block, mask.view(np.uint8), img[r0:r1 + 1, c0:c0 + j - i])
             else:
                 cols = col[i:j]
@@ -496,11 +504,26 @@ class FisheyeCamera:
         self.map_y = np.where(self.valid, v, -10.0).astype(np.float32)
         self.map_x, self.map_y = cv2.convertMaps(self.map_x, self.map_y, cv2.CV_16SC2)
         self.pano = PanoramaRenderer(world, pano_width, pano_height, columns=columns)
+        # the image circle in bands of rows: remap only each band's columns inside the circle
+        # (pixels outside stay black, as the remap's border would make them)
+        self._bands = []
+        rows = np.flatnonzero(self.valid.any(axis=1))
+        if len(rows):
+            for b0 in range(int(rows[0]), int(rows[-1]) + 1, 16):
+                b1 = min(b0 + 16, int(rows[-1]) + 1)
+                cols = np.flatnonzero(self.valid[b0:b1].any(axis=0))
+                if len(cols):
+                    x0, x1 = int(cols[0]), int(cols[-1]) + 1
+                    self._bands.append((b0, b1, x0, x1, np.ascontiguousarray(self.map_x[b0:b1, x0:x1]),
+                                        np.ascontiguousarray(self.map_y[b0:b1, x0:x1])))
 
     def render(self, x, y, z, yaw, figures=(), floor_marks=(), gain=(1.0, 1.0, 1.0)) -> np.ndarray:
         window = self.pano.render(x, y, z, yaw, figures, floor_marks, gain)
-        return cv2.remap(window, self.map_x, self.map_y, interpolation=cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0))
+        img = np.zeros((self.height, self.width, 3), dtype=np.uint8)
+        for b0, b1, x0, x1, m1, m2 in self._bands:
+            cv2.remap(window, m1, m2, interpolation=cv2.INTER_LINEAR, dst=img[b0:b1, x0:x1],
+                      borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0))
+        return img
 
     def project(self, p_optical) -> np.ndarray:
         """Pixel(s) [..., 2] of point(s) [..., 3] in the optical frame (equidistant model)."""

@@ -114,3 +114,81 @@ def test_tags_visible_only_in_front_and_in_range(world):
     ext = extrinsics()
     assert np.allclose(ext["T_base_link_fisheye_optical"][:3, 2], [1, 0, 0])
     assert np.allclose(ext["T_base_link_fisheye_optical"][:3, 0], [0, -1, 0])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fan_ray_casting_matches_brute_force(world, seed):
+    from huron_data.sim.world import cast_fan, cast_rays
+
+    rng = np.random.default_rng(seed)
+    for i in range(60):
+        o = rng.uniform([-1.0, -9.0], [45.0, 25.0])
+        yaw = rng.uniform(-4.0, 4.0)
+        if i % 3 == 0:  # LiDAR beams
+            ang = yaw - np.pi + np.arange(720) * 2 * np.pi / 720
+        elif i % 3 == 1:  # full panorama, columns to the right
+            ang = yaw + (480 - np.arange(960)) * 2 * np.pi / 960
+        else:  # the fisheye's column window
+            ang = yaw + (480 - np.arange(250, 711)) * 2 * np.pi / 960
+        d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        for a, b in zip(cast_rays(o, d, world.walls), cast_fan(o, ang, world.walls)):
+            assert np.array_equal(a, b, equal_nan=True)
+    # not an even fan: falls back to the brute force
+    ang = np.array([0.0, 0.3, 1.7])
+    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    for a, b in zip(cast_rays((6.0, 1.2), d, world.walls), cast_fan((6.0, 1.2), ang, world.walls)):
+        assert np.array_equal(a, b, equal_nan=True)
+
+
+def _reference_floor_ceiling(cam, x, y, z, yaw, gain):
+    """The floor and ceiling evaluated per pixel from their definitions (0.5 m tiles with 2.5 cm
+    grout, 0.75 x 0.6 m light panels on a 3 x 1.5 m grid, shading by distance), with a wall mask."""
+    H = cam.height
+    ang = yaw + cam.phi
+    cu, su = np.cos(ang), np.sin(ang)
+    g = np.asarray(gain) * 255.0
+    tan = cam.tan_e.astype(np.float64)[:, None]
+    vf, vc = cam.v_floor0, cam.v_ceil1
+    out = np.zeros((H, len(ang), 3))
+    rf = z / -tan[vf:]
+    gx, gy = 2 * (x + rf * cu), 2 * (y + rf * su)
+    checker = (np.floor(gx) + np.floor(gy)).astype(int) & 1
+    grout = (gx - np.floor(gx) < 0.05) | (gy - np.floor(gy) < 0.05)
+    level = np.where(grout, 0.32, 0.50 + 0.12 * checker) / (1.0 + 0.06 * rf)
+    out[vf:] = level[..., None] * np.array([0.80, 0.86, 0.92]) * g
+    rc = (cam.world.wall_height - z) / tan[:vc]
+    fx, fy = (x + rc * cu) / 3.0, (y + rc * su) / 1.5
+    lamp = (fx - np.floor(fx) < 0.25) & (fy - np.floor(fy) < 0.4)
+    out[:vc] = np.where(lamp, 1.0, 0.75 / (1.0 + 0.05 * rc))[..., None] * np.array([0.92, 0.93, 0.90]) * g
+    from huron_data.sim.world import cast_rays
+
+    dist, _, _ = cast_rays((x, y), np.stack([cu, su], axis=1), cam.world.walls)
+    zh = z + tan * dist[None, :]
+    plane = (zh < 0.0) | (zh > cam.world.wall_height)
+    plane[vc:vf] = False  # the horizon row is wall
+    return np.clip(np.rint(out), 0, 255), plane
+
+
+@pytest.mark.parametrize("pose", [(1.5, 1.5, 0.0), (22.0, -2.0, 2.3), (42.3, 12.0, -1.6)])
+def test_floor_and_ceiling_textures_match_their_definition(world, pose):
+    cam = PanoramaRenderer(world, 960, 480)
+    gain = (0.9, 1.1, 1.3)
+    x, y, yaw = pose
+    img = cam.render(x, y, 0.35, yaw, gain=gain).astype(float)
+    ref, plane = _reference_floor_ceiling(cam, x, y, 0.35, yaw, gain)
+    diff = np.abs(img - ref).max(axis=2)[plane]
+    assert plane.sum() > 100_000
+    assert diff.mean() < 0.5  # shading rounding
+    assert np.mean(diff > 3) < 0.003  # pattern edges within a fraction of a millimetre
+
+
+def test_fisheye_bands_equal_one_remap(world):
+    import cv2
+
+    fe = FisheyeCamera(world)
+    args = (ROBOT[0] + 0.10, ROBOT[1], 0.30, ROBOT[2], [_figure(3.5, 0.8)], [(3.0, 1.6, 0.12)], (1.0, 0.95, 1.1))
+    window = fe.pano.render(*args)
+    full = cv2.remap(window, fe.map_x, fe.map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                     borderValue=(0, 0, 0))
+    assert np.array_equal(fe.render(*args), full)
+    assert not fe.render(*args)[~fe.valid].any()
