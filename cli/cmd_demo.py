@@ -40,7 +40,8 @@ def command(output, episodes, minutes, workers, seed):
     _step("AR-tag trajectory chaining", ["chain", str(ds), "--materialize", "4"])
     _step("topological graph", ["graph", str(ds)])
     _step("social-force simulation", ["simulate", "-o", str(sim), "--scenarios", "2000", "--seed", str(seed)])
-    _step("GNM export", ["export", str(ds), "--format", "gnm", "-o", str(gnm), "--workers", w])
+    # the sample records its cameras at 3 fps, so waypoints are spaced at 3 Hz (GNM's own data uses 4)
+    _step("GNM export", ["export", str(ds), "--format", "gnm", "-o", str(gnm), "--rate", "3", "--workers", w])
     first = sorted(p.name for p in (ds / "episodes").iterdir())[0]
     _step("plot an episode", ["plot", str(ds), "--episode", first, "-o", str(out / f"{first}.png")])
     _step("plot a chained pair", ["plot", str(ds), "--chain", "0", "-o", str(out / "chain_0.png")])
