@@ -109,9 +109,12 @@ def main(argv=None):
             sampler = list(tds.batch_sampler(args.batch_size, num_batches=n))
             ours = rate(tds, sampler, args.workers)
             ours_u8 = rate(u8, sampler, args.workers, collate_fn=u8.collate)
+            # uint8 batches, scaled on the accelerator (scale_images) as a training loop would
+            ours_u8_raw = rate(u8, sampler, args.workers)
             gnm = rate(GnmStyleFiles(tds, folder, layout), sampler, args.workers)
             rows.append((f"policy {layout} (float32 samples)", ours, gnm))
             rows.append((f"policy {layout} (uint8 samples, float32 batches via collate)", ours_u8, gnm))
+            rows.append((f"policy {layout} (uint8 batches, scaled on the device)", ours_u8_raw, gnm))
             rows.append((f"policy {layout}: GNM-style JPEG files (PIL open + resize)", gnm, None))
     print(f"\n{'configuration':64s} {'samples/s':>10s} {'vs GNM-style':>13s}")
     for name, r, base in rows:
