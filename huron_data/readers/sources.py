@@ -7,6 +7,8 @@ merges sources of a split recording into one stream.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import heapq
 import struct
 from collections.abc import Iterator, Sequence
@@ -55,7 +57,9 @@ def _ns_text(t_ns: int) -> str:
     return f"{t_ns} ns"
 
 
-class Source:
+class Source(ABC):
+    """One storage file of a recording: its connections and a time-ordered raw message stream."""
+
     path: Path
     conns: list[Conn]
     start_ns: int | None
@@ -63,11 +67,13 @@ class Source:
     message_count: int
     warnings: list[str]
 
+    @abstractmethod
     def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes]]:
-        raise NotImplementedError
+        """(t_ns, connection key, raw bytes) of ``conns``, in non-decreasing t_ns."""
 
+    @abstractmethod
     def close(self) -> None:
-        raise NotImplementedError
+        """Release the file."""
 
 
 class _KeyCounter:

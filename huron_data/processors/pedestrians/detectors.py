@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,7 +50,7 @@ class Box:
         return max(self.u1 - self.u0, 0.0) * max(self.v1 - self.v0, 0.0)
 
 
-class Detector:
+class Detector(ABC):
     """Base class: subclasses implement :meth:`_detect_plain` on an RGB image."""
 
     name = "detector"
@@ -96,9 +97,9 @@ class Detector:
         keep = nms(arr, np.array([b.score for b in boxes]), self.nms_iou)
         return [boxes[i] for i in sorted(keep, key=lambda i: -boxes[i].score)]
 
+    @abstractmethod
     def _detect_plain(self, image_rgb: np.ndarray, regions=None) -> list[Box]:
         """Boxes in a plain (already padded) image; ``regions`` may be ignored by detectors that do not tile."""
-        raise NotImplementedError(f"{type(self).__name__} must implement _detect_plain")
 
     def _tiles(self, w: int, h: int) -> list[tuple[int, int]]:
         """Square-ish column windows (u0, u1) covering a wide image with overlap."""
