@@ -28,8 +28,8 @@ import pyarrow.parquet as pq
 from huron_data import __version__
 from huron_data.convert.extrinsics import TransformTree
 from huron_data.errors import ConvertError, HuronError, SchemaError
-from huron_data.format.io import durability, fsync_dir, remove_tree, write_json_atomic, write_parquet_atomic
-from huron_data.format.images import CHECKSUM_NAME, ImageFileWriter, file_hasher
+from huron_data.format.io import durability, fsync_dir, remove_tree, replace_dir, write_json_atomic, write_parquet_atomic
+from huron_data.format.images import CHECKSUM_NAME, ImageFileWriter, file_checksum, file_hasher
 from huron_data.format.layout import (
     CAMERA_ROLES,
     EPISODE_META,
@@ -135,12 +135,7 @@ def inventory(directory: Path, known: dict[str, str] | None = None) -> dict[str,
     return out
 
 
-def file_checksum(path: Path) -> str:
-    h = file_hasher()
-    with open(path, "rb") as f:
-        while chunk := f.read(8 * 1024 * 1024):
-            h.update(chunk)
-    return h.hexdigest()
+
 
 
 # --------------------------------------------------------------------------- messages
@@ -313,13 +308,7 @@ def _run_episode_task(task: EpisodeTask, progress: Callable[[float], None] | Non
         write_json_atomic(staging / EPISODE_META, meta)
         fsync_dir(staging)
         final.parent.mkdir(parents=True, exist_ok=True)
-        if final.exists():
-            trash = root / STAGING_DIR / f"{task.episode_id}.old.{time.time_ns()}"
-            os.replace(final, trash)
-            os.replace(staging, final)
-            remove_tree(trash)
-        else:
-            os.replace(staging, final)
+        replace_dir(staging, final, root / STAGING_DIR / f"{task.episode_id}.old.{time.time_ns()}")
         fsync_dir(final.parent)
         return meta
     except HuronError:

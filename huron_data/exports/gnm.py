@@ -45,7 +45,7 @@ import pyarrow as pa
 
 from huron_data import __version__
 from huron_data.errors import DatasetError, HuronError, ProcessingError, UsageError
-from huron_data.format.io import fsync_dir, remove_tree, write_json_atomic, write_parquet_atomic
+from huron_data.format.io import fsync_dir, remove_tree, replace_dir, write_json_atomic, write_parquet_atomic
 
 EXPORT_FORMAT = "huron-data-export"
 EXPORT_VERSION = 1
@@ -304,13 +304,7 @@ def _write_segment(task: dict) -> dict:
             nbytes += len(data)
             _write_file(staging / f"{i}.jpg", data, durable=False)
         _write_file(staging / TRAJ_DATA, traj_data_bytes(task["position"], task["yaw"]), durable=False)
-        if final.exists():
-            trash = out / STAGING / f"{name}.old.{os.getpid()}.{time.time_ns()}"
-            os.replace(final, trash)
-            os.replace(staging, final)
-            remove_tree(trash)
-        else:
-            os.replace(staging, final)
+        replace_dir(staging, final, out / STAGING / f"{name}.old.{os.getpid()}.{time.time_ns()}")
     except HuronError:
         remove_tree(staging)
         raise
@@ -695,7 +689,7 @@ def _readme_text(report: ExportReport, root: Path, command: str, ds) -> str:
         "## Train on it",
         "",
         f"1. Add `data_config.yaml` (here) to `train/vint_train/data/data_config.yaml` (key `{report.name}`).",
-        f"2. In `train/config/gnm.yaml`, `vint.yaml` or `nomad.yaml`, set under `datasets:` (see `datasets.yaml`):",
+        "2. In `train/config/gnm.yaml`, `vint.yaml` or `nomad.yaml`, set under `datasets:` (see `datasets.yaml`):",
         "",
         "```yaml",
         f"  {report.name}:",

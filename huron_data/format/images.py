@@ -319,6 +319,15 @@ def file_hasher():
 CHECKSUM_NAME = "xxh3_128"
 
 
+def file_checksum(path) -> str:
+    """The dataset checksum (xxh3-128) of a whole file."""
+    h = file_hasher()
+    with open(path, "rb") as f:
+        while chunk := f.read(8 * 1024 * 1024):
+            h.update(chunk)
+    return h.hexdigest()
+
+
 def message_data_offsets(path: Path, channel_id: int) -> list[int]:
     """Absolute file offsets of the message data of ``channel_id``, in log-time-then-file order.
 

@@ -94,6 +94,17 @@ def write_parquet_atomic(path: Path, table: pa.Table, **kwargs) -> None:
     fsync_dir(path.parent)
 
 
+def replace_dir(staging: Path, final: Path, trash: Path) -> None:
+    """Move a finished directory into place; an older ``final`` is swapped out to
+    ``trash`` first, so readers see either the old or the new directory, never a mix."""
+    if final.exists():
+        os.replace(final, trash)
+        os.replace(staging, final)
+        remove_tree(trash)
+    else:
+        os.replace(staging, final)
+
+
 def remove_tree(path: Path) -> None:
     shutil.rmtree(path, ignore_errors=True)
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 
 from huron_data.errors import DatasetError, SchemaError
-from huron_data.format.images import CHECKSUM_NAME, file_hasher
+from huron_data.format.images import CHECKSUM_NAME, file_checksum
 from huron_data.format.layout import EPISODE_META, EPISODES_TABLE, STAGING_DIR, episode_dir
 from huron_data.format.manifest import read_manifest
 from huron_data.format.schema import schema_problems, table_spec
@@ -19,12 +19,7 @@ from huron_data.format.schema import schema_problems, table_spec
 _COUNT_OF = {"odometry": "odometry", "scan": "scan", "bumper": "bumper", "ar_detections": "ar_markers", "cmd_vel": "cmd_vel"}
 
 
-def _checksum(path: Path) -> str:
-    h = file_hasher()
-    with open(path, "rb") as f:
-        while chunk := f.read(8 * 1024 * 1024):
-            h.update(chunk)
-    return h.hexdigest()
+
 
 
 def validate_dataset(root, checksums: bool = True, progress=None) -> list[str]:
@@ -56,7 +51,7 @@ def validate_dataset(root, checksums: bool = True, progress=None) -> list[str]:
                 problems.append(f"{where}: file {rel} is missing")
             elif path.stat().st_size != info["size"]:
                 problems.append(f"{where}: file {rel} has {path.stat().st_size} bytes, expected {info['size']}")
-            elif checksums and _checksum(path) != info.get(CHECKSUM_NAME):
+            elif checksums and file_checksum(path) != info.get(CHECKSUM_NAME):
                 problems.append(f"{where}: file {rel} fails its {CHECKSUM_NAME} checksum (corrupted or modified)")
         counts = meta.get("counts", {})
         for table in meta.get("tables", []):

@@ -46,7 +46,7 @@ from huron_data.geometry import (
 )
 from huron_data.sim.render import Figure, FisheyeCamera, LaserScanner, PanoramaRenderer
 from huron_data.sim.synth_bag import FORMATS, BagWriter
-from huron_data.sim.synth_sim import KINDS, MODES, EpisodeSim, SynthParams, simulate_episode
+from huron_data.sim.synth_sim import MODES, EpisodeSim, SynthParams, simulate_episode
 from huron_data.sim.world import World, cast_rays, default_world, line_of_sight
 
 FORMAT_VERSION = "huron-synth/1"

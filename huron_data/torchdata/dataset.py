@@ -27,7 +27,7 @@ from huron_data.errors import DatasetError, UsageError
 from huron_data.format.reader import Dataset
 from huron_data.torchdata import layouts
 from huron_data.torchdata.mixing import MixedBatchSampler
-from huron_data.torchdata.options import LAYOUTS, SPLITS, TASKS, assign_splits, make_options, split_mask, verify_str_arg
+from huron_data.torchdata.options import LAYOUTS, SPLITS, TASKS, assign_splits, make_options, verify_str_arg
 from huron_data.torchdata.policy import PolicyIndex
 from huron_data.torchdata.predictor import RealPredictorIndex, SimPredictorIndex, warn_missing_pedestrians
 

@@ -8,7 +8,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +16,7 @@ from rosbags.highlevel import AnyReader
 from bagfactory import BagSpec, write_ros1_bag
 from cli.main import main
 from huron_data import Dataset
-from huron_data.convert import ConvertOptions, convert
+from huron_data.convert import convert
 from huron_data.format.validate import validate_dataset
 
 
