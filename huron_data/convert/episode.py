@@ -322,13 +322,6 @@ def _run_episode_task(task: EpisodeTask, progress: Callable[[float], None] | Non
         raise
 
 
-def _profile_section(profile, name: str, default):
-    value = getattr(profile, name, None)
-    if value is None and hasattr(profile, "raw"):
-        value = profile.raw.get(name)
-    return default if value is None else value
-
-
 def _convert_into(staging: Path, task: EpisodeTask, rec, profile, bindings, progress) -> dict:
     opts = task.options
     topic_role = {b.topic: role for role, b in bindings.items()}
@@ -338,7 +331,7 @@ def _convert_into(staging: Path, task: EpisodeTask, rec, profile, bindings, prog
         role = {"odometry": "odometry", "scan": "scan", "bumper": "bumper", "ar_detections": "ar_tags", "cmd_vel": "cmd_vel"}[name]
         if role in bindings:
             writers[name] = TableWriter(staging / f"{name}.parquet", name)
-    cam_models = _profile_section(profile, "cameras", {}) or {}
+    cam_models = profile.cameras or {}
     image_writers: dict[str, ImageFileWriter] = {}
     small_writers: dict[str, ImageFileWriter] = {}
     frame_rows: dict[str, dict[str, list]] = {c: {"t_ns": [], "stamp_ns": [], "format": []} for c in cameras}
@@ -463,7 +456,7 @@ def _convert_into(staging: Path, task: EpisodeTask, rec, profile, bindings, prog
         raise
 
     # extrinsics: /tf_static wins, the profile fills in
-    profile_edges = list(_profile_section(profile, "extrinsics", []) or [])
+    profile_edges = list(profile.extrinsics or [])
     if tf_static_edges:
         extr_source = "tf_static"
         have = {(e["parent"].lstrip("/"), e["child"].lstrip("/")) for e in tf_static_edges}
@@ -472,7 +465,7 @@ def _convert_into(staging: Path, task: EpisodeTask, rec, profile, bindings, prog
         extr_source = "profile"
         edges = profile_edges
     tree = TransformTree(edges)
-    ar_cfg = _profile_section(profile, "ar_tags", {}) or {}
+    ar_cfg = profile.ar_tags or {}
     if "ar_detections" in writers:
         _write_ar(writers["ar_detections"], ar_raw, tree, ar_cfg.get("frame_id"))
 

@@ -216,9 +216,6 @@ class ImageFileWriter:
             self._file.close()
             self._closed = True
 
-    def locations(self) -> list[tuple[int, int]]:
-        return list(self._locations)
-
     def __enter__(self):
         return self
 

@@ -6,12 +6,13 @@ Every problem is collected, then reported at once.
 from __future__ import annotations
 
 import json
+import struct
 from pathlib import Path
 
 import pyarrow.parquet as pq
 
 from huron_data.errors import DatasetError, SchemaError
-from huron_data.format.images import CHECKSUM_NAME, file_checksum
+from huron_data.format.images import CHECKSUM_NAME, file_checksum, message_data_offsets
 from huron_data.format.layout import EPISODE_META, EPISODES_TABLE, STAGING_DIR, episode_dir
 from huron_data.format.manifest import read_manifest
 from huron_data.format.schema import schema_problems, table_spec
@@ -90,6 +91,15 @@ def validate_dataset(root, checksums: bool = True, progress=None) -> list[str]:
     return problems
 
 
+def _indexed_starts(path: Path, where: str, problems: list[str]) -> list[int] | None:
+    """Message data offsets of the image file's one channel, from its own MCAP indexes."""
+    try:
+        return message_data_offsets(path, 1)
+    except (DatasetError, OSError, ValueError, struct.error) as err:
+        problems.append(f"{where}: {path.name}: MCAP indexes unreadable ({err})")
+        return None
+
+
 def _check_frames(edir: Path, meta: dict, where: str) -> list[str]:
     problems = []
     path = edir / "frames.parquet"
@@ -103,6 +113,8 @@ def _check_frames(edir: Path, meta: dict, where: str) -> list[str]:
             problems.append(f"{where}: frames has {n} rows for {cam}, manifest says {counts.get(f'frames_{cam}', 0)}")
     sizes: dict[str, int] = {}
     handles = {}
+    indexed: dict[str, list[int] | None] = {}
+    index_pos: dict[str, int] = {}
     try:
         for kind in ("image", "small"):
             files = frames[f"{kind}_file"].to_pylist()
@@ -125,6 +137,13 @@ def _check_frames(edir: Path, meta: dict, where: str) -> list[str]:
                 if off < 0 or off + ln > sizes[rel]:
                     problems.append(f"{where}: frame row {i} points past the end of {rel}")
                     continue
+                starts = indexed.setdefault(rel, _indexed_starts(p, where, problems))
+                k = index_pos.get(rel, 0)
+                index_pos[rel] = k + 1
+                if starts is not None and (
+                    k >= len(starts) or not starts[k] < off or (k + 1 < len(starts) and off + ln > starts[k + 1])
+                ):
+                    problems.append(f"{where}: frame row {i} does not lie in message {k} of {rel} per the MCAP message index")
                 f = handles[rel]
                 f.seek(off)
                 head = f.read(2)

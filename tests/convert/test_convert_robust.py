@@ -298,3 +298,19 @@ def test_turtlesim_bags_have_no_huron_roles(tmp_path, realbags, capsys):
         code, _, err = run_cli(["convert", realbags / name, "-o", tmp_path / name, "-q"], capsys)
         assert code in (1, 2)
         assert_one_line_error(err, name, "none of the roles", "/turtle1/pose")
+
+
+def test_validate_checks_frame_offsets_against_the_mcap_index(tmp_path, capsys):
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    bag = write_ros1_bag(tmp_path / "o.bag", BagSpec(duration_s=2))
+    convert([bag], tmp_path / "ds", progress=False)
+    path = tmp_path / "ds" / "episodes" / "o" / "frames.parquet"
+    frames = pq.read_table(path)
+    bump = pc.multiply(pc.equal(frames["frame_index"], 2).cast("int64"), 3000)
+    shifted = pc.add(frames["image_offset"], bump)  # frame 2 of each camera now points into another message
+    pq.write_table(frames.set_column(frames.schema.get_field_index("image_offset"), "image_offset", shifted), path)
+    code, _, err = run_cli(["validate", tmp_path / "ds", "--no-checksums"], capsys)
+    assert code == 1
+    assert "frame row 2 does not lie in message 2 of images/spherical.mcap" in err
