@@ -262,7 +262,7 @@ class _BackgroundWriter:
     bounded queue: file writes and hashing release the GIL, so they overlap with
     the reading and parsing of the next messages."""
 
-    def __init__(self, f, depth: int = 8):
+    def __init__(self, f, depth: int = 2):
         self._f = f
         self._h = file_hasher()
         self._q: queue.Queue = queue.Queue(maxsize=depth)
