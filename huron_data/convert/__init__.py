@@ -9,10 +9,9 @@ as soon as it is known, so an interrupted run loses nothing that finished.
 
 from __future__ import annotations
 
-import multiprocessing
-
 import glob
 import json
+import multiprocessing
 import re
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait

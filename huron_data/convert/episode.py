@@ -26,7 +26,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from huron_data import __version__
-from huron_data.convert.extrinsics import TransformTree
+from huron_data.format.extrinsics import TransformTree
 from huron_data.errors import ConvertError, HuronError, SchemaError
 from huron_data.format.io import durability, fsync_dir, remove_tree, replace_dir, write_json_atomic, write_parquet_atomic
 from huron_data.format.images import CHECKSUM_NAME, ImageFileWriter, file_checksum, file_hasher

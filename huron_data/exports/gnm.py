@@ -28,10 +28,9 @@ place; file data is flushed once (``os.sync``) before the splits and the marker'
 
 from __future__ import annotations
 
-import multiprocessing
-
 import io
 import json
+import multiprocessing
 import os
 import pickle
 import shlex

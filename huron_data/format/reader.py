@@ -220,7 +220,7 @@ class Dataset:
 
     def transform(self, episode: str, parent: str, child: str) -> np.ndarray:
         """T_parent_child (4x4) from the episode's static transforms."""
-        from huron_data.convert.extrinsics import TransformTree
+        from huron_data.format.extrinsics import TransformTree
 
         t = TransformTree(self.extrinsics(episode).get("edges", [])).lookup(parent, child)
         if t is None:

@@ -19,14 +19,14 @@ See docs/SYNTH.md for every convention.
 
 from __future__ import annotations
 
-import multiprocessing
-
 import heapq
 import json
+import multiprocessing
 import os
 import shutil
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import cv2
@@ -34,12 +34,11 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from huron_data.errors import UsageError
+from huron_data.errors import ProfileError, UsageError
 from huron_data.format.schema import check_table
 from huron_data.geometry import (
     matrix_to_quat,
     se2_to_se3,
-    se3_from_pose,
     se3_inverse,
     wrap_angle,
     yaw_to_quat,
@@ -99,17 +98,22 @@ class SensorConfig:
 
 
 def extrinsics() -> dict[str, np.ndarray]:
-    """Sensor frames as 4x4 ``T_parent_child`` (REP-103; fisheye_optical is z forward, x right, y down)."""
-    r_opt = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # columns: optical axes in link
-    T_link_opt = np.eye(4)
-    T_link_opt[:3, :3] = r_opt
-    out = {
-        "T_base_link_theta_link": se3_from_pose([0.0, 0.0, 0.35], [0, 0, 0, 1]),
-        "T_base_link_fisheye_link": se3_from_pose([0.10, 0.0, 0.30], [0, 0, 0, 1]),
-        "T_fisheye_link_fisheye_optical": T_link_opt,
-        "T_base_link_laser": se3_from_pose([0.0, 0.0, 0.20], [0, 0, 0, 1]),
-    }
-    out["T_base_link_fisheye_optical"] = out["T_base_link_fisheye_link"] @ T_link_opt
+    """Sensor frames as 4x4 ``T_parent_child``, from the huron profile's extrinsics: the
+    synthetic robot is the one the profile describes (fisheye_optical is z forward, x right, y down)."""
+    return {k: v.copy() for k, v in _profile_extrinsics().items()}
+
+
+@lru_cache(maxsize=1)
+def _profile_extrinsics() -> dict[str, np.ndarray]:
+    from huron_data.format.extrinsics import TransformTree
+    from huron_data.readers import load_profile
+
+    tree = TransformTree(load_profile("huron").extrinsics)
+    out = {f"T_{parent}_{child}": tree.lookup(parent, child) for parent, child, _ in _TF_EDGES}
+    out["T_base_link_fisheye_optical"] = tree.lookup("base_link", "fisheye_optical")
+    missing = [k for k, v in out.items() if v is None]
+    if missing:
+        raise ProfileError(f"profile huron lacks the extrinsics {', '.join(missing)}; restore schemas/profiles/huron.yaml")
     return out
 
 

@@ -1,4 +1,4 @@
-"""Sensor extrinsics: a small transform tree from /tf_static (or the profile)."""
+"""Sensor extrinsics: a small transform tree from /tf_static or the profile (episode.json `extrinsics.edges`)."""
 
 from __future__ import annotations
 
