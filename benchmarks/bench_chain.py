@@ -1,6 +1,7 @@
 """Time the trajectory chaining on HuRoN-sized tables (no rendering, no files).
 
-    python benchmarks/bench_chain.py [--envs 5] [--episodes-per-env 24] [--tags-per-env 20] [--minutes 37] [--samples 1000000]
+    python benchmarks/bench_chain.py [--envs 5] [--episodes-per-env 24] [--tags-per-env 20] [--minutes 37]
+                                     [--samples 1000000]
 
 Builds, in memory with numpy, per episode a ``frames`` table (3 fps camera), an
 ``odometry`` table (20 Hz) and an ``ar_detections`` table (3 Hz per visible tag, with
@@ -38,7 +39,12 @@ T_BASE_OPTICAL = se3_from_pose([0.10, 0.0, 0.30], [-0.5, 0.5, -0.5, 0.5])
 def loop_point(s):
     """Point and heading at arc length s on a 70 x 30 m rectangle (counter-clockwise)."""
     s = np.mod(s, LOOP)
-    legs = [(0.0, 70.0, (0, 0), 0.0), (70.0, 100.0, (70, 0), np.pi / 2), (100.0, 170.0, (70, 30), np.pi), (170.0, 200.0, (0, 30), -np.pi / 2)]
+    legs = [
+        (0.0, 70.0, (0, 0), 0.0),
+        (70.0, 100.0, (70, 0), np.pi / 2),
+        (100.0, 170.0, (70, 30), np.pi),
+        (170.0, 200.0, (0, 30), -np.pi / 2),
+    ]
     x, y, h = np.zeros_like(s), np.zeros_like(s), np.zeros_like(s)
     for a, b, (x0, y0), head in legs:
         m = (s >= a) & (s < b)
@@ -73,8 +79,19 @@ def make_episode(rng, tags, minutes):
     x, y, h = loop_point(s0 + v * t_odom)
     odom_ns = t0 + np.round(t_odom * 1e9).astype(np.int64)
     drift = np.cumsum(rng.normal(0, 2e-4, len(t_odom)))
-    odometry = pa.table({"t_ns": odom_ns, "stamp_ns": odom_ns, "x": x + drift, "y": y - drift, "z": np.zeros(len(x)),
-                         "yaw": h + 0.1 * drift, "twist_vx": np.full(len(x), v), "twist_vy": np.zeros(len(x)), "twist_wz": np.zeros(len(x))})
+    odometry = pa.table(
+        {
+            "t_ns": odom_ns,
+            "stamp_ns": odom_ns,
+            "x": x + drift,
+            "y": y - drift,
+            "z": np.zeros(len(x)),
+            "yaw": h + 0.1 * drift,
+            "twist_vx": np.full(len(x), v),
+            "twist_vy": np.zeros(len(x)),
+            "twist_wz": np.zeros(len(x)),
+        }
+    )
     t_cam = np.arange(0.0, dur, 1.0 / 3.0)
     cx, cy, ch = loop_point(s0 + v * t_cam)
     n_f = len(t_cam)
@@ -92,12 +109,29 @@ def make_episode(rng, tags, minutes):
     T_st = se3_inverse(T_BASE_OPTICAL) @ T_bt
     qb, qs = matrix_to_quat(T_bt[:, :3, :3]), matrix_to_quat(T_st[:, :3, :3])
     n = len(fi)
-    ar = pa.table({
-        "t_ns": cam_ns[fi], "stamp_ns": cam_ns[fi], "frame_id": ["fisheye_optical"] * n, "tag_id": ti.astype(np.uint32),
-        "confidence": np.full(n, 50, dtype=np.uint32),
-        "sx": T_st[:, 0, 3], "sy": T_st[:, 1, 3], "sz": T_st[:, 2, 3], "sqx": qs[:, 0], "sqy": qs[:, 1], "sqz": qs[:, 2], "sqw": qs[:, 3],
-        "bx": T_bt[:, 0, 3], "by": T_bt[:, 1, 3], "bz": T_bt[:, 2, 3], "bqx": qb[:, 0], "bqy": qb[:, 1], "bqz": qb[:, 2], "bqw": qb[:, 3],
-    })
+    ar = pa.table(
+        {
+            "t_ns": cam_ns[fi],
+            "stamp_ns": cam_ns[fi],
+            "frame_id": ["fisheye_optical"] * n,
+            "tag_id": ti.astype(np.uint32),
+            "confidence": np.full(n, 50, dtype=np.uint32),
+            "sx": T_st[:, 0, 3],
+            "sy": T_st[:, 1, 3],
+            "sz": T_st[:, 2, 3],
+            "sqx": qs[:, 0],
+            "sqy": qs[:, 1],
+            "sqz": qs[:, 2],
+            "sqw": qs[:, 3],
+            "bx": T_bt[:, 0, 3],
+            "by": T_bt[:, 1, 3],
+            "bz": T_bt[:, 2, 3],
+            "bqx": qb[:, 0],
+            "bqy": qb[:, 1],
+            "bqz": qb[:, 2],
+            "bqw": qb[:, 3],
+        }
+    )
     return odometry, frames, ar
 
 
@@ -124,9 +158,14 @@ def main(argv=None):
     n_frames = sum(f.num_rows for _, f, _ in episodes.values())
     n_odom = sum(o.num_rows for o, _, _ in episodes.values())
     n_ar = sum(a.num_rows for _, _, a in episodes.values())
-    print(f"tables: {len(episodes)} episodes, {n_frames} frames, {n_odom} odometry rows, {n_ar} AR detections "
-          f"(built in {time.perf_counter() - t:.1f} s)")
-    print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}, numpy {np.__version__}")
+    print(
+        f"tables: {len(episodes)} episodes, {n_frames} frames, {n_odom} odometry rows, {n_ar} AR detections "
+        f"(built in {time.perf_counter() - t:.1f} s)"
+    )
+    print(
+        f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}, "
+        f"numpy {np.__version__}"
+    )
 
     t0 = time.perf_counter()
     cols = {c: [] for c in ANCHOR_COLUMNS}
@@ -142,15 +181,26 @@ def main(argv=None):
 
     frames = {eid: camera_frames(f) for eid, (_, f, _) in episodes.items()}
     matches = {"match_id": np.arange(len(result)), **result.columns}
-    index = ChainIndex(sorted(episodes), {"anchor_id": anchors["anchor_id"].to_numpy(),
-                                          "episode_id": np.asarray(anchors["episode_id"].to_pylist(), dtype=object),
-                                          "frame_t_ns": anchors["frame_t_ns"].to_numpy()}, matches, frames, options)
+    index = ChainIndex(
+        sorted(episodes),
+        {
+            "anchor_id": anchors["anchor_id"].to_numpy(),
+            "episode_id": np.asarray(anchors["episode_id"].to_pylist(), dtype=object),
+            "frame_t_ns": anchors["frame_t_ns"].to_numpy(),
+        },
+        matches,
+        frames,
+        options,
+    )
     t3 = time.perf_counter()
     pairs = index.materialize(1, np.random.default_rng(0))
     t4 = time.perf_counter()
     print(f"anchors: {anchors.num_rows} in {t1 - t0:.2f} s")
     print(f"matches: {len(result)} (dropped {result.dropped}) in {t2 - t1:.2f} s")
-    print(f"index (offset tables + valid-pair counts): {len(index)} chained pairs over {index.n_matches} matches in {t3 - t2:.2f} s")
+    print(
+        f"index (offset tables + valid-pair counts): {len(index)} chained pairs over {index.n_matches} matches "
+        f"in {t3 - t2:.2f} s"
+    )
     print(f"materialize 1 per match: {len(pairs['match_id'])} pairs in {t4 - t3:.2f} s")
     print(f"chain total (anchors + matches + index + 1 pair per match): {t4 - t0:.2f} s")
 
@@ -162,7 +212,10 @@ def main(argv=None):
         b = index.sample_batch(args.samples, srng)
         dt = time.perf_counter() - ts
         best = max(best, args.samples / dt)
-    print(f"sample_batch({args.samples}): {best:,.0f} pairs/s (best of 3); min subgoal x {b['T_gt_xyyaw'][:, 0].min():.2e} m (must be > 0)")
+    print(
+        f"sample_batch({args.samples}): {best:,.0f} pairs/s (best of 3); "
+        f"min subgoal x {b['T_gt_xyyaw'][:, 0].min():.2e} m (must be > 0)"
+    )
     ts = time.perf_counter()
     for _ in range(200):
         index.sample_batch(256, srng)

@@ -7,7 +7,7 @@
 The input is an image-heavy ROS 1 bag written here with rosbags' writer: a
 1920x960 spherical JPEG stream and a 640x480 fisheye stream at 15 fps, odometry
 at 20 Hz and a 720-beam scan at 10 Hz (frames are real-looking JPEGs made from
-the OpenCV sample photographs in ../shared/data/images, upscaled). Every tool runs
+the OpenCV sample photographs in tests/data/images, upscaled). Every tool runs
 in its own process; peak RSS is that process's ru_maxrss.
 """
 
@@ -29,12 +29,16 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
-IMAGES = REPO.parent / "shared" / "data" / "images"
+IMAGES = REPO / "tests" / "data" / "images"
 
 
 def _jpeg_variants(size, n, quality=90):
     photos = sorted(IMAGES.glob("*.jpg"))
-    base = [cv2.imread(str(p)) for p in photos] if photos else [np.random.default_rng(0).integers(0, 255, (576, 768, 3), dtype=np.uint8)]
+    base = (
+        [cv2.imread(str(p)) for p in photos]
+        if photos
+        else [np.random.default_rng(0).integers(0, 255, (576, 768, 3), dtype=np.uint8)]
+    )
     out = []
     for i in range(n):
         img = cv2.resize(base[i % len(base)], size, interpolation=cv2.INTER_CUBIC)
@@ -50,9 +54,11 @@ def make_big_bag(path: Path, size_gb: float) -> Path:
     if path.exists() and path.stat().st_size >= size_gb * 1e9:
         return path
     from rosbags.rosbag1 import Writer
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import Stores
 
-    ts = get_typestore(Stores.ROS1_NOETIC)
+    from huron_data.readers import shipped_typestore
+
+    ts = shipped_typestore(Stores.ROS1_NOETIC)
     T = ts.types
     sph = _jpeg_variants((1920, 960), 24)
     fis = _jpeg_variants((640, 480), 24)
@@ -63,7 +69,9 @@ def make_big_bag(path: Path, size_gb: float) -> Path:
     start = 1_700_000_000_000_000_000
 
     def header(t_ns, frame):
-        return T["std_msgs/msg/Header"](seq=0, stamp=T["builtin_interfaces/msg/Time"](sec=t_ns // 10**9, nanosec=t_ns % 10**9), frame_id=frame)
+        return T["std_msgs/msg/Header"](
+            seq=0, stamp=T["builtin_interfaces/msg/Time"](sec=t_ns // 10**9, nanosec=t_ns % 10**9), frame_id=frame
+        )
 
     V3, Q = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
     with Writer(tmp) as w:
@@ -77,22 +85,43 @@ def make_big_bag(path: Path, size_gb: float) -> Path:
                 s = ms / 1000
                 yaw = 0.02 * s
                 odo = T["nav_msgs/msg/Odometry"](
-                    header=header(t_ns, "odom"), child_frame_id="base_link",
+                    header=header(t_ns, "odom"),
+                    child_frame_id="base_link",
                     pose=T["geometry_msgs/msg/PoseWithCovariance"](
-                        pose=T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=0.4 * s, y=0.0, z=0.0), orientation=Q(x=0.0, y=0.0, z=np.sin(yaw / 2), w=np.cos(yaw / 2))),
-                        covariance=np.zeros(36)),
-                    twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=T["geometry_msgs/msg/Twist"](linear=V3(x=0.4, y=0.0, z=0.0), angular=V3(x=0.0, y=0.0, z=0.02)), covariance=np.zeros(36)),
+                        pose=T["geometry_msgs/msg/Pose"](
+                            position=T["geometry_msgs/msg/Point"](x=0.4 * s, y=0.0, z=0.0),
+                            orientation=Q(x=0.0, y=0.0, z=np.sin(yaw / 2), w=np.cos(yaw / 2)),
+                        ),
+                        covariance=np.zeros(36),
+                    ),
+                    twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                        twist=T["geometry_msgs/msg/Twist"](
+                            linear=V3(x=0.4, y=0.0, z=0.0), angular=V3(x=0.0, y=0.0, z=0.02)
+                        ),
+                        covariance=np.zeros(36),
+                    ),
                 )
                 w.write(c_odo, t_ns, ts.serialize_ros1(odo, "nav_msgs/msg/Odometry"))
             if ms % 100 == 0:
                 scan = T["sensor_msgs/msg/LaserScan"](
-                    header=header(t_ns, "laser"), angle_min=-np.pi, angle_max=np.pi, angle_increment=2 * np.pi / 720, time_increment=0.0,
-                    scan_time=0.1, range_min=0.1, range_max=12.0, ranges=np.full(720, 3.0, np.float32), intensities=np.zeros(0, np.float32))
+                    header=header(t_ns, "laser"),
+                    angle_min=-np.pi,
+                    angle_max=np.pi,
+                    angle_increment=2 * np.pi / 720,
+                    time_increment=0.0,
+                    scan_time=0.1,
+                    range_min=0.1,
+                    range_max=12.0,
+                    ranges=np.full(720, 3.0, np.float32),
+                    intensities=np.zeros(0, np.float32),
+                )
                 w.write(c_scan, t_ns, ts.serialize_ros1(scan, "sensor_msgs/msg/LaserScan"))
             if ms % 70 == 0:  # ~15 fps
                 k = ms // 70
                 for conn, frames, frame in ((c_sph, sph, "theta_link"), (c_fis, fis, "fisheye_optical")):
-                    img = T["sensor_msgs/msg/CompressedImage"](header=header(t_ns, frame), format="jpeg", data=frames[k % len(frames)])
+                    img = T["sensor_msgs/msg/CompressedImage"](
+                        header=header(t_ns, frame), format="jpeg", data=frames[k % len(frames)]
+                    )
                     w.write(conn, t_ns, ts.serialize_ros1(img, "sensor_msgs/msg/CompressedImage"))
     os.replace(tmp, path)
     return path
@@ -141,7 +170,7 @@ def random_reads(bag: Path, dataset: Path, n: int = 200, seed: int = 0) -> tuple
         t0 = time.perf_counter()
         for i in picks[: n // 4]:
             t = int(t_all[i])
-            for _conn, _t, raw in reader.messages(connections=conns, start=t, stop=t + 1):
+            for _message in reader.messages(connections=conns, start=t, stop=t + 1):
                 break
         bag_rate = (n // 4) / (time.perf_counter() - t0)
     return ds_rate, bag_rate
@@ -179,13 +208,33 @@ def main() -> None:
         _drop_caches_hint(bag)
         out = args.workdir / "out"
         variants = [
-            ("rosbags-convert --dst-storage mcap", ["rosbags-convert", "--src", str(bag), "--dst", str(out), "--dst-storage", "mcap"]),
+            (
+                "rosbags-convert --dst-storage mcap",
+                ["rosbags-convert", "--src", str(bag), "--dst", str(out), "--dst-storage", "mcap"],
+            ),
             ("huron-data convert", [*huron, "convert", str(bag), "-o", str(out), "-q"]),
             ("huron-data convert --no-sha256", [*huron, "convert", str(bag), "-o", str(out), "-q", "--no-sha256"]),
-            ("huron-data convert --no-sha256 --no-fsync", [*huron, "convert", str(bag), "-o", str(out), "-q", "--no-sha256", "--no-fsync"]),
+            (
+                "huron-data convert --no-sha256 --no-fsync",
+                [*huron, "convert", str(bag), "-o", str(out), "-q", "--no-sha256", "--no-fsync"],
+            ),
         ]
         if not args.skip_resize:
-            variants.append(("huron-data convert --image-size", [*huron, "convert", str(bag), "-o", str(out), "-q", "--image-size", "spherical=256x128,fisheye=160x120"]))
+            variants.append(
+                (
+                    "huron-data convert --image-size",
+                    [
+                        *huron,
+                        "convert",
+                        str(bag),
+                        "-o",
+                        str(out),
+                        "-q",
+                        "--image-size",
+                        "spherical=256x128,fisheye=160x120",
+                    ],
+                )
+            )
         base = None
         for name, cmd in variants:
             t, rss = _median_run(cmd, out, 1 if "image-size" in name else args.repeat)
@@ -195,14 +244,20 @@ def main() -> None:
         _measure([*huron, "convert", str(bag), "-o", str(out), "-q"])
         reads.append((mb, *random_reads(bag, out)))
         shutil.rmtree(out, ignore_errors=True)
-    print(f"\nconvert benchmark: image-heavy ROS 1 bag, {os.cpu_count()} cores, median of {args.repeat} runs (resize: 1 run)\n")
+    print(
+        f"\nconvert benchmark: image-heavy ROS 1 bag, {os.cpu_count()} cores, median of {args.repeat} runs "
+        "(resize: 1 run)\n"
+    )
     print(f"{'input':>8} | {'tool':<44} | {'s':>6} | {'MB/s':>6} | {'x rosbags':>9} | {'peak RSS MB':>11}")
     print("-" * 102)
     for mb, name, t, rss, ratio in rows:
         print(f"{mb:7.0f}M | {name:<44} | {t:6.2f} | {mb / t:6.0f} | {ratio:9.2f} | {rss:11.0f}")
     print("\nrandom full-size image reads (spherical, 1920x960 JPEG)\n")
     for mb, ds_rate, bag_rate in reads:
-        print(f"{mb:7.0f}M | dataset (one pread) {ds_rate:8.0f} frames/s | source bag (rosbags Reader, time window) {bag_rate:7.0f} frames/s | ratio {ds_rate / bag_rate:5.1f}x")
+        print(
+            f"{mb:7.0f}M | dataset (one pread) {ds_rate:8.0f} frames/s | "
+            f"source bag (rosbags Reader, time window) {bag_rate:7.0f} frames/s | ratio {ds_rate / bag_rate:5.1f}x"
+        )
 
 
 if __name__ == "__main__":

@@ -24,8 +24,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from huron_data.convert import ConvertOptions, convert  # noqa: E402
-from huron_data.exports.gnm import export_gnm  # noqa: E402
+from huron_data.convert import convert  # noqa: E402
+from huron_data.exports.gnm import GnmExportOptions, run_export_gnm  # noqa: E402
 
 
 def _bagmaker():
@@ -52,15 +52,18 @@ def main(argv=None) -> None:
         tmp = Path(tmp)
         (tmp / "bags").mkdir()
         for i in range(args.episodes):
-            bags.write_drive_bag(tmp / "bags" / f"bench-{chr(97 + i)}.bag", x0=i, yaw0=0.3 * i, duration_s=args.duration,
-                                 seed=i)
+            bags.write_drive_bag(
+                tmp / "bags" / f"bench-{chr(97 + i)}.bag", x0=i, yaw0=0.3 * i, duration_s=args.duration, seed=i
+            )
         t0 = time.perf_counter()
-        convert([tmp / "bags"], tmp / "ds", options=ConvertOptions(image_sizes={"fisheye": (160, 120)}), progress=False)
+        convert([tmp / "bags"], tmp / "ds", image_sizes={"fisheye": (160, 120)}, progress=False)
         t_convert = time.perf_counter() - t0
         from huron_data.format.reader import Dataset
 
-        n_frames = sum(Dataset(tmp / "ds").manifest["counts"]["frames"].values())
-        print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}")
+        n_frames = sum(Dataset(tmp / "ds").manifest.counts.frames.values())
+        print(
+            f"# {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}"
+        )
         print(f"dataset: {args.episodes} episodes, {n_frames} fisheye frames {w}x{h} (convert {t_convert:.1f} s)")
         print("| images | workers | exported images | seconds | images/s | dataset frames/s |")
         print("|---|---|---|---|---|---|")
@@ -68,9 +71,13 @@ def main(argv=None) -> None:
             for workers in args.workers:
                 out = tmp / f"out-{size}-{workers}"
                 t0 = time.perf_counter()
-                report = export_gnm(tmp / "ds", out, image_size=size, workers=workers, progress=False, min_length=10)
+                options = GnmExportOptions(out=out, image_size=size, workers=workers, min_length=10)
+                report = run_export_gnm(tmp / "ds", options, progress=False)
                 dt = time.perf_counter() - t0
-                print(f"| {mode} | {workers} | {report.frames} | {dt:.2f} | {report.frames / dt:.0f} | {n_frames / dt:.0f} |")
+                print(
+                    f"| {mode} | {workers} | {report.frames} | {dt:.2f} | {report.frames / dt:.0f} "
+                    f"| {n_frames / dt:.0f} |"
+                )
 
 
 if __name__ == "__main__":

@@ -49,7 +49,7 @@ def main(argv=None):
 
     from huron_data.convert import convert
     from huron_data.format.reader import Dataset
-    from huron_data.processors.pedestrians import PedestrianOptions, run_pedestrians
+    from huron_data.processors.pedestrians import PedestriansOptions, run_pedestrians
     from huron_data.processors.pedestrians.detectors import HogDetector, SsdLiteDetector
     from huron_data.processors.pedestrians.evaluate import combine, evaluate_episode
     from huron_data.processors.pedestrians.lidar import detect_people
@@ -80,37 +80,56 @@ def main(argv=None):
     scan = ds.table("scan", e0).slice(0, 200).to_pydict()
     t = time.perf_counter()
     for k in range(len(scan["t_ns"])):
-        detect_people(scan["ranges"][k], scan["angle_min"][k], scan["angle_increment"][k], scan["range_min"][k],
-                      scan["range_max"][k])
+        detect_people(
+            scan["ranges"][k],
+            scan["angle_min"][k],
+            scan["angle_increment"][k],
+            scan["range_min"][k],
+            scan["range_max"][k],
+        )
     speed["lidar_scans"] = len(scan["t_ns"]) / (time.perf_counter() - t)
     results["fps_one_thread"] = speed
 
-    recorded_s = sum(ds.episode_meta(e).get("duration_s", 0.0) for e in ds.episode_ids)
-    modes = [("lidar", PedestrianOptions(detector="lidar"))]
+    recorded_s = sum(ds.episode_meta(e).duration_s for e in ds.episode_ids)
+    run = {"workers": a.workers, "force": True, "threads": 1}
+    modes = [("lidar", PedestriansOptions(detector="lidar", **run))]
     if not a.skip_fused:
-        modes.append(("fused", PedestrianOptions(detector="fused", camera_gate_m=a.camera_gate)))
+        modes.append(("fused", PedestriansOptions(detector="fused", camera_gate_m=a.camera_gate, **run)))
         if a.ungated and a.camera_gate > 0:
-            modes.append(("fused_ungated", PedestrianOptions(detector="fused", camera_gate_m=0.0)))
+            modes.append(("fused_ungated", PedestriansOptions(detector="fused", camera_gate_m=0.0, **run)))
     if a.gate_check:
         for gate in (0.0, a.camera_gate or 8.0):
-            modes.append((f"gate_check_hog_{gate:g}m", PedestrianOptions(
-                detector="fused", camera_detector="hog", frame_step=a.gate_check_step, camera_gate_m=gate)))
+            modes.append(
+                (
+                    f"gate_check_hog_{gate:g}m",
+                    PedestriansOptions(
+                        detector="fused", camera_detector="hog", frame_step=a.gate_check_step, camera_gate_m=gate, **run
+                    ),
+                )
+            )
     for name, opts in modes:
         t = time.perf_counter()
-        res = run_pedestrians(base, opts, workers=a.workers, force=True, progress=False, threads=1)
+        res = run_pedestrians(base, opts, progress=False)
+        res.raise_for_failures()
         wall = time.perf_counter() - t
         ds = Dataset(base)
         scores = [evaluate_episode(ds, e, synth_dir / f"{e}.truth") for e in ds.episode_ids]
-        results[name] = {"wall_s": wall, "recorded_s": recorded_s, "x_real_time": recorded_s / wall,
-                         **combine(scores), "camera": _camera_counts(ds, res), "summary": res["summary"]}
+        results[name] = {
+            "wall_s": wall,
+            "recorded_s": recorded_s,
+            "x_real_time": recorded_s / wall,
+            **combine(scores),
+            "camera": _camera_counts(ds, res.episodes),
+            "summary": res.summary,
+        }
     print(json.dumps(results, indent=1, default=float))
     return results
 
 
-def _camera_counts(ds, res) -> dict:
+def _camera_counts(ds, episodes: dict) -> dict:
     """Camera frames run / gated out, network passes, and camera boxes (all, within 5 m of the robot)."""
     out = {"frames": 0, "detected": 0, "gated_out": 0, "passes": 0, "boxes": 0, "boxes_within_5m": 0}
-    for e, ep in res["episodes"].items():
+    for e, ep in episodes.items():
         for k in ("frames", "detected", "gated_out", "passes"):
             out[k] += int(ep.get("camera_frames", {}).get(k, 0))
         det = ds.table("detections", e, columns=["sensor", "x_base", "y_base"]).to_pydict()

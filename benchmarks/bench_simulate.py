@@ -29,18 +29,25 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from huron_data.sim.simulate import SimulationConfig, initial_states  # noqa: E402
+from huron_data.sim.simulate import SimulateOptions, initial_states  # noqa: E402
 from huron_data.sim.social_force import simulate  # noqa: E402
 
 
-def _time_ours(config: SimulationConfig, repeat: int):
+def _time_ours(config: SimulateOptions, repeat: int):
     pos0, vel0, goal, speed, _ = initial_states(config)
     best, out = float("inf"), None
     for _ in range(repeat):
         t = time.perf_counter()
         parts = [
-            simulate(pos0[a : a + config.batch_size], vel0[a : a + config.batch_size], goal[a : a + config.batch_size],
-                     speed[a : a + config.batch_size], config.steps, config.dt, config.force)[0]
+            simulate(
+                pos0[a : a + config.batch_size],
+                vel0[a : a + config.batch_size],
+                goal[a : a + config.batch_size],
+                speed[a : a + config.batch_size],
+                config.steps,
+                config.dt,
+                config.force,
+            )[0]
             for a in range(0, config.n_scenarios, config.batch_size)
         ]
         best = min(best, time.perf_counter() - t)
@@ -77,13 +84,13 @@ def psf_version() -> str:
 def _psf_config(workdir: str, dt: float) -> str:
     path = Path(workdir) / "bench.toml"
     path.write_text(
-        "[scene]\nenable_group = false\nstep_width = %r\nmax_speed_multiplier = 1.3\ntau = 0.5\n"
-        "[desired_force]\nrelaxation_time = 0.5\ngoal_threshold = 0.2\n" % dt
+        f"[scene]\nenable_group = false\nstep_width = {dt!r}\nmax_speed_multiplier = 1.3\ntau = 0.5\n"
+        "[desired_force]\nrelaxation_time = 0.5\ngoal_threshold = 0.2\n"
     )
     return str(path)
 
 
-def _time_psf(psf, config_file: str, config: SimulationConfig, sample: int, hm1995: bool):
+def _time_psf(psf, config_file: str, config: SimulateOptions, sample: int, hm1995: bool):
     from pysocialforce import forces
 
     class HM1995Simulator(psf.Simulator):
@@ -120,10 +127,18 @@ def main(argv=None) -> int:
     if not 1 <= args.psf_sample <= args.scenarios:
         ap.error("--psf-sample must lie in [1, --scenarios]")
 
-    config = SimulationConfig(n_scenarios=args.scenarios, steps=args.steps, batch_size=args.batch_size)
+    config = SimulateOptions(n_scenarios=args.scenarios, steps=args.steps, batch_size=args.batch_size)
     ours_s, ours_paths = _time_ours(config, args.repeat)
 
-    rows = [("huron-data simulate (numpy, vectorised)", args.scenarios, ours_s, ours_s, _min_gap(ours_paths[:, : args.psf_sample]))]
+    rows = [
+        (
+            "huron-data simulate (numpy, vectorised)",
+            args.scenarios,
+            ours_s,
+            ours_s,
+            _min_gap(ours_paths[:, : args.psf_sample]),
+        )
+    ]
     notes = []
     with tempfile.TemporaryDirectory() as workdir:
         try:
@@ -143,15 +158,24 @@ def main(argv=None) -> int:
                 rows.append((label, args.psf_sample, secs, secs * args.scenarios / args.psf_sample, _min_gap(paths)))
 
     print(f"social force benchmark: {args.scenarios} scenarios x {args.steps} steps, 2 agents, dt = {config.dt:.4f} s")
-    print(f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()} {platform.processor() or ''}".rstrip())
-    head = f"{'simulator':42s} {'scenes run':>10s} {'time run [s]':>12s} {'time all [s]':>13s} {'ours faster by':>14s} {'median min gap [m]':>19s}"
+    print(
+        f"python {platform.python_version()}, numpy {np.__version__}, "
+        f"{platform.machine()} {platform.processor() or ''}".rstrip()
+    )
+    head = (
+        f"{'simulator':42s} {'scenes run':>10s} {'time run [s]':>12s} {'time all [s]':>13s} "
+        f"{'ours faster by':>14s} {'median min gap [m]':>19s}"
+    )
     print(head)
     print("-" * len(head))
     for label, n_run, secs, full, gaps in rows:
         ratio = full / ours_s
         print(f"{label:42s} {n_run:10d} {secs:12.3f} {full:13.2f} {ratio:13.1f}x {np.median(gaps):19.3f}")
-    print(f"(PySocialForce times are for {args.psf_sample} scenes run one by one, scaled by {args.scenarios}/{args.psf_sample};"
-          f" 'median min gap' is over the first {args.psf_sample} scenarios)")
+    print(
+        f"(PySocialForce times are for {args.psf_sample} scenes run one by one, "
+        f"scaled by {args.scenarios}/{args.psf_sample};"
+        f" 'median min gap' is over the first {args.psf_sample} scenarios)"
+    )
     for note in notes:
         print(note)
     return 0

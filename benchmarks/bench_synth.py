@@ -26,6 +26,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
 
 from huron_data.sim.synth import SensorConfig, Timings, synthesize_episode  # noqa: E402
+from huron_data.sim.synth_bag import FORMATS  # noqa: E402
 
 
 def _size(path: Path) -> int:
@@ -67,7 +68,7 @@ def run_big(gb: float, fps: float, fmt: str, out: Path) -> None:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--minutes", type=float, default=2.0, help="recorded minutes of the timed episode (>= 2)")
-    ap.add_argument("--format", dest="fmt", default="ros1", choices=["ros1", "ros2-mcap"])
+    ap.add_argument("--format", dest="fmt", default="ros1", choices=list(FORMATS))
     ap.add_argument("--clock", default="cpu", choices=["cpu", "wall"], help="how the stages are timed (default cpu)")
     ap.add_argument("-o", "--out", type=Path, default=None, help="output directory (default: a temporary one)")
     ap.add_argument("--big-gb", type=float, default=None, help="write an image-heavy recording of at least this size")

@@ -1,4 +1,4 @@
-"""Samples per second of huron_data.TorchDataset through a DataLoader, against GNM-style per-file JPEG loading.
+"""Samples per second of the huron_data.torchdata datasets through a DataLoader, against GNM-style JPEG files.
 
     python benchmarks/bench_torch.py --dataset DATASET [--sim SIM_DIR] [--batches 12] [--workers 2]
 
@@ -22,31 +22,33 @@ import argparse
 import os
 import tempfile
 import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
 import torch
 from PIL import Image
-from torch.utils.data import DataLoader, Dataset as TorchMapDataset
+from torch.utils.data import DataLoader
+from torch.utils.data import Dataset as TorchMapDataset
 
-from huron_data import TorchDataset
 from huron_data.format.reader import Dataset
+from huron_data.torchdata import PolicyDataset, PredictorDataset
 
 
 class GnmStyleFiles(TorchMapDataset):
     """The policy samples of ``tds``, images read from one JPEG file per frame with PIL (open + resize each)."""
 
-    def __init__(self, tds: TorchDataset, folder: Path, layout: str):
+    def __init__(self, tds: PolicyDataset, folder: Path, layout: str) -> None:
         self.tds, self.folder, self.layout = tds, folder, layout
 
-    def __len__(self):
+    def __len__(self) -> int:
         return len(self.tds)
 
     def _load(self, episode: str, row: int) -> np.ndarray:
         with Image.open(self.folder / episode / f"{row:06d}.jpg") as im:
             return np.asarray(im.convert("RGB").resize((256, 128), Image.BILINEAR))
 
-    def __getitem__(self, i):
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         lab = self.tds.policy.labels(i)
         ids = self.tds.policy.episode_ids
         imgs = [self._load(ids[lab["episode"]], int(r)) for r in lab["context_rows"]]
@@ -57,11 +59,15 @@ class GnmStyleFiles(TorchMapDataset):
             image = (x.reshape(-1, 128, 128) - 127.5) / 127.5
         else:
             image = x / 255.0
-        return {"image": image, "goal_pose": torch.from_numpy(lab["goal_pose"]),
-                "future_poses": torch.from_numpy(lab["future_poses"]), "velocities": torch.from_numpy(lab["velocities"])}
+        return {
+            "image": image,
+            "goal_pose": torch.from_numpy(lab["goal_pose"]),
+            "future_poses": torch.from_numpy(lab["future_poses"]),
+            "velocities": torch.from_numpy(lab["velocities"]),
+        }
 
 
-def export_frames(tds: TorchDataset, folder: Path) -> int:
+def export_frames(tds: PolicyDataset, folder: Path) -> int:
     """Every frame the samples use, as ``folder/<episode>/<row>.jpg`` (the recorded full-size JPEG bytes)."""
     ds, cam, n = tds.ds, tds.options.camera, 0
     for eid in tds.policy.episode_ids:
@@ -72,7 +78,9 @@ def export_frames(tds: TorchDataset, folder: Path) -> int:
     return n
 
 
-def rate(dataset, batch_sampler, workers: int, collate_fn=None) -> float:
+def rate(
+    dataset: TorchMapDataset, batch_sampler: Iterable[list[int]], workers: int, collate_fn: Callable | None = None
+) -> float:
     kw = {"collate_fn": collate_fn} if collate_fn is not None else {}
     loader = DataLoader(dataset, batch_sampler=batch_sampler, num_workers=workers, **kw)
     it = iter(loader)
@@ -83,7 +91,7 @@ def rate(dataset, batch_sampler, workers: int, collate_fn=None) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def main(argv=None):
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dataset", required=True)
     ap.add_argument("--sim", help="social force simulation for the predictor's mixed batches")
@@ -91,18 +99,22 @@ def main(argv=None):
     ap.add_argument("--batch-size", type=int, default=80)
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
-    print(f"cpus: {os.cpu_count()}, load average: {os.getloadavg()[0]:.2f}, torch {torch.__version__}, "
-          f"workers {args.workers}, batch {args.batch_size}, {args.batches} timed batches")
+    print(
+        f"cpus: {os.cpu_count()}, load average: {os.getloadavg()[0]:.2f}, torch {torch.__version__}, "
+        f"workers {args.workers}, batch {args.batch_size}, {args.batches} timed batches"
+    )
     rows = []
     n = args.batches + 1
     if Dataset(args.dataset).has_table("pedestrians", Dataset(args.dataset).episode_ids[0]):
         for layout in ("default", "sacson"):
-            p = TorchDataset(args.dataset, task="predictor", split="all", layout=layout, sim_root=args.sim)
-            rows.append((f"predictor {layout}", rate(p, p.batch_sampler(args.batch_size, num_batches=n), args.workers), None))
+            p = PredictorDataset(args.dataset, split="all", layout=layout, sim_root=args.sim)
+            rows.append(
+                (f"predictor {layout}", rate(p, p.batch_sampler(args.batch_size, num_batches=n), args.workers), None)
+            )
     with tempfile.TemporaryDirectory() as tmp:
         for layout in ("sacson", "default"):
-            tds = TorchDataset(args.dataset, task="policy", split="all", layout=layout)
-            u8 = TorchDataset(args.dataset, task="policy", split="all", layout=layout, image_dtype="uint8")
+            tds = PolicyDataset(args.dataset, split="all", layout=layout)
+            u8 = PolicyDataset(args.dataset, split="all", layout=layout, image_dtype="uint8")
             folder = Path(tmp) / "frames"
             if not folder.exists():
                 print(f"exported {export_frames(tds, folder)} frames as JPEG files to {folder}")

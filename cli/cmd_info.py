@@ -3,21 +3,22 @@
 from __future__ import annotations
 
 import json
+from typing import Any
 
 import click
 
 
-def _fmt_counts(counts: dict) -> str:
-    keys = ("odometry", "scan", "bumper", "ar_markers", "cmd_vel")
-    parts = [f"{k}={counts[k]}" for k in keys if counts.get(k)]
-    parts += [f"{k[7:]}={v}" for k, v in counts.items() if k.startswith("frames_")]
+def _fmt_counts(counts: dict[str, Any]) -> str:
+    """``odometry=120 scan=60 ... spherical=18``: the stream tables with rows, then the frames of every camera."""
+    parts = [f"{table}={n}" for table, n in counts["tables"].items() if n]
+    parts += [f"{camera}={n}" for camera, n in counts["frames"].items()]
     return " ".join(parts)
 
 
 @click.command("info")
 @click.argument("dataset", type=click.Path())
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def command(dataset, as_json):
+def command(dataset: str, as_json: bool) -> None:
     """Dataset figures (the paper's Table I: hours, km, episodes, interactions) and a per-episode table."""
     from huron_data.format.reader import Dataset
     from huron_data.format.summary import dataset_summary
@@ -33,12 +34,18 @@ def command(dataset, as_json):
         click.echo("frames    " + "  ".join(f"{k} {v}" for k, v in s["frames"].items()))
     if s.get("interaction_metrics"):
         m = s["interaction_metrics"]
-        click.echo("Table IV  " + "  ".join(f"{k} {v:.3f}" if isinstance(v, (int, float)) else f"{k} n/a" for k, v in m.items()))
+        click.echo(
+            "Table IV  "
+            + "  ".join(f"{k} {v:.3f}" if isinstance(v, (int, float)) else f"{k} n/a" for k, v in m.items())
+        )
     for name, summ in s["derived"].items():
         if name != "pedestrians" and isinstance(summ, dict):
             scalars = {k: v for k, v in summ.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
             if scalars:
-                click.echo(f"{name:<9} " + "  ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in scalars.items()))
+                click.echo(
+                    f"{name:<9} "
+                    + "  ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in scalars.items())
+                )
     if s["failed"]:
         click.echo(f"failed    {len(s['failed'])}")
         for eid, reason in s["failed"].items():
@@ -47,4 +54,6 @@ def command(dataset, as_json):
         click.echo("")
         click.echo(f"{'episode':<28} {'min':>7} {'m':>8}  counts")
         for r in s["per_episode"]:
-            click.echo(f"{r['episode_id']:<28} {r['duration_s'] / 60:7.2f} {r['distance_m']:8.1f}  {_fmt_counts(r['counts'])}")
+            click.echo(
+                f"{r['episode_id']:<28} {r['duration_s'] / 60:7.2f} {r['distance_m']:8.1f}  {_fmt_counts(r['counts'])}"
+            )

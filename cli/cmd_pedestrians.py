@@ -6,44 +6,115 @@ import click
 
 from cli.common import workers_option
 
+# options fields whose flag is not the field name (cli.main maps option errors to these)
+OPTION_FLAGS = {
+    "score_threshold": "--score",
+    "camera_gate_m": "--camera-gate",
+    "onnx": "--onnx",
+    "episodes": "--episode",
+}
+
 
 @click.command("pedestrians")
 @click.argument("dataset", type=click.Path())
-@click.option("--detector", type=click.Choice(["fused", "lidar", "ssdlite", "hog", "yolo", "onnx"]), default="fused",
-              show_default=True, help="fused = camera boxes + LiDAR legs; lidar = LiDAR only; others = that camera detector only.")
-@click.option("--camera", type=click.Choice(["spherical", "fisheye", "both"]), default="spherical", show_default=True,
-              help="Camera(s) the image detector runs on.")
-@click.option("--camera-detector", type=click.Choice(["ssdlite", "hog", "yolo", "onnx"]), default="ssdlite",
-              show_default=True, help="Image detector of --detector fused (ssdlite falls back to hog when not installed).")
+@click.option(
+    "--detector",
+    type=click.Choice(["fused", "lidar", "ssdlite", "hog", "yolo", "onnx"]),
+    default="fused",
+    show_default=True,
+    help="fused = camera boxes + LiDAR legs; lidar = LiDAR only; others = that camera detector only.",
+)
+@click.option(
+    "--camera",
+    type=click.Choice(["spherical", "fisheye", "both"]),
+    default="spherical",
+    show_default=True,
+    help="Camera(s) the image detector runs on.",
+)
+@click.option(
+    "--camera-detector",
+    type=click.Choice(["ssdlite", "hog", "yolo", "onnx"]),
+    default="ssdlite",
+    show_default=True,
+    help="Image detector of --detector fused (ssdlite falls back to hog when not installed).",
+)
 @click.option("--weights", type=click.Path(), default=None, help="ultralytics weights (.pt) for the yolo detector.")
-@click.option("--onnx", "onnx_path", type=click.Path(), default=None, help="YOLO-style ONNX model for the onnx detector.")
+@click.option(
+    "--onnx", "onnx_path", type=click.Path(), default=None, help="YOLO-style ONNX model for the onnx detector."
+)
 @click.option("--score", type=float, default=None, help="Camera detector score threshold (default per detector).")
-@click.option("--frame-step", type=click.IntRange(1, 1000), default=1, show_default=True,
-              help="Run the image detector on every n-th frame.")
-@click.option("--camera-gate", "camera_gate", type=click.FloatRange(min=0.0), default=8.0, show_default=True,
-              help="fused: run the image detector only where the LiDAR sees a person candidate within this many "
-                   "metres of the camera (0 = on every frame, everywhere).")
+@click.option(
+    "--frame-step",
+    type=click.IntRange(1, 1000),
+    default=1,
+    show_default=True,
+    help="Run the image detector on every n-th frame.",
+)
+@click.option(
+    "--camera-gate",
+    "camera_gate",
+    type=click.FloatRange(min=0.0),
+    default=8.0,
+    show_default=True,
+    help="fused: run the image detector only where the LiDAR sees a person candidate within this many "
+    "metres of the camera (0 = on every frame, everywhere).",
+)
 @click.option("--episode", "episodes", multiple=True, help="Only these episodes (repeatable).")
 @workers_option
 @click.option("--force", is_flag=True, help="Redo episodes already processed with the same options.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
-def command(dataset, detector, camera, camera_detector, weights, onnx_path, score, frame_step, camera_gate, episodes,
-            workers, force, no_progress):
+def command(
+    dataset: str,
+    detector: str,
+    camera: str,
+    camera_detector: str,
+    weights: str | None,
+    onnx_path: str | None,
+    score: float | None,
+    frame_step: int,
+    camera_gate: float,
+    episodes: tuple[str, ...],
+    workers: int,
+    force: bool,
+    no_progress: bool,
+) -> None:
     """Pedestrian tracks (the paper's Table IV metrics and interaction count) for every episode."""
-    from huron_data.processors.pedestrians import PedestrianOptions, run_pedestrians
+    from huron_data.processors.pedestrians import PedestriansOptions, run_pedestrians
 
-    opts = PedestrianOptions(detector=detector, camera=camera, camera_detector=camera_detector, weights=weights,
-                             onnx=onnx_path, score_threshold=score, frame_step=frame_step,
-                             camera_gate_m=camera_gate)
-    res = run_pedestrians(dataset, opts, episodes=episodes or None, workers=workers, force=force,
-                          progress=not no_progress, log=lambda m: click.echo(f"huron-data: {m}", err=True))
-    s = res.get("summary", {})
+    options = PedestriansOptions(
+        detector=detector,
+        camera=camera,
+        camera_detector=camera_detector,
+        weights=weights,
+        onnx=onnx_path,
+        score_threshold=score,
+        frame_step=frame_step,
+        camera_gate_m=camera_gate,
+        episodes=tuple(episodes),
+        force=force,
+        workers=workers,
+    )
+    report = run_pedestrians(dataset, options, progress=not no_progress)
+    for warning in report.warnings:
+        click.echo(f"huron-data: {warning}", err=True)
+    already = [r for r in report.skipped if r.value]
+    if already:
+        click.echo(
+            f"huron-data: {len(already)} episode(s) already processed with these options (use --force to redo)",
+            err=True,
+        )
+    report.raise_for_failures()
+    s = report.summary
     m = s.get("metrics", {})
 
-    def fmt(v, spec):
+    def fmt(v: float | None, spec: str) -> str:
         return "n/a" if v is None else format(v, spec)
 
-    click.echo(f"episodes {s.get('episodes', 0)}  tracks {s.get('tracks', 0)}  interactions {s.get('interactions', 0)}  "
-               f"sources {', '.join(s.get('sources', [])) or 'none'}")
-    click.echo(f"Table IV  distance {fmt(m.get('mean_distance_m'), '.2f')} m  area {fmt(m.get('box_area_px2'), '.0f')} px^2  "
-               f"offset {fmt(m.get('center_offset_px'), '.1f')} px")
+    click.echo(
+        f"episodes {s.get('episodes', 0)}  tracks {s.get('tracks', 0)}  "
+        f"interactions {s.get('interactions', 0)}  sources {', '.join(s.get('sources', [])) or 'none'}"
+    )
+    click.echo(
+        f"Table IV  distance {fmt(m.get('mean_distance_m'), '.2f')} m  "
+        f"area {fmt(m.get('box_area_px2'), '.0f')} px^2  offset {fmt(m.get('center_offset_px'), '.1f')} px"
+    )

@@ -12,19 +12,18 @@ from huron_data.errors import UsageError
 @click.option("--episode", help="Draw one episode: robot path, pedestrian tracks, AR tags.")
 @click.option("--chain", "chain_id", type=int, help="Draw one chained pair (an id of derived/chain_pairs).")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="PNG file to write.")
-def command(dataset, episode, chain_id, output):
+def command(dataset: str, episode: str | None, chain_id: int | None, output: str) -> None:
     """Draw an episode or a chained pair as a PNG."""
     from huron_data.format.reader import Dataset
 
-    if (episode is None) == (chain_id is None):
-        raise UsageError("give exactly one of --episode E or --chain ID")
-    ds = Dataset(dataset)
-    if episode is not None:
-        from huron_data.processors.pedestrians.plot import plot_episode
+    if episode is not None and chain_id is None:
+        from huron_data.processors.pedestrians import plot_episode
 
-        path = plot_episode(ds, episode, output)
-    else:
+        path = plot_episode(Dataset(dataset), episode, output)
+    elif chain_id is not None and episode is None:
         from huron_data.processors.chain import plot_chain
 
-        path = plot_chain(ds, chain_id, output)
+        path = plot_chain(Dataset(dataset), chain_id, output)
+    else:
+        raise UsageError("give exactly one of --episode E or --chain ID")
     click.echo(f"wrote {path}")

@@ -2,21 +2,52 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import click
 
 from cli.common import workers_option
+from huron_data.sim.synth_bag import FORMATS
+
+if TYPE_CHECKING:
+    from huron_data.sim.synth import SynthReport
+
+# stage option fields whose flag is not their name
+OPTION_FLAGS = {"fmt": "--format"}
 
 
 @click.command("synth")
-@click.option("-o", "--out", "out_dir", required=True, type=click.Path(file_okay=False),
-              help="Output directory (created); episodes already there are never overwritten.")
-@click.option("--episodes", type=click.IntRange(1, 10_000), default=2, show_default=True,
-              help="Number of episodes (days) over the same route.")
-@click.option("--minutes", type=click.FloatRange(0.05, 600.0), default=1.0, show_default=True,
-              help="Recorded minutes per episode.")
+@click.option(
+    "-o",
+    "--out",
+    "out_dir",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Output directory (created); episodes already there are never overwritten.",
+)
+@click.option(
+    "--episodes",
+    type=click.IntRange(1, 10_000),
+    default=2,
+    show_default=True,
+    help="Number of episodes (days) over the same route.",
+)
+@click.option(
+    "--minutes",
+    type=click.FloatRange(0.05, 600.0),
+    default=1.0,
+    show_default=True,
+    help="Recorded minutes per episode.",
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed; episode i uses SeedSequence([seed, i]).")
-@click.option("--format", "fmt", type=click.Choice(["ros1", "ros2-mcap"]), default="ros1", show_default=True,
-              help="ros1: OUT/episode_XXX.bag; ros2-mcap: OUT/episode_XXX/ (rosbag2, mcap storage).")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(list(FORMATS)),
+    default="ros1",
+    show_default=True,
+    help="ros1: OUT/episode_XXX.bag; ros2-mcap: OUT/episode_XXX/ (rosbag2, mcap storage).",
+)
 @workers_option
 @click.option("--no-progress", is_flag=True, help="Hide the progress bar.")
 def command(out_dir, episodes, minutes, seed, fmt, workers, no_progress):
@@ -25,9 +56,14 @@ def command(out_dir, episodes, minutes, seed, fmt, workers, no_progress):
     Ground truth (robot and pedestrian poses, tag poses, T_world_odom) lies beside each
     bag in OUT/episode_XXX.truth/; see docs/SYNTH.md.
     """
-    from huron_data.sim.synth import synthesize
+    from huron_data.sim.synth import SynthOptions, run_synth
 
-    paths = synthesize(out_dir, episodes=episodes, minutes=minutes, seed=seed, fmt=fmt, workers=workers,
-                       progress=not no_progress)
-    for p in paths:
+    options = SynthOptions(episodes=episodes, minutes=minutes, seed=seed, fmt=fmt, workers=workers)
+    echo_report(run_synth(out_dir, options, progress=not no_progress))
+
+
+def echo_report(report: SynthReport) -> None:
+    """The recordings written, one a line; a failed episode fails the command."""
+    for p in report.paths:
         click.echo(str(p))
+    report.raise_for_failures()

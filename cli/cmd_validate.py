@@ -10,7 +10,7 @@ import click
 @click.command("validate")
 @click.argument("dataset", type=click.Path())
 @click.option("--no-checksums", is_flag=True, help="Skip the checksum (xxh3-128) of every file.")
-def command(dataset, no_checksums):
+def command(dataset: str, no_checksums: bool) -> None:
     """Check schemas, row counts, image locations and checksums; exit 1 listing every problem."""
     from huron_data.format.validate import validate_dataset
 

@@ -13,7 +13,8 @@ import sys
 import click
 
 from huron_data import __version__
-from huron_data.errors import HuronError
+from huron_data.errors import HuronError, UsageError
+from huron_data.stage import OptionError
 
 # command name -> module defining a click command called ``command``
 COMMANDS = {
@@ -28,6 +29,7 @@ COMMANDS = {
     "graph": "cli.cmd_graph",
     "plot": "cli.cmd_plot",
     "export": "cli.cmd_export",
+    "view": "cli.cmd_view",
 }
 
 
@@ -42,6 +44,31 @@ class LazyGroup(click.Group):
         if mod is None or importlib.util.find_spec(mod) is None:
             return None
         return importlib.import_module(mod).command
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except OptionError as err:
+            raise UsageError(f"{_flag_of(ctx, err.option)}: {err.problem}") from err
+
+
+def _flag_of(ctx: click.Context, option: str) -> str:
+    """The command-line flag of a stage option: the sub-command's ``OPTION_FLAGS`` entry, else the click
+    parameter of the same name, else the option's own name."""
+    name = ctx.invoked_subcommand or (ctx.protected_args[0] if getattr(ctx, "protected_args", None) else None)
+    mod = COMMANDS.get(name or "")
+    if mod is None:
+        return option
+    module = importlib.import_module(mod)
+    flags = getattr(module, "OPTION_FLAGS", {})
+    if option in flags:
+        return flags[option]
+    for param in module.command.params:
+        if param.name == option and isinstance(param, click.Option):
+            return max(param.opts, key=len)
+        if param.name == option:
+            return param.human_readable_name
+    return option
 
 
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})

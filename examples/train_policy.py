@@ -29,7 +29,7 @@ W_CP, W_PS = 10.0, 100.0
 
 
 class SmallPolicy(nn.Module):
-    def __init__(self, in_channels: int = 48, steps: int = 8):
+    def __init__(self, in_channels: int = 48, steps: int = 8) -> None:
         super().__init__()
         layers = [nn.Conv2d(in_channels, 32, 4, stride=4, bias=False), nn.BatchNorm2d(32), nn.ReLU()]  # 128 -> 32
         c = 32
@@ -40,14 +40,14 @@ class SmallPolicy(nn.Module):
         self.head = nn.Sequential(nn.Linear(c, 128), nn.ReLU(), nn.Linear(128, 2 * steps))
         self.steps = steps
 
-    def forward(self, image):
+    def forward(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         out = torch.tanh(self.head(self.cnn(image))).reshape(-1, self.steps, 2)
         v = (out[..., 0] + 1.0) * (V_MAX / 2.0)  # [0, V_MAX]
         w = out[..., 1] * W_MAX
         return v, w
 
 
-def main(argv=None):
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dataset", required=True)
     ap.add_argument("--steps", type=int, default=150)
@@ -60,10 +60,17 @@ def main(argv=None):
     args = ap.parse_args(argv)
     torch.manual_seed(args.seed)
     t0 = time.time()
-    data = TorchDataset(args.dataset, task="policy", split=args.split, layout="sacson", image_dtype="uint8", seed=args.seed)
+    data = TorchDataset(
+        args.dataset, task="policy", split=args.split, layout="sacson", image_dtype="uint8", seed=args.seed
+    )
     print(data)
-    loader = DataLoader(data, batch_sampler=data.batch_sampler(args.batch_size, num_batches=args.steps),
-                        num_workers=args.workers, collate_fn=data.collate, persistent_workers=args.workers > 0)
+    loader = DataLoader(
+        data,
+        batch_sampler=data.batch_sampler(args.batch_size, num_batches=args.steps),
+        num_workers=args.workers,
+        collate_fn=data.collate,
+        persistent_workers=args.workers > 0,
+    )
     model = SmallPolicy(in_channels=data[0]["image"].shape[0])
     predictor = None
     if args.predictor:
@@ -86,7 +93,9 @@ def main(argv=None):
         vw = b["vw"].reshape(-1, 8, 2)
         parts = {
             "pose": nn.functional.mse_loss(poses[..., :2], target),
-            "vel": nn.functional.mse_loss(torch.stack([v, w], -1), vw.clamp(torch.tensor([0.0, -W_MAX]), torch.tensor([V_MAX, W_MAX]))),
+            "vel": nn.functional.mse_loss(
+                torch.stack([v, w], -1), vw.clamp(torch.tensor([0.0, -W_MAX]), torch.tensor([V_MAX, W_MAX]))
+            ),
         }
         if predictor is not None and b["ped_mask"].any():
             m = b["ped_mask"]
@@ -103,8 +112,10 @@ def main(argv=None):
             logs.setdefault(k, []).append(val.item())
         if step % every == 0 or step == args.steps:
             text = "  ".join(f"{k} {sum(x) / len(x):.4f}" for k, x in logs.items())
-            print(f"step {step:5d}  {text}  chained {int(b['goal_chained'].sum())}/{len(b['goal_chained'])}  "
-                  f"{time.time() - t0:.1f} s")
+            print(
+                f"step {step:5d}  {text}  chained {int(b['goal_chained'].sum())}/{len(b['goal_chained'])}  "
+                f"{time.time() - t0:.1f} s"
+            )
             logs = {}
     print(f"total {time.time() - t0:.1f} s")
 

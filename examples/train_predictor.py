@@ -30,17 +30,19 @@ DT = 1.0 / 3.0
 class PedestrianPredictor(nn.Module):
     """FC1 encodes (pedestrian past, robot past); FC2 adds the robot future and outputs per-step displacements."""
 
-    def __init__(self, n_past: int = 8, n_future: int = 8, width: int = 64):
+    def __init__(self, n_past: int = 8, n_future: int = 8, width: int = 64) -> None:
         super().__init__()
         self.n_future = n_future
 
-        def block(i, o):
+        def block(i: int, o: int) -> list[nn.Module]:
             return [nn.Linear(i, o), nn.BatchNorm1d(o), nn.ReLU()]
 
         self.fc1 = nn.Sequential(*block(4 * n_past, width), *block(width, width), *block(width, 32))
-        self.fc2 = nn.Sequential(*block(32 + 2 * n_future, width), *block(width, 32), nn.Linear(32, 2 * n_future), nn.Tanh())
+        self.fc2 = nn.Sequential(
+            *block(32 + 2 * n_future, width), *block(width, 32), nn.Linear(32, 2 * n_future), nn.Tanh()
+        )
 
-    def forward(self, ped_past, robot_past, robot_future):
+    def forward(self, ped_past: torch.Tensor, robot_past: torch.Tensor, robot_future: torch.Tensor) -> torch.Tensor:
         """Positions [B, 8, 2] in metres from inputs in metres (robot frame)."""
         b = ped_past.shape[0]
         p = (ped_past.clamp(-NORM, NORM) / NORM).reshape(b, -1)
@@ -51,14 +53,14 @@ class PedestrianPredictor(nn.Module):
         return ped_past[:, -1:, :] + torch.cumsum(step, dim=1)
 
 
-def constant_velocity(ped_past, n_future: int = 8):
+def constant_velocity(ped_past: torch.Tensor, n_future: int = 8) -> torch.Tensor:
     v = ped_past[:, -1] - ped_past[:, -2]
     k = torch.arange(1, n_future + 1, dtype=ped_past.dtype)[None, :, None]
     return ped_past[:, -1:, :] + k * v[:, None, :]
 
 
 @torch.no_grad()
-def evaluate(model, loader):
+def evaluate(model: nn.Module, loader: DataLoader) -> tuple[dict[str, float], dict[str, float], int]:
     model.eval()
     pred, cv, true, now = [], [], [], []
     for b in loader:
@@ -71,7 +73,7 @@ def evaluate(model, loader):
     return predictor_metrics(torch.cat(pred), true, now), predictor_metrics(torch.cat(cv), true, now), len(true)
 
 
-def main(argv=None):
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dataset", required=True, help="converted dataset with pedestrians tables")
     ap.add_argument("--sim", help="social force simulation directory (huron-data simulate -o); omit for real data only")
@@ -110,8 +112,10 @@ def main(argv=None):
         running.append(loss.item())
         if step % every == 0 or step == args.steps:
             real = b["source"] == 0
-            print(f"step {step:5d}  loss {sum(running) / len(running):.5f}  (batch: {int(real.sum())} real, "
-                  f"{int((~real).sum())} sim)  {time.time() - t0:.1f} s")
+            print(
+                f"step {step:5d}  loss {sum(running) / len(running):.5f}  (batch: {int(real.sum())} real, "
+                f"{int((~real).sum())} sim)  {time.time() - t0:.1f} s"
+            )
             running = []
     after, baseline, _ = evaluate(model, eval_loader)
     print(f"\nTable III metrics on the held-out {args.eval_split} split ({n_eval} real samples, 8 steps of 1/3 s):")

@@ -28,6 +28,11 @@ def table_schema_path(name: str) -> Path:
     return path
 
 
+def manifest_schema_path() -> Path:
+    """The JSON Schema of ``manifest.json``."""
+    return schemas_root() / "manifest.schema.json"
+
+
 def msg_dir() -> Path:
     """Root of the shipped ``.msg`` files, laid out as ``<package>/<Type>.msg``."""
     return schemas_root() / "msg"
@@ -43,5 +48,7 @@ def profile_path(name_or_path: str | Path) -> Path:
     path = schemas_root() / "profiles" / f"{name_or_path}.yaml"
     if not path.is_file():
         known = sorted(p.stem for p in (schemas_root() / "profiles").glob("*.yaml"))
-        raise UsageError(f"unknown profile {name_or_path!r}; built-in profiles: {', '.join(known)}; or pass --profile FILE.yaml")
+        raise UsageError(
+            f"unknown profile {name_or_path!r}; built-in profiles: {', '.join(known)}; or give a YAML profile's path"
+        )
     return path

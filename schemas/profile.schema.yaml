@@ -6,7 +6,8 @@ roles:
   type: "mapping role name -> role"
   required: true
   role:
-    kind: {type: string, required: true, one_of: [camera, scan, odometry, bumper, ar_tags, twist, tf]}
+    kind: {type: string, required: true, one_of: [camera, scan, odometry, bumper, ar_detections, twist, tf, other],
+          doc: "other: a role only an extension's role writer knows"}
     topics: {type: "list of topic names (start with /)", required: true, doc: "candidate names, preferred first"}
     types: {type: "non-empty list of pkg/msg/Type (or pkg/Type)", required: true}
     required: {type: bool, default: false}
@@ -24,4 +25,4 @@ cameras:
 extrinsics:
   type: "list of transforms T_parent_child, used when a recording has no /tf_static"
   item: {parent: string, child: string, xyz: "3 numbers, m", rpy: "3 numbers, rad (or) quat: 4 numbers x y z w"}
-ar_tags: {type: mapping, doc: "frame_id: frame of AlvarMarkers poses unless the message header names one"}
+ar_detections: {type: mapping, doc: "frame_id: frame of AlvarMarkers poses unless the message header names one"}

@@ -1,7 +1,13 @@
-"""Write small real bags with rosbags' own writers, covering every role of the huron profile.
+"""Write small real bags with rosbags' own writers: the one bag factory of the tests.
 
-The robot drives a known path (a circle arc), so tests can compare what the
-dataset holds with the values that went in.
+Two families of writers share one type store builder, :func:`typestore_with_shipped`:
+
+* ``write_ros1_bag`` / ``write_ros2_bag`` cover every role of the huron profile. The
+  robot drives a known path (a circle arc), so tests can compare what the dataset
+  holds with the values that went in.
+* ``write_ros1`` / ``write_ros2`` write ``n`` messages per topic of a few message
+  types (``MAKERS``), for the reader tests; ``write_ros2(embed=False)`` leaves the
+  custom types without a definition in the bag.
 """
 
 from __future__ import annotations
@@ -11,20 +17,23 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.rosbag1 import Writer as Writer1
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as Writer2
+from rosbags.typesys import Stores
 
-SHARED_MSGS = Path(__file__).resolve().parent.parent / "schemas" / "msg"
+from huron_data.readers.typestores import shipped_typestore
+
+T0 = 1_700_000_000_000_000_000
+NO_HASH = "RIHS01_" + "0" * 64
 
 
-def typestore_with_custom(store=Stores.ROS1_NOETIC):
-    ts = get_typestore(store)
-    types = {}
-    for pkg, name in (("ca_msgs", "Bumper"), ("ar_track_alvar_msgs", "AlvarMarker"), ("ar_track_alvar_msgs", "AlvarMarkers")):
-        types.update(get_types_from_msg((SHARED_MSGS / pkg / f"{name}.msg").read_text(), f"{pkg}/msg/{name}"))
-    if "tf2_msgs/msg/TFMessage" not in ts.types:
-        types.update(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
-    ts.register(types)
-    return ts
+def typestore_with_shipped(store: Stores = Stores.ROS1_NOETIC):
+    """The library's one type-store builder (shipped ``.msg`` files, plus tf2_msgs where the store lacks it)."""
+    return shipped_typestore(store)
+
+
+# ---------------------------------------------------------------- every huron role, on a known path
 
 
 def true_pose(t_s: float, speed: float = 0.4, radius: float = 5.0):
@@ -36,14 +45,23 @@ def true_pose(t_s: float, speed: float = 0.4, radius: float = 5.0):
 @dataclass
 class BagSpec:
     duration_s: float = 6.0
-    start_ns: int = 1_700_000_000_000_000_000
+    start_ns: int = T0
     odom_hz: float = 20.0
     scan_hz: float = 10.0
     cam_fps: float = 3.0
     beams: int = 90
     image_size: tuple[int, int] = (320, 160)
     fisheye_size: tuple[int, int] = (160, 120)
-    roles: tuple[str, ...] = ("odometry", "scan", "spherical", "fisheye", "bumper", "ar_tags", "cmd_vel", "tf_static")
+    roles: tuple[str, ...] = (
+        "odometry",
+        "scan",
+        "spherical",
+        "fisheye",
+        "bumper",
+        "ar_detections",
+        "cmd_vel",
+        "tf_static",
+    )
     nan_scan: bool = False
     duplicate_odometry: int = 0
     stamp_jitter_back: bool = False
@@ -56,7 +74,7 @@ TOPICS = {
     "spherical": "/theta/image/compressed",
     "fisheye": "/fisheye_image/compressed",
     "bumper": "/bumper",
-    "ar_tags": "/ar_pose_marker",
+    "ar_detections": "/ar_pose_marker",
     "cmd_vel": "/cmd_vel",
     "tf_static": "/tf_static",
 }
@@ -97,7 +115,9 @@ def _messages(ts, spec: BagSpec, ros1: bool):
                 covariance=np.zeros(36),
             )
             stamp = t_ns - (80_000_000 if (spec.stamp_jitter_back and i % 7 == 3) else 0)
-            msg = T["nav_msgs/msg/Odometry"](header=_header(ts, stamp, "odom", ros1), child_frame_id="base_link", pose=pose, twist=twist)
+            msg = T["nav_msgs/msg/Odometry"](
+                header=_header(ts, stamp, "odom", ros1), child_frame_id="base_link", pose=pose, twist=twist
+            )
             out.append((topics["odometry"], "nav_msgs/msg/Odometry", t_ns, msg))
             if i < spec.duplicate_odometry:
                 out.append((topics["odometry"], "nav_msgs/msg/Odometry", t_ns, msg))
@@ -110,9 +130,16 @@ def _messages(ts, spec: BagSpec, ros1: bool):
             ranges[5::10] = np.inf
         if "scan" in spec.roles:
             msg = T["sensor_msgs/msg/LaserScan"](
-                header=_header(ts, t_ns, "laser", ros1), angle_min=-np.pi, angle_max=np.pi,
-                angle_increment=2 * np.pi / spec.beams, time_increment=0.0, scan_time=0.1, range_min=0.1, range_max=12.0,
-                ranges=ranges, intensities=np.zeros(0, dtype=np.float32),
+                header=_header(ts, t_ns, "laser", ros1),
+                angle_min=-np.pi,
+                angle_max=np.pi,
+                angle_increment=2 * np.pi / spec.beams,
+                time_increment=0.0,
+                scan_time=0.1,
+                range_min=0.1,
+                range_max=12.0,
+                ranges=ranges,
+                intensities=np.zeros(0, dtype=np.float32),
             )
             out.append((topics["scan"], "sensor_msgs/msg/LaserScan", t_ns, msg))
     n_cam = int(spec.duration_s * spec.cam_fps)
@@ -126,10 +153,11 @@ def _messages(ts, spec: BagSpec, ros1: bool):
             ok, jpg = cv2.imencode(".jpg", img)
             msg = T["sensor_msgs/msg/CompressedImage"](
                 header=_header(ts, t_ns - 1_000_000, "theta_link" if role == "spherical" else "fisheye_optical", ros1),
-                format="jpeg", data=jpg.reshape(-1),
+                format="jpeg",
+                data=jpg.reshape(-1),
             )
             out.append((topics[role], "sensor_msgs/msg/CompressedImage", t_ns, msg))
-        if "ar_tags" in spec.roles:
+        if "ar_detections" in spec.roles:
             Marker, Markers = T["ar_track_alvar_msgs/msg/AlvarMarker"], T["ar_track_alvar_msgs/msg/AlvarMarkers"]
             ps = T["geometry_msgs/msg/PoseStamped"](
                 header=_header(ts, t_ns, "fisheye_optical", ros1),
@@ -139,25 +167,59 @@ def _messages(ts, spec: BagSpec, ros1: bool):
                 ),
             )
             markers = [Marker(header=_header(ts, t_ns, "fisheye_optical", ros1), id=7, confidence=90, pose=ps)]
-            out.append((topics["ar_tags"], "ar_track_alvar_msgs/msg/AlvarMarkers", t_ns + 500_000,
-                        Markers(header=_header(ts, t_ns, "fisheye_optical", ros1), markers=markers)))
+            out.append(
+                (
+                    topics["ar_detections"],
+                    "ar_track_alvar_msgs/msg/AlvarMarkers",
+                    t_ns + 500_000,
+                    Markers(header=_header(ts, t_ns, "fisheye_optical", ros1), markers=markers),
+                )
+            )
     for i in range(int(spec.duration_s * 10)):
         t_ns = spec.start_ns + int(i / 10 * 1e9) + 3_000_000
         if "bumper" in spec.roles:
-            kw = {f: False for f in ("is_light_left", "is_light_front_left", "is_light_center_left", "is_light_center_right", "is_light_front_right", "is_light_right")}
-            kw.update({f: 0 for f in ("light_signal_left", "light_signal_front_left", "light_signal_center_left", "light_signal_center_right", "light_signal_front_right", "light_signal_right")})
+            kw = {
+                f: False
+                for f in (
+                    "is_light_left",
+                    "is_light_front_left",
+                    "is_light_center_left",
+                    "is_light_center_right",
+                    "is_light_front_right",
+                    "is_light_right",
+                )
+            }
+            kw.update(
+                {
+                    f: 0
+                    for f in (
+                        "light_signal_left",
+                        "light_signal_front_left",
+                        "light_signal_center_left",
+                        "light_signal_center_right",
+                        "light_signal_front_right",
+                        "light_signal_right",
+                    )
+                }
+            )
             pressed = 20 <= i < 25
-            msg = T["ca_msgs/msg/Bumper"](header=_header(ts, t_ns, "base_link", ros1), is_left_pressed=pressed, is_right_pressed=False, **kw)
+            msg = T["ca_msgs/msg/Bumper"](
+                header=_header(ts, t_ns, "base_link", ros1), is_left_pressed=pressed, is_right_pressed=False, **kw
+            )
             out.append((topics["bumper"], "ca_msgs/msg/Bumper", t_ns, msg))
         if "cmd_vel" in spec.roles:
-            msg = T["geometry_msgs/msg/Twist"](linear=T["geometry_msgs/msg/Vector3"](x=0.4, y=0.0, z=0.0), angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.08))
+            msg = T["geometry_msgs/msg/Twist"](
+                linear=T["geometry_msgs/msg/Vector3"](x=0.4, y=0.0, z=0.0),
+                angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.08),
+            )
             out.append((topics["cmd_vel"], "geometry_msgs/msg/Twist", t_ns, msg))
     if "tf_static" in spec.roles:
         TS = T["geometry_msgs/msg/TransformStamped"]
 
         def tf(parent, child, xyz, quat):
             return TS(
-                header=_header(ts, spec.start_ns, parent, ros1), child_frame_id=child,
+                header=_header(ts, spec.start_ns, parent, ros1),
+                child_frame_id=child,
                 transform=T["geometry_msgs/msg/Transform"](
                     translation=T["geometry_msgs/msg/Vector3"](x=xyz[0], y=xyz[1], z=xyz[2]),
                     rotation=T["geometry_msgs/msg/Quaternion"](x=quat[0], y=quat[1], z=quat[2], w=quat[3]),
@@ -169,20 +231,25 @@ def _messages(ts, spec: BagSpec, ros1: bool):
             tf("fisheye_link", "fisheye_optical", (0, 0, 0), (-0.5, 0.5, -0.5, 0.5)),
             tf("base_link", "laser", (0, 0, 0.2), (0, 0, 0, 1)),
         ]
-        out.append((topics["tf_static"], "tf2_msgs/msg/TFMessage", spec.start_ns, T["tf2_msgs/msg/TFMessage"](transforms=transforms)))
+        out.append(
+            (
+                topics["tf_static"],
+                "tf2_msgs/msg/TFMessage",
+                spec.start_ns,
+                T["tf2_msgs/msg/TFMessage"](transforms=transforms),
+            )
+        )
     out.sort(key=lambda m: m[2])
     return out
 
 
 def write_ros1_bag(path: Path, spec: BagSpec | None = None, compression: str | None = "lz4") -> Path:
-    from rosbags.rosbag1 import Writer
-
     spec = spec or BagSpec()
-    ts = typestore_with_custom(Stores.ROS1_NOETIC)
+    ts = typestore_with_shipped(Stores.ROS1_NOETIC)
     path = Path(path)
-    w = Writer(path)
+    w = Writer1(path)
     if compression:
-        w.set_compression(getattr(Writer.CompressionFormat, compression.upper()))
+        w.set_compression(getattr(Writer1.CompressionFormat, compression.upper()))
     with w:
         conns = {}
         for topic, msgtype, t_ns, msg in _messages(ts, spec, ros1=True):
@@ -193,15 +260,106 @@ def write_ros1_bag(path: Path, spec: BagSpec | None = None, compression: str | N
 
 
 def write_ros2_bag(path: Path, spec: BagSpec | None = None, storage: str = "mcap") -> Path:
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
     spec = spec or BagSpec()
-    ts = typestore_with_custom(Stores.ROS2_HUMBLE)
+    ts = typestore_with_shipped(Stores.ROS2_HUMBLE)
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-    with Writer(Path(path), version=8, storage_plugin=plugin) as w:
+    with Writer2(Path(path), version=8, storage_plugin=plugin) as w:
         conns = {}
         for topic, msgtype, t_ns, msg in _messages(ts, spec, ros1=False):
             if topic not in conns:
                 conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
             w.write(conns[topic], t_ns, ts.serialize_cdr(msg, msgtype))
     return Path(path)
+
+
+# ---------------------------------------------------------------- a few message types, n per topic (reader tests)
+
+
+def make_bumper(ts, i: int, ros1: bool):
+    Header = ts.types["std_msgs/msg/Header"]
+    Time = ts.types["builtin_interfaces/msg/Time"]
+    kw = {"seq": i} if ros1 else {}
+    header = Header(stamp=Time(sec=1_700_000_000 + i, nanosec=7), frame_id="base_link", **kw)
+    Bumper = ts.types["ca_msgs/msg/Bumper"]
+    flags = [bool((i >> b) & 1) for b in range(8)]
+    return Bumper(header, *flags, *[i * 10 + k for k in range(6)])
+
+
+def make_markers(ts, i: int, ros1: bool):
+    t = ts.types
+    kw = {"seq": i} if ros1 else {}
+    header = t["std_msgs/msg/Header"](
+        stamp=t["builtin_interfaces/msg/Time"](sec=i, nanosec=0), frame_id="fisheye_optical", **kw
+    )
+    pose = t["geometry_msgs/msg/PoseStamped"](
+        header,
+        t["geometry_msgs/msg/Pose"](
+            t["geometry_msgs/msg/Point"](x=1.0 + i, y=-0.5, z=2.0),
+            t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+        ),
+    )
+    marker = t["ar_track_alvar_msgs/msg/AlvarMarker"](header, id=7 + i, confidence=3, pose=pose)
+    return t["ar_track_alvar_msgs/msg/AlvarMarkers"](header, markers=[marker])
+
+
+def make_odom(ts, i: int, ros1: bool):
+    t = ts.types
+    kw = {"seq": i} if ros1 else {}
+    header = t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=i, nanosec=0), frame_id="odom", **kw)
+    pose = t["geometry_msgs/msg/PoseWithCovariance"](
+        t["geometry_msgs/msg/Pose"](
+            t["geometry_msgs/msg/Point"](x=0.1 * i, y=0.0, z=0.0),
+            t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+        ),
+        np.zeros(36),
+    )
+    vec = t["geometry_msgs/msg/Vector3"]
+    twist = t["geometry_msgs/msg/TwistWithCovariance"](
+        t["geometry_msgs/msg/Twist"](vec(x=0.3, y=0.0, z=0.0), vec(x=0.0, y=0.0, z=0.1)), np.zeros(36)
+    )
+    return t["nav_msgs/msg/Odometry"](header, child_frame_id="base_link", pose=pose, twist=twist)
+
+
+MAKERS = {
+    "ca_msgs/msg/Bumper": make_bumper,
+    "ar_track_alvar_msgs/msg/AlvarMarkers": make_markers,
+    "nav_msgs/msg/Odometry": make_odom,
+}
+
+
+def write_ros1(
+    path: Path, topics: dict[str, str], n: int, *, times=None, compression=None, chunk_threshold=None
+) -> Path:
+    """A ROS 1 bag with ``n`` messages per topic at ``times`` (default T0 + 10 ms steps), in the given order."""
+    ts = typestore_with_shipped(Stores.ROS1_NOETIC)
+    writer = Writer1(path)
+    if compression:
+        writer.set_compression(compression)
+    if chunk_threshold is not None:
+        writer.chunk_threshold = chunk_threshold
+    with writer:
+        conns = {topic: writer.add_connection(topic, msgtype, typestore=ts) for topic, msgtype in topics.items()}
+        steps = times if times is not None else [T0 + i * 10_000_000 for i in range(n)]
+        for i, t_ns in enumerate(steps):
+            for topic, msgtype in topics.items():
+                writer.write(conns[topic], t_ns, ts.serialize_ros1(MAKERS[msgtype](ts, i, True), msgtype))
+    return path
+
+
+def write_ros2(path: Path, topics: dict[str, str], n: int, *, storage: str, embed: bool) -> Path:
+    """A ROS 2 bag directory; with ``embed=False`` custom types get no definition in the bag."""
+    ts = typestore_with_shipped(Stores.ROS2_HUMBLE)
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer2(path, version=9, storage_plugin=plugin) as writer:
+        conns = {}
+        for topic, msgtype in topics.items():
+            if embed or msgtype.startswith(("nav_msgs", "std_msgs", "geometry_msgs")):
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=ts)
+            else:
+                conns[topic] = writer.add_connection(topic, msgtype, msgdef="", rihs01=NO_HASH)
+        for i in range(n):
+            for topic, msgtype in topics.items():
+                writer.write(
+                    conns[topic], T0 + i * 10_000_000, ts.serialize_cdr(MAKERS[msgtype](ts, i, False), msgtype)
+                )
+    return path

@@ -6,19 +6,20 @@ from pathlib import Path
 
 import pytest
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-SHARED = REPO_ROOT.parent / "shared"
-REALBAGS = SHARED / "data" / "realbags"
-IMAGES = SHARED / "data" / "images"
+DATA = Path(__file__).resolve().parent / "data"
+REALBAGS = DATA / "realbags"
+IMAGES = DATA / "images"
 
 
 @pytest.fixture(scope="session")
 def realbags() -> Path:
     if not REALBAGS.is_dir():
-        raise FileNotFoundError(f"real recordings expected at {REALBAGS} (../shared/data/realbags from the project root)")
+        raise FileNotFoundError(f"real recordings expected at {REALBAGS} (tests/data/realbags in the checkout)")
     return REALBAGS
 
 
 @pytest.fixture(scope="session")
 def real_images() -> Path:
+    if not IMAGES.is_dir():
+        raise FileNotFoundError(f"real photographs expected at {IMAGES} (tests/data/images in the checkout)")
     return IMAGES

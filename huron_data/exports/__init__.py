@@ -1,44 +1,36 @@
 """Exports of a converted dataset into the layouts that other training code reads.
 
-Each format is one module with one entry point, registered in :data:`FORMATS`
-and imported only when asked for, so adding a format is a new module plus one
-line here (the CLI's ``--format`` choice is built from this table)::
+Each format is one stage (``run_export_<format>(dataset, options) -> Report``) in its own
+module, registered in :data:`FORMATS` (:mod:`huron_data.exports.registry`) and imported only
+when asked for; the CLI's ``--format`` choice is built from that table::
 
     from huron_data.exports import get_exporter
-    report = get_exporter("gnm")("DATASET", "OUT", rate=4.0)
-
-=========  ==========================================  ==================================
-format     module                                      readers
-=========  ==========================================  ==================================
-``gnm``    :mod:`huron_data.exports.gnm`               visualnav-transformer (GNM, ViNT, NoMaD)
-=========  ==========================================  ==================================
+    run, Options = get_exporter("gnm")
+    report = run("DATASET", Options(out="OUT", rate=4.0))
 """
 
 from __future__ import annotations
 
 from importlib import import_module
-from typing import Callable
+from typing import Any
 
-from huron_data.errors import UsageError
-
-# format name -> (module, entry point, one-line description)
-FORMATS: dict[str, tuple[str, str, str]] = {
-    "gnm": ("huron_data.exports.gnm", "export_gnm", "visualnav-transformer training layout (GNM / ViNT / NoMaD)"),
+_LAZY = {
+    "ExportFormat": "huron_data.exports.registry",
+    "FORMATS": "huron_data.exports.registry",
+    "get_exporter": "huron_data.exports.registry",
+    "GnmExportOptions": "huron_data.exports.gnm",
+    "GnmExportReport": "huron_data.exports.gnm",
+    "run_export_gnm": "huron_data.exports.gnm",
 }
 
-
-def get_exporter(name: str) -> Callable:
-    """The entry point of export format ``name``; an unknown name lists the known ones."""
-    if name not in FORMATS:
-        raise UsageError(f"unknown export format {name!r}; formats: {', '.join(sorted(FORMATS))}")
-    module, func, _ = FORMATS[name]
-    return getattr(import_module(module), func)
+__all__ = sorted(_LAZY)
 
 
-def __getattr__(name: str):
-    if name in ("export_gnm", "ExportReport"):
-        return getattr(import_module("huron_data.exports.gnm"), name)
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'huron_data.exports' has no attribute {name!r}")
 
 
-__all__ = ["FORMATS", "get_exporter", "export_gnm", "ExportReport"]
+def __dir__() -> list[str]:
+    return sorted(list(globals()) + list(_LAZY))

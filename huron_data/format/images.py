@@ -13,10 +13,10 @@ import os
 import queue
 import struct
 import threading
+from pathlib import Path
+from typing import Any
 
 import xxhash
-from pathlib import Path
-
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import Channel, ChunkIndex, DataEnd, Footer, Header, Schema, Statistics, SummaryOffset
@@ -25,13 +25,8 @@ from mcap.writer import MCAP0_MAGIC
 from huron_data import __version__
 from huron_data.errors import DatasetError
 from huron_data.format.io import is_durable
+from huron_data.format.ros1_image import DEFINITION, SCHEMA_NAME, Ros1CompressedImage
 
-COMPRESSED_IMAGE_SCHEMA = "sensor_msgs/CompressedImage"
-COMPRESSED_IMAGE_DEF = (
-    "Header header\nstring format\nuint8[] data\n"
-    "================================================================================\n"
-    "MSG: std_msgs/Header\nuint32 seq\ntime stamp\nstring frame_id\n"
-)
 _CHUNK_RECORDS_FIXED = 1 + 8 + 8 + 8 + 8 + 4 + 4 + 8  # opcode, length, start, end, size, crc, str len, records len
 _MESSAGE_PREFIX = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel, sequence, log time, publish time
 _OP_MESSAGE_INDEX = 0x07
@@ -44,23 +39,14 @@ _PAIR = struct.Struct("<QQ")
 _SYNC_EVERY = 64 * 1024 * 1024
 
 
-def serialize_compressed_image_ros1(stamp_ns: int, frame_id: str, fmt: str, data, seq: int = 0) -> tuple[bytes, int]:
-    """ROS 1 serialization of a CompressedImage; returns (bytes, offset of the image payload)."""
-    fid = frame_id.encode()
-    f = fmt.encode()
-    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-    head = struct.pack(f"<IIII{len(fid)}sI{len(f)}sI", seq, sec, nsec, len(fid), fid, len(f), f, len(data))
-    return head + bytes(data), len(head)
-
-
 class ImageFileWriter:
     """Writes one camera stream of one episode as MCAP; use as a context manager.
 
     A small streaming writer of our own (the records are the MCAP spec's): each
     chunk's records are collected as references and written once, behind their
     chunk header, so image bytes are copied once and their absolute offsets are
-    known as they are added. The sha256 of the whole file is computed alongside,
-    in a background thread (hashlib releases the GIL), so ``validate`` has a
+    known as they are added. The checksum (xxh3-128) of the whole file is computed alongside,
+    in a background thread (hashing releases the GIL), so ``validate`` has a
     checksum without re-reading the file. Summary records (schema, channel,
     statistics, chunk indexes, summary offsets, footer) come from the ``mcap``
     package's record classes, and the official reader opens the result.
@@ -77,19 +63,19 @@ class ImageFileWriter:
         self._durable = is_durable()
         self._syncer = _BackgroundSync(self._file.fileno()) if self._durable else None
         self._unsynced = 0
-        self._chunk: list = []
+        self._chunk: list[bytes] = []
         self._chunk_len = 0
         self._chunk_index_records: list[tuple[int, int]] = []  # (log_time, offset in chunk records)
-        self._chunk_start_t = None
-        self._chunk_end_t = None
+        self._chunk_start_t: int | None = None
+        self._chunk_end_t: int | None = None
         self._chunk_indexes: list[ChunkIndex] = []
         self._locations: list[tuple[int, int]] = []
         self._count = 0
-        self._t_min = None
-        self._t_max = None
+        self._t_min: int | None = None
+        self._t_max: int | None = None
         self._closed = False
         self.checksum: str | None = None
-        self._schema = Schema(id=1, name=COMPRESSED_IMAGE_SCHEMA, encoding="ros1msg", data=COMPRESSED_IMAGE_DEF.encode())
+        self._schema = Schema(id=1, name=SCHEMA_NAME, encoding="ros1msg", data=DEFINITION.encode())
         self._channel = Channel(id=1, schema_id=1, topic=topic, message_encoding="ros1", metadata={})
         rb = RecordBuilder()
         rb.write(MCAP0_MAGIC)
@@ -98,7 +84,7 @@ class ImageFileWriter:
         self._channel.write(rb)
         self._emit(rb.end())
 
-    def _emit(self, data) -> None:
+    def _emit(self, data: bytes) -> None:
         self._emit_parts([data])
 
     def _emit_parts(self, parts: list) -> None:
@@ -110,11 +96,12 @@ class ImageFileWriter:
             self._syncer.request()
             self._unsynced = 0
 
-    def add(self, t_ns: int, stamp_ns: int, fmt: str, data) -> None:
-        raw, payload_offset = serialize_compressed_image_ros1(stamp_ns, self.frame_id, fmt, data, seq=self._count)
+    def add(self, t_ns: int, stamp_ns: int, fmt: str, data: bytes | memoryview) -> None:
+        """Add one image (encoded bytes), serialized here."""
+        raw, payload_offset = Ros1CompressedImage.write(stamp_ns, self.frame_id, fmt, data, seq=self._count)
         self.add_raw_ros1(t_ns, stamp_ns, raw, payload_offset, len(data))
 
-    def add_raw_ros1(self, t_ns: int, stamp_ns: int, raw, payload_offset: int, payload_length: int) -> None:
+    def add_raw_ros1(self, t_ns: int, stamp_ns: int, raw: bytes, payload_offset: int, payload_length: int) -> None:
         """Add a ROS 1-serialized CompressedImage (copied from a ROS 1 bag as is)."""
         t_ns, stamp_ns = int(t_ns), int(stamp_ns)
         if self._chunk_start_t is None:
@@ -125,7 +112,8 @@ class ImageFileWriter:
         prefix = _MESSAGE_HEAD.pack(_OP_MESSAGE, 22 + n, 1, self._count, t_ns, stamp_ns)
         # absolute offset: current file position + chunk header + records so far + message prefix
         offset_in_records = self._chunk_len
-        self._locations.append((self._pos + _CHUNK_HEAD.size + offset_in_records + _MESSAGE_PREFIX + payload_offset, payload_length))
+        start = self._pos + _CHUNK_HEAD.size + offset_in_records + _MESSAGE_PREFIX + payload_offset
+        self._locations.append((start, payload_length))
         self._chunk_index_records.append((t_ns, offset_in_records))
         self._chunk.append(prefix)
         self._chunk.append(raw)
@@ -141,8 +129,14 @@ class ImageFileWriter:
             return
         start = self._pos
         head = _CHUNK_HEAD.pack(
-            _OP_CHUNK, _CHUNK_HEAD.size - 9 + self._chunk_len, self._chunk_start_t, self._chunk_end_t,
-            self._chunk_len, 0, 0, self._chunk_len,
+            _OP_CHUNK,
+            _CHUNK_HEAD.size - 9 + self._chunk_len,
+            self._chunk_start_t,
+            self._chunk_end_t,
+            self._chunk_len,
+            0,
+            0,
+            self._chunk_len,
         )
         self._emit_parts([head, *self._chunk])
         chunk_length = self._pos - start
@@ -151,9 +145,14 @@ class ImageFileWriter:
         self._emit(struct.pack("<BQHI", _OP_MESSAGE_INDEX, 2 + 4 + len(pairs), 1, len(pairs)) + pairs)
         self._chunk_indexes.append(
             ChunkIndex(
-                message_start_time=self._chunk_start_t, message_end_time=self._chunk_end_t,
-                chunk_start_offset=start, chunk_length=chunk_length, message_index_offsets={1: index_start},
-                message_index_length=self._pos - index_start, compression="", compressed_size=self._chunk_len,
+                message_start_time=self._chunk_start_t or 0,
+                message_end_time=self._chunk_end_t or 0,
+                chunk_start_offset=start,
+                chunk_length=chunk_length,
+                message_index_offsets={1: index_start},
+                message_index_length=self._pos - index_start,
+                compression="",
+                compressed_size=self._chunk_len,
                 uncompressed_size=self._chunk_len,
             )
         )
@@ -161,10 +160,6 @@ class ImageFileWriter:
         self._chunk_len = 0
         self._chunk_index_records = []
         self._chunk_start_t = self._chunk_end_t = None
-
-    @property
-    def count(self) -> int:
-        return self._count
 
     def close(self) -> list[tuple[int, int]]:
         """Finish the file (summary, footer), fsync it; returns the payload locations."""
@@ -186,7 +181,11 @@ class ImageFileWriter:
             group_start = rb.count
             for r in records:
                 r.write(rb)
-            groups.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + group_start, group_length=rb.count - group_start))
+            groups.append(
+                SummaryOffset(
+                    group_opcode=opcode, group_start=summary_start + group_start, group_length=rb.count - group_start
+                )
+            )
         summary_offset_start = summary_start + rb.count
         for g in groups:
             g.write(rb)
@@ -203,12 +202,19 @@ class ImageFileWriter:
 
     def _statistics(self) -> Statistics:
         return Statistics(
-            message_count=self._count, schema_count=1, channel_count=1, attachment_count=0, metadata_count=0,
-            chunk_count=len(self._chunk_indexes), message_start_time=self._t_min or 0, message_end_time=self._t_max or 0,
+            message_count=self._count,
+            schema_count=1,
+            channel_count=1,
+            attachment_count=0,
+            metadata_count=0,
+            chunk_count=len(self._chunk_indexes),
+            message_start_time=self._t_min or 0,
+            message_end_time=self._t_max or 0,
             channel_message_counts={1: self._count},
         )
 
     def abort(self) -> None:
+        """Stop writing (after an error); the file is left incomplete for the caller to remove."""
         if not self._closed:
             self._hasher.finish()
             if self._syncer is not None:
@@ -216,10 +222,10 @@ class ImageFileWriter:
             self._file.close()
             self._closed = True
 
-    def __enter__(self):
+    def __enter__(self) -> ImageFileWriter:
         return self
 
-    def __exit__(self, exc_type, exc, tb):
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
         if exc_type is None:
             self.close()
         else:
@@ -308,15 +314,12 @@ def _write_all(fd: int, parts: list) -> None:
             views[0] = views[0][n:]
 
 
-def file_hasher():
+def file_hasher() -> Any:
     """The checksum of dataset files (xxh3-128: fast enough to compute while writing)."""
     return xxhash.xxh3_128()
 
 
-CHECKSUM_NAME = "xxh3_128"
-
-
-def file_checksum(path) -> str:
+def file_checksum(path: Path | str) -> str:
     """The dataset checksum (xxh3-128) of a whole file."""
     h = file_hasher()
     with open(path, "rb") as f:
@@ -348,17 +351,9 @@ def message_data_offsets(path: Path, channel_id: int) -> list[int]:
             head = f.read(1 + 8 + 2 + 4)
             opcode, _length, chan, nbytes = struct.unpack("<BQHI", head)
             if opcode != _OP_MESSAGE_INDEX or chan != channel_id:
-                raise DatasetError(f"{path}: no message index for channel {channel_id} at {ci.message_index_offsets[channel_id]}")
+                at = ci.message_index_offsets[channel_id]
+                raise DatasetError(f"{path}: no message index for channel {channel_id} at {at}")
             pairs = struct.unpack(f"<{nbytes // 8}Q", f.read(nbytes))
             for off in sorted(pairs[1::2]):
                 offsets.append(records_start + off + _MESSAGE_PREFIX)
     return offsets
-
-
-def read_bytes(path: Path, offset: int, length: int) -> bytes:
-    with open(path, "rb") as f:
-        f.seek(offset)
-        data = f.read(length)
-    if len(data) != length:
-        raise DatasetError(f"{path}: expected {length} bytes at offset {offset}, got {len(data)}; run `huron-data validate`")
-    return data

@@ -7,7 +7,9 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -25,7 +27,7 @@ _DURABLE = True
 
 
 @contextlib.contextmanager
-def durability(enabled: bool):
+def durability(enabled: bool) -> Iterator[None]:
     """Within the block, fsync (enabled, the default) or not. Without fsync, renames still
     make every write atomic against a crash of the process, but not against power loss."""
     global _DURABLE
@@ -37,6 +39,7 @@ def durability(enabled: bool):
 
 
 def is_durable() -> bool:
+    """Whether writes in this block fsync (see :func:`durability`)."""
     return _DURABLE
 
 
@@ -57,7 +60,7 @@ def fsync_file(path: Path) -> None:
         os.fsync(f.fileno())
 
 
-def write_json_atomic(path: Path, obj) -> None:
+def write_json_atomic(path: Path, obj: Any) -> None:
     """Write JSON to a temp file in the same directory, fsync, and rename over ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -77,7 +80,7 @@ def write_json_atomic(path: Path, obj) -> None:
     fsync_dir(path.parent)
 
 
-def write_parquet_atomic(path: Path, table: pa.Table, **kwargs) -> None:
+def write_parquet_atomic(path: Path, table: pa.Table, **kwargs: Any) -> None:
     """Write a Parquet file via a temp file and rename."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -106,10 +109,11 @@ def replace_dir(staging: Path, final: Path, trash: Path) -> None:
 
 
 def remove_tree(path: Path) -> None:
+    """Remove a directory tree if it exists (leftovers of an interrupted run)."""
     shutil.rmtree(path, ignore_errors=True)
 
 
-def _json_default(obj):
+def _json_default(obj: Any) -> Any:
     import numpy as np
 
     if isinstance(obj, np.integer):

@@ -1,4 +1,4 @@
-"""Where things live inside a dataset directory (format v1).
+"""Where things live inside a dataset directory (huron-dataset v2, :data:`huron_data.format.versions.DATASET`).
 
 ::
 
@@ -21,8 +21,6 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-FORMAT_NAME = "huron-dataset"
-FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
 EPISODES_TABLE = "episodes.parquet"
 EPISODES_DIR = "episodes"
@@ -30,9 +28,6 @@ DERIVED_DIR = "derived"
 STAGING_DIR = ".staging"
 EPISODE_META = "episode.json"
 IMAGES_DIR = "images"
-
-STREAM_TABLES = ("odometry", "scan", "bumper", "ar_detections", "cmd_vel")
-CAMERA_ROLES = ("spherical", "fisheye")
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 
@@ -44,10 +39,12 @@ def sanitize_episode_id(name: str) -> str:
 
 
 def episode_dir(root: Path, episode_id: str) -> Path:
+    """``root/episodes/<episode_id>``."""
     return Path(root) / EPISODES_DIR / episode_id
 
 
 def table_path(root: Path, name: str, episode_id: str | None = None) -> Path:
+    """Where table ``name`` of an episode lives (``episode_id=None``: a dataset-level table under ``derived/``)."""
     if episode_id is None:
         return Path(root) / DERIVED_DIR / f"{name}.parquet"
     return episode_dir(root, episode_id) / f"{name}.parquet"

@@ -17,11 +17,12 @@ can be handed to forked or spawned data-loader workers.
 
 from __future__ import annotations
 
-import json
 import os
+from collections.abc import Iterator
 from contextlib import contextmanager
 from functools import cached_property
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -30,8 +31,9 @@ import pyarrow.parquet as pq
 
 from huron_data.errors import DatasetError, UsageError
 from huron_data.format.io import write_parquet_atomic
-from huron_data.format.layout import EPISODE_META, EPISODES_TABLE, table_path, episode_dir
-from huron_data.format.manifest import manifest_transaction, read_manifest
+from huron_data.format.layout import EPISODE_META, EPISODES_TABLE, episode_dir, table_path
+from huron_data.format.manifest import manifest_transaction
+from huron_data.format.meta import CameraMeta, EpisodeMeta, Extrinsics, Manifest
 from huron_data.format.schema import check_table, empty_table
 
 
@@ -40,22 +42,22 @@ class Dataset:
 
     def __init__(self, root):
         self.root = Path(root)
-        self.manifest = read_manifest(self.root)
-        self._handles: dict[tuple[int, Path], object] = {}
-        self._meta: dict[str, dict] = {}
+        self.manifest = Manifest.load(self.root)
+        self._handles: dict[tuple[int, str], Any] = {}
+        self._meta: dict[str, EpisodeMeta] = {}
 
     # ------------------------------------------------------------------ episodes
     @property
     def format_version(self) -> int:
-        return int(self.manifest["format_version"])
+        return self.manifest.format_version
 
     @property
     def episode_ids(self) -> list[str]:
-        return sorted(eid for eid, e in self.manifest["episodes"].items() if e.get("status") == "complete")
+        return self.manifest.complete_ids
 
     @property
     def failed_episodes(self) -> dict[str, str]:
-        return {eid: e.get("reason", "") for eid, e in self.manifest["episodes"].items() if e.get("status") == "failed"}
+        return {eid: e.reason for eid, e in self.manifest.failed.items()}
 
     @cached_property
     def episodes(self) -> pa.Table:
@@ -65,7 +67,7 @@ class Dataset:
         return pq.read_table(path)
 
     def _check_episode(self, episode: str) -> None:
-        if episode not in self.manifest["episodes"] or self.manifest["episodes"][episode].get("status") != "complete":
+        if not isinstance(self.manifest.episodes.get(episode), EpisodeMeta):
             shown = ", ".join(self.episode_ids[:10]) or "none"
             raise UsageError(f"dataset {self.root} has no complete episode {episode!r}; episodes: {shown}")
 
@@ -73,28 +75,29 @@ class Dataset:
         self._check_episode(episode)
         return episode_dir(self.root, episode)
 
-    def episode_meta(self, episode: str) -> dict:
+    def episode_meta(self, episode: str) -> EpisodeMeta:
         """The episode's ``episode.json`` (sources, counts, roles, cameras, extrinsics, warnings)."""
         if episode not in self._meta:
-            path = self.episode_dir(episode) / EPISODE_META
-            try:
-                self._meta[episode] = json.loads(path.read_text())
-            except (OSError, ValueError) as err:
-                raise DatasetError(f"{path} is missing or unreadable; run `huron-data validate {self.root}`") from err
+            self._meta[episode] = EpisodeMeta.load(self.episode_dir(episode) / EPISODE_META)
         return self._meta[episode]
+
+    def iter_episodes(self) -> Iterator[EpisodeMeta]:
+        """The metadata of every complete episode, in id order."""
+        for eid in self.episode_ids:
+            yield self.episode_meta(eid)
 
     def cameras(self, episode: str | None = None) -> list[str]:
         """Camera roles recorded in ``episode`` (or in any episode)."""
         eps = [episode] if episode else self.episode_ids
         found = []
         for eid in eps:
-            for cam in self.episode_meta(eid).get("cameras", {}):
+            for cam in self.episode_meta(eid).cameras:
                 if cam not in found:
                     found.append(cam)
         return found
 
-    def camera_model(self, episode: str, camera: str) -> dict:
-        cams = self.episode_meta(episode).get("cameras", {})
+    def camera_model(self, episode: str, camera: str) -> CameraMeta:
+        cams = self.episode_meta(episode).cameras
         if camera not in cams:
             raise UsageError(f"episode {episode!r} has no camera {camera!r}; it has: {', '.join(cams) or 'none'}")
         return cams[camera]
@@ -133,9 +136,10 @@ class Dataset:
     def frames(self, episode: str, camera: str | None = None) -> pa.Table:
         t = self.table("frames", episode)
         if camera is not None:
-            if camera not in self.episode_meta(episode).get("cameras", {}):
+            if camera not in self.episode_meta(episode).cameras:
                 raise UsageError(
-                    f"episode {episode!r} has no camera {camera!r}; it has: {', '.join(self.cameras(episode)) or 'none'}"
+                    f"episode {episode!r} has no camera {camera!r}; "
+                    f"it has: {', '.join(self.cameras(episode)) or 'none'}"
                 )
             t = t.filter(pc.equal(t["camera"], camera))
         return t
@@ -163,7 +167,8 @@ class Dataset:
         rel = t[f"{prefix}_file"].to_pylist()
         if size == "small" and (not rel or rel[0] is None):
             raise UsageError(
-                f"episode {episode!r} camera {camera!r} has no training-size copies; convert with --image-size {camera}=WxH"
+                f"episode {episode!r} camera {camera!r} has no training-size copies; "
+                f"convert with `huron-data convert --image-size {camera}=WxH`"
             )
         edir = episode_dir(self.root, episode)
         files = sorted(set(rel))
@@ -215,14 +220,14 @@ class Dataset:
         self.close()
 
     # ------------------------------------------------------------------ extrinsics
-    def extrinsics(self, episode: str) -> dict:
-        return self.episode_meta(episode).get("extrinsics", {"edges": []})
+    def extrinsics(self, episode: str) -> Extrinsics:
+        return self.episode_meta(episode).extrinsics
 
     def transform(self, episode: str, parent: str, child: str) -> np.ndarray:
         """T_parent_child (4x4) from the episode's static transforms."""
         from huron_data.format.extrinsics import TransformTree
 
-        t = TransformTree(self.extrinsics(episode).get("edges", [])).lookup(parent, child)
+        t = TransformTree(self.extrinsics(episode).edges).lookup(parent, child)
         if t is None:
             raise DatasetError(f"episode {episode!r} has no static transform between {parent!r} and {child!r}")
         return t
@@ -238,18 +243,18 @@ class Dataset:
         return path
 
     @contextmanager
-    def manifest_transaction(self):
-        """Update the manifest (e.g. ``m["derived"]["pedestrians"] = {...}``) under the dataset lock."""
+    def manifest_transaction(self) -> Iterator[Manifest]:
+        """Update the manifest (e.g. ``m.derived["pedestrians"] = DerivedEntry(...)``) under the dataset lock."""
         with manifest_transaction(self.root) as m:
             yield m
-        self.manifest = read_manifest(self.root)
+        self.manifest = m
 
     def __repr__(self) -> str:
-        c = self.manifest.get("counts", {})
-        frames = ", ".join(f"{k}={v}" for k, v in c.get("frames", {}).items()) or "none"
+        c = self.manifest.counts
+        frames = ", ".join(f"{k}={v}" for k, v in c.frames.items()) or "none"
         return (
             f"Dataset(root={str(self.root)!r}, format=v{self.format_version}, episodes={len(self.episode_ids)}, "
-            f"hours={c.get('hours', 0):.3f}, km={c.get('km', 0):.3f}, frames: {frames})"
+            f"hours={c.hours:.3f}, km={c.km:.3f}, frames: {frames})"
         )
 
 

@@ -4,6 +4,7 @@ flushed in row groups, so memory stays flat however long the recording is."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -26,7 +27,7 @@ class TableWriter:
         self.spec = table_spec(name)
         self.row_group_rows = row_group_rows
         self.compression = compression
-        self._cols: dict[str, list] = {f.name: [] for f in self.spec.fields}
+        self._cols: dict[str, list[Any]] = {f.name: [] for f in self.spec.fields}
         self._list_fields = {f.name for f in self.spec.fields if "[*]" in f.type}
         self._list_sizes: dict[str, int] = {}
         self._writer: pq.ParquetWriter | None = None
@@ -34,7 +35,7 @@ class TableWriter:
         self.rows = 0
         self._pending = 0
 
-    def append(self, row: dict) -> None:
+    def append(self, row: dict[str, Any]) -> None:
         for name in self._list_fields:
             n = len(row[name])
             size = self._list_sizes.setdefault(name, n)
@@ -57,6 +58,7 @@ class TableWriter:
         return self._schema
 
     def flush(self) -> None:
+        """Write the buffered rows as one row group."""
         if self._pending == 0 and self._writer is not None:
             return
         schema = self._schema_now()
@@ -65,7 +67,11 @@ class TableWriter:
             values = self._cols[field.name]
             if pa.types.is_fixed_size_list(field.type):
                 size = field.type.list_size
-                flat = np.concatenate([np.asarray(v, dtype=field.type.value_type.to_pandas_dtype()) for v in values]) if values else np.empty(0, dtype=np.float32)
+                flat = (
+                    np.concatenate([np.asarray(v, dtype=field.type.value_type.to_pandas_dtype()) for v in values])
+                    if values
+                    else np.empty(0, dtype=np.float32)
+                )
                 arrays.append(pa.FixedSizeListArray.from_arrays(pa.array(flat, type=field.type.value_type), size))
             else:
                 arrays.append(pa.array(values, type=field.type))
@@ -78,6 +84,7 @@ class TableWriter:
         self._pending = 0
 
     def close(self) -> int:
+        """Write what is buffered and finish the file (an empty table when no row came); returns the rows."""
         self.flush()
         if self._writer is not None:
             self._writer.close()
@@ -85,6 +92,7 @@ class TableWriter:
         return self.rows
 
     def abort(self) -> None:
+        """Close the file after an error (the caller removes it)."""
         if self._writer is not None:
             self._writer.close()
             self._writer = None

@@ -5,76 +5,48 @@ Every problem is collected, then reported at once.
 
 from __future__ import annotations
 
-import json
 import struct
+from collections.abc import Callable
 from pathlib import Path
+from typing import BinaryIO
 
 import pyarrow.parquet as pq
 
 from huron_data.errors import DatasetError, SchemaError
-from huron_data.format.images import CHECKSUM_NAME, file_checksum, message_data_offsets
-from huron_data.format.layout import EPISODE_META, EPISODES_TABLE, STAGING_DIR, episode_dir
-from huron_data.format.manifest import read_manifest
+from huron_data.format.images import file_checksum, message_data_offsets
+from huron_data.format.layout import EPISODE_META, EPISODES_TABLE, episode_dir
+from huron_data.format.meta import CHECKSUM_NAME, EpisodeMeta, Manifest
 from huron_data.format.schema import schema_problems, table_spec
 
-_COUNT_OF = {"odometry": "odometry", "scan": "scan", "bumper": "bumper", "ar_detections": "ar_markers", "cmd_vel": "cmd_vel"}
+# tables processors may add to an episode, checked against their declarations when present
+PROCESSOR_TABLES = ("pedestrians", "detections", "graph_nodes", "graph_edges", "graph_tags")
 
 
-
-
-
-def validate_dataset(root, checksums: bool = True, progress=None) -> list[str]:
+def validate_dataset(
+    root: Path | str, checksums: bool = True, progress: Callable[[str], None] | None = None
+) -> list[str]:
     """All problems found in the dataset at ``root`` (empty when it is sound)."""
     root = Path(root)
     try:
-        manifest = read_manifest(root)
+        manifest = Manifest.load(root)
     except DatasetError as err:
         return [str(err)]
     problems: list[str] = []
-    complete = sorted(eid for eid, e in manifest["episodes"].items() if e.get("status") == "complete")
-    for eid in complete:
-        entry = manifest["episodes"][eid]
+    complete = manifest.complete_ids
+    for entry in manifest.iter_complete():
+        eid = entry.episode_id
         edir = episode_dir(root, eid)
         where = f"episode {eid}"
         if not edir.is_dir():
             problems.append(f"{where}: listed complete but {edir} is missing; re-run `huron-data convert`")
             continue
         try:
-            meta = json.loads((edir / EPISODE_META).read_text())
-        except (OSError, ValueError) as err:
-            problems.append(f"{where}: {EPISODE_META} missing or unreadable ({err})")
+            meta = EpisodeMeta.load(edir / EPISODE_META)
+        except DatasetError as err:
+            cause = err.__cause__ or err
+            problems.append(f"{where}: {EPISODE_META} missing or unreadable ({type(cause).__name__}: {cause})")
             continue
-        if meta.get("task_key") != entry.get("task_key"):
-            problems.append(f"{where}: {EPISODE_META} does not belong to the manifest's conversion (task_key differs)")
-        for rel, info in meta.get("files", {}).items():
-            path = edir / rel
-            if not path.is_file():
-                problems.append(f"{where}: file {rel} is missing")
-            elif path.stat().st_size != info["size"]:
-                problems.append(f"{where}: file {rel} has {path.stat().st_size} bytes, expected {info['size']}")
-            elif checksums and file_checksum(path) != info.get(CHECKSUM_NAME):
-                problems.append(f"{where}: file {rel} fails its {CHECKSUM_NAME} checksum (corrupted or modified)")
-        counts = meta.get("counts", {})
-        for table in meta.get("tables", []):
-            path = edir / f"{table}.parquet"
-            try:
-                pf = pq.ParquetFile(path)
-            except (OSError, ValueError) as err:
-                problems.append(f"{where}: {table}.parquet unreadable ({err})")
-                continue
-            problems.extend(schema_problems(pf.schema_arrow, table, where))
-            rows = pf.metadata.num_rows
-            if table in _COUNT_OF and rows != counts.get(_COUNT_OF[table], 0):
-                problems.append(f"{where}: {table} has {rows} rows, manifest says {counts.get(_COUNT_OF[table], 0)}")
-        for name in ("pedestrians", "detections", "graph_nodes", "graph_edges", "graph_tags"):
-            path = edir / f"{name}.parquet"
-            if path.is_file():
-                try:
-                    table_spec(name)
-                    problems.extend(schema_problems(pq.ParquetFile(path).schema_arrow, name, where))
-                except (OSError, ValueError, SchemaError) as err:
-                    problems.append(f"{where}: {name}.parquet cannot be checked ({err})")
-        problems.extend(_check_frames(edir, meta, where))
+        problems.extend(_check_episode(edir, meta, entry, where, checksums))
         if progress is not None:
             progress(eid)
     ep_path = root / EPISODES_TABLE
@@ -85,9 +57,44 @@ def validate_dataset(root, checksums: bool = True, progress=None) -> list[str]:
             t = pq.read_table(ep_path)
             problems.extend(schema_problems(t.schema, "episodes"))
             if sorted(t["episode_id"].to_pylist()) != complete:
-                problems.append(f"{EPISODES_TABLE} lists {t.num_rows} episodes, the manifest {len(complete)} complete ones")
-    if (root / STAGING_DIR).is_dir() and any((root / STAGING_DIR).iterdir()):
-        pass  # leftovers of an interrupted run: not part of the dataset, removed by the next convert
+                problems.append(
+                    f"{EPISODES_TABLE} lists {t.num_rows} episodes, the manifest {len(complete)} complete ones"
+                )
+    return problems
+
+
+def _check_episode(edir: Path, meta: EpisodeMeta, entry: EpisodeMeta, where: str, checksums: bool) -> list[str]:
+    problems = []
+    if meta.task_key != entry.task_key:
+        problems.append(f"{where}: {EPISODE_META} does not belong to the manifest's conversion (task_key differs)")
+    for rel, info in meta.files.items():
+        path = edir / rel
+        if not path.is_file():
+            problems.append(f"{where}: file {rel} is missing")
+        elif path.stat().st_size != info.size:
+            problems.append(f"{where}: file {rel} has {path.stat().st_size} bytes, expected {info.size}")
+        elif checksums and file_checksum(path) != info.xxh3_128:
+            problems.append(f"{where}: file {rel} fails its {CHECKSUM_NAME} checksum (corrupted or modified)")
+    for table in meta.tables:
+        path = edir / f"{table}.parquet"
+        try:
+            pf = pq.ParquetFile(path)
+        except (OSError, ValueError) as err:
+            problems.append(f"{where}: {table}.parquet unreadable ({err})")
+            continue
+        problems.extend(schema_problems(pf.schema_arrow, table, where))
+        rows = pf.metadata.num_rows
+        if table in meta.counts.tables and rows != meta.counts.rows(table):
+            problems.append(f"{where}: {table} has {rows} rows, manifest says {meta.counts.rows(table)}")
+    for name in PROCESSOR_TABLES:
+        path = edir / f"{name}.parquet"
+        if path.is_file():
+            try:
+                table_spec(name)
+                problems.extend(schema_problems(pq.ParquetFile(path).schema_arrow, name, where))
+            except (OSError, ValueError, SchemaError) as err:
+                problems.append(f"{where}: {name}.parquet cannot be checked ({err})")
+    problems.extend(_check_frames(edir, meta, where))
     return problems
 
 
@@ -100,19 +107,19 @@ def _indexed_starts(path: Path, where: str, problems: list[str]) -> list[int] | 
         return None
 
 
-def _check_frames(edir: Path, meta: dict, where: str) -> list[str]:
+def _check_frames(edir: Path, meta: EpisodeMeta, where: str) -> list[str]:
     problems = []
     path = edir / "frames.parquet"
     if not path.is_file():
         return [f"{where}: frames.parquet is missing"]
     frames = pq.read_table(path)
-    counts = meta.get("counts", {})
-    for cam in meta.get("cameras", {}):
-        n = sum(1 for c in frames["camera"].to_pylist() if c == cam)
-        if n != counts.get(f"frames_{cam}", 0):
-            problems.append(f"{where}: frames has {n} rows for {cam}, manifest says {counts.get(f'frames_{cam}', 0)}")
+    cameras = frames["camera"].to_pylist()
+    for cam in meta.cameras:
+        n = sum(1 for c in cameras if c == cam)
+        if n != meta.counts.frames.get(cam, 0):
+            problems.append(f"{where}: frames has {n} rows for {cam}, manifest says {meta.counts.frames.get(cam, 0)}")
     sizes: dict[str, int] = {}
-    handles = {}
+    handles: dict[str, BinaryIO] = {}
     indexed: dict[str, list[int] | None] = {}
     index_pos: dict[str, int] = {}
     try:
@@ -143,7 +150,9 @@ def _check_frames(edir: Path, meta: dict, where: str) -> list[str]:
                 if starts is not None and (
                     k >= len(starts) or not starts[k] < off or (k + 1 < len(starts) and off + ln > starts[k + 1])
                 ):
-                    problems.append(f"{where}: frame row {i} does not lie in message {k} of {rel} per the MCAP message index")
+                    problems.append(
+                        f"{where}: frame row {i} does not lie in message {k} of {rel} per the MCAP message index"
+                    )
                 f = handles[rel]
                 f.seek(off)
                 head = f.read(2)

@@ -13,17 +13,23 @@ in time to the anchor detection and the tag pose re-expressed in that node's
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any, ClassVar
 
 import numpy as np
 import pyarrow as pa
 
 from huron_data.errors import ProcessingError, UsageError
-from huron_data.geometry import se2_to_se3, se3_inverse
+from huron_data.format.meta import DerivedEntry
+from huron_data.format.reader import Dataset
+from huron_data.format.schema import table_spec
+from huron_data.geometry import flatten_se3, se2_to_se3, se3_inverse, unflatten_se3
 from huron_data.processors.chain.anchors import episode_anchors, nearest_index
 from huron_data.processors.chain.options import ChainOptions
-from huron_data.processors.chain.se3 import flatten_se3, unflatten_se3
+from huron_data.runner import Executor
+from huron_data.stage import EpisodeStage, StageOptions, StageReport, how, run_episode_stage
 
 GRAPH_TABLES = ("graph_nodes", "graph_edges", "graph_tags")
 
@@ -37,21 +43,25 @@ class EpisodeGraph:
     edges: pa.Table
     tags: pa.Table
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         nodes = self.nodes.to_pylist()
         for n in nodes:
             n["image"] = f"{n['node']}.jpg"
         tags = self.tags.to_pylist()
         for t in tags:
             t["T_base_tag"] = np.asarray(t["T_base_tag"]).reshape(4, 4).tolist()
-        return {"episode_id": self.episode_id, "camera": self.camera, "fps": self.fps,
-                "frame": "nodes: odom frame of the episode; tags: base_link of their node (REP-103)",
-                "nodes": nodes, "edges": self.edges.to_pylist(), "tags": tags}
+        return {
+            "episode_id": self.episode_id,
+            "camera": self.camera,
+            "fps": self.fps,
+            "frame": "nodes: odom frame of the episode; tags: base_link of their node (REP-103)",
+            "nodes": nodes,
+            "edges": self.edges.to_pylist(),
+            "tags": tags,
+        }
 
 
-def _typed(name: str, data: dict) -> pa.Table:
-    from huron_data.format.schema import table_spec
-
+def _typed(name: str, data: Mapping[str, Any]) -> pa.Table:
     schema = table_spec(name).arrow_schema()
     arrays = []
     for f in schema:
@@ -67,7 +77,7 @@ def _typed(name: str, data: dict) -> pa.Table:
 def graph_nodes(frames: pa.Table, fps: float = 0.5, tolerance_s: float = 0.5) -> dict[str, np.ndarray]:
     """Node columns from the frames of one camera: the frame nearest to each step of a ``fps`` time grid."""
     if not fps > 0:
-        raise UsageError(f"--fps must be > 0, got {fps}")
+        raise UsageError(f"fps must be > 0 nodes per second, got {fps}")
     t = np.asarray(frames["t_ns"].to_numpy(), dtype=np.int64)
     order = np.argsort(t, kind="stable")
     t = t[order]
@@ -83,8 +93,14 @@ def graph_nodes(frames: pa.Table, fps: float = 0.5, tolerance_s: float = 0.5) ->
     return {"step": steps[first], "row": order[pick[first]]}
 
 
-def build_graph(episode_id: str, frames: pa.Table, anchors: dict, camera: str, fps: float = 0.5,
-                tolerance_s: float = 0.5) -> EpisodeGraph:
+def build_graph(
+    episode_id: str,
+    frames: pa.Table,
+    anchors: Mapping[str, Any],
+    camera: str,
+    fps: float = 0.5,
+    tolerance_s: float = 0.5,
+) -> EpisodeGraph:
     """The graph of one episode from its camera frames and its chain anchors (columns of :func:`episode_anchors`)."""
     sel = graph_nodes(frames, fps, tolerance_s)
     rows = sel["row"]
@@ -92,10 +108,17 @@ def build_graph(episode_id: str, frames: pa.Table, anchors: dict, camera: str, f
     f = frames.take(pa.array(rows, type=pa.int64()))
     t_ns = np.asarray(f["t_ns"].to_numpy(), dtype=np.int64)
     pose_cols = {c: f[c].to_pylist() for c in ("x", "y", "yaw")}
-    nodes = _typed("graph_nodes", {
-        "node": np.arange(n, dtype=np.int32), "step": sel["step"].astype(np.int32), "camera": [camera] * n,
-        "frame_index": f["frame_index"].to_numpy(), "t_ns": t_ns, **pose_cols,
-    })
+    nodes = _typed(
+        "graph_nodes",
+        {
+            "node": np.arange(n, dtype=np.int32),
+            "step": sel["step"].astype(np.int32),
+            "camera": [camera] * n,
+            "frame_index": f["frame_index"].to_numpy(),
+            "t_ns": t_ns,
+            **pose_cols,
+        },
+    )
     # odometry path length along every frame with a pose, to measure each edge
     ft = np.asarray(frames["t_ns"].to_numpy(), dtype=np.int64)
     has = np.asarray(frames["x"].is_valid()) & np.asarray(frames["y"].is_valid())
@@ -105,18 +128,25 @@ def build_graph(episode_id: str, frames: pa.Table, anchors: dict, camera: str, f
     pt = ft[has][o]
     cum = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(px), np.diff(py)))]) if len(pt) else np.zeros(0)
     node_has = np.asarray([v is not None for v in pose_cols["x"]], dtype=bool)
-    dist = [None] * max(n - 1, 0)
+    dist: list[float | None] = [None] * max(n - 1, 0)
     if len(pt):
         at = np.searchsorted(pt, t_ns)
         at = np.clip(at, 0, len(pt) - 1)
         for i in range(n - 1):
             if node_has[i] and node_has[i + 1]:
                 dist[i] = float(cum[at[i + 1]] - cum[at[i]])
-    edges = _typed("graph_edges", {
-        "source": np.arange(max(n - 1, 0), dtype=np.int32), "target": np.arange(1, max(n, 1), dtype=np.int32),
-        "dt_s": np.diff(t_ns) * 1e-9, "steps": np.diff(sel["step"]).astype(np.int32), "distance_m": dist,
-    })
-    tag_rows: dict[str, list] = {k: [] for k in ("tag_id", "node", "pass_index", "t_ns", "node_dt_s", "px", "py", "pz", "yaw", "T_base_tag")}
+    edges = _typed(
+        "graph_edges",
+        {
+            "source": np.arange(max(n - 1, 0), dtype=np.int32),
+            "target": np.arange(1, max(n, 1), dtype=np.int32),
+            "dt_s": np.diff(t_ns) * 1e-9,
+            "steps": np.diff(sel["step"]).astype(np.int32),
+            "distance_m": dist,
+        },
+    )
+    tag_columns = ("tag_id", "node", "pass_index", "t_ns", "node_dt_s", "px", "py", "pz", "yaw", "T_base_tag")
+    tag_rows: dict[str, Any] = {k: [] for k in tag_columns}
     if n and anchors["tag_id"]:
         a_t = np.asarray(anchors["t_ns"], dtype=np.int64)
         hi = np.clip(np.searchsorted(t_ns, a_t), 0, n - 1)
@@ -145,28 +175,46 @@ def build_graph(episode_id: str, frames: pa.Table, anchors: dict, camera: str, f
     return EpisodeGraph(episode_id, camera, fps, nodes, edges, tags)
 
 
-def episode_graph(ds, episode: str, fps: float = 0.5, camera: str = "spherical",
-                  options: ChainOptions | None = None, tolerance_s: float = 0.5) -> EpisodeGraph:
+def episode_graph(
+    ds: Dataset,
+    episode: str,
+    fps: float = 0.5,
+    camera: str = "spherical",
+    options: ChainOptions | None = None,
+    tolerance_s: float = 0.5,
+) -> EpisodeGraph:
     """The topological graph of one episode of ``ds`` (anchors by the chaining's pass logic and ``options``)."""
-    cams = ds.episode_meta(episode).get("cameras", {})
+    cams = ds.episode_meta(episode).cameras
     if camera not in cams:
         raise ProcessingError(
             f"episode {episode!r} of {ds.root} has no camera {camera!r} (it has: {', '.join(cams) or 'none'}); "
-            "pass --camera with one of those"
+            "choose camera from those"
         )
-    options = (options or ChainOptions()).with_(camera=camera)
+    options = replace(options or ChainOptions(), camera=camera)
     frames = ds.frames(episode, camera)
-    anchors = episode_anchors(episode, ds.table("ar_detections", episode), ds.table("odometry", episode),
-                              frames.select(["frame_index", "t_ns", "x", "y", "yaw"]), options)
+    anchors = episode_anchors(
+        episode,
+        ds.table("ar_detections", episode),
+        ds.table("odometry", episode),
+        frames.select(["frame_index", "t_ns", "x", "y", "yaw"]),
+        options,
+    )
     return build_graph(episode, frames, anchors, camera, fps, tolerance_s)
 
 
-def write_graph(ds, graph: EpisodeGraph) -> None:
+def write_graph(ds: Dataset, graph: EpisodeGraph) -> None:
+    """Store the three graph tables of one episode (``episodes/<id>/graph_*.parquet``)."""
     for name, table in zip(GRAPH_TABLES, (graph.nodes, graph.edges, graph.tags)):
         ds.write_table(name, table, graph.episode_id)
 
 
-def export_graph(ds, graph: EpisodeGraph, out_dir) -> Path:
+def stored_graph(ds: Dataset, episode: str, camera: str, fps: float) -> EpisodeGraph:
+    """The graph of ``episode`` as :func:`write_graph` stored it."""
+    nodes, edges, tags = (ds.table(name, episode) for name in GRAPH_TABLES)
+    return EpisodeGraph(episode, camera, fps, nodes, edges, tags)
+
+
+def export_graph(ds: Dataset, graph: EpisodeGraph, out_dir: str | Path) -> Path:
     """``out_dir/<episode>/<node>.jpg`` for every node plus ``graph.json`` (nodes, edges, tags)."""
     import cv2
 
@@ -188,3 +236,103 @@ def export_graph(ds, graph: EpisodeGraph, out_dir) -> Path:
     (dest / "graph.json").write_text(json.dumps(graph.to_json(), indent=1))
     return dest
 
+
+# --------------------------------------------------------------------------- the stage
+
+
+@dataclass(frozen=True)
+class GraphOptions(StageOptions):
+    """What ``huron-data graph`` builds: nodes at ``fps`` from the frames of ``camera``.
+
+    ``export_dir`` (node JPEGs and ``graph.json`` per episode) changes no table, so it
+    is a how-field like ``episodes``, ``force`` and ``workers``.
+    """
+
+    fps: float = 0.5
+    camera: str = "spherical"
+    episodes: tuple[str, ...] = how(())
+    force: bool = how(False)
+    export_dir: str | None = how(None)
+    workers: int = how(1)
+
+    def validate(self) -> None:
+        if not self.fps > 0:
+            self.fail("fps", f"must be > 0 nodes per second, got {self.fps}")
+        if not self.camera:
+            self.fail("camera", "must name a camera (e.g. spherical)")
+        if self.workers < 1:
+            self.fail("workers", f"must be >= 1, got {self.workers}")
+
+
+@dataclass
+class GraphReport(StageReport):
+    """Per episode ``done`` / ``skipped`` (no such camera, or already built) with ``{nodes, edges, tags}``."""
+
+    stage: ClassVar[str] = "graph"
+
+
+def graph_episode_task(root: str, episode: str, options: GraphOptions) -> dict[str, Any]:
+    """One task of the graph stage: build and store the graph of ``episode`` (and export it when asked)."""
+    ds = Dataset(root)
+    g = episode_graph(ds, episode, fps=options.fps, camera=options.camera)
+    write_graph(ds, g)
+    if options.export_dir is not None:
+        export_graph(ds, g, options.export_dir)
+    return {"nodes": g.nodes.num_rows, "edges": g.edges.num_rows, "tags": g.tags.num_rows}
+
+
+def _graph_done(ds: Dataset, episode: str) -> bool:
+    return all(ds.has_table(name, episode) for name in GRAPH_TABLES)
+
+
+def _without_camera(ds: Dataset, episode: str, options: GraphOptions) -> str | None:
+    return None if options.camera in ds.episode_meta(episode).cameras else f"no camera {options.camera!r}"
+
+
+def _graph_summary(episodes: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    return {
+        "episodes": len(episodes),
+        **{k: int(sum(e.get(k, 0) for e in episodes.values())) for k in ("nodes", "edges", "tags")},
+    }
+
+
+GRAPH_STAGE = EpisodeStage(
+    name="graph", work=graph_episode_task, is_done=_graph_done, summarize=_graph_summary, applies=_without_camera
+)
+
+
+def run_graph(
+    dataset: Dataset | str | Path, options: GraphOptions, *, executor: Executor | None = None, progress: bool = True
+) -> GraphReport:
+    """Build and store the graph of every episode of ``dataset`` (or ``options.episodes``).
+
+    Episodes without ``options.camera`` are skipped and listed under ``derived.graph.skipped``;
+    episodes built before with the same options are skipped unless ``options.force`` (their
+    stored graph is still exported when ``options.export_dir`` is set).
+    """
+    ds = dataset if isinstance(dataset, Dataset) else Dataset(dataset)
+    report = GraphReport(ds.root)
+    run_episode_stage(
+        GRAPH_STAGE,
+        ds,
+        options,
+        report,
+        episodes=options.episodes or None,
+        force=options.force,
+        executor=executor,
+        workers=options.workers,
+        progress=progress,
+    )
+    without_camera = {r.episode_id: r.reason for r in report.skipped if not r.value}
+    if options.export_dir is not None:
+        for r in report.skipped:
+            if r.value:
+                export_graph(ds, stored_graph(ds, r.episode_id, options.camera, options.fps), options.export_dir)
+    with ds.manifest_transaction() as m:
+        entry = m.derived.get(GRAPH_STAGE.name)
+        if entry is None:  # every chosen episode was skipped for its camera
+            entry = DerivedEntry(options=options.to_json(), options_key=options.key, summary=_graph_summary({}))
+            m.derived[GRAPH_STAGE.name] = entry
+        entry.extra["skipped"] = without_camera
+    report.summary = m.derived[GRAPH_STAGE.name].summary
+    return report

@@ -8,19 +8,37 @@
         roles = resolve_roles(rec, load_profile("huron"))
         for msg in rec.iter_messages([roles["odometry"].topic]):
             odom = rec.deserialize(msg)
+
+Writers of real bags (the synthetic world, tests, benchmarks) get their type store,
+with the shipped ``.msg`` definitions, from :func:`shipped_typestore`.
 """
 
-from huron_data.readers.profile import Profile, RoleBinding, RoleSpec, load_profile, resolve_roles
-from huron_data.readers.recording import Message, Recording, TopicInfo, open_recording
+from __future__ import annotations
 
-__all__ = [
-    "Message",
-    "Profile",
-    "Recording",
-    "RoleBinding",
-    "RoleSpec",
-    "TopicInfo",
-    "load_profile",
-    "open_recording",
-    "resolve_roles",
-]
+from importlib import import_module
+from typing import Any
+
+_LAZY = {
+    "Message": "huron_data.readers.recording",
+    "Profile": "huron_data.readers.profile",
+    "Recording": "huron_data.readers.recording",
+    "RoleBinding": "huron_data.readers.profile",
+    "RoleSpec": "huron_data.readers.profile",
+    "TopicInfo": "huron_data.readers.recording",
+    "load_profile": "huron_data.readers.profile",
+    "open_recording": "huron_data.readers.recording",
+    "resolve_roles": "huron_data.readers.profile",
+    "shipped_typestore": "huron_data.readers.typestores",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(list(globals()) + list(_LAZY))

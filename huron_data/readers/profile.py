@@ -19,9 +19,10 @@ from huron_data.readers.recording import Recording
 from huron_data.readers.ros1scan import normalize_msgtype
 from huron_data.resources import profile_path
 
-ROLE_KINDS = ("camera", "scan", "odometry", "bumper", "ar_tags", "twist", "tf")
+# ``other``: a role that only an extension's role writer knows (see huron_data.convert.roles)
+ROLE_KINDS = ("camera", "scan", "odometry", "bumper", "ar_detections", "twist", "tf", "other")
 CAMERA_MODELS = ("equirectangular", "equidistant", "pinhole")
-_TOP_KEYS = {"name", "description", "require_any", "roles", "cameras", "extrinsics", "ar_tags"}
+_TOP_KEYS = {"name", "description", "require_any", "roles", "cameras", "extrinsics", "ar_detections"}
 _ROLE_KEYS = {"kind", "topics", "types", "required", "by_type", "description"}
 _ROLE_REQUIRED = ("kind", "topics", "types")
 _EXTRINSIC_KEYS = {"parent", "child", "xyz", "rpy", "quat"}
@@ -58,13 +59,22 @@ class Profile:
     require_any: list[str]
     cameras: dict[str, dict[str, Any]] = field(default_factory=dict)
     extrinsics: list[dict[str, Any]] = field(default_factory=list)
-    ar_tags: dict[str, Any] = field(default_factory=dict)
+    ar_detections: dict[str, Any] = field(default_factory=dict)
     description: str = ""
     path: Path | None = None
 
 
 def _numbers(value: Any, n: int) -> bool:
-    return isinstance(value, list) and len(value) == n and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    return (
+        isinstance(value, list)
+        and len(value) == n
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    )
+
+
+def topics_hint(role: str, topic: str) -> str:
+    """How a message names a topic override: the ``topics`` option (``topics={'scan': '/base_scan'}``)."""
+    return f"topics={{{role!r}: {topic!r}}}"
 
 
 def _check_roles(raw: Any, problems: list[str]) -> dict[str, RoleSpec]:
@@ -90,7 +100,11 @@ def _check_roles(raw: Any, problems: list[str]) -> dict[str, RoleSpec]:
         if not isinstance(topics, list) or not all(isinstance(t, str) and t.startswith("/") for t in topics):
             problems.append(f"{where}.topics must be a list of topic names starting with '/'")
             continue
-        if not isinstance(types, list) or not types or not all(isinstance(t, str) and t.count("/") in (1, 2) for t in types):
+        if (
+            not isinstance(types, list)
+            or not types
+            or not all(isinstance(t, str) and t.count("/") in (1, 2) for t in types)
+        ):
             problems.append(f"{where}.types must be a non-empty list of message types like sensor_msgs/msg/LaserScan")
             continue
         flags = {}
@@ -100,7 +114,12 @@ def _check_roles(raw: Any, problems: list[str]) -> dict[str, RoleSpec]:
                 problems.append(f"{where}.{key} must be true or false, got {value!r}")
             flags[key] = bool(value)
         roles[name] = RoleSpec(
-            name, spec["kind"], tuple(topics), tuple(normalize_msgtype(t) for t in types), flags["required"], flags["by_type"]
+            name,
+            spec["kind"],
+            tuple(topics),
+            tuple(normalize_msgtype(t) for t in types),
+            flags["required"],
+            flags["by_type"],
         )
     return roles
 
@@ -181,21 +200,30 @@ def _load_profile(path: Path, _mtime_ns: int, _size: int) -> Profile:
             problems.append(f"cameras.{role} is not a role of kind camera")
         if not isinstance(cam, dict) or cam.get("model") not in CAMERA_MODELS:
             problems.append(f"cameras.{role}.model must be one of {', '.join(CAMERA_MODELS)}")
-        elif not all(isinstance(cam.get(k), int) and cam.get(k) > 0 for k in ("width", "height")):
+        elif not all(isinstance(cam.get(k), int) and cam[k] > 0 for k in ("width", "height")):
             problems.append(f"cameras.{role} needs positive integer width and height")
         elif not isinstance(cam.get("frame_id"), str):
             problems.append(f"cameras.{role}.frame_id is missing")
     extrinsics = _check_extrinsics(doc.get("extrinsics"), problems)
-    ar_tags = doc.get("ar_tags") or {}
-    if not isinstance(ar_tags, dict):
-        problems.append("ar_tags must be a mapping such as {frame_id: fisheye_optical}")
-        ar_tags = {}
+    ar_detections = doc.get("ar_detections") or {}
+    if not isinstance(ar_detections, dict):
+        problems.append("ar_detections must be a mapping such as {frame_id: fisheye_optical}")
+        ar_detections = {}
     name = doc.get("name", path.stem)
     if not isinstance(name, str):
         problems.append("name must be a string")
     if problems:
         raise ProfileError(f"profile {path} is invalid: " + "; ".join(problems))
-    return Profile(name, roles, list(require_any), dict(cameras), extrinsics, dict(ar_tags), str(doc.get("description", "")), path)
+    return Profile(
+        name,
+        roles,
+        list(require_any),
+        dict(cameras),
+        extrinsics,
+        dict(ar_detections),
+        str(doc.get("description", "")),
+        path,
+    )
 
 
 def _recording_name(rec: Recording) -> str:
@@ -209,19 +237,25 @@ def _listing(rec: Recording) -> str:
 
 
 def resolve_roles(rec: Recording, profile: Profile, overrides: dict[str, str] | None = None) -> dict[str, RoleBinding]:
-    """Bind each role of the profile to a topic of the recording; unbound optional roles are left out."""
+    """Bind each role of the profile to a topic of the recording; unbound optional roles are left out.
+
+    ``overrides`` (role -> topic) are what convert's ``topics`` option holds; messages name that option.
+    """
     file = _recording_name(rec)
     bindings: dict[str, RoleBinding] = {}
     for role, topic in (overrides or {}).items():
         spec = profile.roles.get(role)
+        given = topics_hint(role, topic)
         if spec is None:
-            raise ProfileError(f"--topic {role}={topic}: profile {profile.name} has no role {role!r}; roles are {', '.join(profile.roles)}")
+            raise ProfileError(
+                f"{given}: profile {profile.name} has no role {role!r}; roles are {', '.join(profile.roles)}"
+            )
         info = rec.topics.get(topic)
         if info is None:
-            raise ProfileError(f"--topic {role}={topic}: {file} has no topic {topic}; it has {_listing(rec)}")
+            raise ProfileError(f"{given}: {file} has no topic {topic}; it has {_listing(rec)}")
         if info.msgtype not in spec.types:
             raise ProfileError(
-                f"--topic {role}={topic}: topic {topic} in {file} has type {info.msgtype}; role {role} accepts {', '.join(spec.types)}"
+                f"{given}: topic {topic} in {file} has type {info.msgtype}; role {role} accepts {', '.join(spec.types)}"
             )
         bindings[role] = RoleBinding(role, topic, info.msgtype, "override")
 
@@ -235,7 +269,7 @@ def resolve_roles(rec: Recording, profile: Profile, overrides: dict[str, str] | 
             if info.msgtype not in spec.types:
                 raise ProfileError(
                     f"topic {topic} in {file} has type {info.msgtype}; role {role} accepts {', '.join(spec.types)}; "
-                    f"pass --topic {role}=/other or --profile FILE"
+                    f"pass {topics_hint(role, '/other')} or profile=FILE"
                 )
             bindings[role] = RoleBinding(role, topic, info.msgtype, "name")
             break
@@ -248,7 +282,9 @@ def resolve_roles(rec: Recording, profile: Profile, overrides: dict[str, str] | 
         found = [t.name for t in rec.topics.values() if t.msgtype in spec.types and t.name not in taken]
         if len(found) > 1:
             listed = ", ".join(f"{n} ({rec.topics[n].msgtype}, {rec.topics[n].count} msgs)" for n in found)
-            raise ProfileError(f"role {role} is ambiguous in {file}: {listed}; choose with --topic {role}={found[0]}")
+            raise ProfileError(
+                f"role {role} is ambiguous in {file}: {listed}; choose with {topics_hint(role, found[0])}"
+            )
         if found:
             by_type[role] = found
     claimed: dict[str, list[str]] = {}
@@ -256,8 +292,11 @@ def resolve_roles(rec: Recording, profile: Profile, overrides: dict[str, str] | 
         claimed.setdefault(found[0], []).append(role)
     for topic, roles in claimed.items():
         if len(roles) > 1:
-            choices = " or ".join(f"--topic {r}={topic}" for r in roles)
-            raise ProfileError(f"topic {topic} in {file} could fill roles {', '.join(roles)} (by type {rec.topics[topic].msgtype}); choose with {choices}")
+            choices = " or ".join(topics_hint(r, topic) for r in roles)
+            raise ProfileError(
+                f"topic {topic} in {file} could fill roles {', '.join(roles)} (by type {rec.topics[topic].msgtype}); "
+                f"choose with {choices}"
+            )
         bindings[roles[0]] = RoleBinding(roles[0], topic, rec.topics[topic].msgtype, "type")
 
     for role, spec in profile.roles.items():
@@ -265,11 +304,11 @@ def resolve_roles(rec: Recording, profile: Profile, overrides: dict[str, str] | 
             names = ", ".join(spec.topics) or "(none)"
             raise ProfileError(
                 f"required role {role} ({', '.join(spec.types)}; names tried: {names}) is not in {file}; "
-                f"it has {_listing(rec)}; pass --topic {role}=/name or --profile FILE"
+                f"it has {_listing(rec)}; pass {topics_hint(role, '/name')} or profile=FILE"
             )
     if profile.require_any and not any(r in bindings for r in profile.require_any):
         raise ProfileError(
             f"{file} has none of the roles {', '.join(profile.require_any)} of profile {profile.name}; "
-            f"it has {_listing(rec)}; pass --topic ROLE=/name or --profile FILE"
+            f"it has {_listing(rec)}; pass {topics_hint('ROLE', '/name')} or profile=FILE"
         )
     return {role: bindings[role] for role in profile.roles if role in bindings}

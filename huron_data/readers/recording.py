@@ -73,14 +73,18 @@ def detect_file(path: Path) -> str:
         return "ros1"
     if head.startswith(b"#ROSBAG V"):
         version = head[9:].split(b"\n")[0].decode("ascii", "replace")
-        raise ReaderError(f"{path} is a ROS 1 bag of format {version}; only 2.0 is supported: migrate it with `rosbag fix` first")
+        raise ReaderError(
+            f"{path} is a ROS 1 bag of format {version}; only 2.0 is supported: migrate it with `rosbag fix` first"
+        )
     if head.startswith(MCAP_MAGIC):
         return "mcap"
     if head.startswith(SQLITE_MAGIC):
         return "sqlite"
     for magic in (ros1scan.ROS1_MAGIC, MCAP_MAGIC, SQLITE_MAGIC):
         if len(head) < len(magic) and magic.startswith(head):
-            raise ReaderError(f"{path} is only {len(head)} bytes long and cut off inside its magic bytes; it holds no data")
+            raise ReaderError(
+                f"{path} is only {len(head)} bytes long and cut off inside its magic bytes; it holds no data"
+            )
     raise ReaderError(f"{path} is not a recording ({_EXPECTED})")
 
 
@@ -89,18 +93,30 @@ def _read_metadata(directory: Path) -> dict:
     try:
         doc = yaml.load(meta_path.read_text(encoding="utf-8"), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
-        raise ReaderError(f"{meta_path} could not be read as YAML ({err}); restore it or pass the storage files directly") from err
+        raise ReaderError(
+            f"{meta_path} could not be read as YAML ({err}); restore it or pass the storage files directly"
+        ) from err
     info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
     if not isinstance(info, dict):
-        raise ReaderError(f"{meta_path} has no 'rosbag2_bagfile_information' mapping; pass the .db3/.mcap files directly")
+        raise ReaderError(
+            f"{meta_path} has no 'rosbag2_bagfile_information' mapping; pass the .db3/.mcap files directly"
+        )
     return info
 
 
 class Recording:
     """An opened recording: its files, topics, time span, and a time-ordered message stream."""
 
-    def __init__(self, paths: list[Path], kind: str, sources: list[Source], stack: ExitStack, ros2_store: Stores,
-                 msg_paths: Sequence[Path], warnings: list[str]) -> None:
+    def __init__(
+        self,
+        paths: list[Path],
+        kind: str,
+        sources: list[Source],
+        stack: ExitStack,
+        ros2_store: Stores,
+        msg_paths: Sequence[Path],
+        warnings: list[str],
+    ) -> None:
         self.paths = paths
         self.kind = kind
         self.warnings = warnings
@@ -120,7 +136,9 @@ class Recording:
                 resolver = self._resolvers.get(conn.encoding)
                 if resolver is None or conn.definition_format == "none" or not conn.definition.strip():
                     continue
-                typs = types_from_embedded(conn.definition_format, conn.definition, conn.msgtype, f"{source.path} topic {conn.topic}")
+                typs = types_from_embedded(
+                    conn.definition_format, conn.definition, conn.msgtype, f"{source.path} topic {conn.topic}"
+                )
                 if conn.msgtype in typs:
                     resolver.add_embedded(typs, f"{source.path} topic {conn.topic}")
                     self._embedded_ok.add(conn.key)
@@ -128,7 +146,9 @@ class Recording:
             try:
                 resolver.build({c.msgtype for c in self._conns.values() if c.encoding == encoding})
             except (TypesysError, ValueError, KeyError) as err:
-                raise ReaderError(f"{', '.join(map(str, paths))}: message definitions could not be combined ({err})") from err
+                raise ReaderError(
+                    f"{', '.join(map(str, paths))}: message definitions could not be combined ({err})"
+                ) from err
             self.warnings.extend(resolver.conflicts)
         self.topics = self._summarize_topics()
         starts = [s.start_ns for s in sources if s.start_ns is not None]
@@ -147,7 +167,10 @@ class Recording:
             msgtype = conns[0].msgtype
             others = sorted({c.msgtype for c in conns} - {msgtype})
             if others:
-                self.warnings.append(f"topic {name} carries several message types ({msgtype}, {', '.join(others)}); it is listed as {msgtype}")
+                self.warnings.append(
+                    f"topic {name} carries several message types ({msgtype}, {', '.join(others)}); "
+                    f"it is listed as {msgtype}"
+                )
             resolver = self._resolvers.get(conns[0].encoding)
             if resolver is None:
                 source = "unknown"
@@ -158,7 +181,9 @@ class Recording:
 
     def __repr__(self) -> str:
         files = ", ".join(str(p) for p in self.paths)
-        return f"Recording(kind={self.kind!r}, files=[{files}], topics={len(self.topics)}, messages={self.message_count})"
+        return (
+            f"Recording(kind={self.kind!r}, files=[{files}], topics={len(self.topics)}, messages={self.message_count})"
+        )
 
     def __enter__(self) -> Recording:
         return self
@@ -211,16 +236,20 @@ class Recording:
         """The rosbags message object (dataclass; numeric arrays as numpy) of a raw message."""
         resolver = self._resolvers.get(msg.encoding)
         if resolver is None:
-            raise ReaderError(f"topic {msg.topic} in {self.paths[0]} uses encoding {msg.encoding!r}; only ros1 and cdr can be decoded")
+            raise ReaderError(
+                f"topic {msg.topic} in {self.paths[0]} uses encoding {msg.encoding!r}; only ros1 and cdr can be decoded"
+            )
         key = (msg.encoding, msg.topic)
         known = self._decodable.get(key)
         if known is None:
-            known = self._decodable[key] = resolver.source_of(msg.msgtype, embedded=False) != "unknown" or self._embedded(msg.topic)
+            decodable = resolver.source_of(msg.msgtype, embedded=False) != "unknown"
+            known = self._decodable[key] = decodable or self._embedded(msg.topic)
         if not known:
+            package, name = msg.msgtype.split("/")[0], msg.msgtype.split("/")[-1]
             raise ReaderError(
-                f"topic {msg.topic} in {self.paths[0]} has type {msg.msgtype}, whose definition is neither in the recording, "
-                f"nor in the shipped schemas/msg, nor in the ROS type store; pass its .msg with "
-                f"open_recording(..., msg_paths=[DIR]) laid out as DIR/{msg.msgtype.split('/')[0]}/{msg.msgtype.split('/')[-1]}.msg"
+                f"topic {msg.topic} in {self.paths[0]} has type {msg.msgtype}, whose definition is neither in the "
+                f"recording, nor in the shipped schemas/msg, nor in the ROS type store; pass its .msg with "
+                f"open_recording(..., msg_paths=[DIR]) laid out as DIR/{package}/{name}.msg"
             )
         try:
             if msg.encoding == "ros1":
@@ -228,8 +257,8 @@ class Recording:
             return resolver.store.deserialize_cdr(msg.rawdata, msg.msgtype)
         except (SerdeError, TypesysError, *LIBRARY_ERRORS) as err:
             raise ReaderError(
-                f"message on topic {msg.topic} at t={msg.t_ns} in {self.paths[0]} could not be decoded as {msg.msgtype} ({err}); "
-                "the message or its definition is corrupt"
+                f"message on topic {msg.topic} at t={msg.t_ns} in {self.paths[0]} could not be decoded as "
+                f"{msg.msgtype} ({err}); the message or its definition is corrupt"
             ) from err
 
     def _embedded(self, topic: str) -> bool:
@@ -271,9 +300,11 @@ def _open_ros1(path: Path, keys: _KeyCounter, recover: bool) -> Source:
         if not recover:
             raise ReaderError(
                 f"{path} has a non-standard index that rosbags cannot read ({type(err).__name__} in the index data); "
-                "pass recover=True (CLI: --recover) to read it by scanning the chunks instead"
+                "pass recover=True to read it by scanning the chunks instead"
             ) from err
-        return Ros1ScannedSource(path, keys, f"has a non-standard index ({type(err).__name__}); it was read by scanning the chunks instead")
+        return Ros1ScannedSource(
+            path, keys, f"has a non-standard index ({type(err).__name__}); it was read by scanning the chunks instead"
+        )
 
 
 def _open_storage_file(path: Path, keys: _KeyCounter, recover: bool) -> tuple[str, Source]:
@@ -306,7 +337,9 @@ def _directory_files(directory: Path) -> tuple[list[Path], Stores]:
     for item in rel:
         candidate = directory / PurePath(str(item)).name
         if not candidate.is_file():
-            raise ReaderError(f"{meta_path} lists {item}, which is not in {directory}; restore the file or fix metadata.yaml")
+            raise ReaderError(
+                f"{meta_path} lists {item}, which is not in {directory}; restore the file or fix metadata.yaml"
+            )
         files.append(candidate)
     version = info.get("version")
     store = ros2_store_for(info.get("ros_distro"), version if isinstance(version, int) else None)

@@ -157,7 +157,9 @@ def _read_exact(f: BinaryIO, size: int, where: str) -> bytes:
     return data
 
 
-def _read_record(f: BinaryIO, file_size: int, *, read_data: bool = True) -> tuple[dict[str, bytes], int, int, bytes | None]:
+def _read_record(
+    f: BinaryIO, file_size: int, *, read_data: bool = True
+) -> tuple[dict[str, bytes], int, int, bytes | None]:
     """One record at the current position: header fields, data offset, data size, data (or None)."""
     start = f.tell()
     where = f"record at byte {start}"
@@ -355,7 +357,9 @@ def iter_scanned_messages(
     for chunk in scan.chunks:
         where = f"{scan.path}: chunk at byte {chunk.offset}"
         f.seek(chunk.data_offset)
-        raw = decompress_chunk(chunk.compression, _read_exact(f, chunk.data_size, where), chunk.uncompressed_size, where)
+        raw = decompress_chunk(
+            chunk.compression, _read_exact(f, chunk.data_size, where), chunk.uncompressed_size, where
+        )
         for fields, data in iter_chunk_records(raw, where):
             if _field_op(fields, where) != OP_MSG_DATA:
                 continue

@@ -7,19 +7,19 @@ merges sources of a split recording into one stream.
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
-
 import heapq
 import struct
+from abc import ABC, abstractmethod
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 import apsw
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Message as McapMessage, Schema
+from mcap.records import Channel, Schema
+from mcap.records import Message as McapMessage
 from mcap.stream_reader import CRCValidationError, StreamReader
 from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag1 import Reader as Rosbag1Reader
@@ -34,7 +34,11 @@ from huron_data.readers import ros1scan
 LIBRARY_ERRORS = (AssertionError, KeyError, IndexError, ValueError, struct.error, EOFError, OSError, RuntimeError)
 _MCAP_ERRORS = (McapError, CRCValidationError, *LIBRARY_ERRORS)
 
-_FORMATS = {MessageDefinitionFormat.MSG: "msg", MessageDefinitionFormat.IDL: "idl", MessageDefinitionFormat.NONE: "none"}
+_FORMATS = {
+    MessageDefinitionFormat.MSG: "msg",
+    MessageDefinitionFormat.IDL: "idl",
+    MessageDefinitionFormat.NONE: "none",
+}
 _MCAP_SCHEMA_FORMATS = {"ros1msg": "msg", "ros2msg": "msg", "ros2idl": "idl", "omgidl": "idl", "": "none"}
 MCAP_ENCODINGS = {"ros1": "ros1", "cdr": "cdr"}
 
@@ -50,11 +54,7 @@ class Conn:
     definition_format: str  # "msg" | "idl" | "none"
     definition: str
     encoding: str  # "ros1" | "cdr"
-    native: object  # the library's connection object or channel id
-
-
-def _ns_text(t_ns: int) -> str:
-    return f"{t_ns} ns"
+    native: Any  # the library's connection object or channel id
 
 
 class Source(ABC):
@@ -100,8 +100,14 @@ class Ros1IndexedSource(Source):
         for conn in self._reader.connections:
             self.conns.append(
                 Conn(
-                    keys.take(), conn.topic, conn.msgtype, conn.msgcount,
-                    _FORMATS.get(conn.msgdef.format, "none"), conn.msgdef.data, "ros1", conn,
+                    keys.take(),
+                    conn.topic,
+                    conn.msgtype,
+                    conn.msgcount,
+                    _FORMATS.get(conn.msgdef.format, "none"),
+                    conn.msgdef.data,
+                    "ros1",
+                    conn,
                 )
             )
         self.message_count = sum(c.count for c in self.conns)
@@ -119,7 +125,10 @@ class Ros1IndexedSource(Source):
             for conn, t_ns, data in self._reader.messages(connections=[c.native for c in conns]):
                 yield t_ns, by_native[id(conn)], data
         except (Rosbag1ReaderError, *LIBRARY_ERRORS) as err:
-            raise ReaderError(f"{self.path}: a chunk could not be read ({type(err).__name__}: {err}); the bag is corrupt, try recover=True (--recover)") from err
+            raise ReaderError(
+                f"{self.path}: a chunk could not be read ({type(err).__name__}: {err}); "
+                "the bag is corrupt, try recover=True"
+            ) from err
 
     def close(self) -> None:
         if self._reader.bio is not None:
@@ -145,7 +154,11 @@ class Ros1ScannedSource(Source):
             key = keys.take()
             self._key_of[conn_id] = key
             fmt = "msg" if sc.message_definition else "none"
-            self.conns.append(Conn(key, sc.topic, sc.msgtype, scan.counts.get(conn_id, 0), fmt, sc.message_definition, "ros1", conn_id))
+            self.conns.append(
+                Conn(
+                    key, sc.topic, sc.msgtype, scan.counts.get(conn_id, 0), fmt, sc.message_definition, "ros1", conn_id
+                )
+            )
         self.message_count = scan.message_count
         self.start_ns = scan.start_ns if scan.message_count else None
         self.end_ns = scan.end_ns if scan.message_count else None
@@ -156,7 +169,10 @@ class Ros1ScannedSource(Source):
                 f"entry count (first at byte {scan.index_fixes[0]}); their length was taken from the entry count"
             )
         if scan.orphan_messages:
-            self.warnings.append(f"{path}: {scan.orphan_messages} messages refer to connections that the bag never defines; they were skipped")
+            self.warnings.append(
+                f"{path}: {scan.orphan_messages} messages refer to connections that the bag never defines; "
+                "they were skipped"
+            )
 
     def _describe(self, reason: str) -> str:
         scan = self._scan
@@ -207,8 +223,14 @@ class SqliteSource(Source):
         self._reader = reader
         self.conns = [
             Conn(
-                keys.take(), c.topic, c.msgtype, c.msgcount, _FORMATS.get(c.msgdef.format, "none"), c.msgdef.data,
-                "cdr" if getattr(c.ext, "serialization_format", "cdr") == "cdr" else c.ext.serialization_format, c,
+                keys.take(),
+                c.topic,
+                c.msgtype,
+                c.msgcount,
+                _FORMATS.get(c.msgdef.format, "none"),
+                c.msgdef.data,
+                getattr(c.ext, "serialization_format", "cdr"),
+                c,
             )
             for c in reader.connections
         ]
@@ -271,13 +293,15 @@ class McapSource(Source):
         try:
             summary = SeekingReader(self._file).get_summary()
         except _MCAP_ERRORS as err:
-            self.warnings.append(f"{self.path}: the MCAP summary could not be read ({err}); the file was read by streaming instead")
+            self.warnings.append(
+                f"{self.path}: the MCAP summary could not be read ({err}); the file was read by streaming instead"
+            )
         self._streaming = summary is None or summary.statistics is None
         self._lateness = 0
         self._stream_limit: int | None = None
         schemas: dict[int, Schema]
         channels: dict[int, Channel]
-        if self._streaming:
+        if summary is None or summary.statistics is None:
             schemas, channels, counts, start, end = self._count_by_streaming()
         else:
             schemas, channels = summary.schemas, summary.channels
@@ -304,14 +328,27 @@ class McapSource(Source):
             )
             return None
         if schema is None:
-            self.warnings.append(f"{self.path}: channel {channel.topic} has no schema (no message type); it was skipped")
+            self.warnings.append(
+                f"{self.path}: channel {channel.topic} has no schema (no message type); it was skipped"
+            )
             return None
         fmt = _MCAP_SCHEMA_FORMATS.get(schema.encoding)
         if fmt is None:
-            self.warnings.append(f"{self.path}: channel {channel.topic} has a schema in {schema.encoding!r}; it was skipped")
+            self.warnings.append(
+                f"{self.path}: channel {channel.topic} has a schema in {schema.encoding!r}; it was skipped"
+            )
             return None
         text = schema.data.decode("utf-8", "replace") if fmt != "none" else ""
-        return Conn(keys.take(), channel.topic, ros1scan.normalize_msgtype(schema.name), count, fmt if text else "none", text, encoding, channel.id)
+        return Conn(
+            keys.take(),
+            channel.topic,
+            ros1scan.normalize_msgtype(schema.name),
+            count,
+            fmt if text else "none",
+            text,
+            encoding,
+            channel.id,
+        )
 
     @staticmethod
     def _stream(f: BinaryIO) -> Iterator[object]:
@@ -371,7 +408,9 @@ class McapSource(Source):
                     if key is not None:
                         yield message.log_time, key, message.data
             except _MCAP_ERRORS as err:
-                raise ReaderError(f"{self.path}: MCAP messages could not be read ({type(err).__name__}: {err}); the file is corrupt") from err
+                raise ReaderError(
+                    f"{self.path}: MCAP messages could not be read ({type(err).__name__}: {err}); the file is corrupt"
+                ) from err
 
     def _iter_streaming(self, wanted: dict[int, int]) -> Iterator[tuple[int, int, bytes]]:
         with self.path.open("rb") as f:
@@ -398,7 +437,9 @@ class McapSource(Source):
                     yield t, k, data
         except _MCAP_ERRORS as err:
             if self._stream_limit is None:
-                raise ReaderError(f"{self.path}: MCAP stream could not be read ({err}); the file changed or is corrupt") from err
+                raise ReaderError(
+                    f"{self.path}: MCAP stream could not be read ({err}); the file changed or is corrupt"
+                ) from err
         while heap:
             t, _, k, data = heapq.heappop(heap)
             yield t, k, data

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache, lru_cache
 from importlib import import_module
 from pathlib import Path
 
@@ -61,7 +61,9 @@ def load_msg_dirs(dirs: Iterable[Path]) -> dict[str, tuple]:
     for root in dirs:
         root = Path(root)
         if not root.is_dir():
-            raise ReaderError(f"message definition directory {root} does not exist; pass a directory laid out as DIR/pkg/Type.msg")
+            raise ReaderError(
+                f"message definition directory {root} does not exist; pass a directory laid out as DIR/pkg/Type.msg"
+            )
         for path in sorted(root.rglob("*.msg")):
             name = _msg_name_from_path(root, path)
             if name is None:
@@ -69,7 +71,9 @@ def load_msg_dirs(dirs: Iterable[Path]) -> dict[str, tuple]:
             try:
                 typs.update(get_types_from_msg(path.read_text(encoding="utf-8"), name))
             except (TypesysError, ValueError, OSError) as err:
-                raise ReaderError(f"message definition {path} ({name}) could not be parsed: {err}; fix or remove the file") from err
+                raise ReaderError(
+                    f"message definition {path} ({name}) could not be parsed: {err}; fix or remove the file"
+                ) from err
     return typs
 
 
@@ -111,7 +115,9 @@ class TypeResolver:
             if have is None:
                 self.embedded[name] = definition
             elif have != definition:
-                self.conflicts.append(f"{where}: {name} is defined twice with different fields; the first definition is used")
+                self.conflicts.append(
+                    f"{where}: {name} is defined twice with different fields; the first definition is used"
+                )
 
     def build(self, msgtypes: Iterable[str]) -> None:
         """Merge built-in, shipped and embedded types (later ones win); register what ``msgtypes`` need."""
@@ -121,7 +127,7 @@ class TypeResolver:
         if self.base is not Stores.LATEST and self.base is not Stores.ROS1_NOETIC:
             layers.append(("typestore", builtin_fielddefs(Stores.LATEST)))
         layers.append(("typestore", builtin_fielddefs(self.base)))
-        layers.append(("shipped", load_msg_dirs([msg_dir(), *self.extra_msg_dirs])))
+        layers.append(("shipped", {**shipped_fielddefs(), **load_msg_dirs(self.extra_msg_dirs)}))
         layers.append(("embedded", self.embedded))
         for source, typs in layers:
             for name, definition in typs.items():
@@ -156,7 +162,7 @@ class TypeResolver:
         return source
 
 
-@lru_cache(maxsize=None)
+@cache
 def _builtin_fielddefs(store: Stores) -> dict[str, tuple]:
     # the stores' modules hold the field definitions; building a Typestore from
     # them would also create ~350 message classes, which costs half a second
@@ -194,3 +200,25 @@ def _referenced(desc: tuple) -> list[str]:
     if getattr(kind, "name", "") in {"ARRAY", "SEQUENCE"}:
         return _referenced(rest[0])
     return []
+
+
+@lru_cache(maxsize=1)
+def _shipped_fielddefs() -> dict[str, tuple]:
+    return load_msg_dirs([msg_dir()])
+
+
+def shipped_fielddefs() -> dict[str, tuple]:
+    """Field definitions of the shipped ``.msg`` files (``schemas/msg``), parsed once per process."""
+    return dict(_shipped_fielddefs())
+
+
+def shipped_typestore(store: Stores) -> Typestore:
+    """rosbags' built-in ``store`` with the shipped ``.msg`` definitions (``schemas/msg``) registered, plus
+    ``tf2_msgs/msg/TFMessage`` where the store lacks it (ROS 1). The one builder for writers of real bags: the
+    synthetic world, the tests and the benchmarks."""
+    ts = get_typestore(store)
+    typs = shipped_fielddefs()
+    if "tf2_msgs/msg/TFMessage" not in ts.types:
+        typs.update(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
+    ts.register(typs)
+    return ts

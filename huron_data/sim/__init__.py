@@ -1,24 +1,30 @@
 """Simulation: the social force model, the SACSoN social force dataset, and the synthetic HuRoN world.
 
-``social_force`` holds the vectorised model (numpy only); ``simulate`` builds the
-paper's robot-pedestrian scenarios and writes/reads them; ``synth`` renders a
-HuRoN-like world into real bags with ground truth. Importing this package
-is cheap: the submodules load on first use.
+``social_force`` holds the vectorised model (numpy only); ``simulate`` is the stage that
+builds the paper's robot-pedestrian scenarios and writes/reads them (:func:`run_simulate`);
+``synth`` is the stage that renders a HuRoN-like world into real bags with ground truth
+(:func:`run_synth`). Importing this package is cheap: the submodules load on first use.
 """
 
 from __future__ import annotations
 
 from importlib import import_module
+from typing import Any
 
 _LAZY = {
     "SocialForceParams": "huron_data.sim.social_force",
     "social_force_step": "huron_data.sim.social_force",
     "simulate": "huron_data.sim.social_force",
-    "SimulationConfig": "huron_data.sim.simulate",
+    "SimulateOptions": "huron_data.sim.simulate",
+    "SimulateReport": "huron_data.sim.simulate",
+    "run_simulate": "huron_data.sim.simulate",
     "generate_scenarios": "huron_data.sim.simulate",
     "write_simulation": "huron_data.sim.simulate",
     "load_simulation": "huron_data.sim.simulate",
     "simulation_arrays": "huron_data.sim.simulate",
+    "SynthOptions": "huron_data.sim.synth",
+    "SynthReport": "huron_data.sim.synth",
+    "run_synth": "huron_data.sim.synth",
     "synthesize": "huron_data.sim.synth",
     "synthesize_episode": "huron_data.sim.synth",
     "load_truth": "huron_data.sim.synth",
@@ -28,12 +34,14 @@ _LAZY = {
     "World": "huron_data.sim.world",
 }
 
+__all__ = sorted(_LAZY)
 
-def __getattr__(name: str):
+
+def __getattr__(name: str) -> Any:
     if name in _LAZY:
         return getattr(import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'huron_data.sim' has no attribute {name!r}")
 
 
-def __dir__():
+def __dir__() -> list[str]:
     return sorted(list(globals()) + list(_LAZY))

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import cv2
 import numpy as np
@@ -94,7 +94,7 @@ _MAX_FLOOR_R = 60.0
 _MAX_CEIL_R = 90.0
 
 
-@lru_cache(maxsize=None)
+@cache
 def _floor_texture() -> np.ndarray:
     """1 x 1 m of floor (uint8; texel (j, i) spans world [i, i + 1) x [j, j + 1) / 512 m): level / 0.62 * 255."""
     n = int(_FLOOR_TEX[0])
@@ -111,7 +111,7 @@ def _floor_texture() -> np.ndarray:
     return out
 
 
-@lru_cache(maxsize=None)
+@cache
 def _lamp_mask() -> np.ndarray:
     """6 m (x, 256 texels) x 1.5 m (y, 512 texels) of ceiling (uint8): 255 on the light panels, else 0."""
     i = np.arange(_CEIL_WRAP[0] + 1)
@@ -139,7 +139,7 @@ def _texel_map(px, py, c, s, scale, ox, oy, wrap):
 class _PlaneTables:
     """Per (camera height, gain) tables of a renderer: ground-plane coordinates and shading per pixel."""
 
-    def __init__(self, r: "PanoramaRenderer", z: float, gain255: np.ndarray):
+    def __init__(self, r: PanoramaRenderer, z: float, gain255: np.ndarray):
         f32 = np.float32
         tan = r.tan_e.astype(np.float64)
         cu, su = np.cos(r.phi), np.sin(r.phi)
@@ -209,15 +209,16 @@ class PanoramaRenderer:
         self._neg_tan = -self.tan_e.astype(np.float64)  # increasing with the row: searchsorted per column
         self._row16 = v.astype(np.int16)[:, None]
         self._fan = len(self.columns) > 1 and bool(np.all(np.diff(self.columns) == 1))
-        self._tables_key = None
-        self._tables = None
+        self._tables_key: tuple[float, tuple[float, ...]] | None = None
+        self._tables: _PlaneTables | None = None
 
     def _plane(self, z, gain255) -> _PlaneTables:
         key = (float(z), tuple(float(g) for g in gain255))
-        if key != self._tables_key:  # one camera height and lighting per renderer in practice
-            self._tables = _PlaneTables(self, float(z), np.asarray(gain255, dtype=np.float64))
-            self._tables_key = key
-        return self._tables
+        tables = self._tables
+        if tables is None or key != self._tables_key:  # one camera height and lighting per renderer in practice
+            tables = _PlaneTables(self, float(z), np.asarray(gain255, dtype=np.float64))
+            self._tables, self._tables_key = tables, key
+        return tables
 
     def _rows_where(self, threshold, side):
         """First row whose elevation tangent is <= ``threshold`` (side "left") or < ``threshold`` ("right")."""
@@ -257,20 +258,33 @@ class PanoramaRenderer:
             oy = ty * (y % 1.5) - 0.5
             m = _texel_map(tab.cx[:top], tab.cy[:top], c, s, _CEIL_TEX, ox, oy, _CEIL_WRAP)
             dst = img[:top]
-            cv2.cvtColor(cv2.remap(_lamp_mask(), m, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE),
-                         cv2.COLOR_GRAY2BGR, dst=dst)
-            cv2.bitwise_and(dst, tab.lamp, dst=dst)  # lamp colour on the panels, 0 elsewhere
+            lamps = cv2.remap(
+                _lamp_mask(),
+                m,
+                None,
+                cv2.INTER_NEAREST,  # type: ignore[call-overload]
+                borderMode=cv2.BORDER_REPLICATE,
+            )
+            cv2.cvtColor(lamps, cv2.COLOR_GRAY2BGR, dst=dst)
+            cv2.bitwise_and(dst, tab.lamp, dst=dst)  # type: ignore[call-overload]  # lamp colour on the panels
             cv2.max(dst, tab.shade_c[:top], dst=dst)
         if vc < vf:
             img[vc:vf] = tab.horizon
         if bot < H:  # floor: 0.5 m checker tiles with grout, shaded by distance
             t = _FLOOR_TEX[0]
             i0 = bot - vf
-            m = _texel_map(tab.fx[i0:], tab.fy[i0:], c, s, _FLOOR_TEX, t * (x % 1.0) - 0.5, t * (y % 1.0) - 0.5,
-                           _FLOOR_WRAP)
+            m = _texel_map(
+                tab.fx[i0:], tab.fy[i0:], c, s, _FLOOR_TEX, t * (x % 1.0) - 0.5, t * (y % 1.0) - 0.5, _FLOOR_WRAP
+            )
             dst = img[bot:]
-            cv2.cvtColor(cv2.remap(_floor_texture(), m, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE),
-                         cv2.COLOR_GRAY2BGR, dst=dst)
+            tiles = cv2.remap(
+                _floor_texture(),
+                m,
+                None,
+                cv2.INTER_NEAREST,  # type: ignore[call-overload]
+                borderMode=cv2.BORDER_REPLICATE,
+            )
+            cv2.cvtColor(tiles, cv2.COLOR_GRAY2BGR, dst=dst)
             cv2.multiply(dst, tab.shade_f[i0:], dst=dst, scale=tab.floor_scale)
         # walls: colour per wall, incidence and depth shading, panel joints, skirting and a rail
         inc = np.abs(self.wall_normal[widx, 0] * cu + self.wall_normal[widx, 1] * su)
@@ -285,7 +299,7 @@ class PanoramaRenderer:
         rail0 = self._rows_where((0.98 - z) / dist, "right")  # 0.92 < zh < 0.98
         rail1 = self._rows_where((0.92 - z) / dist, "left") - 1
         self._paint_band(img, np.maximum(rail0, vt), np.minimum(rail1, vb), wcol * np.float32(1.25))
-        for (mx_, my_, mr) in floor_marks:
+        for mx_, my_, mr in floor_marks:
             self._draw_floor_mark(img, x, y, z, yaw, mx_, my_, mr, dist, tab.mark)
         self._draw_tags(img, widx, along, x, y, z, yaw, dist.astype(np.float32), gain)
         if figures:
@@ -297,7 +311,7 @@ class PanoramaRenderer:
         ok = lo <= hi
         lo16 = np.where(ok, lo, 32000).astype(np.int16)
         span = np.where(ok, hi - lo, 0).astype(np.uint16)
-        d = self._row16[r0:r1 + 1] - lo16[None, :]  # int16; negative (huge as uint16) above the run
+        d = self._row16[r0 : r1 + 1] - lo16[None, :]  # int16; negative (huge as uint16) above the run
         return d.view(np.uint16) <= span[None, :]
 
     def _paint_band(self, img, lo, hi, colour):
@@ -308,7 +322,7 @@ class PanoramaRenderer:
         r0, r1 = int(lo[ok].min()), int(hi[ok].max())
         mask = self._run_mask(r0, r1, lo, hi)
         col = np.clip(np.rint(colour), 0, 255).astype(np.uint8)
-        cv2.copyTo(np.repeat(col[None], r1 - r0 + 1, axis=0), mask.view(np.uint8), img[r0:r1 + 1])
+        cv2.copyTo(np.repeat(col[None], r1 - r0 + 1, axis=0), mask.view(np.uint8), img[r0 : r1 + 1])
 
     def _column_range(self, bearing, half_width):
         """Indices of rendered columns within ``half_width`` of world-relative ``bearing`` (camera frame)."""
@@ -334,14 +348,14 @@ class PanoramaRenderer:
         v0, v1 = max(v0, self.v_floor0), min(v1, H - 1)
         if v1 < v0:
             return
-        r = z / -self.tan_e[v0:v1 + 1]
+        r = z / -self.tan_e[v0 : v1 + 1]
         ang = yaw + self.phi[idx]
         px = x + r[:, None] * np.cos(ang)[None, :]
         py = y + r[:, None] * np.sin(ang)[None, :]
         m = ((px - mx) ** 2 + (py - my) ** 2 < mr * mr) & (r[:, None] < wall_dist[idx][None, :])
-        block = img[v0:v1 + 1, idx]
+        block = img[v0 : v1 + 1, idx]
         block[m] = colour
-        img[v0:v1 + 1, idx] = block
+        img[v0 : v1 + 1, idx] = block
 
     def _draw_tags(self, img, widx, along, x, y, z, yaw, d32, gain):
         ncols = len(self.columns)
@@ -379,7 +393,7 @@ class PanoramaRenderer:
             r1 = min(int(self._rows_where(((tz - half - margin - z) / d).min(), "right")), self.height - 1)
             if r1 < r0:
                 continue
-            zh = z + self.tan_e[r0:r1 + 1, None] * d32[None, cols]  # height where each pixel's ray meets the wall
+            zh = z + self.tan_e[r0 : r1 + 1, None] * d32[None, cols]  # height where each pixel's ray meets the wall
             ly = zh - tz  # [rows, c]
             inside = np.abs(ly) <= half + margin
             if not inside.any():
@@ -390,9 +404,9 @@ class PanoramaRenderer:
             cell = pat[ri, cj[None, :]].astype(np.float32)
             core = (np.abs(ly) <= half) & (np.abs(lx)[None, :] <= half)
             val = np.where(core, cell * 0.95 + 0.03, 0.97)
-            block = img[r0:r1 + 1, cols]
+            block = img[r0 : r1 + 1, cols]
             block[inside] = np.clip(val[inside][:, None] * gain[None, :], 0, 255).astype(np.uint8)
-            img[r0:r1 + 1, cols] = block
+            img[r0 : r1 + 1, cols] = block
 
     def _draw_figures(self, img, figures, x, y, z, yaw, wall_dist, gain):
         """Paint the figures' parts far to near; every (part, column) pair is evaluated at once."""
@@ -466,22 +480,32 @@ class PanoramaRenderer:
         for i, j, r0, r1, c0, contig in zip(starts.tolist(), ends.tolist(), g_r0, g_r1, g_c0, g_contig):
             if r1 < r0:
                 continue
-            mask = (self._row16[r0:r1 + 1] - lo16[None, i:j]).view(np.uint16) <= span[None, i:j]
+            mask = (self._row16[r0 : r1 + 1] - lo16[None, i:j]).view(np.uint16) <= span[None, i:j]
             if contig:
                 block = np.repeat(colv[None, i:j], r1 - r0 + 1, axis=0)
-                cv2.copyTo(block, mask.view(np.uint8), img[r0:r1 + 1, c0:c0 + j - i])
+                cv2.copyTo(block, mask.view(np.uint8), img[r0 : r1 + 1, c0 : c0 + j - i])
             else:
                 cols = col[i:j]
-                sub = img[r0:r1 + 1, cols]
+                sub = img[r0 : r1 + 1, cols]
                 np.copyto(sub, colv[None, i:j], where=mask[..., None])
-                img[r0:r1 + 1, cols] = sub
+                img[r0 : r1 + 1, cols] = sub
 
 
 class FisheyeCamera:
     """Equidistant fisheye (r = f * theta) rendered by remapping a panorama window taken at its centre."""
 
-    def __init__(self, world: World, width=640, height=480, f=155.0, cx=320.0, cy=240.0, fov_deg=170.0,
-                 pano_width=960, pano_height=480):
+    def __init__(
+        self,
+        world: World,
+        width=640,
+        height=480,
+        f=155.0,
+        cx=320.0,
+        cy=240.0,
+        fov_deg=170.0,
+        pano_width=960,
+        pano_height=480,
+    ):
         self.width, self.height, self.f, self.cx, self.cy = int(width), int(height), float(f), float(cx), float(cy)
         self.fov_deg = float(fov_deg)
         xs, ys = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
@@ -502,7 +526,8 @@ class FisheyeCamera:
         columns = np.arange(c0, pano_width // 2 + half + 1)
         self.map_x = np.where(self.valid, u - c0, -10.0).astype(np.float32)
         self.map_y = np.where(self.valid, v, -10.0).astype(np.float32)
-        self.map_x, self.map_y = cv2.convertMaps(self.map_x, self.map_y, cv2.CV_16SC2)
+        map_xy, map_frac = cv2.convertMaps(self.map_x, self.map_y, cv2.CV_16SC2)
+        self.map_x, self.map_y = np.asarray(map_xy), np.asarray(map_frac)
         self.pano = PanoramaRenderer(world, pano_width, pano_height, columns=columns)
         # the image circle in bands of rows: remap only each band's columns inside the circle
         # (pixels outside stay black, as the remap's border would make them)
@@ -514,15 +539,30 @@ class FisheyeCamera:
                 cols = np.flatnonzero(self.valid[b0:b1].any(axis=0))
                 if len(cols):
                     x0, x1 = int(cols[0]), int(cols[-1]) + 1
-                    self._bands.append((b0, b1, x0, x1, np.ascontiguousarray(self.map_x[b0:b1, x0:x1]),
-                                        np.ascontiguousarray(self.map_y[b0:b1, x0:x1])))
+                    self._bands.append(
+                        (
+                            b0,
+                            b1,
+                            x0,
+                            x1,
+                            np.ascontiguousarray(self.map_x[b0:b1, x0:x1]),
+                            np.ascontiguousarray(self.map_y[b0:b1, x0:x1]),
+                        )
+                    )
 
     def render(self, x, y, z, yaw, figures=(), floor_marks=(), gain=(1.0, 1.0, 1.0)) -> np.ndarray:
         window = self.pano.render(x, y, z, yaw, figures, floor_marks, gain)
         img = np.zeros((self.height, self.width, 3), dtype=np.uint8)
         for b0, b1, x0, x1, m1, m2 in self._bands:
-            cv2.remap(window, m1, m2, interpolation=cv2.INTER_LINEAR, dst=img[b0:b1, x0:x1],
-                      borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0))
+            cv2.remap(
+                window,
+                m1,
+                m2,
+                interpolation=cv2.INTER_LINEAR,
+                dst=img[b0:b1, x0:x1],
+                borderMode=cv2.BORDER_CONSTANT,
+                borderValue=(0, 0, 0),
+            )
         return img
 
     def project(self, p_optical) -> np.ndarray:
@@ -537,8 +577,9 @@ class FisheyeCamera:
 class LaserScanner:
     """2D LiDAR: beams from ``angle_min`` over a full turn against walls and leg circles."""
 
-    def __init__(self, world: World, beams=720, angle_min=-np.pi, range_min=0.1, range_max=12.0,
-                 noise_sigma=0.01, dropout=0.002):
+    def __init__(
+        self, world: World, beams=720, angle_min=-np.pi, range_min=0.1, range_max=12.0, noise_sigma=0.01, dropout=0.002
+    ):
         self.world = world
         self.beams = int(beams)
         self.angle_min = float(angle_min)
@@ -556,7 +597,7 @@ class LaserScanner:
             c = np.asarray(circles, dtype=float)
             rel = c[:, :2] - np.array([x, y])
             proj = d @ rel.T  # [B, K]
-            perp2 = (rel ** 2).sum(axis=1)[None, :] - proj ** 2
+            perp2 = (rel**2).sum(axis=1)[None, :] - proj**2
             r2 = (c[:, 2] ** 2)[None, :]
             hit = (perp2 < r2) & (proj > 0)
             t = np.where(hit, proj - np.sqrt(np.maximum(r2 - perp2, 0.0)), np.inf)

@@ -27,8 +27,11 @@ from __future__ import annotations
 import json
 import math
 import os
+import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any, ClassVar
 
 import numpy as np
 import pyarrow as pa
@@ -38,20 +41,24 @@ import pyarrow.parquet as pq
 from huron_data import __version__
 from huron_data.errors import DatasetError, HuronError, SchemaError, UsageError
 from huron_data.format.schema import check_table, table_spec
+from huron_data.format.versions import SIMULATION
 from huron_data.sim.social_force import SocialForceParams, simulate
+from huron_data.stage import StageOptions, StageReport, how
 
 TABLE_NAME = "sim_social_force"
-FORMAT = "huron-data/sim_social_force"
-FORMAT_VERSION = 1
 PARQUET_NAME = "social_force.parquet"
 SIDECAR_NAME = "social_force.json"
 PLOT_NAME = "social_force_examples.png"
 ROBOT, PEDESTRIAN = 0, 1
+_DEFAULT_FORCE = SocialForceParams()
 
 
 @dataclass(frozen=True)
-class SimulationConfig:
-    """Everything that determines a generated dataset (with the seed, it is reproducible)."""
+class SimulateOptions(StageOptions):
+    """Everything that determines a generated dataset (with the seed, it is reproducible).
+
+    ``batch_size`` only says how many scenarios are simulated at once: the output is the same for any value.
+    """
 
     n_scenarios: int = 10000
     steps: int = 80
@@ -64,38 +71,75 @@ class SimulationConfig:
     shorten_range: tuple[float, float] = (0.3, 1.0)
     shorten_fraction: float = 1.0
     force: SocialForceParams = field(default_factory=SocialForceParams)
-    batch_size: int = 2000
+    batch_size: int = how(2000)
 
-    def check(self) -> None:
-        """Raise :class:`UsageError` naming the first setting that is out of range."""
+    def validate(self) -> None:
         for name in ("n_scenarios", "steps", "batch_size"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise UsageError(f"{name} must be a positive integer, got {value!r}")
+                self.fail(name, f"must be a positive integer, got {value!r}")
         if self.steps > np.iinfo(np.int16).max:
-            raise UsageError(f"steps must be at most {np.iinfo(np.int16).max} (stored as int16), got {self.steps}")
+            self.fail("steps", f"must be at most {np.iinfo(np.int16).max} (stored as int16), got {self.steps}")
         if self.n_scenarios > np.iinfo(np.int32).max:
-            raise UsageError(f"n_scenarios must fit int32, got {self.n_scenarios}")
+            self.fail("n_scenarios", f"must fit int32, got {self.n_scenarios}")
         for name in ("dt", "robot_speed", "ped_speed", "robot_radius_circle", "ped_radius_circle"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise UsageError(f"{name} must be a positive number, got {value!r}")
-        lo, hi = self.shorten_range
-        if not (0.0 <= lo <= hi <= 1.0):
-            raise UsageError(f"shorten_range must satisfy 0 <= low <= high <= 1, got {self.shorten_range!r}")
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                self.fail(name, f"must be a positive number, got {value!r}")
+        if len(self.shorten_range) != 2 or not (0.0 <= self.shorten_range[0] <= self.shorten_range[1] <= 1.0):
+            self.fail("shorten_range", f"must satisfy 0 <= low <= high <= 1, got {self.shorten_range!r}")
         if not 0.0 <= self.shorten_fraction <= 1.0:
-            raise UsageError(f"shorten_fraction must lie in [0, 1], got {self.shorten_fraction!r}")
+            self.fail("shorten_fraction", f"must lie in [0, 1], got {self.shorten_fraction!r}")
         if not isinstance(self.force, SocialForceParams):
-            raise UsageError(f"force must be a SocialForceParams, got {type(self.force).__name__}")
+            self.fail("force", f"must be a SocialForceParams, got {type(self.force).__name__}")
         self.force.check()
+        if self.dt >= 2.0 * self.force.tau:
+            self.fail(
+                "dt", f"must be below 2 * tau = {2 * self.force.tau} s, or the relaxation term diverges; got {self.dt}"
+            )
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
+        """Every field (``batch_size`` included), as the sidecar records them."""
         out = asdict(self)
         out["shorten_range"] = list(self.shorten_range)
         return out
 
 
-def initial_states(config: SimulationConfig):
+@dataclass
+class SimulateReport(StageReport):
+    """What a simulation wrote: the table (``table``), its sidecar, and the robot-pedestrian distances.
+
+    ``summary`` holds ``scenarios``, ``steps``, ``rows`` and ``min_distance_m`` ({min, median, max} of the
+    per-scenario minimum robot-pedestrian distance); there are no per-episode results.
+    """
+
+    stage: ClassVar[str] = "simulate"
+
+    table: pa.Table | None = field(default=None, repr=False)
+    sidecar: dict[str, Any] = field(default_factory=dict)
+    seconds: float = 0.0
+
+
+def run_simulate(out_dir: str | Path, options: SimulateOptions, *, progress: bool = True) -> SimulateReport:
+    """Simulate the scenarios of ``options`` and write them into ``out_dir`` (:func:`write_simulation`)."""
+    start = time.perf_counter()
+    table = simulate_config(options, progress=progress)
+    sidecar = write_simulation(out_dir, table, options)
+    d = min_robot_ped_distance(table)
+    summary = {
+        "scenarios": options.n_scenarios,
+        "steps": options.steps,
+        "rows": len(table),
+        "min_distance_m": {"min": float(d.min()), "median": float(np.median(d)), "max": float(d.max())},
+    }
+    return SimulateReport(
+        dataset=Path(out_dir), summary=summary, table=table, sidecar=sidecar, seconds=time.perf_counter() - start
+    )
+
+
+def initial_states(
+    config: SimulateOptions,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Initial (pos, vel, goal, desired_speed, original_robot_goal) for every scenario, [S, 2, ...].
 
     All randomness is drawn here, up front, from ``numpy.random.default_rng(seed)``,
@@ -119,9 +163,8 @@ def initial_states(config: SimulationConfig):
     return pos, vel, goal, desired, original_robot_goal
 
 
-def simulate_config(config: SimulationConfig, progress: bool = False) -> pa.Table:
+def simulate_config(config: SimulateOptions, progress: bool = False) -> pa.Table:
     """Run the scenarios of ``config`` in vectorised batches; the long-form ``sim_social_force`` table."""
-    config.check()
     pos0, vel0, goal, desired, _ = initial_states(config)
     s, t1 = config.n_scenarios, config.steps + 1
     pos = np.empty((s, t1, 2, 2))
@@ -136,7 +179,13 @@ def simulate_config(config: SimulationConfig, progress: bool = False) -> pa.Tabl
         for a in starts:
             b = min(a + config.batch_size, s)
             p, v = simulate(
-                pos0[a:b], vel0[a:b], goal[a:b], desired[a:b], config.steps, config.dt, config.force,
+                pos0[a:b],
+                vel0[a:b],
+                goal[a:b],
+                desired[a:b],
+                config.steps,
+                config.dt,
+                config.force,
                 on_step=(lambda _k: bar.update(1)) if bar is not None else None,
             )
             pos[a:b] = np.moveaxis(p, 0, 1)
@@ -158,15 +207,24 @@ def generate_scenarios(
     ped_radius_circle: float = 5.3,
     shorten_range: tuple[float, float] = (0.3, 1.0),
     shorten_fraction: float = 1.0,
-    force: SocialForceParams = SocialForceParams(),
+    force: SocialForceParams = _DEFAULT_FORCE,
     batch_size: int = 2000,
     progress: bool = False,
 ) -> pa.Table:
     """The paper's social force dataset as a ``sim_social_force`` table (see the module docstring)."""
-    config = SimulationConfig(
-        n_scenarios=n_scenarios, steps=steps, dt=dt, seed=seed, robot_speed=robot_speed, ped_speed=ped_speed,
-        robot_radius_circle=robot_radius_circle, ped_radius_circle=ped_radius_circle,
-        shorten_range=tuple(shorten_range), shorten_fraction=shorten_fraction, force=force, batch_size=batch_size,
+    config = SimulateOptions(
+        n_scenarios=n_scenarios,
+        steps=steps,
+        dt=dt,
+        seed=seed,
+        robot_speed=robot_speed,
+        ped_speed=ped_speed,
+        robot_radius_circle=robot_radius_circle,
+        ped_radius_circle=ped_radius_circle,
+        shorten_range=(shorten_range[0], shorten_range[1]),
+        shorten_fraction=shorten_fraction,
+        force=force,
+        batch_size=batch_size,
     )
     return simulate_config(config, progress=progress)
 
@@ -234,7 +292,7 @@ def min_robot_ped_distance(table: pa.Table) -> np.ndarray:
     return np.min(np.linalg.norm(pos[:, :, ROBOT] - pos[:, :, PEDESTRIAN], axis=-1), axis=1)
 
 
-def _atomic_write(path: Path, write) -> None:
+def _atomic_write(path: Path, write: Callable[[Path], object]) -> None:
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         write(tmp)
@@ -244,23 +302,26 @@ def _atomic_write(path: Path, write) -> None:
             tmp.unlink()
 
 
-def write_simulation(out_dir, table: pa.Table, params: SimulationConfig, n_examples: int = 6) -> dict:
+def write_simulation(
+    out_dir: str | Path, table: pa.Table, params: SimulateOptions, n_examples: int = 6
+) -> dict[str, Any]:
     """Write the table, its JSON sidecar and an example plot into ``out_dir``; returns the sidecar.
 
     Each file is written to a temporary name and moved into place, so readers never
     see a half-written file.
     """
-    if not isinstance(params, SimulationConfig):
-        raise UsageError(f"params must be the SimulationConfig the table was generated with, got {type(params).__name__}")
+    if not isinstance(params, SimulateOptions):
+        raise UsageError(
+            f"params must be the SimulateOptions the table was generated with, got {type(params).__name__}"
+        )
     check_table(table, TABLE_NAME, where="write_simulation")
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
-        raise UsageError(f"output {out} exists and is not a directory; pass a directory with -o")
+        raise UsageError(f"output {out} exists and is not a directory; choose a directory")
     out.mkdir(parents=True, exist_ok=True)
     n_scen = len(np.unique(table.column("scenario").to_numpy()))
     sidecar = {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
+        **SIMULATION.stamp(),
         "huron_data_version": __version__,
         "table": TABLE_NAME,
         "file": PARQUET_NAME,
@@ -278,7 +339,7 @@ def write_simulation(out_dir, table: pa.Table, params: SimulationConfig, n_examp
     return sidecar
 
 
-def plot_examples(table: pa.Table, params: SimulationConfig, path, n_examples: int = 6) -> None:
+def plot_examples(table: pa.Table, params: SimulateOptions, path: str | Path, n_examples: int = 6) -> None:
     """A grid of the first ``n_examples`` scenarios: paths, starts, goals and the two circles."""
     import matplotlib
 
@@ -315,7 +376,8 @@ def plot_examples(table: pa.Table, params: SimulationConfig, path, n_examples: i
         if i == 0:
             ax.legend(loc="upper right", fontsize=7)
     fig.suptitle(
-        f"social force scenarios (o start, x goal, faded x original robot goal; dots every 1 s at dt={params.dt:.3g} s)",
+        "social force scenarios (o start, x goal, faded x original robot goal; "
+        f"dots every 1 s at dt={params.dt:.3g} s)",
         fontsize=9,
     )
     fig.tight_layout()
@@ -323,7 +385,7 @@ def plot_examples(table: pa.Table, params: SimulationConfig, path, n_examples: i
     plt.close(fig)
 
 
-def load_simulation(out_dir) -> tuple[pa.Table, dict]:
+def load_simulation(out_dir: str | Path) -> tuple[pa.Table, dict[str, Any]]:
     """Read a directory written by :func:`write_simulation`: (table, sidecar parameters)."""
     out = Path(out_dir)
     parquet, sidecar_path = out / PARQUET_NAME, out / SIDECAR_NAME
@@ -338,24 +400,23 @@ def load_simulation(out_dir) -> tuple[pa.Table, dict]:
     try:
         sidecar = json.loads(sidecar_path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise DatasetError(f"{sidecar_path} is not valid JSON ({err}); regenerate it with `huron-data simulate`") from err
-    if not isinstance(sidecar, dict) or sidecar.get("format") != FORMAT:
-        found = sidecar.get("format") if isinstance(sidecar, dict) else type(sidecar).__name__
-        raise DatasetError(f"{sidecar_path} declares format {found!r}, expected {FORMAT!r}; this is a foreign file")
-    if sidecar.get("format_version") != FORMAT_VERSION:
         raise DatasetError(
-            f"{sidecar_path} has format_version {sidecar.get('format_version')!r}; this huron-data reads "
-            f"version {FORMAT_VERSION}: regenerate it with `huron-data simulate`"
-        )
+            f"{sidecar_path} is not valid JSON ({err}); regenerate it with `huron-data simulate`"
+        ) from err
+    SIMULATION.check(sidecar, sidecar_path)
     try:
         table = pq.read_table(parquet)
     except (OSError, pa.ArrowException) as err:
-        raise DatasetError(f"{parquet} could not be read as Parquet ({err}); regenerate it with `huron-data simulate`") from err
+        raise DatasetError(
+            f"{parquet} could not be read as Parquet ({err}); regenerate it with `huron-data simulate`"
+        ) from err
     try:
         check_table(table, TABLE_NAME, where=str(parquet))
     except HuronError as err:
         raise DatasetError(f"{err}; regenerate it with `huron-data simulate`") from err
     rows = sidecar.get("counts", {}).get("rows")
     if rows != len(table):
-        raise DatasetError(f"{parquet} has {len(table)} rows but {sidecar_path} records {rows}; the files do not belong together")
+        raise DatasetError(
+            f"{parquet} has {len(table)} rows but {sidecar_path} records {rows}; the files do not belong together"
+        )
     return table, sidecar

@@ -26,11 +26,14 @@ therefore pins an agent in place (it still repels the others).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from huron_data.errors import UsageError
+from huron_data.stage import OptionError
 
 _EPS = 1e-12
 
@@ -57,11 +60,11 @@ class SocialForceParams:
     goal_tolerance: float = 0.2
 
     def check(self) -> None:
-        """Raise :class:`UsageError` naming the first parameter that is out of range."""
+        """Raise :class:`~huron_data.stage.OptionError` naming the first parameter that is out of range."""
         positive = {"tau": self.tau, "sigma": self.sigma, "r_wall": self.r_wall}
         for name, value in positive.items():
             if not (np.isfinite(value) and value > 0):
-                raise UsageError(f"SocialForceParams.{name} must be a positive number, got {value!r}")
+                raise OptionError(name, f"must be a positive number, got {value!r}", "SocialForceParams")
         non_negative = {
             "v0": self.v0,
             "u0": self.u0,
@@ -71,11 +74,14 @@ class SocialForceParams:
         }
         for name, value in non_negative.items():
             if not (np.isfinite(value) and value >= 0):
-                raise UsageError(f"SocialForceParams.{name} must be a non-negative number, got {value!r}")
+                raise OptionError(name, f"must be a non-negative number, got {value!r}", "SocialForceParams")
         if not 0 <= self.fov_half_angle_deg <= 180:
-            raise UsageError(
-                f"SocialForceParams.fov_half_angle_deg must lie in [0, 180], got {self.fov_half_angle_deg!r}"
+            raise OptionError(
+                "fov_half_angle_deg", f"must lie in [0, 180], got {self.fov_half_angle_deg!r}", "SocialForceParams"
             )
+
+
+_DEFAULT = SocialForceParams()
 
 
 def _norm(x: np.ndarray) -> np.ndarray:
@@ -139,7 +145,16 @@ def _wall_force(p: np.ndarray, walls: np.ndarray, params: SocialForceParams) -> 
     return np.sum(mag[..., None] * away, axis=2)
 
 
-def social_forces(pos, vel, goal, desired_speed, dt, params: SocialForceParams, walls=None, present=None):
+def social_forces(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    goal: np.ndarray,
+    desired_speed: np.ndarray,
+    dt: float,
+    params: SocialForceParams,
+    walls: np.ndarray | None = None,
+    present: np.ndarray | None = None,
+) -> np.ndarray:
     """Total acceleration [S, N, 2] on every agent (inputs already checked); absent agents get 0."""
     if present is None:
         present = ~np.any(np.isnan(pos), axis=-1)
@@ -192,7 +207,16 @@ def _step(pos, vel, goal, speed, dt, params, walls, fixed):
     return new_pos, new_vel
 
 
-def social_force_step(pos, vel, goal, desired_speed, dt, params=SocialForceParams(), walls=None, fixed=None):
+def social_force_step(
+    pos: ArrayLike,
+    vel: ArrayLike,
+    goal: ArrayLike,
+    desired_speed: ArrayLike,
+    dt: float,
+    params: SocialForceParams = _DEFAULT,
+    walls: ArrayLike | None = None,
+    fixed: ArrayLike | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """One semi-implicit Euler step of the social force model for every scenario and agent.
 
     pos, vel, goal: float arrays [S, N, 2]; desired_speed [S, N]; walls: [W, 2, 2]
@@ -207,18 +231,18 @@ def social_force_step(pos, vel, goal, desired_speed, dt, params=SocialForceParam
 
 
 def simulate(
-    pos0,
-    vel0,
-    goal,
-    desired_speed,
-    steps,
-    dt,
-    params=SocialForceParams(),
-    walls=None,
-    fixed=None,
+    pos0: ArrayLike,
+    vel0: ArrayLike,
+    goal: ArrayLike,
+    desired_speed: ArrayLike,
+    steps: int,
+    dt: float,
+    params: SocialForceParams = _DEFAULT,
+    walls: ArrayLike | None = None,
+    fixed: ArrayLike | None = None,
     *,
-    on_step=None,
-):
+    on_step: Callable[[int], object] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Run ``steps`` steps from (pos0, vel0): returns (pos [T+1, S, N, 2], vel [T+1, S, N, 2]).
 
     Index 0 is the initial state. ``on_step(k)`` (optional) is called after step k,

@@ -1,41 +1,42 @@
-"""Synthetic HuRoN-like recordings with exact ground truth.
+"""Synthetic HuRoN-like recordings with exact ground truth: the ``synth`` stage.
 
-``synthesize`` writes, per episode ("day"), one bag with the HuRoN topics and a
+:func:`run_synth` writes, per episode ("day"), one bag with the HuRoN topics and a
 ground-truth folder beside it::
 
     OUT/
       world.json                  walls, tags, route (the same for every episode)
       world.png                   top-down map: route, tags, episode 0 path and a pedestrian snapshot
-      episode_000.bag             (--format ros1) or episode_000/ (ros2-mcap: metadata.yaml + .mcap)
+      episode_000.bag             (fmt ros1) or episode_000/ (ros2-mcap: metadata.yaml + .mcap)
       episode_000.truth/
         robot.parquet             true robot pose at every odometry stamp (table truth_robot)
-        pedestrians.parquet       pedestrians at every theta camera stamp (table truth_pedestrians)
+        pedestrians.parquet       pedestrians at every spherical camera stamp (table truth_pedestrians)
         tags.parquet              tag world poses (table truth_tags)
         truth.json                T_world_odom, seed, parameters, camera models, extrinsics, topics
 
 Episodes are seed-deterministic: numpy Generators from ``SeedSequence([seed, episode])``.
-See docs/SYNTH.md for every convention.
+Each role is written on the first topic the huron profile lists for it. See docs/SYNTH.md.
 """
 
 from __future__ import annotations
 
 import heapq
 import json
-import multiprocessing
 import os
 import shutil
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import Any, ClassVar
 
 import cv2
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from huron_data.errors import ProfileError, UsageError
+from huron_data.errors import DatasetError, ProfileError, UsageError
 from huron_data.format.schema import check_table
+from huron_data.format.versions import SYNTH_TRUTH
 from huron_data.geometry import (
     matrix_to_quat,
     se2_to_se3,
@@ -43,25 +44,145 @@ from huron_data.geometry import (
     wrap_angle,
     yaw_to_quat,
 )
+from huron_data.runner import Executor, ProgressFn, Task, make_executor, run_tasks
 from huron_data.sim.render import Figure, FisheyeCamera, LaserScanner, PanoramaRenderer
 from huron_data.sim.synth_bag import FORMATS, BagWriter
 from huron_data.sim.synth_sim import MODES, EpisodeSim, SynthParams, simulate_episode
 from huron_data.sim.world import World, cast_rays, default_world, line_of_sight
+from huron_data.stage import EpisodeResult, StageOptions, StageReport, how
 
-FORMAT_VERSION = "huron-synth/1"
 T0_NS = 1_700_000_000 * 1_000_000_000  # start of day 0 (2023-11-14T22:13:20Z)
 DAY_NS = 86_400 * 1_000_000_000
 
-TOPICS = {
-    "theta": ("/theta/image/compressed", "sensor_msgs/msg/CompressedImage"),
-    "fisheye": ("/fisheye_image/compressed", "sensor_msgs/msg/CompressedImage"),
-    "scan": ("/scan", "sensor_msgs/msg/LaserScan"),
-    "odometry": ("/odometry", "nav_msgs/msg/Odometry"),
-    "bumper": ("/bumper", "ca_msgs/msg/Bumper"),
-    "ar": ("/ar_pose_marker", "ar_track_alvar_msgs/msg/AlvarMarkers"),
-    "cmd_vel": ("/cmd_vel", "geometry_msgs/msg/Twist"),
-    "tf_static": ("/tf_static", "tf2_msgs/msg/TFMessage"),
-}
+# the roles of a synthetic recording, in the order their connections are written
+ROLES = ("spherical", "fisheye", "scan", "odometry", "bumper", "ar_detections", "cmd_vel", "tf_static")
+CAMERAS = ("spherical", "fisheye")
+
+
+@dataclass(frozen=True)
+class SynthOptions(StageOptions):
+    """What ``huron-data synth`` writes: ``episodes`` recordings of ``minutes`` each, bag format ``fmt``."""
+
+    episodes: int = 2
+    minutes: float = 1.0
+    seed: int = 0
+    fmt: str = "ros1"
+    workers: int = how(1)
+
+    def validate(self) -> None:
+        if self.fmt not in FORMATS:
+            self.fail("fmt", f"must be one of {', '.join(FORMATS)}, got {self.fmt!r}")
+        if not _is_int(self.episodes) or self.episodes < 1:
+            self.fail("episodes", f"must be a whole number of at least 1, got {self.episodes!r}")
+        if isinstance(self.minutes, bool) or not isinstance(self.minutes, (int, float)) or not self.minutes > 0:
+            self.fail("minutes", f"must be a positive number, got {self.minutes!r}")
+        if not _is_int(self.seed):
+            self.fail("seed", f"must be a whole number, got {self.seed!r}")
+        if not _is_int(self.workers) or self.workers < 1:
+            self.fail("workers", f"must be a whole number of at least 1, got {self.workers!r}")
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+@dataclass
+class SynthReport(StageReport):
+    """One result per episode (``value``: ``bag``, ``truth`` paths and the stage ``timings``), in episode order."""
+
+    stage: ClassVar[str] = "synth"
+
+    @property
+    def paths(self) -> list[Path]:
+        """The recordings written, in episode order."""
+        return [Path(r.value["bag"]) for r in self.done]
+
+
+def run_synth(
+    out_dir: str | Path, options: SynthOptions, *, executor: Executor | None = None, progress: bool = True
+) -> SynthReport:
+    """Write ``options.episodes`` synthetic recordings into ``out_dir`` (one task per episode on the runner).
+
+    Episodes already in ``out_dir`` are never overwritten: the run is refused before anything is written.
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"output {out} exists and is not a directory; choose a new output directory")
+    for i in range(options.episodes):
+        name = _episode_name(i)
+        for p in (out / f"{name}.bag", out / name, out / f"{name}.truth"):
+            if p.exists():
+                raise UsageError(
+                    f"{p} exists already; write to a new output directory or delete the old episodes first"
+                )
+    out.mkdir(parents=True, exist_ok=True)
+    world = default_world()
+    world.save_json(out / "world.json")
+    seconds = options.minutes * 60.0
+    tasks = [
+        Task(
+            _episode_name(i),
+            _synth_task,
+            (str(out), i, options.minutes, options.seed, options.fmt),
+            weight=seconds,
+            reports_progress=True,
+        )
+        for i in range(options.episodes)
+    ]
+    report = SynthReport(dataset=out)
+    for outcome in run_tasks(
+        tasks,
+        executor or make_executor("local", options.workers),
+        desc="synth (recorded seconds)",
+        unit="s",
+        progress=progress,
+    ):
+        if outcome.error is not None:
+            report.results.append(EpisodeResult(outcome.key, "failed", str(outcome.error), outcome.seconds))
+        else:
+            report.results.append(EpisodeResult(outcome.key, "done", seconds=outcome.seconds, value=outcome.value))
+    order = {t.key: i for i, t in enumerate(tasks)}
+    report.results.sort(key=lambda r: order[r.episode_id])
+    report.summary = {
+        "episodes": len(report.done),
+        "failed": len(report.failed),
+        "minutes": options.minutes,
+        "fmt": options.fmt,
+        "seed": options.seed,
+    }
+    _plot_world(out, world)
+    return report
+
+
+def _synth_task(
+    out_dir: str, episode: int, minutes: float, seed: int, fmt: str, progress: ProgressFn | None = None
+) -> dict[str, Any]:
+    timings = Timings()
+    path = synthesize_episode(out_dir, episode, minutes, seed, fmt, progress=progress, timings=timings)
+    return {
+        "bag": str(path),
+        "truth": str(Path(out_dir) / f"{_episode_name(episode)}.truth"),
+        "timings": timings.as_dict(),
+    }
+
+
+def synthesize(
+    out_dir: str | Path,
+    episodes: int = 2,
+    minutes: float = 1.0,
+    seed: int = 0,
+    fmt: str = "ros1",
+    workers: int = 1,
+    progress: bool = True,
+) -> list[Path]:
+    """:func:`run_synth` in one call: the bag paths in episode order (a failed episode raises)."""
+    report = run_synth(
+        out_dir,
+        SynthOptions(episodes=episodes, minutes=minutes, seed=seed, fmt=fmt, workers=workers),
+        progress=progress,
+    )
+    report.raise_for_failures()
+    return report.paths
 
 
 @dataclass(frozen=True)
@@ -69,15 +190,15 @@ class SensorConfig:
     """Rates, stamp offsets (from the start of the episode) and camera/LiDAR models."""
 
     camera_fps: float = 3.0
-    theta_offset_s: float = 0.010
+    spherical_offset_s: float = 0.010
     fisheye_offset_s: float = 0.060
     scan_hz: float = 10.0
     scan_offset_s: float = 0.030
     bumper_hz: float = 10.0
     bumper_offset_s: float = 0.005
     cmd_offset_s: float = 0.002  # cmd_vel is sent at the 10 Hz controller ticks
-    theta_width: int = 960
-    theta_height: int = 480
+    spherical_width: int = 960
+    spherical_height: int = 480
     fisheye_width: int = 640
     fisheye_height: int = 480
     fisheye_f: float = 155.0
@@ -90,11 +211,37 @@ class SensorConfig:
     scan_range_max: float = 12.0
     scan_noise_sigma: float = 0.01
     scan_dropout: float = 0.002  # probability of a NaN return per beam
-    log_delay_s: tuple = (0.0005, 0.005)  # log time = stamp + uniform delay in this range
+    log_delay_s: tuple[float, float] = (0.0005, 0.005)  # log time = stamp + uniform delay in this range
     ar_max_distance: float = 4.0
     ar_max_view_angle_deg: float = 70.0
-    ar_sigma_pos: tuple = (0.008, 0.004)  # sigma = a + b * distance [m]
-    ar_sigma_rot_deg: tuple = (1.0, 0.3)  # sigma = a + b * distance [deg]
+    ar_sigma_pos: tuple[float, float] = (0.008, 0.004)  # sigma = a + b * distance [m]
+    ar_sigma_rot_deg: tuple[float, float] = (1.0, 0.3)  # sigma = a + b * distance [deg]
+
+
+def topics() -> dict[str, tuple[str, str]]:
+    """role -> (topic, message type) of a synthetic recording: the huron profile's first topic and type of each role."""
+    return dict(_profile_topics())
+
+
+@lru_cache(maxsize=1)
+def _profile_topics() -> tuple[tuple[str, tuple[str, str]], ...]:
+    from huron_data.readers import load_profile
+
+    profile = load_profile("huron")
+    missing = [r for r in ROLES if r not in profile.roles]
+    missing += [f"cameras.{c}.frame_id" for c in CAMERAS if "frame_id" not in profile.cameras.get(c, {})]
+    if missing:
+        raise ProfileError(f"profile huron lacks {', '.join(missing)}; restore schemas/profiles/huron.yaml")
+    return tuple((r, (profile.roles[r].topics[0], profile.roles[r].types[0])) for r in ROLES)
+
+
+@lru_cache(maxsize=1)
+def _camera_frames() -> dict[str, str]:
+    from huron_data.readers import load_profile
+
+    _profile_topics()  # checks the profile
+    cameras = load_profile("huron").cameras
+    return {c: str(cameras[c]["frame_id"]) for c in CAMERAS}
 
 
 def extrinsics() -> dict[str, np.ndarray]:
@@ -109,11 +256,14 @@ def _profile_extrinsics() -> dict[str, np.ndarray]:
     from huron_data.readers import load_profile
 
     tree = TransformTree(load_profile("huron").extrinsics)
-    out = {f"T_{parent}_{child}": tree.lookup(parent, child) for parent, child, _ in _TF_EDGES}
-    out["T_base_link_fisheye_optical"] = tree.lookup("base_link", "fisheye_optical")
-    missing = [k for k, v in out.items() if v is None]
+    pairs = [(parent, child) for parent, child, _ in _TF_EDGES] + [("base_link", "fisheye_optical")]
+    found = {f"T_{parent}_{child}": tree.lookup(parent, child) for parent, child in pairs}
+    out = {k: v for k, v in found.items() if v is not None}
+    missing = [k for k in found if k not in out]
     if missing:
-        raise ProfileError(f"profile huron lacks the extrinsics {', '.join(missing)}; restore schemas/profiles/huron.yaml")
+        raise ProfileError(
+            f"profile huron lacks the extrinsics {', '.join(missing)}; restore schemas/profiles/huron.yaml"
+        )
     return out
 
 
@@ -151,7 +301,9 @@ class _Sampler:
     def robot(self, t_s):
         k, w = self._idx(t_s)
         a, b = self.sim.pose[k], self.sim.pose[k + 1]
-        return np.array([a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1]), wrap_angle(a[2] + w * wrap_angle(b[2] - a[2]))])
+        return np.array(
+            [a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1]), wrap_angle(a[2] + w * wrap_angle(b[2] - a[2]))]
+        )
 
     def pedestrians(self, t_s):
         """List of (ped_id, x, y, vx, vy, heading, phase, standing) present at ``t_s``."""
@@ -175,8 +327,18 @@ class _Sampler:
                 if pid < 0 or np.isnan(s.ped_pos[j, i, 0]):
                     continue
                 p, v = s.ped_pos[j, i], s.ped_vel[j, i]
-                out.append((int(pid), p[0], p[1], v[0], v[1], s.ped_heading[j, i], s.ped_phase[j, i],
-                            bool(s.ped_standing[j, i])))
+                out.append(
+                    (
+                        int(pid),
+                        p[0],
+                        p[1],
+                        v[0],
+                        v[1],
+                        s.ped_heading[j, i],
+                        s.ped_phase[j, i],
+                        bool(s.ped_standing[j, i]),
+                    )
+                )
         return out
 
 
@@ -184,8 +346,20 @@ def _figures(sim: EpisodeSim, peds) -> list[Figure]:
     figs = []
     for pid, x, y, vx, vy, h, ph, _st in peds:
         a = sim.peds[pid]
-        figs.append(Figure(x=x, y=y, heading=h, phase=ph, height=a["height"], shirt=a["shirt"],
-                           trousers=a["trousers"], skin=a["skin"], hair=a["hair"], speed=float(np.hypot(vx, vy))))
+        figs.append(
+            Figure(
+                x=x,
+                y=y,
+                heading=h,
+                phase=ph,
+                height=a["height"],
+                shirt=a["shirt"],
+                trousers=a["trousers"],
+                skin=a["skin"],
+                hair=a["hair"],
+                speed=float(np.hypot(vx, vy)),
+            )
+        )
     return figs
 
 
@@ -210,17 +384,26 @@ class Timings:
         self.clock = perf_counter if clock == "wall" else process_time
         self.sim = self.render = self.jpeg = self.scan = self.bag = self.other = 0.0
 
-    def as_dict(self):
+    def as_dict(self) -> dict[str, float]:
         return dict(sim=self.sim, render=self.render, jpeg=self.jpeg, scan=self.scan, bag=self.bag, other=self.other)
 
 
-def synthesize_episode(out_dir, episode: int, minutes: float, seed: int, fmt: str = "ros1",
-                       params: SynthParams | None = None, sensors: SensorConfig | None = None,
-                       progress=None, timings: Timings | None = None) -> Path:
+def synthesize_episode(
+    out_dir: str | Path,
+    episode: int,
+    minutes: float,
+    seed: int,
+    fmt: str = "ros1",
+    params: SynthParams | None = None,
+    sensors: SensorConfig | None = None,
+    progress: ProgressFn | None = None,
+    timings: Timings | None = None,
+) -> Path:
     """Simulate and write one episode (bag + truth folder) atomically; returns the bag path.
 
-    OpenCV runs single-threaded meanwhile (restored afterwards): the per-frame work is small, so
-    threads would cost more CPU than they save, and ``synthesize(workers=N)`` runs N episodes at once.
+    ``progress`` is called with recorded seconds as they are written. OpenCV runs single-threaded
+    meanwhile (restored afterwards): the per-frame work is small, so threads would cost more CPU than
+    they save, and ``run_synth`` with ``workers=N`` runs N episodes at once.
     """
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
@@ -230,11 +413,18 @@ def synthesize_episode(out_dir, episode: int, minutes: float, seed: int, fmt: st
         cv2.setNumThreads(threads)
 
 
-def _synthesize_episode(out_dir, episode, minutes, seed, fmt, params, sensors, progress, timings) -> Path:
-    if fmt not in FORMATS:
-        raise UsageError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
-    if not minutes > 0:
-        raise UsageError(f"--minutes must be positive, got {minutes!r}")
+def _synthesize_episode(
+    out_dir: str | Path,
+    episode: int,
+    minutes: float,
+    seed: int,
+    fmt: str,
+    params: SynthParams | None,
+    sensors: SensorConfig | None,
+    progress: ProgressFn | None,
+    timings: Timings | None,
+) -> Path:
+    SynthOptions(minutes=minutes, seed=seed, fmt=fmt)  # the same checks as the stage's options
     params = params or SynthParams()
     sensors = sensors or SensorConfig()
     timings = timings if timings is not None else Timings()
@@ -245,7 +435,7 @@ def _synthesize_episode(out_dir, episode, minutes, seed, fmt, params, sensors, p
     truth_final = out_dir / f"{name}.truth"
     for p in (bag_final, truth_final):
         if p.exists():
-            raise UsageError(f"{p} exists already; write to a new -o directory or delete the old episode first")
+            raise UsageError(f"{p} exists already; write to a new output directory or delete the old episode first")
     stage = out_dir / f".partial_{name}"
     if stage.exists():
         shutil.rmtree(stage)
@@ -253,7 +443,9 @@ def _synthesize_episode(out_dir, episode, minutes, seed, fmt, params, sensors, p
 
     world = default_world()
     seqs = np.random.SeedSequence([int(seed), int(episode)]).spawn(8)
-    rng_sim, rng_ped, rng_odom, rng_scan, rng_ar, rng_delay, rng_misc, rng_bump = (np.random.default_rng(s) for s in seqs)
+    rng_sim, rng_ped, rng_odom, rng_scan, rng_ar, rng_delay, rng_misc, rng_bump = (
+        np.random.default_rng(s) for s in seqs
+    )
     busy = episode % 2 == 0
     lighting = _lighting(rng_misc)
     gain = tuple(lighting["gain_bgr"])
@@ -265,12 +457,28 @@ def _synthesize_episode(out_dir, episode, minutes, seed, fmt, params, sensors, p
     sampler = _Sampler(sim, params.dt)
     duration_s = minutes * 60.0
     ext = extrinsics()
-    theta = PanoramaRenderer(world, sensors.theta_width, sensors.theta_height)
-    fisheye = FisheyeCamera(world, sensors.fisheye_width, sensors.fisheye_height, sensors.fisheye_f,
-                            sensors.fisheye_cx, sensors.fisheye_cy, sensors.fisheye_fov_deg,
-                            pano_width=sensors.theta_width, pano_height=sensors.theta_height)
-    lidar = LaserScanner(world, sensors.scan_beams, -np.pi, sensors.scan_range_min, sensors.scan_range_max,
-                         sensors.scan_noise_sigma, sensors.scan_dropout)
+    role_topics, frames = topics(), _camera_frames()
+    spherical = PanoramaRenderer(world, sensors.spherical_width, sensors.spherical_height)
+    fisheye = FisheyeCamera(
+        world,
+        sensors.fisheye_width,
+        sensors.fisheye_height,
+        sensors.fisheye_f,
+        sensors.fisheye_cx,
+        sensors.fisheye_cy,
+        sensors.fisheye_fov_deg,
+        pano_width=sensors.spherical_width,
+        pano_height=sensors.spherical_height,
+    )
+    lidar = LaserScanner(
+        world,
+        sensors.scan_beams,
+        -np.pi,
+        sensors.scan_range_min,
+        sensors.scan_range_max,
+        sensors.scan_noise_sigma,
+        sensors.scan_dropout,
+    )
     floor_marks = [tuple(o) for o in sim.obstacles]
     jpeg_args = [cv2.IMWRITE_JPEG_QUALITY, int(sensors.jpeg_quality)]
 
@@ -280,8 +488,8 @@ def _synthesize_episode(out_dir, episode, minutes, seed, fmt, params, sensors, p
     # the event list: (stamp offset s, order, kind, index)
     events = []
     cam_period = 1.0 / sensors.camera_fps
-    n_cam = int(np.floor((duration_s - max(sensors.theta_offset_s, sensors.fisheye_offset_s)) / cam_period)) + 1
-    events += [(sensors.theta_offset_s + i * cam_period, 0, "theta", i) for i in range(n_cam)]
+    n_cam = int(np.floor((duration_s - max(sensors.spherical_offset_s, sensors.fisheye_offset_s)) / cam_period)) + 1
+    events += [(sensors.spherical_offset_s + i * cam_period, 0, "spherical", i) for i in range(n_cam)]
     events += [(sensors.fisheye_offset_s + i * cam_period, 1, "fisheye", i) for i in range(n_cam)]
     n_scan = int(np.floor((duration_s - sensors.scan_offset_s) * sensors.scan_hz)) + 1
     events += [(sensors.scan_offset_s + i / sensors.scan_hz, 2, "scan", i) for i in range(n_scan)]
@@ -296,90 +504,108 @@ def _synthesize_episode(out_dir, episode, minutes, seed, fmt, params, sensors, p
     bag_tmp = stage / bag_final.name
     truth_tmp = stage / truth_final.name
     truth_tmp.mkdir()
-    ped_rows = []
+    ped_rows: list[tuple] = []
     n_markers = [0]
-    heap = []
+    heap: list[tuple[int, int, str, bytes | memoryview]] = []
     counter = [0]
 
-    def push(topic_key, stamp_ns, data):
+    topic_of = {role: topic for role, (topic, _type) in role_topics.items()}
+
+    def push(role: str, stamp_ns: int, message: Any) -> None:
+        data = bag.serialize(topic_of[role], message)
         delay = int(rng_delay.uniform(*sensors.log_delay_s) * 1e9)
         counter[0] += 1
-        heapq.heappush(heap, (stamp_ns + delay, counter[0], TOPICS[topic_key][0], data))
+        heapq.heappush(heap, (stamp_ns + delay, counter[0], topic_of[role], data))
 
     with BagWriter(bag_tmp, fmt) as bag:
-        for key, (topic, msgtype) in TOPICS.items():
-            bag.add(topic, msgtype, latched=(key == "tf_static"))
+        for role, (topic, msgtype) in role_topics.items():
+            bag.add(topic, msgtype, latched=(role == "tf_static"))
         M = bag.msg
         # tf_static
         ts = []
         for parent, child, key in _TF_EDGES:
             T = ext[key]
             q = matrix_to_quat(T[:3, :3])
-            ts.append(M("geometry_msgs/msg/TransformStamped")(
-                header=bag.header("/tf_static", t_start_ns, parent), child_frame_id=child,
-                transform=M("geometry_msgs/msg/Transform")(
-                    translation=M("geometry_msgs/msg/Vector3")(x=T[0, 3], y=T[1, 3], z=T[2, 3]),
-                    rotation=M("geometry_msgs/msg/Quaternion")(x=q[0], y=q[1], z=q[2], w=q[3]))))
-        push("tf_static", t_start_ns, bag.serialize("/tf_static", M("tf2_msgs/msg/TFMessage")(transforms=ts)))
+            ts.append(
+                M("geometry_msgs/msg/TransformStamped")(
+                    header=bag.header(topic_of["tf_static"], t_start_ns, parent),
+                    child_frame_id=child,
+                    transform=M("geometry_msgs/msg/Transform")(
+                        translation=M("geometry_msgs/msg/Vector3")(x=T[0, 3], y=T[1, 3], z=T[2, 3]),
+                        rotation=M("geometry_msgs/msg/Quaternion")(x=q[0], y=q[1], z=q[2], w=q[3]),
+                    ),
+                )
+            )
+        push("tf_static", t_start_ns, M("tf2_msgs/msg/TFMessage")(transforms=ts))
         last_second = 0
         for t_s, _o, kind, i in events:
             stamp = ns(t_s)
             t0 = clock()
-            if kind in ("theta", "fisheye"):
+            if kind in CAMERAS:
                 rp = sampler.robot(t_s)
                 peds = sampler.pedestrians(t_s)
                 figs = _figures(sim, peds)
-                if kind == "theta":
+                if kind == "spherical":
                     for pid, x, y, vx, vy, h, _ph, st in peds:
                         a = sim.peds[pid]
-                        ped_rows.append((stamp, pid, x, y, vx, vy, h, "standing" if st else "walking", a["kind"], a["height"]))
-                    img = theta.render(rp[0], rp[1], 0.35, rp[2], figs, floor_marks, gain)
-                    frame = "theta_link"
+                        ped_rows.append(
+                            (stamp, pid, x, y, vx, vy, h, "standing" if st else "walking", a["kind"], a["height"])
+                        )
+                    img = spherical.render(rp[0], rp[1], 0.35, rp[2], figs, floor_marks, gain)
                 else:
                     c, s = np.cos(rp[2]), np.sin(rp[2])
                     img = fisheye.render(rp[0] + 0.10 * c, rp[1] + 0.10 * s, 0.30, rp[2], figs, floor_marks, gain)
-                    frame = "fisheye_optical"
                 t1 = clock()
                 timings.render += t1 - t0
                 ok, buf = cv2.imencode(".jpg", img, jpeg_args)
                 t2 = clock()
                 timings.jpeg += t2 - t1
-                topic = TOPICS[kind][0]
-                msg = M("sensor_msgs/msg/CompressedImage")(header=bag.header(topic, stamp, frame), format="jpeg",
-                                                           data=buf.reshape(-1))
-                push(kind, stamp, bag.serialize(topic, msg))
+                header = bag.header(topic_of[kind], stamp, frames[kind])
+                push(
+                    kind,
+                    stamp,
+                    M("sensor_msgs/msg/CompressedImage")(header=header, format="jpeg", data=buf.reshape(-1)),
+                )
                 if kind == "fisheye":
                     markers = _detect_tags(world, rp, peds, ext, sensors, rng_ar)
                     n_markers[0] += len(markers)
-                    push("ar", stamp, bag.serialize("/ar_pose_marker", _markers_msg(bag, stamp, markers)))
+                    push("ar_detections", stamp, _markers_msg(bag, topic_of["ar_detections"], stamp, markers))
                 timings.bag += clock() - t2
             elif kind == "scan":
                 rp = sampler.robot(t_s)
-                circles = [leg_circles(f) for f in _figures(sim, sampler.pedestrians(t_s))]
-                circles = np.vstack(circles) if circles else None
+                legs = [leg_circles(f) for f in _figures(sim, sampler.pedestrians(t_s))]
+                circles = np.vstack(legs) if legs else None
                 ranges = lidar.scan(rp[0], rp[1], rp[2], circles, rng_scan)
                 t1 = clock()
                 timings.scan += t1 - t0
                 msg = M("sensor_msgs/msg/LaserScan")(
-                    header=bag.header("/scan", stamp, "laser"), angle_min=float(lidar.angle_min),
+                    header=bag.header(topic_of["scan"], stamp, "laser"),
+                    angle_min=float(lidar.angle_min),
                     angle_max=float(lidar.angle_min + (lidar.beams - 1) * lidar.angle_increment),
-                    angle_increment=float(lidar.angle_increment), time_increment=0.0, scan_time=1.0 / sensors.scan_hz,
-                    range_min=lidar.range_min, range_max=lidar.range_max, ranges=ranges,
-                    intensities=np.zeros(0, dtype=np.float32))
-                push("scan", stamp, bag.serialize("/scan", msg))
+                    angle_increment=float(lidar.angle_increment),
+                    time_increment=0.0,
+                    scan_time=1.0 / sensors.scan_hz,
+                    range_min=lidar.range_min,
+                    range_max=lidar.range_max,
+                    ranges=ranges,
+                    intensities=np.zeros(0, dtype=np.float32),
+                )
+                push("scan", stamp, msg)
                 timings.bag += clock() - t1
             elif kind == "odometry":
-                push("odometry", stamp, bag.serialize("/odometry", _odom_msg(bag, stamp, sim, i)))
+                push("odometry", stamp, _odom_msg(bag, topic_of["odometry"], stamp, sim, i))
                 timings.bag += clock() - t0
             elif kind == "bumper":
                 k = min(int(round(t_s / params.dt)), len(sim.t_s) - 1)
-                push("bumper", stamp, bag.serialize("/bumper", _bumper_msg(bag, stamp, world, sim, k, params, rng_bump)))
+                push("bumper", stamp, _bumper_msg(bag, topic_of["bumper"], stamp, world, sim, k, params, rng_bump))
                 timings.bag += clock() - t0
             else:
                 v_cmd, w_cmd = sim.cmd[i]
                 V3 = M("geometry_msgs/msg/Vector3")
-                msg = M("geometry_msgs/msg/Twist")(linear=V3(x=float(v_cmd), y=0.0, z=0.0), angular=V3(x=0.0, y=0.0, z=float(w_cmd)))
-                push("cmd_vel", stamp, bag.serialize("/cmd_vel", msg))
+                msg = M("geometry_msgs/msg/Twist")(
+                    linear=V3(x=float(v_cmd), y=0.0, z=0.0), angular=V3(x=0.0, y=0.0, z=float(w_cmd))
+                )
+                push("cmd_vel", stamp, msg)
                 timings.bag += clock() - t0
             t0 = clock()
             while heap and heap[0][0] <= stamp:
@@ -398,8 +624,22 @@ def _synthesize_episode(out_dir, episode, minutes, seed, fmt, params, sensors, p
         progress(duration_s - last_second)
 
     t0 = clock()
-    _write_truth(truth_tmp, world, sim, params, sensors, seed, episode, minutes, fmt, lighting, t_start_ns,
-                 n_odom, ped_rows, n_markers[0])
+    _write_truth(
+        truth_tmp,
+        world,
+        sim,
+        params,
+        sensors,
+        seed,
+        episode,
+        minutes,
+        fmt,
+        lighting,
+        t_start_ns,
+        n_odom,
+        ped_rows,
+        n_markers[0],
+    )
     os.replace(truth_tmp, truth_final)
     os.replace(bag_tmp, bag_final)
     shutil.rmtree(stage)
@@ -407,7 +647,7 @@ def _synthesize_episode(out_dir, episode, minutes, seed, fmt, params, sensors, p
     return bag_final
 
 
-def _odom_msg(bag: BagWriter, stamp, sim: EpisodeSim, k):
+def _odom_msg(bag: BagWriter, topic: str, stamp: int, sim: EpisodeSim, k: int) -> Any:
     M = bag.msg
     x, y, yaw = sim.odom_pose[k]
     vm, wm = sim.odom_twist[k]
@@ -418,20 +658,37 @@ def _odom_msg(bag: BagWriter, stamp, sim: EpisodeSim, k):
     tcov[[0, 7, 14, 21, 28, 35]] = [1e-3, 1e-3, 1e6, 1e6, 1e6, 1e-2]
     V3 = M("geometry_msgs/msg/Vector3")
     return M("nav_msgs/msg/Odometry")(
-        header=bag.header("/odometry", stamp, "odom"), child_frame_id="base_link",
+        header=bag.header(topic, stamp, "odom"),
+        child_frame_id="base_link",
         pose=M("geometry_msgs/msg/PoseWithCovariance")(
-            pose=M("geometry_msgs/msg/Pose")(position=M("geometry_msgs/msg/Point")(x=float(x), y=float(y), z=0.0),
-                                             orientation=M("geometry_msgs/msg/Quaternion")(x=0.0, y=0.0, z=float(q[2]), w=float(q[3]))),
-            covariance=cov),
+            pose=M("geometry_msgs/msg/Pose")(
+                position=M("geometry_msgs/msg/Point")(x=float(x), y=float(y), z=0.0),
+                orientation=M("geometry_msgs/msg/Quaternion")(x=0.0, y=0.0, z=float(q[2]), w=float(q[3])),
+            ),
+            covariance=cov,
+        ),
         twist=M("geometry_msgs/msg/TwistWithCovariance")(
-            twist=M("geometry_msgs/msg/Twist")(linear=V3(x=float(vm), y=0.0, z=0.0), angular=V3(x=0.0, y=0.0, z=float(wm))),
-            covariance=tcov))
+            twist=M("geometry_msgs/msg/Twist")(
+                linear=V3(x=float(vm), y=0.0, z=0.0), angular=V3(x=0.0, y=0.0, z=float(wm))
+            ),
+            covariance=tcov,
+        ),
+    )
 
 
 _LIGHT_BEARINGS = np.radians([60.0, 30.0, 10.0, -10.0, -30.0, -60.0])  # left ... right
 
 
-def _bumper_msg(bag: BagWriter, stamp, world: World, sim: EpisodeSim, k, params: SynthParams, rng):
+def _bumper_msg(
+    bag: BagWriter,
+    topic: str,
+    stamp: int,
+    world: World,
+    sim: EpisodeSim,
+    k: int,
+    params: SynthParams,
+    rng: np.random.Generator,
+) -> Any:
     x, y, yaw = sim.pose[k]
     a = yaw + _LIGHT_BEARINGS
     dirs = np.stack([np.cos(a), np.sin(a)], axis=1)
@@ -439,7 +696,7 @@ def _bumper_msg(bag: BagWriter, stamp, world: World, sim: EpisodeSim, k, params:
     if len(sim.obstacles):
         rel = sim.obstacles[:, :2] - np.array([x, y])
         proj = dirs @ rel.T
-        perp2 = (rel ** 2).sum(1)[None] - proj ** 2
+        perp2 = (rel**2).sum(1)[None] - proj**2
         r2 = (sim.obstacles[:, 2] ** 2)[None]
         t = np.where((perp2 < r2) & (proj > 0), proj - np.sqrt(np.maximum(r2 - perp2, 0)), np.inf)
         dist = np.minimum(dist, t.min(axis=1))
@@ -449,11 +706,22 @@ def _bumper_msg(bag: BagWriter, stamp, world: World, sim: EpisodeSim, k, params:
     sig = [int(v) for v in signal]
     left, right = (bool(b) for b in sim.bumper[k])
     return bag.msg("ca_msgs/msg/Bumper")(
-        header=bag.header("/bumper", stamp, "base_link"), is_left_pressed=left, is_right_pressed=right,
-        is_light_left=bool(seen[0]), is_light_front_left=bool(seen[1]), is_light_center_left=bool(seen[2]),
-        is_light_center_right=bool(seen[3]), is_light_front_right=bool(seen[4]), is_light_right=bool(seen[5]),
-        light_signal_left=sig[0], light_signal_front_left=sig[1], light_signal_center_left=sig[2],
-        light_signal_center_right=sig[3], light_signal_front_right=sig[4], light_signal_right=sig[5])
+        header=bag.header(topic, stamp, "base_link"),
+        is_left_pressed=left,
+        is_right_pressed=right,
+        is_light_left=bool(seen[0]),
+        is_light_front_left=bool(seen[1]),
+        is_light_center_left=bool(seen[2]),
+        is_light_center_right=bool(seen[3]),
+        is_light_front_right=bool(seen[4]),
+        is_light_right=bool(seen[5]),
+        light_signal_left=sig[0],
+        light_signal_front_left=sig[1],
+        light_signal_center_left=sig[2],
+        light_signal_center_right=sig[3],
+        light_signal_front_right=sig[4],
+        light_signal_right=sig[5],
+    )
 
 
 def T_world_fisheye_optical(robot_pose, ext=None) -> np.ndarray:
@@ -513,65 +781,125 @@ def _detect_tags(world, robot_pose, peds, ext, sensors: SensorConfig, rng):
     return out
 
 
-def _markers_msg(bag: BagWriter, stamp, markers):
+def _markers_msg(bag: BagWriter, topic: str, stamp: int, markers: list) -> Any:
     M = bag.msg
+    frame = _camera_frames()["fisheye"]  # the detector reports poses in the fisheye optical frame
     items = []
     for tag_id, pos, q, conf in markers:
         pose = M("geometry_msgs/msg/PoseStamped")(
-            header=bag.header("/ar_pose_marker#pose", stamp, "fisheye_optical"),
+            header=bag.header(f"{topic}#pose", stamp, frame),
             pose=M("geometry_msgs/msg/Pose")(
                 position=M("geometry_msgs/msg/Point")(x=float(pos[0]), y=float(pos[1]), z=float(pos[2])),
-                orientation=M("geometry_msgs/msg/Quaternion")(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))))
-        items.append(M("ar_track_alvar_msgs/msg/AlvarMarker")(
-            header=bag.header("/ar_pose_marker#marker", stamp, "fisheye_optical"), id=int(tag_id), confidence=int(conf), pose=pose))
-    return M("ar_track_alvar_msgs/msg/AlvarMarkers")(header=bag.header("/ar_pose_marker", stamp, "fisheye_optical"), markers=items)
+                orientation=M("geometry_msgs/msg/Quaternion")(
+                    x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])
+                ),
+            ),
+        )
+        items.append(
+            M("ar_track_alvar_msgs/msg/AlvarMarker")(
+                header=bag.header(f"{topic}#marker", stamp, frame), id=int(tag_id), confidence=int(conf), pose=pose
+            )
+        )
+    return M("ar_track_alvar_msgs/msg/AlvarMarkers")(header=bag.header(topic, stamp, frame), markers=items)
 
 
-def camera_models(sensors: SensorConfig | None = None) -> dict:
+def camera_models(sensors: SensorConfig | None = None) -> dict[str, dict[str, Any]]:
+    """The camera and LiDAR models of the synthetic robot, as ``truth.json`` records them."""
     s = sensors or SensorConfig()
+    frames = _camera_frames()
     return {
-        "theta": {"model": "equirectangular", "width": s.theta_width, "height": s.theta_height, "frame_id": "theta_link",
-                  "bearing": "phi = (W/2 - u) * 2*pi/W, CCW from +x of theta_link, u the integer column index (pixel centre)",
-                  "elevation": "el = (H/2 - v) * pi/H, v the integer row index (pixel centre)"},
-        "fisheye": {"model": "equidistant", "width": s.fisheye_width, "height": s.fisheye_height, "f": s.fisheye_f,
-                    "cx": s.fisheye_cx, "cy": s.fisheye_cy, "fov_deg": s.fisheye_fov_deg, "frame_id": "fisheye_optical",
-                    "projection": "r = f * theta, r = |(x - cx, y - cy)| in px with integer pixel centres; "
-                                  "theta from the optical z axis; (x - cx, y - cy) parallel to (X, Y) of the ray"},
-        "laser": {"beams": s.scan_beams, "angle_min": -np.pi, "angle_increment": 2 * np.pi / s.scan_beams,
-                  "range_min": s.scan_range_min, "range_max": s.scan_range_max, "noise_sigma": s.scan_noise_sigma,
-                  "dropout": "NaN", "dropout_probability": s.scan_dropout, "beyond_range": "inf"},
+        "spherical": {
+            "model": "equirectangular",
+            "width": s.spherical_width,
+            "height": s.spherical_height,
+            "frame_id": frames["spherical"],
+            "bearing": f"phi = (W/2 - u) * 2*pi/W, CCW from +x of {frames['spherical']}, "
+            "u the integer column index (pixel centre)",
+            "elevation": "el = (H/2 - v) * pi/H, v the integer row index (pixel centre)",
+        },
+        "fisheye": {
+            "model": "equidistant",
+            "width": s.fisheye_width,
+            "height": s.fisheye_height,
+            "f": s.fisheye_f,
+            "cx": s.fisheye_cx,
+            "cy": s.fisheye_cy,
+            "fov_deg": s.fisheye_fov_deg,
+            "frame_id": frames["fisheye"],
+            "projection": "r = f * theta, r = |(x - cx, y - cy)| in px with integer pixel centres; "
+            "theta from the optical z axis; (x - cx, y - cy) parallel to (X, Y) of the ray",
+        },
+        "laser": {
+            "beams": s.scan_beams,
+            "angle_min": -np.pi,
+            "angle_increment": 2 * np.pi / s.scan_beams,
+            "range_min": s.scan_range_min,
+            "range_max": s.scan_range_max,
+            "noise_sigma": s.scan_noise_sigma,
+            "dropout": "NaN",
+            "dropout_probability": s.scan_dropout,
+            "beyond_range": "inf",
+        },
     }
 
 
-def _write_truth(dst: Path, world: World, sim: EpisodeSim, params, sensors, seed, episode, minutes, fmt,
-                 lighting, t_start_ns, n_odom, ped_rows, n_markers):
+def _write_truth(
+    dst: Path,
+    world: World,
+    sim: EpisodeSim,
+    params: SynthParams,
+    sensors: SensorConfig,
+    seed: int,
+    episode: int,
+    minutes: float,
+    fmt: str,
+    lighting: dict[str, Any],
+    t_start_ns: int,
+    n_odom: int,
+    ped_rows: list[tuple],
+    n_markers: int,
+) -> None:
     t_ns = np.array([t_start_ns + int(round(k * params.dt * 1e9)) for k in range(n_odom)], dtype=np.int64)
-    robot = pa.table({
-        "t_ns": pa.array(t_ns, pa.int64()),
-        "x": pa.array(sim.pose[:n_odom, 0], pa.float64()),
-        "y": pa.array(sim.pose[:n_odom, 1], pa.float64()),
-        "yaw": pa.array(sim.pose[:n_odom, 2], pa.float64()),
-        "v": pa.array(sim.v[:n_odom], pa.float64()),
-        "omega": pa.array(sim.omega[:n_odom], pa.float64()),
-        "bumper": pa.array(sim.bumper[:n_odom].any(axis=1), pa.bool_()),
-        "bumper_left": pa.array(sim.bumper[:n_odom, 0], pa.bool_()),
-        "bumper_right": pa.array(sim.bumper[:n_odom, 1], pa.bool_()),
-        "mode": pa.array([MODES[m] for m in sim.mode[:n_odom]], pa.string()),
-    })
-    cols = list(zip(*ped_rows)) if ped_rows else [[] for _ in range(10)]
-    peds = pa.table({
-        "t_ns": pa.array(cols[0], pa.int64()), "ped_id": pa.array(cols[1], pa.int32()),
-        "x": pa.array(cols[2], pa.float64()), "y": pa.array(cols[3], pa.float64()),
-        "vx": pa.array(cols[4], pa.float64()), "vy": pa.array(cols[5], pa.float64()),
-        "heading": pa.array(cols[6], pa.float64()), "state": pa.array(cols[7], pa.string()),
-        "kind": pa.array(cols[8], pa.string()), "height": pa.array(cols[9], pa.float64()),
-    })
-    tags = pa.table({
-        "tag_id": pa.array([t.tag_id for t in world.tags], pa.int32()),
-        **{k: pa.array([float(t.position[i]) for t in world.tags], pa.float64()) for i, k in enumerate("xyz")},
-        **{k: pa.array([float(t.quat[i]) for t in world.tags], pa.float64()) for i, k in enumerate(("qx", "qy", "qz", "qw"))},
-        "size": pa.array([t.size for t in world.tags], pa.float64()),
-    })
+    robot = pa.table(
+        {
+            "t_ns": pa.array(t_ns, pa.int64()),
+            "x": pa.array(sim.pose[:n_odom, 0], pa.float64()),
+            "y": pa.array(sim.pose[:n_odom, 1], pa.float64()),
+            "yaw": pa.array(sim.pose[:n_odom, 2], pa.float64()),
+            "v": pa.array(sim.v[:n_odom], pa.float64()),
+            "omega": pa.array(sim.omega[:n_odom], pa.float64()),
+            "bumper": pa.array(sim.bumper[:n_odom].any(axis=1), pa.bool_()),
+            "bumper_left": pa.array(sim.bumper[:n_odom, 0], pa.bool_()),
+            "bumper_right": pa.array(sim.bumper[:n_odom, 1], pa.bool_()),
+            "mode": pa.array([MODES[m] for m in sim.mode[:n_odom]], pa.string()),
+        }
+    )
+    cols: list[Sequence[Any]] = list(zip(*ped_rows)) if ped_rows else [[] for _ in range(10)]
+    peds = pa.table(
+        {
+            "t_ns": pa.array(cols[0], pa.int64()),
+            "ped_id": pa.array(cols[1], pa.int32()),
+            "x": pa.array(cols[2], pa.float64()),
+            "y": pa.array(cols[3], pa.float64()),
+            "vx": pa.array(cols[4], pa.float64()),
+            "vy": pa.array(cols[5], pa.float64()),
+            "heading": pa.array(cols[6], pa.float64()),
+            "state": pa.array(cols[7], pa.string()),
+            "kind": pa.array(cols[8], pa.string()),
+            "height": pa.array(cols[9], pa.float64()),
+        }
+    )
+    tags = pa.table(
+        {
+            "tag_id": pa.array([t.tag_id for t in world.tags], pa.int32()),
+            **{k: pa.array([float(t.position[i]) for t in world.tags], pa.float64()) for i, k in enumerate("xyz")},
+            **{
+                k: pa.array([float(t.quat[i]) for t in world.tags], pa.float64())
+                for i, k in enumerate(("qx", "qy", "qz", "qw"))
+            },
+            "size": pa.array([t.size for t in world.tags], pa.float64()),
+        }
+    )
     for table, name in ((robot, "truth_robot"), (peds, "truth_pedestrians"), (tags, "truth_tags")):
         check_table(table, name, where=str(dst.name))
     pq.write_table(robot, dst / "robot.parquet")
@@ -580,109 +908,80 @@ def _write_truth(dst: Path, world: World, sim: EpisodeSim, params, sensors, seed
     x, y, yaw = sim.T_world_odom
     ext = extrinsics()
     doc = {
-        "format_version": FORMAT_VERSION,
-        "episode": episode, "seed": seed, "minutes": minutes, "bag_format": fmt,
-        "t_start_ns": t_start_ns, "busy": bool(sim.busy), "lighting": lighting,
-        "T_world_odom": {"x": float(x), "y": float(y), "yaw": float(yaw), "matrix": se2_to_se3(sim.T_world_odom).tolist()},
+        **SYNTH_TRUTH.stamp(),
+        "episode": episode,
+        "seed": seed,
+        "minutes": minutes,
+        "bag_format": fmt,
+        "t_start_ns": t_start_ns,
+        "busy": bool(sim.busy),
+        "lighting": lighting,
+        "T_world_odom": {
+            "x": float(x),
+            "y": float(y),
+            "yaw": float(yaw),
+            "matrix": se2_to_se3(sim.T_world_odom).tolist(),
+        },
         "odometry_drift": sim.odom_drift,
-        "low_obstacles": [{"x": float(o[0]), "y": float(o[1]), "radius": float(o[2]), "height": params.obstacle_height}
-                          for o in sim.obstacles],
-        "pedestrians": {str(k): {"kind": v["kind"], "height": v["height"], "desired_speed": v["desired_speed"]}
-                        for k, v in sim.peds.items()},
-        "counts": {"pedestrians": len(sim.peds), "bumps": int(np.sum(np.diff(sim.bumper[:n_odom].any(1).astype(int)) == 1)),
-                   "ar_detections": n_markers},
-        "parameters": {"sim": params.to_json(), "sensors": sensors.__dict__},
+        "low_obstacles": [
+            {"x": float(o[0]), "y": float(o[1]), "radius": float(o[2]), "height": params.obstacle_height}
+            for o in sim.obstacles
+        ],
+        "pedestrians": {
+            str(k): {"kind": v["kind"], "height": v["height"], "desired_speed": v["desired_speed"]}
+            for k, v in sim.peds.items()
+        },
+        "counts": {
+            "pedestrians": len(sim.peds),
+            "bumps": int(np.sum(np.diff(sim.bumper[:n_odom].any(1).astype(int)) == 1)),
+            "ar_detections": n_markers,
+        },
+        "parameters": {"sim": params.to_json(), "sensors": asdict(sensors)},
         "camera_models": camera_models(sensors),
         "extrinsics": {k: v.round(12).tolist() for k, v in ext.items()},
-        "topics": {k: {"topic": v[0], "type": v[1]} for k, v in TOPICS.items()},
-        "rates_hz": {"theta": sensors.camera_fps, "fisheye": sensors.camera_fps, "ar": sensors.camera_fps,
-                     "scan": sensors.scan_hz, "odometry": 1.0 / params.dt, "bumper": sensors.bumper_hz,
-                     "cmd_vel": 1.0 / (2 * params.dt)},
-        "truth_times": {"robot": "odometry header stamps", "pedestrians": "theta camera header stamps"},
+        "topics": {role: {"topic": topic, "type": msgtype} for role, (topic, msgtype) in topics().items()},
+        "rates_hz": {
+            "spherical": sensors.camera_fps,
+            "fisheye": sensors.camera_fps,
+            "ar_detections": sensors.camera_fps,
+            "scan": sensors.scan_hz,
+            "odometry": 1.0 / params.dt,
+            "bumper": sensors.bumper_hz,
+            "cmd_vel": 1.0 / (2 * params.dt),
+        },
+        "truth_times": {"robot": "odometry header stamps", "pedestrians": "spherical camera header stamps"},
         "world": "../world.json",
     }
     with open(dst / "truth.json", "w") as fh:
         json.dump(doc, fh, indent=1, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
 
 
-def load_truth(episode_truth_dir) -> dict:
-    """Ground truth of one episode: ``{"robot", "pedestrians", "tags": pyarrow.Table, "truth": dict}``."""
+def load_truth(episode_truth_dir: str | Path) -> dict[str, Any]:
+    """Ground truth of one episode: ``{"robot", "pedestrians", "tags": pyarrow.Table, "truth": dict}``.
+
+    The tables are checked against their declarations and ``truth.json`` against :data:`SYNTH_TRUTH`.
+    """
     d = Path(episode_truth_dir)
     need = ["robot.parquet", "pedestrians.parquet", "tags.parquet", "truth.json"]
     missing = [n for n in need if not (d / n).is_file()]
     if missing:
-        raise UsageError(f"{d} is not a synthetic ground-truth folder (missing {', '.join(missing)}); "
-                         "pass an OUT/episode_XXX.truth directory written by `huron-data synth`")
-    with open(d / "truth.json") as fh:
-        doc = json.load(fh)
-    if doc.get("format_version") != FORMAT_VERSION:
-        raise UsageError(f"{d / 'truth.json'} has format_version {doc.get('format_version')!r}, "
-                         f"this huron-data reads {FORMAT_VERSION}; regenerate it with `huron-data synth`")
-    out = {"truth": doc}
+        raise UsageError(
+            f"{d} is not a synthetic ground-truth folder (missing {', '.join(missing)}); "
+            "pass an OUT/episode_XXX.truth directory written by `huron-data synth`"
+        )
+    try:
+        doc = json.loads((d / "truth.json").read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise DatasetError(
+            f"{d / 'truth.json'} is not valid JSON ({err}); regenerate it with `huron-data synth`"
+        ) from err
+    SYNTH_TRUTH.check(doc, d / "truth.json")
+    out: dict[str, Any] = {"truth": doc}
     for stem, name in (("robot", "truth_robot"), ("pedestrians", "truth_pedestrians"), ("tags", "truth_tags")):
         table = pq.read_table(d / f"{stem}.parquet")
         check_table(table, name, where=str(d / f"{stem}.parquet"))
         out[stem] = table
     return out
-
-
-def _run_one(args):
-    out_dir, episode, minutes, seed, fmt, queue = args
-    cb = (lambda n: queue.put(n)) if queue is not None else None
-    timings = Timings()
-    path = synthesize_episode(out_dir, episode, minutes, seed, fmt, progress=cb, timings=timings)
-    return path, timings.as_dict()
-
-
-def synthesize(out_dir, episodes=2, minutes=1.0, seed=0, fmt="ros1", workers=1, progress=True) -> list[Path]:
-    """Write ``episodes`` synthetic recordings of ``minutes`` each into ``out_dir``; returns the bag paths."""
-    if fmt not in FORMATS:
-        raise UsageError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
-    if int(episodes) < 1:
-        raise UsageError(f"--episodes must be at least 1, got {episodes!r}")
-    if not minutes > 0:
-        raise UsageError(f"--minutes must be positive, got {minutes!r}")
-    if int(workers) < 1:
-        raise UsageError(f"--workers must be at least 1, got {workers!r}")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    for i in range(int(episodes)):
-        name = _episode_name(i)
-        for p in (out / f"{name}.bag", out / name, out / f"{name}.truth"):
-            if p.exists():
-                raise UsageError(f"{p} exists already; write to a new -o directory or delete the old episodes first")
-    world = default_world()
-    world.save_json(out / "world.json")
-    from tqdm import tqdm
-
-    bar = tqdm(total=episodes * minutes * 60.0, unit="s", desc="synth (recorded seconds)", disable=not progress,
-               bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s [{elapsed}<{remaining}]")
-    paths: list[Path] = []
-    if int(workers) == 1 or int(episodes) == 1:
-        for i in range(int(episodes)):
-            paths.append(synthesize_episode(out, i, minutes, seed, fmt, progress=bar.update))
-    else:
-        import multiprocessing as mp
-
-        with mp.Manager() as manager:
-            queue = manager.Queue()
-            with ProcessPoolExecutor(max_workers=min(int(workers), int(episodes)), mp_context=multiprocessing.get_context("spawn")) as pool:
-                futures = [pool.submit(_run_one, (out, i, minutes, seed, fmt, queue)) for i in range(int(episodes))]
-                pending = set(futures)
-                while pending:
-                    while not queue.empty():
-                        bar.update(queue.get())
-                    pending = {f for f in pending if not f.done()}
-                    if pending:
-                        import time
-
-                        time.sleep(0.1)
-                while not queue.empty():
-                    bar.update(queue.get())
-                paths = [f.result()[0] for f in futures]
-    bar.close()
-    _plot_world(out, world)
-    return paths
 
 
 def _plot_world(out: Path, world: World) -> None:
@@ -692,7 +991,7 @@ def _plot_world(out: Path, world: World) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(11, 7))
-    for (a, b) in world.walls:
+    for a, b in world.walls:
         ax.plot([a[0], b[0]], [a[1], b[1]], color="0.2", lw=2)
     r = np.vstack([world.route, world.route[:1]])
     ax.plot(r[:, 0], r[:, 1], "--", color="tab:blue", lw=1, label="route (counter-clockwise)")
@@ -712,8 +1011,14 @@ def _plot_world(out: Path, world: World) -> None:
             ts = ped["t_ns"].to_numpy()
             mid = np.unique(ts)[len(np.unique(ts)) // 2]
             sel = ts == mid
-            ax.plot(ped["x"].to_numpy()[sel], ped["y"].to_numpy()[sel], "o", color="tab:green", ms=5,
-                    label="pedestrians (episode 0, mid-episode snapshot)")
+            ax.plot(
+                ped["x"].to_numpy()[sel],
+                ped["y"].to_numpy()[sel],
+                "o",
+                color="tab:green",
+                ms=5,
+                label="pedestrians (episode 0, mid-episode snapshot)",
+            )
             k = int(np.argmin(np.abs(rb["t_ns"].to_numpy() - mid)))
             ax.plot(rb["x"].to_numpy()[k], rb["y"].to_numpy()[k], "^", color="tab:red", ms=9)
     ax.set_aspect("equal")

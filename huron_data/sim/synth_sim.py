@@ -18,8 +18,18 @@ from huron_data.sim.world import World, route_point, segment_distance
 MODES = ("follow", "pressed", "backup", "rotate")
 KINDS = ("oncoming", "same_direction", "crossing", "standing")
 
-_SHIRTS = [(0.20, 0.20, 0.75), (0.70, 0.35, 0.15), (0.25, 0.60, 0.25), (0.85, 0.85, 0.85), (0.15, 0.15, 0.15),
-           (0.20, 0.65, 0.85), (0.55, 0.25, 0.55), (0.30, 0.45, 0.65), (0.60, 0.60, 0.20), (0.35, 0.20, 0.10)]
+_SHIRTS = [
+    (0.20, 0.20, 0.75),
+    (0.70, 0.35, 0.15),
+    (0.25, 0.60, 0.25),
+    (0.85, 0.85, 0.85),
+    (0.15, 0.15, 0.15),
+    (0.20, 0.65, 0.85),
+    (0.55, 0.25, 0.55),
+    (0.30, 0.45, 0.65),
+    (0.60, 0.60, 0.20),
+    (0.35, 0.20, 0.10),
+]
 _TROUSERS = [(0.45, 0.30, 0.15), (0.12, 0.12, 0.14), (0.40, 0.50, 0.55), (0.30, 0.30, 0.32), (0.55, 0.40, 0.25)]
 _SKIN = [(0.62, 0.72, 0.88), (0.48, 0.60, 0.78), (0.35, 0.45, 0.62), (0.22, 0.30, 0.45)]
 _HAIR = [(0.05, 0.05, 0.06), (0.10, 0.18, 0.30), (0.45, 0.60, 0.75), (0.35, 0.35, 0.38)]
@@ -115,8 +125,9 @@ def _clear_of_walls(world: World, pts, margin=0.35) -> bool:
     return all(segment_distance(p, world.walls).min() > margin for p in np.atleast_2d(pts))
 
 
-def simulate_episode(world: World, minutes: float, rng_sim, rng_ped, rng_odom, params: SynthParams,
-                     busy: bool) -> EpisodeSim:
+def simulate_episode(
+    world: World, minutes: float, rng_sim, rng_ped, rng_odom, params: SynthParams, busy: bool
+) -> EpisodeSim:
     """Run the robot and the pedestrians for ``minutes`` (plus one second of margin)."""
     P = params
     dt = P.dt
@@ -128,13 +139,14 @@ def simulate_episode(world: World, minutes: float, rng_sim, rng_ped, rng_odom, p
     p0, h0 = route_point(world.route, s_start)
     pose = np.array([p0[0], p0[1], h0])
     n_obs = max(1, int(round(P.obstacles_per_lap * max(1.0, minutes * 60 * P.v_max / L))))
-    obs = []
+    obs: list[list[float]] = []
     while len(obs) < n_obs:
         s_o = s_start + rng_sim.uniform(8.0, max(10.0, min(L, minutes * 60 * P.v_max)))
         po, ho = route_point(world.route, s_o)
         lat = rng_sim.uniform(-0.15, 0.15)
         c = po + lat * np.array([-np.sin(ho), np.cos(ho)])
-        obs.append([c[0], c[1], rng_sim.uniform(*P.obstacle_radius)]) if _clear_of_walls(world, c, 0.6) else None
+        if _clear_of_walls(world, c, 0.6):
+            obs.append([c[0], c[1], rng_sim.uniform(*P.obstacle_radius)])
     obstacles = np.asarray(obs, dtype=float)
 
     n_slots = P.busy_max if busy else P.quiet_max
@@ -211,8 +223,12 @@ def simulate_episode(world: World, minutes: float, rng_sim, rng_ped, rng_odom, p
         vel[i] = 0.0 if kind == "standing" else speed * 0.8 * np.array([np.cos(heading[i]), np.sin(heading[i])])
         phase[i] = rng_ped.uniform(0, 2 * np.pi)
         peds[pid] = {
-            "kind": kind, "height": float(rng_ped.uniform(*P.ped_height)), "desired_speed": speed,
-            "shirt": tuple(np.clip(np.asarray(_SHIRTS[rng_ped.integers(len(_SHIRTS))]) * rng_ped.uniform(0.8, 1.15), 0, 1)),
+            "kind": kind,
+            "height": float(rng_ped.uniform(*P.ped_height)),
+            "desired_speed": speed,
+            "shirt": tuple(
+                np.clip(np.asarray(_SHIRTS[rng_ped.integers(len(_SHIRTS))]) * rng_ped.uniform(0.8, 1.15), 0, 1)
+            ),
             "trousers": _TROUSERS[rng_ped.integers(len(_TROUSERS))],
             "skin": _SKIN[rng_ped.integers(len(_SKIN))],
             "hair": _HAIR[rng_ped.integers(len(_HAIR))],
@@ -230,7 +246,7 @@ def simulate_episode(world: World, minutes: float, rng_sim, rng_ped, rng_odom, p
     cmd_v = cmd_w = 0.0
     mode = 0
     mode_t = 0.0
-    mode_ref = None
+    mode_ref = pose.copy()  # the pose a rescue manoeuvre started from
     contact_side = 0.0
     bump_hold = (False, False)
     lateral = 0.0
@@ -250,7 +266,9 @@ def simulate_episode(world: World, minutes: float, rng_sim, rng_ped, rng_odom, p
         t = k * dt
         # controller at 10 Hz
         if k % 2 == 0:
-            lateral += (-lateral / P.lateral_tau) * 0.1 + P.lateral_sigma * np.sqrt(2 * 0.1 / P.lateral_tau) * rng_sim.normal()
+            lateral += (-lateral / P.lateral_tau) * 0.1 + P.lateral_sigma * np.sqrt(
+                2 * 0.1 / P.lateral_tau
+            ) * rng_sim.normal()
             if MODES[mode] == "follow":
                 s_r = world.route_project(pose[:2])
                 off = lateral + (avoid if travelled < avoid_until else 0.0)
@@ -267,7 +285,9 @@ def simulate_episode(world: World, minutes: float, rng_sim, rng_ped, rng_odom, p
                     front = (fx > 0) & (fx < P.slow_range) & (np.abs(fy) < P.corridor_half_width)
                     if front.any():
                         dmin = fx[front].min()
-                        v_des = min(v_des, P.v_max * np.clip((dmin - P.stop_range) / (P.slow_range - P.stop_range), 0, 1))
+                        v_des = min(
+                            v_des, P.v_max * np.clip((dmin - P.stop_range) / (P.slow_range - P.stop_range), 0, 1)
+                        )
                     if np.min(np.hypot(fx, fy)) < 0.5:
                         v_des = 0.0
                 if abs(alpha) > 1.0:
@@ -297,7 +317,9 @@ def simulate_episode(world: World, minutes: float, rng_sim, rng_ped, rng_odom, p
         v += np.clip(cmd_v - v, -P.accel * dt, P.accel * dt)
         w += np.clip(cmd_w - w, -P.alpha_max * dt, P.alpha_max * dt)
         yaw_mid = pose[2] + 0.5 * w * dt
-        new = np.array([pose[0] + v * dt * np.cos(yaw_mid), pose[1] + v * dt * np.sin(yaw_mid), wrap_angle(pose[2] + w * dt)])
+        new = np.array(
+            [pose[0] + v * dt * np.cos(yaw_mid), pose[1] + v * dt * np.sin(yaw_mid), wrap_angle(pose[2] + w * dt)]
+        )
         hit, side = _contact(world, obstacles, new, P.robot_radius)
         front = hit and abs(_bearing_of_contact(world, obstacles, new, P.robot_radius)) <= np.pi / 2
         if hit:
@@ -318,11 +340,15 @@ def simulate_episode(world: World, minutes: float, rng_sim, rng_ped, rng_odom, p
         out_mode[k] = mode
         out_cmd[k] = (cmd_v, cmd_w)
         # odometry with scale errors and a slowly varying yaw-rate bias
-        bias += (-bias / P.odom_bias_tau) * dt + P.odom_bias_sigma * np.sqrt(2 * dt / P.odom_bias_tau) * rng_odom.normal()
+        bias += (-bias / P.odom_bias_tau) * dt + P.odom_bias_sigma * np.sqrt(
+            2 * dt / P.odom_bias_tau
+        ) * rng_odom.normal()
         vm, wm = v * (1 + e_v), w * (1 + e_w) + (bias if (abs(v) > 1e-6 or abs(w) > 1e-6) else 0.0)
         if k > 0:
             ym = odom[2] + 0.5 * wm * dt
-            odom = np.array([odom[0] + vm * dt * np.cos(ym), odom[1] + vm * dt * np.sin(ym), wrap_angle(odom[2] + wm * dt)])
+            odom = np.array(
+                [odom[0] + vm * dt * np.cos(ym), odom[1] + vm * dt * np.sin(ym), wrap_angle(odom[2] + wm * dt)]
+            )
         out_odom[k], out_twist[k] = odom, (vm, wm)
 
         # pedestrians
@@ -340,12 +366,31 @@ def simulate_episode(world: World, minutes: float, rng_sim, rng_ped, rng_odom, p
             vel[i] = 0.0
 
     return EpisodeSim(
-        t_s=np.arange(K) * dt, pose=out_pose, v=out_v, omega=out_w, bumper=out_bump, mode=out_mode, cmd=out_cmd,
-        odom_pose=out_odom, odom_twist=out_twist, ped_pos=ped_pos, ped_vel=ped_vel, ped_id=ped_ids,
-        ped_phase=ped_phase, ped_heading=ped_head, ped_standing=ped_stand, peds=peds, obstacles=obstacles,
-        busy=busy, T_world_odom=out_pose[0].copy(),
-        odom_drift={"scale_error_v": float(e_v), "scale_error_omega": float(e_w),
-                    "yaw_rate_bias_sigma": P.odom_bias_sigma, "yaw_rate_bias_tau_s": P.odom_bias_tau},
+        t_s=np.arange(K) * dt,
+        pose=out_pose,
+        v=out_v,
+        omega=out_w,
+        bumper=out_bump,
+        mode=out_mode,
+        cmd=out_cmd,
+        odom_pose=out_odom,
+        odom_twist=out_twist,
+        ped_pos=ped_pos,
+        ped_vel=ped_vel,
+        ped_id=ped_ids,
+        ped_phase=ped_phase,
+        ped_heading=ped_head,
+        ped_standing=ped_stand,
+        peds=peds,
+        obstacles=obstacles,
+        busy=busy,
+        T_world_odom=out_pose[0].copy(),
+        odom_drift={
+            "scale_error_v": float(e_v),
+            "scale_error_omega": float(e_w),
+            "yaw_rate_bias_sigma": P.odom_bias_sigma,
+            "yaw_rate_bias_tau_s": P.odom_bias_tau,
+        },
     )
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache, lru_cache
 
 import numpy as np
 
@@ -55,7 +55,7 @@ class Tag:
         return tag_pattern(self.tag_id)
 
 
-@lru_cache(maxsize=None)
+@cache
 def tag_pattern(tag_id: int) -> np.ndarray:
     bits = np.random.default_rng(1000 + int(tag_id)).integers(0, 2, size=(4, 4))
     code = [(int(tag_id) >> k) & 1 for k in range(8)]
@@ -98,13 +98,23 @@ class World:
             "wall_height": self.wall_height,
             "walls": self.walls.round(4).tolist(),
             "wall_colors_bgr": self.wall_colors.round(4).tolist(),
-            "route": {"vertices": self.route.tolist(), "closed": True, "direction": "counter-clockwise",
-                      "length_m": round(self.route_length, 4)},
+            "route": {
+                "vertices": self.route.tolist(),
+                "closed": True,
+                "direction": "counter-clockwise",
+                "length_m": round(self.route_length, 4),
+            },
             "hall": list(self.hall),
             "tags": [
-                {"tag_id": t.tag_id, "size": t.size, "wall": t.wall,
-                 "position": t.position.round(6).tolist(), "quat_xyzw": t.quat.round(9).tolist(),
-                 "T_world_tag": t.T_world_tag.round(9).tolist(), "pattern": t.pattern().tolist()}
+                {
+                    "tag_id": t.tag_id,
+                    "size": t.size,
+                    "wall": t.wall,
+                    "position": t.position.round(6).tolist(),
+                    "quat_xyzw": t.quat.round(9).tolist(),
+                    "T_world_tag": t.T_world_tag.round(9).tolist(),
+                    "pattern": t.pattern().tolist(),
+                }
                 for t in self.tags
             ],
             "tag_convention": "ar_track_alvar: tag z out of the wall surface, y up, x to the right seen from the front",
@@ -167,8 +177,12 @@ def cast_fan(origin, angles, walls):
     step = float(a[1] - a[0]) if n > 1 else 0.0
     period = 2.0 * np.pi / abs(step) if step != 0.0 else 0.0
     n_turn = int(round(period))
-    if n < 2 or n_turn < n or abs(period - n_turn) > 1e-6 * n_turn or \
-            np.max(np.abs(np.diff(a) - step)) > 1e-9 * max(1.0, abs(step)):
+    if (
+        n < 2
+        or n_turn < n
+        or abs(period - n_turn) > 1e-6 * n_turn
+        or np.max(np.abs(np.diff(a) - step)) > 1e-9 * max(1.0, abs(step))
+    ):
         return cast_rays(o, d, walls)
     wa = walls[:, 0, :]
     e = walls[:, 1, :] - wa
@@ -283,8 +297,17 @@ def default_world() -> World:
         segs += _polygon_walls([(cx - h, cy - h), (cx + h, cy - h), (cx + h, cy + h), (cx - h, cy + h)])
     walls = np.asarray(segs, dtype=np.float64)
     rng = np.random.default_rng(7)
-    palette = np.array([[0.80, 0.82, 0.84], [0.62, 0.72, 0.80], [0.55, 0.66, 0.58], [0.78, 0.74, 0.60],
-                        [0.70, 0.70, 0.70], [0.50, 0.58, 0.72], [0.84, 0.80, 0.72]])
+    palette = np.array(
+        [
+            [0.80, 0.82, 0.84],
+            [0.62, 0.72, 0.80],
+            [0.55, 0.66, 0.58],
+            [0.78, 0.74, 0.60],
+            [0.70, 0.70, 0.70],
+            [0.50, 0.58, 0.72],
+            [0.84, 0.80, 0.72],
+        ]
+    )
     colors = palette[rng.integers(0, len(palette), len(walls))] * rng.uniform(0.85, 1.05, (len(walls), 1))
     route = np.asarray(_ROUTE, dtype=np.float64)
     length = float(route_cumlen(route)[-1])

@@ -1,35 +1,51 @@
 """PyTorch adapters for huron-data (the only part of huron-data that imports torch).
 
-- :class:`TorchDataset`: map-style datasets for the SACSoN pedestrian predictor and policy;
+- :func:`TorchDataset`: the factory of the map-style datasets, one class per task on the
+  :class:`TaskDataset` base: :class:`PredictorDataset` (pedestrian trajectories) and
+  :class:`PolicyDataset` (images and labels); layouts :class:`DefaultLayout` and :class:`SacsonLayout`;
 - :class:`MixedBatchSampler` / :class:`MixedDataset`: two sources at a fixed ratio in every batch;
 - :mod:`~huron_data.torchdata.objectives`: unicycle integration, J_cp, J_ps, J_int and the predictor metrics.
 
 See docs/TORCH.md.
 """
 
-from huron_data.torchdata.dataset import TorchDataset
-from huron_data.torchdata.mixing import MixedBatchSampler, MixedDataset
-from huron_data.torchdata.objectives import (
-    R_H,
-    R_R,
-    counterfactual_perturbation,
-    integrate_unicycle,
-    interaction_loss,
-    personal_space_loss,
-    predictor_metrics,
-)
-from huron_data.torchdata.options import TorchOptions
+from __future__ import annotations
 
-__all__ = [
-    "TorchDataset",
-    "TorchOptions",
-    "MixedBatchSampler",
-    "MixedDataset",
-    "integrate_unicycle",
-    "counterfactual_perturbation",
-    "personal_space_loss",
-    "interaction_loss",
-    "predictor_metrics",
-    "R_H",
-    "R_R",
-]
+from importlib import import_module
+from typing import Any
+
+_LAZY = {
+    "TorchDataset": "huron_data.torchdata.dataset",
+    "TaskDataset": "huron_data.torchdata.base",
+    "scale_images": "huron_data.torchdata.base",
+    "PredictorDataset": "huron_data.torchdata.predictor",
+    "PolicyDataset": "huron_data.torchdata.policy",
+    "Layout": "huron_data.torchdata.layouts",
+    "DefaultLayout": "huron_data.torchdata.layouts",
+    "SacsonLayout": "huron_data.torchdata.layouts",
+    "TorchOptions": "huron_data.torchdata.options",
+    "PredictorOptions": "huron_data.torchdata.options",
+    "PolicyOptions": "huron_data.torchdata.options",
+    "MixedBatchSampler": "huron_data.torchdata.mixing",
+    "MixedDataset": "huron_data.torchdata.mixing",
+    "integrate_unicycle": "huron_data.torchdata.objectives",
+    "counterfactual_perturbation": "huron_data.torchdata.objectives",
+    "personal_space_loss": "huron_data.torchdata.objectives",
+    "interaction_loss": "huron_data.torchdata.objectives",
+    "predictor_metrics": "huron_data.torchdata.objectives",
+    "unflatten_xz": "huron_data.torchdata.objectives",
+    "R_H": "huron_data.torchdata.objectives",
+    "R_R": "huron_data.torchdata.objectives",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'huron_data.torchdata' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(list(globals()) + list(_LAZY))

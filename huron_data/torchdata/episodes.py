@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
 
 from huron_data.errors import DatasetError
+from huron_data.format.reader import Dataset
 from huron_data.torchdata.sampling import Tracks
 
 
-def _column(table: pa.Table, name: str, fill) -> np.ndarray:
+def _column(table: pa.Table, name: str, fill: Any) -> np.ndarray:
     col = table.column(name)
     if col.null_count:
         col = col.fill_null(fill)
@@ -30,13 +32,13 @@ class EpisodeFrames:
     bumper_valid: np.ndarray  # [F] bool, false before the first bumper message / without a bumper
 
     @classmethod
-    def read(cls, ds, episode_id: str, camera: str) -> "EpisodeFrames":
+    def read(cls, ds: Dataset, episode_id: str, camera: str) -> EpisodeFrames:
         t = ds.frames(episode_id, camera)
         fi = t.column("frame_index").to_numpy()
         if not np.array_equal(fi, np.arange(len(fi))):
             raise DatasetError(
-                f"episode {episode_id!r} camera {camera!r}: frames are not stored as frame_index 0..{len(fi) - 1} in order; "
-                f"run `huron-data validate {ds.root}`"
+                f"episode {episode_id!r} camera {camera!r}: frames are not stored as frame_index 0..{len(fi) - 1} "
+                f"in order; run `huron-data validate {ds.root}`"
             )
         t_ns = t.column("t_ns").to_numpy().astype(np.int64)
         if len(t_ns) > 1 and np.any(np.diff(t_ns) < 0):
@@ -50,7 +52,7 @@ class EpisodeFrames:
         return cls(episode_id, t_ns, pose, np.isfinite(pose).all(axis=1), bumper, bumper_valid)
 
 
-def read_tracks(ds, episode_id: str) -> Tracks | None:
+def read_tracks(ds: Dataset, episode_id: str) -> Tracks | None:
     """The episode's ``pedestrians`` table as :class:`Tracks`; None when the table was never written."""
     if not ds.has_table("pedestrians", episode_id):
         return None

@@ -1,25 +1,34 @@
-"""Output layouts: REP-103 (``default``) and the tensors of the authors' released code (``sacson``).
+"""Output layouts: how a sample's arrays become tensors. One small object per layout, chosen once by name.
 
-The sacson conventions (docs/TORCH.md):
+- :data:`DEFAULT` (``"default"``): REP-103 (x forward, y left), trajectories [N, 2] oldest first,
+  channels-first RGB images in [0, 1], planar poses (x, y, yaw);
+- :data:`SACSON` (``"sacson"``): the tensors of the authors' released code (docs/TORCH.md):
 
-- camera axes: x right, y down, z forward; a REP-103 point (x, y) is (x_cam, z_cam) = (-y, x);
-- a trajectory is flattened as its n x_cam values then its n z_cam values; past trajectories
-  run newest first (index 0 = now), future ones t+1 first;
-- a pose is a 4x4 in camera axes: ``C @ T_rep @ C.T`` with C mapping REP-103 to camera axes;
-- a spherical image (equirectangular, the robot's forward direction at column W/2), its
-  stored 256x128 training-size copy, is split into the *front* half, columns [64, 192) (centred on forward), and the
-  *back* half, columns [192, 256) followed by [0, 64) (centred on backward, wrapped); each half
-  is 128x128 RGB, stacked front then back (6 channels: front R, G, B, back R, G, B), scaled to
-  [-1, 1] as (p - 127.5) / 127.5.
+  - camera axes: x right, y down, z forward; a REP-103 point (x, y) is (x_cam, z_cam) = (-y, x);
+  - a trajectory is flattened as its n x_cam values then its n z_cam values; past trajectories
+    run newest first (index 0 = now), future ones t+1 first;
+  - a pose is a 4x4 in camera axes: ``C @ T_rep @ C.T`` with C mapping REP-103 to camera axes;
+  - a spherical image (equirectangular, the robot's forward direction at column W/2), its
+    stored 256x128 training-size copy, is split into the *front* half, columns [64, 192) (centred on forward),
+    and the *back* half, columns [192, 256) followed by [0, 64) (centred on backward, wrapped); each half
+    is 128x128 RGB, stacked front then back (6 channels: front R, G, B, back R, G, B), scaled to
+    [-1, 1] as (p - 127.5) / 127.5.
+
+A new layout is one :class:`Layout` subclass and one entry in :data:`LAYOUTS`.
 """
 
 from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
 
 import cv2
 import numpy as np
 
 from huron_data.errors import UsageError
+from huron_data.format.meta import CameraMeta
 from huron_data.geometry import se2_to_se3
+from huron_data.torchdata.options import verify_str_arg
 
 SACSON_SIZE = (256, 128)  # W, H of the spherical image before the split
 
@@ -33,25 +42,12 @@ def flatten_xz(points: np.ndarray) -> np.ndarray:
     return np.concatenate([-points[..., 1], points[..., 0]], axis=-1).astype(np.float32)
 
 
-def unflatten_xz(flat: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`flatten_xz`: [..., 2N] camera x/z values to REP-103 points [..., N, 2]."""
-    flat = np.asarray(flat)
-    n = flat.shape[-1] // 2
-    return np.stack([flat[..., n:], -flat[..., :n]], axis=-1)
-
-
 def pose_to_camera_4x4(pose: np.ndarray) -> np.ndarray:
     """A planar REP-103 pose (x, y, yaw) as a 4x4 transform in camera axes."""
     return (C_CAM_REP @ se2_to_se3(pose) @ C_CAM_REP.T).astype(np.float32)
 
 
-def sacson_columns(width: int) -> np.ndarray:
-    """Column order that puts the front half (centred on column W/2) first and the wrapped back half after it."""
-    q = width // 4
-    return (np.arange(width) + q) % width
-
-
-def _planes_rgb(img_bgr: np.ndarray):
+def _planes_rgb(img_bgr: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """R, G, B planes. cv2.split is a plain SIMD loop (no OpenCV thread pool), safe in forked workers."""
     b, g, r = cv2.split(img_bgr)
     return r, g, b
@@ -60,7 +56,7 @@ def _planes_rgb(img_bgr: np.ndarray):
 def sacson_images(images_bgr: list[np.ndarray], dtype: str = "float32") -> np.ndarray:
     """Decoded BGR images [H, W, 3] (256 x 128) as float32 [6 * len, 128, 128] in [-1, 1], front then back half each.
 
-    ``dtype="uint8"`` returns the same layout unscaled (0..255); :func:`scale_images` scales it later.
+    ``dtype="uint8"`` returns the same layout unscaled (0..255); ``scale_images`` scales it later.
     """
     w, h = SACSON_SIZE
     q = w // 4
@@ -72,10 +68,10 @@ def sacson_images(images_bgr: list[np.ndarray], dtype: str = "float32") -> np.nd
             u[i, 0, c] = plane[:, q : 3 * q]  # front: columns [W/4, 3W/4), forward at W/2
             u[i, 1, c, :, :q] = plane[:, 3 * q :]  # back: [3W/4, W) then [0, W/4)
             u[i, 1, c, :, q:] = plane[:, :q]
-    u = u.reshape(len(images_bgr) * 6, h, w // 2)
+    flat = u.reshape(len(images_bgr) * 6, h, w // 2)
     if dtype == "uint8":
-        return u
-    out = u.astype(np.float32)
+        return flat
+    out = flat.astype(np.float32)
     out *= np.float32(1.0 / 127.5)
     out -= np.float32(1.0)
     return out
@@ -100,5 +96,109 @@ def default_images(images_bgr: list[np.ndarray], dtype: str = "float32") -> np.n
     return out
 
 
-# layout -> (scale, offset) taking uint8 pixels p to the float values p * scale + offset
-IMAGE_SCALING = {"sacson": (1.0 / 127.5, -1.0), "default": (1.0 / 255.0, 0.0)}
+class Layout(ABC):
+    """How the arrays of a sample (REP-103, robot frame at t) are laid out as tensors.
+
+    The class attributes say what a layout needs and gives: uint8 pixels ``p`` become
+    ``p * pixel_scale + pixel_offset``; ``context`` is the default number of past images
+    (N_p); ``image_keys`` name the image tensors of a policy sample; ``image_size`` is the
+    training-size copy (W, H) the layout requires (None: any one size).
+    """
+
+    name: ClassVar[str]
+    pixel_scale: ClassVar[float]
+    pixel_offset: ClassVar[float]
+    context: ClassVar[int]
+    image_keys: ClassVar[tuple[str, ...]]
+    image_size: ClassVar[tuple[int, int] | None] = None
+
+    def check_camera(self, camera: CameraMeta, episode: str, role: str) -> None:  # noqa: B027 (optional hook)
+        """Raise :class:`UsageError` when this layout cannot use camera ``role`` of ``episode`` (default: any)."""
+
+    @abstractmethod
+    def past(self, points: np.ndarray) -> np.ndarray:
+        """A past trajectory [n_past + 1, 2] (oldest first, float32) as this layout's array."""
+
+    @abstractmethod
+    def future(self, points: np.ndarray) -> np.ndarray:
+        """A future trajectory [n_future, 2] (t+1 first, float32) as this layout's array."""
+
+    @abstractmethod
+    def images(self, images_bgr: list[np.ndarray], dtype: str) -> dict[str, np.ndarray]:
+        """The decoded context images (t, t-1, ..., t-N_p) followed by the goal image, by output key."""
+
+    @abstractmethod
+    def motion(self, goal_pose: np.ndarray, future_poses: np.ndarray, velocities: np.ndarray) -> dict[str, np.ndarray]:
+        """The policy's goal pose [3], future poses [N, 3] and (v, omega) [N, 2] (float32), by output key."""
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+
+class DefaultLayout(Layout):
+    """REP-103 trajectories [N, 2] oldest first, planar poses, channels-first RGB images in [0, 1]."""
+
+    name = "default"
+    pixel_scale = 1.0 / 255.0
+    pixel_offset = 0.0
+    context = 5
+    image_keys = ("context", "goal_image")
+
+    def past(self, points: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(points)
+
+    def future(self, points: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(points)
+
+    def images(self, images_bgr: list[np.ndarray], dtype: str) -> dict[str, np.ndarray]:
+        imgs = default_images(images_bgr, dtype)
+        return {"context": imgs[:-1], "goal_image": imgs[-1]}
+
+    def motion(self, goal_pose: np.ndarray, future_poses: np.ndarray, velocities: np.ndarray) -> dict[str, np.ndarray]:
+        return {"goal_pose": goal_pose, "future_poses": future_poses, "velocities": velocities}
+
+
+class SacsonLayout(Layout):
+    """The released code's tensors: camera axes, flattened x/z trajectories, 48 x 128 x 128 images in [-1, 1]."""
+
+    name = "sacson"
+    pixel_scale = 1.0 / 127.5
+    pixel_offset = -1.0
+    context = 6  # the released network takes the current + 6 past frames + the goal = 48 channels
+    image_keys = ("image",)
+    image_size = SACSON_SIZE
+
+    def check_camera(self, camera: CameraMeta, episode: str, role: str) -> None:
+        if camera.model != "equirectangular":
+            raise UsageError(
+                f"layout='sacson' needs an equirectangular (spherical) camera; camera {role!r} of "
+                f"episode {episode!r} is {camera.model!r}: pass camera='spherical' or layout='default'"
+            )
+
+    def past(self, points: np.ndarray) -> np.ndarray:
+        return flatten_xz(points[::-1])
+
+    def future(self, points: np.ndarray) -> np.ndarray:
+        return flatten_xz(points)
+
+    def images(self, images_bgr: list[np.ndarray], dtype: str) -> dict[str, np.ndarray]:
+        return {"image": sacson_images(images_bgr, dtype)}
+
+    def motion(self, goal_pose: np.ndarray, future_poses: np.ndarray, velocities: np.ndarray) -> dict[str, np.ndarray]:
+        return {
+            "goal_pose": pose_to_camera_4x4(goal_pose),
+            "future_traj": flatten_xz(future_poses[:, :2]),
+            "vw": np.ascontiguousarray(velocities.reshape(-1)),  # v0, w0, v1, w1, ...: the released output order
+        }
+
+
+DEFAULT = DefaultLayout()
+SACSON = SacsonLayout()
+LAYOUTS: dict[str, Layout] = {layout.name: layout for layout in (DEFAULT, SACSON)}
+
+
+def get_layout(layout: str | Layout) -> Layout:
+    """The :class:`Layout` named ``layout`` (or ``layout`` itself); an unknown name lists the valid ones."""
+    if isinstance(layout, Layout):
+        return layout
+    return LAYOUTS[verify_str_arg(layout, "layout", tuple(LAYOUTS))]

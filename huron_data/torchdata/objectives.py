@@ -26,7 +26,7 @@ DT = 1.0 / 3.0  # control period of the released code [s]
 INTEGRATORS = ("exact", "sacson")
 
 
-def _reduce(per_sample: torch.Tensor, mask, reduction: str) -> torch.Tensor:
+def _reduce(per_sample: torch.Tensor, mask: torch.Tensor | None, reduction: str) -> torch.Tensor:
     if reduction == "none":
         return per_sample if mask is None else per_sample * mask.to(per_sample.dtype)
     if reduction != "mean":
@@ -53,7 +53,7 @@ def integrate_unicycle(v: torch.Tensor, omega: torch.Tensor, dt: float = DT, met
     """Poses [..., N, 3] (x, y, yaw; REP-103, start at the origin) after each of N commands (v, omega) [..., N].
 
     ``"exact"`` follows each command as an arc for ``dt``: the chord ``v dt sinc(omega dt / 2)``
-    along the mid-arc heading (what :class:`~huron_data.TorchDataset` inverts for its velocity
+    along the mid-arc heading (what :class:`~huron_data.torchdata.PolicyDataset` inverts for its velocity
     labels). ``"sacson"`` is the released code's update (its ``sinc_apx`` recursion on the
     accumulated yaw), returned in REP-103 (x = z_cam, y = -x_cam, yaw = -ry).
     """
@@ -77,7 +77,9 @@ def integrate_unicycle(v: torch.Tensor, omega: torch.Tensor, dt: float = DT, met
     return torch.stack([x, y, yaw], dim=-1)
 
 
-def counterfactual_perturbation(h_pred: torch.Tensor, h_give_way: torch.Tensor, mask=None, reduction: str = "mean"):
+def counterfactual_perturbation(
+    h_pred: torch.Tensor, h_give_way: torch.Tensor, mask: torch.Tensor | None = None, reduction: str = "mean"
+) -> torch.Tensor:
     """J_cp: mean over the N_s steps of the squared distance between the two counterfactual predictions.
 
     ``h_pred`` is f_psi(h_past, r_past, r_future) for the policy's future, ``h_give_way`` the
@@ -90,8 +92,14 @@ def counterfactual_perturbation(h_pred: torch.Tensor, h_give_way: torch.Tensor, 
     return _reduce(per, mask, reduction)
 
 
-def personal_space_loss(robot_future: torch.Tensor, ped_future: torch.Tensor, r_h: float = R_H, r_r: float = R_R,
-                        mask=None, reduction: str = "mean"):
+def personal_space_loss(
+    robot_future: torch.Tensor,
+    ped_future: torch.Tensor,
+    r_h: float = R_H,
+    r_r: float = R_R,
+    mask: torch.Tensor | None = None,
+    reduction: str = "mean",
+) -> torch.Tensor:
     """J_ps = min_i |R_h + R_r - clamp(d_i, 0, R_h + R_r)|, d_i = |r_{t+i} - h_{t+i}| (the paper's min form)."""
     _check_traj("robot_future", robot_future)
     _check_traj("ped_future", ped_future)
@@ -101,7 +109,9 @@ def personal_space_loss(robot_future: torch.Tensor, ped_future: torch.Tensor, r_
     return _reduce(per, mask, reduction)
 
 
-def interaction_loss(robot_future: torch.Tensor, ped_future: torch.Tensor, mask=None, reduction: str = "mean"):
+def interaction_loss(
+    robot_future: torch.Tensor, ped_future: torch.Tensor, mask: torch.Tensor | None = None, reduction: str = "mean"
+) -> torch.Tensor:
     """J_int = min_i |r_{t+i} - h_{t+i}|: the closest approach, minimised by the data collection policy."""
     _check_traj("robot_future", robot_future)
     _check_traj("ped_future", ped_future)
@@ -110,8 +120,9 @@ def interaction_loss(robot_future: torch.Tensor, ped_future: torch.Tensor, mask=
 
 
 @torch.no_grad()
-def predictor_metrics(pred_future: torch.Tensor, true_future: torch.Tensor, ped_now: torch.Tensor,
-                      norm: float = 10.0) -> dict[str, float]:
+def predictor_metrics(
+    pred_future: torch.Tensor, true_future: torch.Tensor, ped_now: torch.Tensor, norm: float = 10.0
+) -> dict[str, float]:
     """Table III metrics of a pedestrian predictor over a batch of [B, N, 2] futures (robot frame, metres).
 
     ``mse``: mean squared error of the positions (m^2); ``mse_norm``: the same in the released

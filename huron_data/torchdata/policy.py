@@ -1,4 +1,5 @@
-"""Policy samples: image context, subgoal image and labels (goal pose, future poses, velocities, bumper, pedestrian).
+"""Policy samples (:class:`PolicyDataset`): image context, subgoal image and labels (goal pose, future poses,
+velocities, bumper, pedestrian).
 
 Two sources, mixed per batch by :class:`~huron_data.torchdata.mixing.MixedBatchSampler`:
 ``same`` (subgoal k steps ahead on the same trajectory, the goal pose from odometry) and
@@ -10,16 +11,23 @@ computed on access.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Iterable
+from typing import Any
 
+import cv2
 import numpy as np
+import torch
+import torch.utils.data
 
-from huron_data.errors import ProcessingError
+from huron_data.errors import DatasetError, ProcessingError, UsageError
+from huron_data.format.reader import Dataset
 from huron_data.geometry import points_to_frame_2d, se2_relative, wrap_angle
+from huron_data.torchdata.base import Sample, TaskDataset
 from huron_data.torchdata.episodes import EpisodeFrames, read_tracks
-from huron_data.torchdata.options import TorchOptions
-from huron_data.torchdata.sampling import grid_anchors, select_pedestrians, window
+from huron_data.torchdata.options import PolicyOptions
+from huron_data.torchdata.sampling import Tracks, grid_anchors, select_pedestrians, window
 
-_NO_CHAIN_WARNED: set = set()
+_NO_CHAIN_WARNED: set[tuple[str, str]] = set()
 
 
 def velocities_between(poses: np.ndarray, dt: float) -> np.ndarray:
@@ -40,7 +48,7 @@ def velocities_between(poses: np.ndarray, dt: float) -> np.ndarray:
 class _EpisodeRows:
     """Per-anchor rows of one episode: context, future, robot past and the pedestrian."""
 
-    def __init__(self, fr: EpisodeFrames, tracks, anchors: np.ndarray, opts: TorchOptions):
+    def __init__(self, fr: EpisodeFrames, tracks: Tracks | None, anchors: np.ndarray, opts: PolicyOptions):
         p, tol = opts.period_ns, opts.tolerance_ns
         t = fr.t_ns[anchors]
         fut, fut_ok = window(fr.t_ns, fr.pose_valid, t, np.arange(1, opts.n_future + 1), p, tol)
@@ -50,7 +58,8 @@ class _EpisodeRows:
         self.future = fut
         ctx, ctx_ok = window(fr.t_ns, np.ones(len(fr.t_ns), bool), t, -np.arange(opts.context + 1), p, tol)
         ctx[:, 0], ctx_ok[:, 0] = self.anchors, True
-        for k in range(1, ctx.shape[1]):  # a missing past frame repeats the next newer one (as the released code at start)
+        # a missing past frame repeats the next newer one (as the released code fills its history at start)
+        for k in range(1, ctx.shape[1]):
             ctx[:, k] = np.where(ctx_ok[:, k], ctx[:, k], ctx[:, k - 1])
         self.context, self.context_ok = ctx, ctx_ok
         past_off = np.arange(-opts.n_past, 1)
@@ -64,8 +73,15 @@ class _EpisodeRows:
         if tracks is not None and len(tracks) and full.any():
             sel = np.flatnonzero(full)
             tid, rows, found = select_pedestrians(
-                tracks, t[sel], fr.pose[self.anchors[sel], :2], past_off, p, tol,
-                opts.ped_max_distance, opts.min_displacement, opts.min_speed,
+                tracks,
+                t[sel],
+                fr.pose[self.anchors[sel], :2],
+                past_off,
+                p,
+                tol,
+                opts.ped_max_distance,
+                opts.min_displacement,
+                opts.min_speed,
             )
             self.track_id[sel], self.ped_rows[sel], self.ped_ok[sel] = tid, rows, found
 
@@ -73,13 +89,14 @@ class _EpisodeRows:
 class PolicyIndex:
     """Same-trajectory and chained samples of the split's episodes."""
 
-    def __init__(self, ds, episode_ids: list[str], all_episode_ids: list[str], opts: TorchOptions):
+    def __init__(self, ds: Dataset, episode_ids: list[str], opts: PolicyOptions):
         self.opts = opts
         self.episode_ids = list(episode_ids)
         rng = np.random.default_rng([int(opts.seed), 0x601])
-        self.frames, self.track_xy = [], []
+        self.frames: list[EpisodeFrames] = []
+        self.track_xy: list[np.ndarray] = []
         self.notes: list[str] = []
-        same = {k: [] for k in ("ep", "row", "goal_row", "goal_k")}
+        same: dict[str, list[np.ndarray]] = {k: [] for k in ("ep", "row", "goal_row", "goal_k")}
         self.rows: list[_EpisodeRows] = []
         lo, hi = opts.goal_range
         ks = np.arange(lo, hi + 1)
@@ -101,15 +118,22 @@ class PolicyIndex:
             same["row"].append(have.astype(np.int32))
             same["goal_row"].append(g[have, col].astype(np.int32))
             same["goal_k"].append(ks[col].astype(np.int32))
-        for k, v in same.items():
-            setattr(self, f"same_{k}", np.concatenate(v) if v else np.zeros(0, dtype=np.int32))
-        self._build_chained(ds, all_episode_ids, rng)
+        cat = {k: np.concatenate(v) if v else np.zeros(0, dtype=np.int32) for k, v in same.items()}
+        self.same_ep, self.same_row, self.same_goal_row, self.same_goal_k = (
+            cat["ep"],
+            cat["row"],
+            cat["goal_row"],
+            cat["goal_k"],
+        )
+        self._build_chained(ds, rng)
 
     # -------------------------------------------------------------- chained goals
-    def _build_chained(self, ds, all_episode_ids, rng) -> None:
+    def _build_chained(self, ds: Dataset, rng: np.random.Generator) -> None:
         opts = self.opts
         n_want = len(self.same_ep) if opts.chain_samples is None else int(opts.chain_samples)
-        self.chain = {k: np.zeros(0, dtype=np.int32) for k in ("ep", "cur_row", "goal_ep", "goal_row", "match_id")}
+        self.chain: dict[str, np.ndarray] = {
+            k: np.zeros(0, dtype=np.int32) for k in ("ep", "cur_row", "goal_ep", "goal_row", "match_id")
+        }
         self.chain["T_gt_xyyaw"] = np.zeros((0, 3))
         self.chain["T_gt"] = np.zeros((0, 4, 4))
         if opts.chain_ratio == 0 or n_want == 0:
@@ -122,7 +146,8 @@ class PolicyIndex:
             return
         local = {eid: i for i, eid in enumerate(self.episode_ids)}
         to_local = np.array([local.get(eid, -1) for eid in index.episodes], dtype=np.int64)
-        got = {k: [] for k in ("ep", "cur_row", "goal_ep", "goal_row", "match_id", "T_gt_xyyaw", "T_gt")}
+        keys = ("ep", "cur_row", "goal_ep", "goal_row", "match_id", "T_gt_xyyaw", "T_gt")
+        got: dict[str, list[np.ndarray]] = {k: [] for k in keys}
         have = 0
         for _ in range(20):
             try:
@@ -139,15 +164,22 @@ class PolicyIndex:
                 m = ce[sel] == e
                 keep[m] = _EpisodeRows(self.frames[e], None, cur_rows[m].astype(np.int64), opts).keep
             sel = sel[keep][: n_want - have]
-            got["ep"].append(ce[sel]), got["cur_row"].append(np.asarray(b["current_frame"])[sel])
-            got["goal_ep"].append(ge[sel]), got["goal_row"].append(np.asarray(b["goal_frame"])[sel])
-            got["match_id"].append(np.asarray(b["match_id"])[sel])
-            got["T_gt_xyyaw"].append(np.asarray(b["T_gt_xyyaw"])[sel]), got["T_gt"].append(np.asarray(b["T_gt"])[sel])
+            got["ep"].append(ce[sel])
+            got["goal_ep"].append(ge[sel])
+            for key, src in (
+                ("cur_row", "current_frame"),
+                ("goal_row", "goal_frame"),
+                ("match_id", "match_id"),
+                ("T_gt_xyyaw", "T_gt_xyyaw"),
+                ("T_gt", "T_gt"),
+            ):
+                got[key].append(np.asarray(b[src])[sel])
             have += len(sel)
             if have >= n_want:
                 break
         if have == 0:
-            self._note_no_chain(ds, f"no chained pair has both trajectories in this split ({len(self.episode_ids)} episodes)")
+            why = f"no chained pair has both trajectories in this split ({len(self.episode_ids)} episodes)"
+            self._note_no_chain(ds, why)
             return
         self.chain = {k: np.concatenate(v) for k, v in got.items()}
         for k in ("ep", "cur_row", "goal_ep", "goal_row", "match_id"):
@@ -162,11 +194,11 @@ class PolicyIndex:
             er = _EpisodeRows(fr, tracks, cur, opts)
             self.chain_rows[int(e)] = (m, er)
         self._chain_lookup = np.zeros((len(self.chain["ep"]), 2), dtype=np.int64)
-        for e, (m, er) in self.chain_rows.items():
+        for e, (m, _) in self.chain_rows.items():
             self._chain_lookup[m, 0] = e
             self._chain_lookup[m, 1] = np.arange(len(m))
 
-    def _note_no_chain(self, ds, why: str) -> None:
+    def _note_no_chain(self, ds: Dataset, why: str) -> None:
         msg = f"{ds.root}: {why}; policy goals come from the same trajectory only (sample['goal_chained'] is 0)"
         self.notes.append(msg)
         key = (str(ds.root), why)
@@ -186,7 +218,7 @@ class PolicyIndex:
     def __len__(self) -> int:
         return self.n_same + self.n_chained
 
-    def labels(self, i: int) -> dict:
+    def labels(self, i: int) -> dict[str, Any]:
         """Everything of sample ``i`` but the images: rows to read and the labels (REP-103, robot frame at t)."""
         opts = self.opts
         if i < self.n_same:
@@ -219,14 +251,161 @@ class PolicyIndex:
             robot_past = np.zeros((opts.n_past + 1, 2))
         fut_rows = er.future[r]
         return {
-            "episode": e, "context_rows": er.context[r], "context_mask": er.context_ok[r],
-            "goal_episode": goal_ep, "goal_row": goal_row,
-            "goal_pose": np.asarray(goal_pose, dtype=np.float32), "future_poses": future.astype(np.float32),
+            "episode": e,
+            "context_rows": er.context[r],
+            "context_mask": er.context_ok[r],
+            "goal_episode": goal_ep,
+            "goal_row": goal_row,
+            "goal_pose": np.asarray(goal_pose, dtype=np.float32),
+            "future_poses": future.astype(np.float32),
             "velocities": vel.astype(np.float32),
-            "bumper": np.float32(fr.bumper[anchor]), "bumper_future": fr.bumper[fut_rows].astype(np.float32),
+            "bumper": np.float32(fr.bumper[anchor]),
+            "bumper_future": fr.bumper[fut_rows].astype(np.float32),
             "bumper_valid": bool(fr.bumper_valid[anchor] and fr.bumper_valid[fut_rows].all()),
-            "ped_past": ped_past.astype(np.float32), "robot_past": robot_past.astype(np.float32), "ped_mask": ped_ok,
+            "ped_past": ped_past.astype(np.float32),
+            "robot_past": robot_past.astype(np.float32),
+            "ped_mask": ped_ok,
             "track_id": int(er.track_id[r]) if ped_ok else -1,
-            "goal_chained": chained, "goal_steps": goal_k, "match_id": match_id,
-            "frame_index": anchor, "t_ns": int(fr.t_ns[anchor]),
+            "goal_chained": chained,
+            "goal_steps": goal_k,
+            "match_id": match_id,
+            "frame_index": anchor,
+            "t_ns": int(fr.t_ns[anchor]),
         }
+
+
+LABEL_IDS = (
+    ("episode_idx", "episode"),
+    ("frame_index", "frame_index"),
+    ("goal_episode_idx", "goal_episode"),
+    ("goal_frame_index", "goal_row"),
+    ("goal_steps", "goal_steps"),
+    ("track_id", "track_id"),
+    ("match_id", "match_id"),
+    ("t_ns", "t_ns"),
+)
+
+
+class PolicyDataset(TaskDataset):
+    """Images and labels for the navigation policy: same-trajectory goals, then chained goals.
+
+    ``PolicyDataset(root, split="train", layout="default", transform=None, **options)``, options
+    from :class:`~huron_data.torchdata.options.PolicyOptions`. Indices [0, n_same) have a subgoal
+    on the same trajectory, [n_same, n_same + n_chained) one chained from another trajectory;
+    :meth:`batch_sampler` puts ``chain_ratio`` of every batch in the chained part.
+    """
+
+    task = "policy"
+    options_type = PolicyOptions
+    options: PolicyOptions
+
+    def _option_defaults(self) -> dict[str, Any]:
+        return {"context": self.layout.context}
+
+    def _build(self) -> None:
+        opts = self.options
+        sizes = {}
+        for eid in self.episode_ids:
+            camera = self.ds.camera_model(eid, opts.camera)
+            self.layout.check_camera(camera, eid, opts.camera)
+            # a training-size copy is required; this also warms the reader's frame index so workers inherit it
+            self.ds.image_location(eid, opts.camera, 0, "small")
+            sizes[eid] = tuple(camera.small_size or ())
+        want = self.layout.image_size or next(iter(sizes.values()))
+        wrong = {e: s for e, s in sizes.items() if s != want}
+        if wrong:
+            eid, size = next(iter(wrong.items()))
+            w, h = want
+            raise UsageError(
+                f"layout={self.layout.name!r} reads the training-size copies at {w}x{h}, but episode {eid!r} camera "
+                f"{opts.camera!r} stores {'x'.join(map(str, size)) or 'none'} ({len(wrong)} episodes differ); "
+                f"re-convert with --image-size {opts.camera}={w}x{h}"
+            )
+        self.policy = PolicyIndex(self.ds, self.episode_ids, opts)
+        self.notes.extend(self.policy.notes)
+        self.lengths = (self.policy.n_same, self.policy.n_chained)
+        self.mix_ratio = opts.chain_ratio if self.policy.n_chained else 0.0
+
+    def _read_images(self, episode: str, rows: Iterable[int]) -> list[np.ndarray]:
+        """BGR arrays of the training-size copies (one pread and one decode each)."""
+        cam = self.options.camera
+        out = []
+        for r in rows:
+            data = np.frombuffer(self.ds.image(episode, cam, int(r), size="small"), np.uint8)
+            img = cv2.imdecode(data, cv2.IMREAD_COLOR)
+            if img is None:
+                raise DatasetError(
+                    f"image {episode}/{cam}/{int(r)} (training-size copy) could not be decoded; "
+                    f"run `huron-data validate {self.root}`"
+                )
+            out.append(img)
+        return out
+
+    def _sample(self, i: int) -> Sample:
+        lab = self.policy.labels(i)
+        ids = self.policy.episode_ids
+        bgr = self._read_images(ids[lab["episode"]], lab["context_rows"])
+        bgr += self._read_images(ids[lab["goal_episode"]], [lab["goal_row"]])
+        lay = self.layout
+        arrays = {
+            **lay.images(bgr, self.options.image_dtype),
+            **lay.motion(lab["goal_pose"], lab["future_poses"], lab["velocities"]),
+            "ped_past": lay.past(lab["ped_past"]),
+            "robot_past": lay.past(lab["robot_past"]),
+            "context_mask": np.ascontiguousarray(lab["context_mask"]),
+        }
+        out = {k: torch.from_numpy(v) for k, v in arrays.items()}
+        out["ped_mask"] = torch.tensor(lab["ped_mask"])
+        out["bumper"] = torch.tensor(lab["bumper"])
+        out["bumper_future"] = torch.from_numpy(lab["bumper_future"])
+        out["bumper_valid"] = torch.tensor(lab["bumper_valid"])
+        out["goal_chained"] = torch.tensor(bool(lab["goal_chained"]))
+        for k, src in LABEL_IDS:
+            out[k] = torch.tensor(lab[src], dtype=torch.int64)
+        return out
+
+    def collate(self, samples: list[Sample]) -> dict[str, torch.Tensor]:
+        """``default_collate``, and with ``image_dtype="uint8"`` the images scaled to float32 once per batch.
+
+        ``DataLoader(tds, batch_sampler=..., collate_fn=tds.collate)`` then yields the same float
+        tensors as ``image_dtype="float32"`` while each sample carries a quarter of the bytes; in a
+        worker the float batch is written straight into shared memory, as ``default_collate`` does.
+        """
+        if self.options.image_dtype != "uint8" or not samples:
+            return super().collate(samples)
+        keys = [k for k in self.layout.image_keys if k in samples[0]]
+        images = {k: [s[k] for s in samples] for k in keys}
+        batch = super().collate([{k: v for k, v in s.items() if k not in images} for s in samples])
+        for k, items in images.items():
+            batch[k] = _scaled_stack(items, self.layout.pixel_scale, self.layout.pixel_offset)
+        return batch
+
+    def _why_empty(self) -> str:
+        o = self.options
+        return f"no frame has {o.n_future} future poses at {o.rate} samples/s within the tolerance {o.tolerance} s"
+
+    def extra_repr(self) -> str:
+        o = self.options
+        return "\n".join(
+            [
+                f"Source 0, same-trajectory goals (k in {list(o.goal_range)} steps): {self.lengths[0]}",
+                f"Source 1, chained goals (N_m={o.chain_nm}): {self.lengths[1]}; {self.mix_ratio:.0%} of each batch",
+                f"Context: now + {o.context} past images; {o.n_future} future poses",
+            ]
+        )
+
+
+def _scaled_stack(items: list[torch.Tensor], scale: float, offset: float) -> torch.Tensor:
+    """``torch.stack(items) * scale + offset`` as float32, written into shared memory inside a worker."""
+    shape = (len(items), *items[0].shape)
+    if torch.utils.data.get_worker_info() is not None:
+        elem = torch.empty(0, dtype=torch.float32)
+        storage = elem._typed_storage()._new_shared(int(np.prod(shape)), device="cpu")
+        out = elem.new(storage).resize_(*shape)
+    else:
+        out = torch.empty(shape, dtype=torch.float32)
+    for o, t in zip(out, items):
+        torch.mul(t, scale, out=o)
+        if offset:
+            o.add_(offset)
+    return out

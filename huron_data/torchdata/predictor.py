@@ -1,27 +1,34 @@
-"""Predictor samples (pedestrian f_psi): real ones from the pedestrians tables, simulated ones from social force.
+"""Predictor samples (pedestrian f_psi): :class:`PredictorDataset`, real samples from the pedestrians tables,
+simulated ones from social force.
 
 A sample at time t holds, in the robot frame at t (REP-103, metres):
 ``ped_past`` / ``robot_past`` [n_past + 1, 2] at t - n_past/rate ... t (oldest first) and
-``ped_future`` / ``robot_future`` [n_future, 2] at t + 1/rate ... t + n_future/rate.
-Construction computes index arrays only; a sample is gathered and transformed on access.
+``ped_future`` / ``robot_future`` [n_future, 2] at t + 1/rate ... t + n_future/rate,
+laid out by the dataset's layout. Construction computes index arrays only; a sample is
+gathered and transformed on access.
 """
 
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
+from typing import Any
 
 import numpy as np
+import torch
 
 from huron_data.errors import DatasetError, UsageError
+from huron_data.format.reader import Dataset
 from huron_data.geometry import points_to_frame_2d
+from huron_data.torchdata.base import Sample, TaskDataset
 from huron_data.torchdata.episodes import EpisodeFrames, read_tracks
-from huron_data.torchdata.options import TorchOptions, assign_splits, split_mask
+from huron_data.torchdata.options import PredictorOptions, assign_splits, split_mask
 from huron_data.torchdata.sampling import grid_anchors, select_pedestrians, window
 
 SOURCE_REAL, SOURCE_SIM = 0, 1
 
 
-def window_offsets(opts: TorchOptions) -> np.ndarray:
+def window_offsets(opts: PredictorOptions) -> np.ndarray:
     return np.arange(-opts.n_past, opts.n_future + 1)
 
 
@@ -33,14 +40,16 @@ def robot_frame(pose0: np.ndarray, points: np.ndarray) -> np.ndarray:
 class RealPredictorIndex:
     """Every (anchor time, nearest non-stationary pedestrian) of the split's episodes."""
 
-    def __init__(self, ds, episode_ids: list[str], opts: TorchOptions):
+    def __init__(self, ds: Dataset, episode_ids: list[str], opts: PredictorOptions):
         self.opts = opts
         self.episode_ids = list(episode_ids)
         offsets = window_offsets(opts)
         self.k0 = int(opts.n_past)
-        self.poses, self.tracks, self.track_xy = [], [], []
-        parts = {k: [] for k in ("ep", "anchor", "t_ns", "robot_rows", "ped_rows", "track_id")}
-        self.missing_tables = []
+        self.poses: list[np.ndarray] = []
+        self.track_xy: list[np.ndarray] = []
+        keys = ("ep", "anchor", "t_ns", "robot_rows", "ped_rows", "track_id")
+        parts: dict[str, list[np.ndarray]] = {k: [] for k in keys}
+        self.missing_tables: list[str] = []
         for e, eid in enumerate(self.episode_ids):
             fr = EpisodeFrames.read(ds, eid, opts.camera)
             tracks = read_tracks(ds, eid)
@@ -56,8 +65,15 @@ class RealPredictorIndex:
             if not len(anchors) or not len(tracks):
                 continue
             tid, ped_rows, found = select_pedestrians(
-                tracks, fr.t_ns[anchors], fr.pose[anchors, :2], offsets, opts.period_ns, opts.tolerance_ns,
-                opts.ped_max_distance, opts.min_displacement, opts.min_speed,
+                tracks,
+                fr.t_ns[anchors],
+                fr.pose[anchors, :2],
+                offsets,
+                opts.period_ns,
+                opts.tolerance_ns,
+                opts.ped_max_distance,
+                opts.min_displacement,
+                opts.min_speed,
             )
             n = int(found.sum())
             parts["ep"].append(np.full(n, e, dtype=np.int32))
@@ -67,19 +83,21 @@ class RealPredictorIndex:
             parts["ped_rows"].append(ped_rows[found].astype(np.int32))
             parts["track_id"].append(tid[found])
         k = len(offsets)
-        empty = {"ep": np.int32, "anchor": np.int32, "t_ns": np.int64, "track_id": np.int64}
-        for key, items in parts.items():
-            if items:
-                setattr(self, key, np.concatenate(items))
-            elif key in empty:
-                setattr(self, key, np.zeros(0, dtype=empty[key]))
-            else:
-                setattr(self, key, np.zeros((0, k), dtype=np.int32))
+
+        def cat(key: str, empty: np.ndarray) -> np.ndarray:
+            return np.concatenate(parts[key]) if parts[key] else empty
+
+        self.ep = cat("ep", np.zeros(0, dtype=np.int32))
+        self.anchor = cat("anchor", np.zeros(0, dtype=np.int32))
+        self.t_ns = cat("t_ns", np.zeros(0, dtype=np.int64))
+        self.robot_rows = cat("robot_rows", np.zeros((0, k), dtype=np.int32))
+        self.ped_rows = cat("ped_rows", np.zeros((0, k), dtype=np.int32))
+        self.track_id = cat("track_id", np.zeros(0, dtype=np.int64))
 
     def __len__(self) -> int:
         return len(self.ep)
 
-    def get(self, i: int) -> dict:
+    def get(self, i: int) -> dict[str, Any]:
         e = int(self.ep[i])
         robot = self.poses[e][self.robot_rows[i]]
         ped = self.track_xy[e][self.ped_rows[i]]
@@ -88,9 +106,16 @@ class RealPredictorIndex:
         h = robot_frame(pose0, ped)
         k0 = self.k0
         return {
-            "ped_past": h[: k0 + 1], "ped_future": h[k0 + 1 :], "robot_past": r[: k0 + 1], "robot_future": r[k0 + 1 :],
-            "source": SOURCE_REAL, "episode_idx": e, "scenario": -1, "track_id": int(self.track_id[i]),
-            "frame_index": int(self.anchor[i]), "t_ns": int(self.t_ns[i]),
+            "ped_past": h[: k0 + 1],
+            "ped_future": h[k0 + 1 :],
+            "robot_past": r[: k0 + 1],
+            "robot_future": r[k0 + 1 :],
+            "source": SOURCE_REAL,
+            "episode_idx": e,
+            "scenario": -1,
+            "track_id": int(self.track_id[i]),
+            "frame_index": int(self.anchor[i]),
+            "t_ns": int(self.t_ns[i]),
         }
 
 
@@ -119,12 +144,12 @@ def robot_headings(pos: np.ndarray, vel: np.ndarray, min_speed: float = 0.02) ->
 class SimPredictorIndex:
     """Every valid (scenario, step) of the split's social force scenarios (robot = agent 0)."""
 
-    def __init__(self, sim_root, split: str, opts: TorchOptions):
+    def __init__(self, sim_root: str | Path, split: str, opts: PredictorOptions):
         from huron_data.sim.simulate import load_simulation, simulation_arrays
 
         self.opts = opts
         self.root = str(sim_root)
-        table, self.params = load_simulation(sim_root)
+        table, _ = load_simulation(sim_root)
         arr = simulation_arrays(table)
         pos, vel, t_s = arr["pos"], arr["vel"], arr["t_s"]
         if len(t_s) < 2:
@@ -135,7 +160,8 @@ class SimPredictorIndex:
         if stride < 1 or abs(stride * self.dt - period) > 0.05 * period:
             raise UsageError(
                 f"simulation {sim_root} has dt = {self.dt:.4g} s, which does not divide the dataset period 1/rate = "
-                f"{period:.4g} s; regenerate it with `huron-data simulate --dt {period:.6g}` or choose rate = {1 / self.dt:.6g}"
+                f"{period:.4g} s; regenerate it with `huron-data simulate --dt {period:.6g}` "
+                f"or choose rate = {1 / self.dt:.6g}"
             )
         self.stride = stride
         self.robot_xy = pos[:, :, 0].astype(np.float64)
@@ -170,7 +196,7 @@ class SimPredictorIndex:
     def __len__(self) -> int:
         return len(self.scenario)
 
-    def get(self, i: int) -> dict:
+    def get(self, i: int) -> dict[str, Any]:
         s, st = int(self.scenario[i]), int(self.step[i])
         steps = st + self.offsets
         robot = self.robot_xy[s, steps]
@@ -179,16 +205,78 @@ class SimPredictorIndex:
         h = robot_frame(pose0, self.ped_xy[s, steps])
         k0 = self.k0
         return {
-            "ped_past": h[: k0 + 1], "ped_future": h[k0 + 1 :], "robot_past": r[: k0 + 1], "robot_future": r[k0 + 1 :],
-            "source": SOURCE_SIM, "episode_idx": -1, "scenario": s, "track_id": 1,
-            "frame_index": st, "t_ns": int(round(st * self.dt * 1e9)),
+            "ped_past": h[: k0 + 1],
+            "ped_future": h[k0 + 1 :],
+            "robot_past": r[: k0 + 1],
+            "robot_future": r[k0 + 1 :],
+            "source": SOURCE_SIM,
+            "episode_idx": -1,
+            "scenario": s,
+            "track_id": 1,
+            "frame_index": st,
+            "t_ns": int(round(st * self.dt * 1e9)),
         }
 
 
-def warn_missing_pedestrians(root, missing: list[str], total: int) -> None:
-    if missing and len(missing) < total:
-        warnings.warn(
-            f"{len(missing)} of {total} episodes of {root} have no pedestrians table ({', '.join(missing[:5])}"
-            f"{', ...' if len(missing) > 5 else ''}); they give no predictor samples. Run `huron-data pedestrians {root}`",
-            stacklevel=3,
+TRAJECTORIES = ("ped_past", "ped_future", "robot_past", "robot_future")
+IDS = ("source", "episode_idx", "scenario", "track_id", "frame_index", "t_ns")
+
+
+class PredictorDataset(TaskDataset):
+    """Pedestrian trajectories for the predictor f_psi: real (pedestrians tables) then social force samples.
+
+    ``PredictorDataset(root, split="train", layout="default", transform=None, **options)``, options
+    from :class:`~huron_data.torchdata.options.PredictorOptions` (``sim_root=`` adds the simulated
+    source, ``sim_ratio`` of every batch). Indices [0, n_real) are real samples, then simulated ones.
+    """
+
+    task = "predictor"
+    options_type = PredictorOptions
+    options: PredictorOptions
+
+    def _build(self) -> None:
+        opts = self.options
+        self.real = RealPredictorIndex(self.ds, self.episode_ids, opts)
+        if len(self.real.missing_tables) == len(self.episode_ids) and opts.sim_root is None:
+            raise DatasetError(
+                f"no episode of split {self.split!r} of {self.root} has a pedestrians table; "
+                f"run `huron-data pedestrians {self.root}` first (or pass sim_root= for simulated samples only)"
+            )
+        missing, total = self.real.missing_tables, len(self.episode_ids)
+        if missing and len(missing) < total:
+            warnings.warn(
+                f"{len(missing)} of {total} episodes of {self.root} have no pedestrians table ({', '.join(missing[:5])}"
+                f"{', ...' if len(missing) > 5 else ''}); they give no predictor samples. "
+                f"Run `huron-data pedestrians {self.root}`",
+                stacklevel=4,
+            )
+        self.sim = SimPredictorIndex(opts.sim_root, self.split, opts) if opts.sim_root is not None else None
+        self.lengths = (len(self.real), len(self.sim) if self.sim is not None else 0)
+        self.mix_ratio = opts.sim_ratio if self.sim is not None else 0.0
+
+    def _sample(self, i: int) -> Sample:
+        n_real = self.lengths[0]
+        s = self.real.get(i) if i < n_real or self.sim is None else self.sim.get(i - n_real)
+        lay = self.layout
+        out = {k: torch.from_numpy(lay.past(s[k]) if k.endswith("past") else lay.future(s[k])) for k in TRAJECTORIES}
+        for k in IDS:
+            out[k] = torch.tensor(s[k], dtype=torch.int64)
+        return out
+
+    def _why_empty(self) -> str:
+        o = self.options
+        return (
+            f"no instant has a non-stationary pedestrian within {o.ped_max_distance} m tracked over "
+            f"{o.n_past} past and {o.n_future} future steps at {o.rate} samples/s (tolerance {o.tolerance} s)"
         )
+
+    def extra_repr(self) -> str:
+        o = self.options
+        lines = [f"Source 0, real (pedestrians tables): {self.lengths[0]}"]
+        if o.sim_root is not None:
+            lines.append(f"Source 1, social force ({o.sim_root}): {self.lengths[1]}; {o.sim_ratio:.0%} of each batch")
+        lines.append(
+            f"Windows: {o.n_past} past + now, {o.n_future} future steps; nearest non-stationary pedestrian "
+            f"(>= {o.min_displacement} m or > {o.min_speed} m/s) within {o.ped_max_distance} m"
+        )
+        return "\n".join(lines)

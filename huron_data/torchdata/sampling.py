@@ -8,6 +8,7 @@ when that row lies within ``tolerance`` of it; otherwise the step is missing.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 def nearest(t_sorted: np.ndarray, query: np.ndarray, tol_ns: int) -> tuple[np.ndarray, np.ndarray]:
@@ -39,9 +40,10 @@ def grid_anchors(t_ns: np.ndarray, period_ns: int, tol_ns: int) -> np.ndarray:
     return np.unique(idx[ok])
 
 
-def window(t_ns: np.ndarray, valid_rows: np.ndarray, anchor_t_ns: np.ndarray, offsets: np.ndarray,
-           period_ns: int, tol_ns: int) -> tuple[np.ndarray, np.ndarray]:
-    """Rows [A, K] nearest to ``anchor_t + offsets * period`` and their validity (within tolerance and ``valid_rows``)."""
+def window(
+    t_ns: np.ndarray, valid_rows: np.ndarray, anchor_t_ns: np.ndarray, offsets: np.ndarray, period_ns: int, tol_ns: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rows [A, K] nearest to ``anchor_t + offsets * period``, and whether each is within tolerance and valid."""
     query = np.asarray(anchor_t_ns, dtype=np.int64)[:, None] + np.asarray(offsets, dtype=np.int64)[None, :] * period_ns
     idx, ok = nearest(t_ns, query, tol_ns)
     if len(t_ns):
@@ -52,7 +54,9 @@ def window(t_ns: np.ndarray, valid_rows: np.ndarray, anchor_t_ns: np.ndarray, of
 class Tracks:
     """The pedestrian rows of one episode grouped by track, sorted by (track_id, t_ns)."""
 
-    def __init__(self, track_id, t_ns, x, y, vx, vy):
+    def __init__(
+        self, track_id: ArrayLike, t_ns: ArrayLike, x: ArrayLike, y: ArrayLike, vx: ArrayLike, vy: ArrayLike
+    ) -> None:
         order = np.lexsort((np.asarray(t_ns), np.asarray(track_id)))
         self.track_id = np.asarray(track_id, dtype=np.int64)[order]
         self.t_ns = np.asarray(t_ns, dtype=np.int64)[order]
@@ -67,8 +71,17 @@ class Tracks:
         return len(self.ids)
 
 
-def select_pedestrians(tracks: Tracks, anchor_t_ns, robot_xy, offsets, period_ns, tol_ns,
-                       max_distance, min_displacement, min_speed):
+def select_pedestrians(
+    tracks: Tracks,
+    anchor_t_ns: ArrayLike,
+    robot_xy: np.ndarray,
+    offsets: ArrayLike,
+    period_ns: int,
+    tol_ns: int,
+    max_distance: float,
+    min_displacement: float,
+    min_speed: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The nearest non-stationary pedestrian whose track covers every step of the window, per anchor.
 
     ``offsets`` are the window's steps (0 = the anchor); ``robot_xy`` [A, 2] the robot at the
@@ -96,8 +109,8 @@ def select_pedestrians(tracks: Tracks, anchor_t_ns, robot_xy, offsets, period_ns
         if last <= first:
             continue
         cand = anchor_order[first:last]
-        rows, ok = window(tt, np.ones(len(tt), bool), anchor_t_ns[cand], offsets, period_ns, tol_ns)
-        ok = ok.all(axis=1)
+        rows, step_ok = window(tt, np.ones(len(tt), bool), anchor_t_ns[cand], offsets, period_ns, tol_ns)
+        ok = step_ok.all(axis=1)
         if not ok.any():
             continue
         cand, rows = cand[ok], rows[ok] + s

@@ -38,8 +38,8 @@ roles:
     types: [ca_msgs/msg/Bumper, create_msgs/msg/Bumper]
     required: false
     by_type: true
-  ar_tags:
-    kind: ar_tags
+  ar_detections:
+    kind: ar_detections
     topics: [/ar_pose_marker]
     types: [ar_track_alvar_msgs/msg/AlvarMarkers]
     required: false
@@ -87,5 +87,5 @@ extrinsics:
   - {parent: base_link, child: fisheye_link, xyz: [0.10, 0.0, 0.30], rpy: [0.0, 0.0, 0.0]}
   - {parent: fisheye_link, child: fisheye_optical, xyz: [0.0, 0.0, 0.0], rpy: [-1.5707963267948966, 0.0, -1.5707963267948966]}
   - {parent: base_link, child: laser, xyz: [0.0, 0.0, 0.20], rpy: [0.0, 0.0, 0.0]}
-ar_tags:
+ar_detections:
   frame_id: fisheye_optical     # frame of AlvarMarkers poses unless the message header names one

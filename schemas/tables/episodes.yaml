@@ -10,10 +10,9 @@ fields:
   - {name: n_odometry, type: int64, description: odometry messages}
   - {name: n_scan, type: int64, description: scan messages}
   - {name: n_bumper, type: int64, description: bumper messages}
-  - {name: n_ar_markers, type: int64, description: AR marker detections (rows of ar_detections)}
+  - {name: n_ar_detections, type: int64, description: AR marker detections (rows of ar_detections)}
   - {name: n_cmd_vel, type: int64, description: velocity commands}
-  - {name: n_frames_spherical, type: int64, description: spherical camera frames}
-  - {name: n_frames_fisheye, type: int64, description: fisheye camera frames}
-  - {name: environment, type: string, nullable: true, description: label environment (from --label or the sidecar)}
+  - {name: n_frames, type: "map<string, int64>", description: frames per camera (camera role -> frames)}
+  - {name: environment, type: string, nullable: true, description: label environment (from the labels option or the sidecar)}
   - {name: subset, type: string, nullable: true, description: "label subset, e.g. interaction-enriched or naive"}
   - {name: labels_json, type: string, description: all labels as a JSON object}

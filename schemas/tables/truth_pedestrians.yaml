@@ -1,9 +1,9 @@
 name: truth_pedestrians
 description: >
-  Synthetic ground truth: every pedestrian present at each theta (spherical) camera header
+  Synthetic ground truth: every pedestrian present at each spherical camera header
   stamp of a `huron-data synth` episode (OUT/episode_XXX.truth/pedestrians.parquet).
 fields:
-  - {name: t_ns, type: int64, unit: ns, description: "theta camera header stamp"}
+  - {name: t_ns, type: int64, unit: ns, description: "spherical camera header stamp"}
   - {name: ped_id, type: int32, description: "pedestrian id, unique within the episode"}
   - {name: x, type: float64, unit: m, description: "position (body centre on the floor) in the world frame"}
   - {name: y, type: float64, unit: m, description: "position in the world frame"}

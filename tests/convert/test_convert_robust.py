@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from bagfactory import BagSpec, write_ros1_bag
 from cli.main import main
 from huron_data import Dataset
 from huron_data.convert import convert
 from huron_data.format.validate import validate_dataset
+from tests.bagfactory import BagSpec, write_ros1_bag
 
 
 def run_cli(args, capsys):
@@ -80,16 +80,22 @@ def test_a_failed_rerun_never_replaces_a_complete_episode(tmp_path, capsys):
     code, _, err = run_cli(["convert", bag, "-o", tmp_path / "ds", "-q"], capsys)
     assert code == 1 and "run.bag" in err
     ds = Dataset(tmp_path / "ds")
-    assert ds.episode_ids == ["run"] and "last_failure" in ds.manifest["episodes"]["run"]
+    assert ds.episode_ids == ["run"] and ds.manifest.episodes["run"].last_failure is not None
     assert validate_dataset(ds.root) == []
 
 
 def test_sigkill_mid_conversion_then_rerun_completes(tmp_path):
-    bags = [write_ros1_bag(tmp_path / f"ep{i}.bag", BagSpec(duration_s=20, cam_fps=10, image_size=(640, 320), start_ns=1_700_000_000_000_000_000 + i * 10**12)) for i in range(4)]
+    bags = [
+        write_ros1_bag(
+            tmp_path / f"ep{i}.bag",
+            BagSpec(duration_s=20, cam_fps=10, image_size=(640, 320), start_ns=1_700_000_000_000_000_000 + i * 10**12),
+        )
+        for i in range(4)
+    ]
     out = tmp_path / "ds"
     cmd = [sys.executable, "-c", "from cli.main import main; main()", "convert", *map(str, bags), "-o", str(out), "-q"]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.time() + 60
     # kill once the first episode is in and the second is being written
     while time.time() < deadline:
@@ -106,7 +112,7 @@ def test_sigkill_mid_conversion_then_rerun_completes(tmp_path):
     assert validate_dataset(out) == []
     done_before = set(ds.episode_ids)
     assert len(done_before) < 4
-    rerun = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    rerun = subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert rerun.returncode == 0, rerun.stderr
     assert f"{len(done_before)} skipped" in rerun.stdout
     ds = Dataset(out)
@@ -116,7 +122,10 @@ def test_sigkill_mid_conversion_then_rerun_completes(tmp_path):
 
 
 def test_parallel_workers_give_the_same_dataset(tmp_path):
-    bags = [write_ros1_bag(tmp_path / f"w{i}.bag", BagSpec(duration_s=3, start_ns=1_700_000_000_000_000_000 + i * 10**12)) for i in range(3)]
+    bags = [
+        write_ros1_bag(tmp_path / f"w{i}.bag", BagSpec(duration_s=3, start_ns=1_700_000_000_000_000_000 + i * 10**12))
+        for i in range(3)
+    ]
     r1 = convert(bags, tmp_path / "serial", progress=False)
     r2 = convert(bags, tmp_path / "parallel", workers=2, progress=False)
     assert r1.ok and r2.ok
@@ -124,7 +133,7 @@ def test_parallel_workers_give_the_same_dataset(tmp_path):
     assert a.episode_ids == b.episode_ids
     for eid in a.episode_ids:
         assert a.table("frames", eid).equals(b.table("frames", eid))
-        assert a.episode_meta(eid)["files"] == b.episode_meta(eid)["files"]
+        assert a.episode_meta(eid).files == b.episode_meta(eid).files
 
 
 # ----------------------------------------------------------------- bad input
@@ -147,7 +156,9 @@ def test_non_recordings_get_one_clear_line(tmp_path, capsys, content, needle):
 
 
 def test_truncated_bag_is_recovered_with_a_warning(tmp_path, capsys):
-    bag = write_ros1_bag(tmp_path / "cut.bag", BagSpec(duration_s=20, cam_fps=10, image_size=(640, 320)), compression="lz4")
+    bag = write_ros1_bag(
+        tmp_path / "cut.bag", BagSpec(duration_s=20, cam_fps=10, image_size=(640, 320)), compression="lz4"
+    )
     data = bag.read_bytes()
     bag.write_bytes(data[: int(len(data) * 0.6)])  # the battery died
     code, out, err = run_cli(["convert", bag, "-o", tmp_path / "ds", "-q"], capsys)
@@ -204,13 +215,15 @@ def test_duplicates_and_backward_stamps_are_handled_and_reported(tmp_path, capsy
 
 def test_split_recording_is_one_episode(tmp_path):
     a = write_ros1_bag(tmp_path / "run_0.bag", BagSpec(duration_s=3))
-    b = write_ros1_bag(tmp_path / "run_1.bag", BagSpec(duration_s=3, start_ns=1_700_000_000_000_000_000 + 3_000_000_000))
+    b = write_ros1_bag(
+        tmp_path / "run_1.bag", BagSpec(duration_s=3, start_ns=1_700_000_000_000_000_000 + 3_000_000_000)
+    )
     other = write_ros1_bag(tmp_path / "run_7.bag", BagSpec(duration_s=3, start_ns=1_800_000_000_000_000_000))
     report = convert([a, b, other], tmp_path / "ds", progress=False)
     assert report.ok
     ds = Dataset(tmp_path / "ds")
     assert len(ds.episode_ids) == 2
-    joined = [e for e in ds.episode_ids if len(ds.episode_meta(e)["sources"]) == 2]
+    joined = [e for e in ds.episode_ids if len(ds.episode_meta(e).sources) == 2]
     assert joined == ["run"]
     odo = ds.table("odometry", "run")
     assert odo.num_rows == 120 and np.all(np.diff(odo["t_ns"].to_numpy()) > 0)
@@ -222,7 +235,11 @@ def test_labels_from_flags_and_sidecar(tmp_path):
     convert([bag], tmp_path / "ds", labels={"robot": "vizbot1"}, progress=False)
     row = Dataset(tmp_path / "ds").episodes.to_pylist()[0]
     assert row["environment"] == "hall" and row["subset"] == "interaction-enriched"
-    assert json.loads(row["labels_json"]) == {"environment": "hall", "robot": "vizbot1", "subset": "interaction-enriched"}
+    assert json.loads(row["labels_json"]) == {
+        "environment": "hall",
+        "robot": "vizbot1",
+        "subset": "interaction-enriched",
+    }
 
 
 def test_validate_finds_corruption(tmp_path, capsys):
@@ -244,7 +261,9 @@ def test_validate_finds_corruption(tmp_path, capsys):
 
 
 def test_real_recordings_convert(tmp_path, realbags, capsys):
-    inputs = [realbags / n for n in ("husky_gps_data.bag", "tilt_laser.bag", "tilt_laser_ros2_mcap", "tilt_laser_ros2_sqlite")]
+    inputs = [
+        realbags / n for n in ("husky_gps_data.bag", "tilt_laser.bag", "tilt_laser_ros2_mcap", "tilt_laser_ros2_sqlite")
+    ]
     code, out, err = run_cli(["convert", *inputs, "-o", tmp_path / "ds", "-q"], capsys)
     assert code == 0, err
     ds = Dataset(tmp_path / "ds")
@@ -270,14 +289,24 @@ def test_real_camera_bag_with_topic_override(tmp_path, realbags, capsys):
     code, _, err = run_cli(["convert", realbags / "aruco_images.bag", "-o", tmp_path / "ds", "-q"], capsys)
     assert code in (1, 2) and "--topic fisheye=/raspicam_node/image/compressed" in err
     code, _, err = run_cli(
-        ["convert", realbags / "aruco_images.bag", "-o", tmp_path / "ds", "-q", "--topic", "fisheye=/raspicam_node/image/compressed", "--image-size", "fisheye=160x120"],
+        [
+            "convert",
+            realbags / "aruco_images.bag",
+            "-o",
+            tmp_path / "ds",
+            "-q",
+            "--topic",
+            "fisheye=/raspicam_node/image/compressed",
+            "--image-size",
+            "fisheye=160x120",
+        ],
         capsys,
     )
     assert code == 0, err
     ds = Dataset(tmp_path / "ds")
     with AnyReader([realbags / "aruco_images.bag"]) as r:
         conns = [c for c in r.connections if c.topic == "/raspicam_node/image/compressed"]
-        (c, _, raw), = list(r.messages(connections=conns))
+        ((c, _, raw),) = list(r.messages(connections=conns))
         jpeg = bytes(r.deserialize(raw, c.msgtype).data)
     assert ds.image("aruco_images", "fisheye", 0) == jpeg
     assert ds.image("aruco_images", "fisheye", 0, decode=True).shape == (960, 1280, 3)
@@ -285,10 +314,14 @@ def test_real_camera_bag_with_topic_override(tmp_path, realbags, capsys):
 
 
 def test_broken_index_bag_clear_error_then_recover(tmp_path, realbags, capsys):
-    code, _, err = run_cli(["convert", realbags / "broken_index_demo.bag", "-o", tmp_path / "ds", "-q", "--topic", "scan=/scan"], capsys)
+    code, _, err = run_cli(
+        ["convert", realbags / "broken_index_demo.bag", "-o", tmp_path / "ds", "-q", "--topic", "scan=/scan"], capsys
+    )
     assert code == 1
     assert_one_line_error(err, "broken_index_demo.bag", "--recover")
-    code, _, err = run_cli(["convert", realbags / "broken_index_demo.bag", "-o", tmp_path / "ds", "-q", "--recover"], capsys)
+    code, _, err = run_cli(
+        ["convert", realbags / "broken_index_demo.bag", "-o", tmp_path / "ds", "-q", "--recover"], capsys
+    )
     assert code == 0, err
     assert Dataset(tmp_path / "ds").table("scan", "broken_index_demo").num_rows > 0
 

@@ -11,12 +11,13 @@ import pytest
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
-from bagfactory import BagSpec, true_pose, write_ros1_bag, write_ros2_bag
 from huron_data import Dataset
-from huron_data.convert import ConvertOptions, convert
+from huron_data.convert import convert
 from huron_data.format.schema import schema_problems
 from huron_data.format.validate import validate_dataset
 from huron_data.resources import schemas_root
+from tests.bagfactory import BagSpec, true_pose, write_ros1_bag, write_ros2_bag
+from tests.convert.test_convert_robust import run_cli
 
 
 @pytest.fixture(scope="module")
@@ -26,8 +27,8 @@ def converted(tmp_path_factory):
     write_ros1_bag(d / "ros1.bag", spec)
     write_ros2_bag(d / "ros2_mcap", spec, storage="mcap")
     write_ros2_bag(d / "ros2_sqlite", spec, storage="sqlite3")
-    opts = ConvertOptions(image_sizes={"spherical": (64, 32), "fisheye": (40, 30)})
-    report = convert([d / "ros1.bag", d / "ros2_mcap", d / "ros2_sqlite"], d / "ds", options=opts, progress=False)
+    sizes = {"spherical": (64, 32), "fisheye": (40, 30)}
+    report = convert([d / "ros1.bag", d / "ros2_mcap", d / "ros2_sqlite"], d / "ds", image_sizes=sizes, progress=False)
     assert report.ok, [o.reason for o in report.failed]
     return d, Dataset(d / "ds"), spec
 
@@ -35,7 +36,7 @@ def converted(tmp_path_factory):
 def test_every_table_matches_its_declared_schema(converted):
     _, ds, _ = converted
     for eid in ds.episode_ids:
-        for name in ds.episode_meta(eid)["tables"]:
+        for name in ds.episode_meta(eid).tables:
             schema = pq.read_schema(ds.episode_dir(eid) / f"{name}.parquet")
             assert schema_problems(schema, name) == []
     assert schema_problems(pq.read_schema(ds.root / "episodes.parquet"), "episodes") == []
@@ -44,7 +45,8 @@ def test_every_table_matches_its_declared_schema(converted):
 def test_manifest_matches_its_json_schema(converted):
     _, ds, _ = converted
     schema = json.loads((schemas_root() / "manifest.schema.json").read_text())
-    jsonschema.validate(ds.manifest, schema)
+    jsonschema.validate(json.loads((ds.root / "manifest.json").read_text()), schema)
+    jsonschema.validate(ds.manifest.to_json(), schema)
 
 
 def test_odometry_values_equal_the_recorded_path(converted):
@@ -105,7 +107,7 @@ def test_ar_detections_in_sensor_and_base_frame(converted):
         assert (r["sx"], r["sy"], r["sz"]) == (0.1, -0.05, 2.0)
         # optical z forward -> base x; optical x right -> base -y; optical y down -> base -z; camera at (0.1, 0, 0.3)
         np.testing.assert_allclose([r["bx"], r["by"], r["bz"]], [2.1, -0.1, 0.35], atol=1e-12)
-        assert ds.extrinsics(eid)["source"] == "tf_static"
+        assert ds.extrinsics(eid).source == "tf_static"
 
 
 def test_images_are_byte_exact_and_one_read_away(converted):
@@ -140,21 +142,42 @@ def test_ros1_and_ros2_give_the_same_dataset(converted):
     _, ds, _ = converted
     a, b, c = (ds.table("odometry", e) for e in ("ros1", "ros2_mcap", "ros2_sqlite"))
     assert a.equals(b) and a.equals(c)
-    fa, fb = ds.frames("ros1").drop_columns(["image_offset", "small_offset"]), ds.frames("ros2_mcap").drop_columns(["image_offset", "small_offset"])
+    fa, fb = (
+        ds.frames("ros1").drop_columns(["image_offset", "small_offset"]),
+        ds.frames("ros2_mcap").drop_columns(["image_offset", "small_offset"]),
+    )
     assert fa.equals(fb)
 
 
 def test_validate_passes_and_info_counts(converted):
     _, ds, spec = converted
     assert validate_dataset(ds.root) == []
-    c = ds.manifest["counts"]
-    assert c["episodes"] == 3 and c["frames"] == {"spherical": 54, "fisheye": 54}
-    assert c["hours"] == pytest.approx(3 * (spec.duration_s - 0.05) / 3600, rel=0.05)
+    c = ds.manifest.counts
+    assert c.episodes == 3 and c.frames == {"spherical": 54, "fisheye": 54}
+    assert c.hours == pytest.approx(3 * (spec.duration_s - 0.05) / 3600, rel=0.05)
     row = ds.episodes.to_pylist()[0]
-    assert row["n_bumper"] == 60 and row["n_ar_markers"] == 18 and row["distance_m"] == pytest.approx(0.4 * (spec.duration_s - 0.05), rel=0.01)
+    assert row["n_bumper"] == 60 and row["n_ar_detections"] == 18
+    assert row["distance_m"] == pytest.approx(0.4 * (spec.duration_s - 0.05), rel=0.01)
+    assert dict(row["n_frames"]) == {"spherical": 18, "fisheye": 18}
+    meta = ds.episode_meta(row["episode_id"])
+    assert meta.counts.rows("bumper") == 60 and meta.counts.rows("ar_detections") == 18
+    assert meta.counts.frames == {"spherical": 18, "fisheye": 18}
 
 
 def test_repr_says_what_it_holds(converted):
     _, ds, _ = converted
     r = repr(ds)
     assert "episodes=3" in r and "spherical=54" in r
+
+
+def test_info_shows_counts_per_stream_and_camera(converted, capsys):
+    _, ds, _ = converted
+    code, out, _ = run_cli(["info", ds.root], capsys)
+    assert code == 0
+    assert "frames    spherical 54  fisheye 54" in out
+    line = next(ln for ln in out.splitlines() if ln.startswith("ros1 "))
+    assert line.endswith("odometry=120 scan=60 bumper=60 ar_detections=18 cmd_vel=60 spherical=18 fisheye=18")
+    code, out, _ = run_cli(["info", ds.root, "--json"], capsys)
+    summary = json.loads(out)
+    assert summary["episodes"] == 3 and summary["frames"] == {"spherical": 54, "fisheye": 54}
+    assert summary["per_episode"][0]["counts"]["tables"]["ar_detections"] == 18

@@ -19,19 +19,24 @@ import yaml
 from click.testing import CliRunner
 from PIL import Image
 from rosbags.rosbag1 import Writer
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import Stores
 
-from huron_data.convert import ConvertOptions, convert
-from huron_data.errors import ProcessingError, UsageError
+from huron_data.convert import convert
+from huron_data.errors import DatasetError, ProcessingError, UsageError
+from huron_data.exports import FORMATS, get_exporter
 from huron_data.exports.gnm import (
     MARKER,
-    export_gnm,
+    GnmExportOptions,
+    GnmExportReport,
     plan_episode,
+    run_export_gnm,
     sample_by_time,
     split_episodes,
 )
 from huron_data.format.reader import Dataset
 from huron_data.geometry import interpolate_poses
+from huron_data.stage import OptionError
+from tests.bagfactory import typestore_with_shipped
 
 T0 = 1_700_000_000_000_000_000
 ODOM_HZ = 20
@@ -84,13 +89,23 @@ def read_counter(img_bgr: np.ndarray) -> int:
     return sum(1 << b for b in range(BITS) if row[int((b + 0.5) * block)] > 128)
 
 
-def write_drive_bag(path: Path, *, x0=0.0, y0=0.0, yaw0=0.0, shade=90, duration_s=16.0, dropout_s=None, seed=0,
-                    camera_topic="/fisheye_image/compressed") -> dict[int, int]:
+def write_drive_bag(
+    path: Path,
+    *,
+    x0=0.0,
+    y0=0.0,
+    yaw0=0.0,
+    shade=90,
+    duration_s=16.0,
+    dropout_s=None,
+    seed=0,
+    camera_topic="/fisheye_image/compressed",
+) -> dict[int, int]:
     """A ROS 1 bag: nav_msgs/Odometry at 20 Hz on /odometry and JPEG frames at ~10 Hz (jittered).
 
     Returns {frame counter: log time ns}; frames inside ``dropout_s`` (start, end) are not written.
     """
-    ts = get_typestore(Stores.ROS1_NOETIC)
+    ts = typestore_with_shipped(Stores.ROS1_NOETIC)
     t = ts.types
     rng = np.random.default_rng(seed)
     frame_times = {}
@@ -153,9 +168,13 @@ def drive(tmp_path_factory):
     for i, (name, kw) in enumerate(EPISODES.items()):
         times[name] = write_drive_bag(bags / f"{name}.bag", seed=i, **kw)
     root = base / "dataset"
-    report = convert([bags], root, options=ConvertOptions(image_sizes={"fisheye": (160, 120)}), progress=False)
+    report = convert([bags], root, image_sizes={"fisheye": (160, 120)}, progress=False)
     assert report.ok, [o.reason for o in report.failed]
     return root, times
+
+
+def export(root: Path, out: Path, **fields) -> GnmExportReport:
+    return run_export_gnm(root, GnmExportOptions(out=out, **fields), progress=False)
 
 
 def _segments(out: Path) -> list[Path]:
@@ -177,7 +196,7 @@ def _samples(out: Path):
 def default_export(drive, tmp_path_factory):
     root, _ = drive
     out = tmp_path_factory.mktemp("gnm_out") / "export"
-    report = export_gnm(root, out, progress=False, min_length=10)
+    report = export(root, out, min_length=10)
     return out, report
 
 
@@ -227,8 +246,9 @@ def test_round_trip_poses_and_copied_images(drive, default_export):
         fi = np.array([r["frame_index"] for r in rows])
         np.testing.assert_array_equal(data["position"], np.stack([fx[fi], fy[fi]], axis=1))
         np.testing.assert_array_equal(data["yaw"], fyaw[fi])
-        ix, iy, iyaw, valid = interpolate_poses(ft[fi], odo["t_ns"].to_numpy(), odo["x"].to_numpy(), odo["y"].to_numpy(),
-                                                odo["yaw"].to_numpy())
+        ix, iy, iyaw, valid = interpolate_poses(
+            ft[fi], odo["t_ns"].to_numpy(), odo["x"].to_numpy(), odo["y"].to_numpy(), odo["yaw"].to_numpy()
+        )
         assert valid.all()
         np.testing.assert_allclose(data["position"], np.stack([ix, iy], axis=1), atol=1e-9)
         np.testing.assert_allclose(np.angle(np.exp(1j * (data["yaw"] - iyaw))), 0.0, atol=1e-9)
@@ -245,7 +265,7 @@ def test_round_trip_poses_and_copied_images(drive, default_export):
 def test_resized_images_equal_own_decode_and_resize(drive, tmp_path):
     root, times = drive
     ds = Dataset(root)
-    report = export_gnm(root, tmp_path / "out", image_size="80x60", progress=False, min_length=10)
+    report = export(root, tmp_path / "out", image_size="80x60", min_length=10)
     assert report.copied_images == 0
     rows = _samples(tmp_path / "out")
     for row in rows[:: max(1, len(rows) // 40)]:
@@ -321,7 +341,9 @@ def test_loads_like_their_loader(default_export):
     n_samples = 0
     for name in names:
         raw = (Path(datasets["data_folder"]) / name / "traj_data.pkl").read_bytes()
-        globals_used = [arg for op, arg, _ in pickletools.genops(raw) if op.name in ("GLOBAL", "STACK_GLOBAL", "SHORT_BINUNICODE")]
+        globals_used = [
+            arg for op, arg, _ in pickletools.genops(raw) if op.name in ("GLOBAL", "STACK_GLOBAL", "SHORT_BINUNICODE")
+        ]
         assert not any("numpy._core" in str(g) or "numpy.core" in str(g) for g in globals_used)
         traj = pickle.loads(raw)
         assert set(traj) == {"position", "yaw"}
@@ -344,8 +366,8 @@ def test_loads_like_their_loader(default_export):
 
 def test_rate_changes_spacing(drive, tmp_path):
     root, _ = drive
-    r4 = export_gnm(root, tmp_path / "r4", rate=4.0, progress=False, min_length=5)
-    r2 = export_gnm(root, tmp_path / "r2", rate=2.0, progress=False, min_length=5)
+    r4 = export(root, tmp_path / "r4", rate=4.0, min_length=5)
+    r2 = export(root, tmp_path / "r2", rate=2.0, min_length=5)
     assert r2.spacing_m == pytest.approx(2 * r4.spacing_m, rel=0.08)
     assert r2.frames < 0.6 * r4.frames
     steps = []
@@ -360,7 +382,7 @@ def test_rate_changes_spacing(drive, tmp_path):
 def test_missing_camera_names_camera_and_cameras(drive, tmp_path):
     root, _ = drive
     with pytest.raises(UsageError, match=r"no camera 'spherical'.*fisheye"):
-        export_gnm(root, tmp_path / "out", camera="spherical", progress=False)
+        export(root, tmp_path / "out", camera="spherical")
     assert not (tmp_path / "out").exists()
 
 
@@ -370,29 +392,29 @@ def test_refuses_foreign_output_and_replaces_own(drive, tmp_path):
     foreign.mkdir()
     (foreign / "notes.txt").write_text("mine")
     with pytest.raises(UsageError, match=r"not empty and not a huron-data export"):
-        export_gnm(root, foreign, progress=False, min_length=10)
+        export(root, foreign, min_length=10)
     assert sorted(p.name for p in foreign.iterdir()) == ["notes.txt"]
 
     out = tmp_path / "out"
-    first = export_gnm(root, out, progress=False, min_length=10)
+    first = export(root, out, min_length=10)
     # an interrupted later run: marker says incomplete, half a segment in staging
     marker = json.loads((out / MARKER).read_text())
     marker["status"] = "incomplete"
     (out / MARKER).write_text(json.dumps(marker))
     (out / ".staging" / "walk-a_0.123").mkdir(parents=True)
-    second = export_gnm(root, out, progress=False, min_length=20)
+    second = export(root, out, min_length=20)
     assert second.n_segments < first.n_segments
     assert sorted(p.name for p in _segments(out)) == sorted(s.name for s in second.segments)
     assert not (out / ".staging").exists()
     assert json.loads((out / MARKER).read_text())["status"] == "complete"
     with pytest.raises(ProcessingError, match=r"no trajectory segment of at least 500"):
-        export_gnm(root, out, progress=False, min_length=500)
+        export(root, out, min_length=500)
 
 
 def test_workers_give_identical_export(drive, tmp_path):
     root, _ = drive
-    export_gnm(root, tmp_path / "one", image_size=(64, 48), workers=1, progress=False, min_length=10)
-    export_gnm(root, tmp_path / "two", image_size=(64, 48), workers=2, progress=False, min_length=10)
+    export(root, tmp_path / "one", image_size=(64, 48), workers=1, min_length=10)
+    export(root, tmp_path / "two", image_size=(64, 48), workers=2, min_length=10)
     a = sorted(p.relative_to(tmp_path / "one") for p in (tmp_path / "one").rglob("*") if p.is_file())
     b = sorted(p.relative_to(tmp_path / "two") for p in (tmp_path / "two").rglob("*") if p.is_file())
     assert a == b
@@ -422,8 +444,26 @@ def test_cli_end_to_end(drive, tmp_path):
     root, _ = drive
     out = tmp_path / "cli_out"
     result = CliRunner().invoke(
-        cli, ["export", str(root), "--format", "gnm", "-o", str(out), "--rate", "4", "--split", "0.5", "--seed", "7",
-              "--min-length", "10", "--name", "huron", "-q"],
+        cli,
+        [
+            "export",
+            str(root),
+            "--format",
+            "gnm",
+            "-o",
+            str(out),
+            "--rate",
+            "4",
+            "--split",
+            "0.5",
+            "--seed",
+            "7",
+            "--min-length",
+            "10",
+            "--name",
+            "huron",
+            "-q",
+        ],
     )
     assert result.exit_code == 0, result.output
     assert "segments" in result.output and "README.md" in result.output
@@ -435,3 +475,73 @@ def test_cli_end_to_end(drive, tmp_path):
     assert "fisheye" in str(bad.exception)
     wrong = CliRunner().invoke(cli, ["export", str(root), "--format", "rlds", "-o", str(tmp_path / "y")])
     assert wrong.exit_code == 2 and "gnm" in wrong.output
+
+
+@pytest.mark.parametrize(
+    "fields, option",
+    [
+        ({"rate": 0.0}, "rate"),
+        ({"image_size": "160by120"}, "image_size"),
+        ({"image_size": (0, 120)}, "image_size"),
+        ({"split": 1.5}, "split"),
+        ({"min_length": 0}, "min_length"),
+        ({"stop_speed": -0.1}, "stop_speed"),
+        ({"tolerance_s": -1.0}, "tolerance_s"),
+        ({"name": ".hidden"}, "name"),
+        ({"quality": 101}, "quality"),
+        ({"workers": 0}, "workers"),
+    ],
+)
+def test_options_errors_name_the_field(tmp_path, fields, option):
+    with pytest.raises(OptionError) as info:
+        GnmExportOptions(out=tmp_path / "out", **fields)
+    assert info.value.option == option
+    assert "--" not in str(info.value)
+
+
+def test_options_sizes_and_how_fields(tmp_path):
+    o = GnmExportOptions(out=str(tmp_path / "out"), image_size="80x60")
+    assert o.out == tmp_path / "out" and o.image_size == (80, 60) and o.size == (80, 60)
+    assert GnmExportOptions(out=tmp_path, camera="spherical").size == (256, 128)
+    assert GnmExportOptions(out=tmp_path, rate=4.0).tolerance_ns == 125_000_000
+    assert GnmExportOptions(out=tmp_path, workers=3).key == GnmExportOptions(out=tmp_path).key
+
+
+def test_registry_maps_format_to_stage_and_options():
+    assert set(FORMATS) == {"gnm"}
+    run, options_class = get_exporter("gnm")
+    assert run is run_export_gnm and options_class is GnmExportOptions
+    with pytest.raises(UsageError, match="formats: gnm"):
+        get_exporter("rlds")
+
+
+def test_report_results_per_episode(default_export):
+    _out, report = default_export
+    assert [r.episode_id for r in report.results] == sorted(EPISODES)
+    assert all(r.status == "done" for r in report.results) and report.skipped_episodes == {}
+    assert report.per_episode["walk-a"].segments == 2
+    assert report.summary["segments"] == report.n_segments and report.summary["frames"] == report.frames
+
+
+def test_marker_is_versioned_and_newer_is_refused(drive, tmp_path):
+    root, _ = drive
+    out = tmp_path / "out"
+    export(root, out, min_length=10)
+    marker = json.loads((out / MARKER).read_text())
+    assert marker["format"] == "huron-export" and marker["format_version"] == 1 and marker["export_format"] == "gnm"
+    (out / MARKER).write_text(json.dumps({**marker, "format_version": 99}))
+    with pytest.raises(DatasetError, match="newer than huron-data"):
+        export(root, out, min_length=10)
+
+
+def test_cli_option_error_is_one_line_naming_the_flag(drive, tmp_path, capsys):
+    from cli.main import main
+
+    root, _ = drive
+    for args, flag in ((["--image-size", "0x10"], "--image-size"), (["--name", ".x"], "--name")):
+        with pytest.raises(SystemExit) as info:
+            main(["export", str(root), "-o", str(tmp_path / "x"), "-q", *args])
+        assert info.value.code == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith(f"huron-data: error: {flag}: ") and "Traceback" not in err, err
+    assert not (tmp_path / "x").exists()

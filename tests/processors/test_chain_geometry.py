@@ -1,4 +1,4 @@
-"""Property tests of the SE(2)/SE(3) composition the chaining relies on."""
+"""Property tests of the SE(2)/SE(3) composition (:mod:`huron_data.geometry`) the chaining relies on."""
 
 from __future__ import annotations
 
@@ -6,14 +6,30 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from huron_data.geometry import se2_compose, se2_inverse, se2_to_se3, se3_from_pose, se3_inverse, se3_to_se2, wrap_angle
-from huron_data.processors.chain.se3 import average_transforms, relative_se3, rotation_angle, se2_compose_many, se3_compose
+from huron_data.geometry import (
+    average_transforms,
+    rotation_angle,
+    se2_compose,
+    se2_compose_many,
+    se2_inverse,
+    se2_to_se3,
+    se3_compose,
+    se3_from_pose,
+    se3_inverse,
+    se3_relative,
+    se3_to_se2,
+    wrap_angle,
+)
 
 coord = st.floats(-50, 50, allow_nan=False)
 angle = st.floats(-np.pi, np.pi, allow_nan=False, exclude_max=True)
 planar = st.tuples(coord, coord, angle).map(np.array)
 unit = st.floats(-1, 1, allow_nan=False)
-quat = st.tuples(unit, unit, unit, unit).filter(lambda q: np.linalg.norm(q) > 0.1).map(lambda q: np.array(q) / np.linalg.norm(q))
+quat = (
+    st.tuples(unit, unit, unit, unit)
+    .filter(lambda q: np.linalg.norm(q) > 0.1)
+    .map(lambda q: np.array(q) / np.linalg.norm(q))
+)
 spatial = st.tuples(st.tuples(coord, coord, coord).map(np.array), quat).map(lambda pq: se3_from_pose(*pq))
 
 
@@ -32,7 +48,7 @@ def test_se3_inverse_is_two_sided(t):
 @given(spatial, spatial, spatial)
 def test_se3_composition_is_associative(a, b, c):
     assert np.allclose(se3_compose(se3_compose(a, b), c), se3_compose(a, se3_compose(b, c)), atol=1e-8)
-    assert np.allclose(relative_se3(a, se3_compose(a, b)), b, atol=1e-8)
+    assert np.allclose(se3_relative(a, se3_compose(a, b)), b, atol=1e-8)
 
 
 @settings(max_examples=40)

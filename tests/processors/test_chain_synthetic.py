@@ -2,31 +2,43 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 import pytest
 from click.testing import CliRunner
-from test_chain_world import NO_TAGS_EPISODE, build_chain_world, true_T_gt
 
 from cli.main import cli
 from huron_data.errors import ProcessingError, UsageError
 from huron_data.format.reader import Dataset
 from huron_data.format.schema import schema_problems
 from huron_data.geometry import se2_relative, se2_to_se3, se3_inverse, se3_to_se2, wrap_angle
-from huron_data.processors.chain import ChainIndex, ChainOptions, episode_anchors, match_anchors, plot_chain, run_chain
+from huron_data.processors.chain import (
+    ChainIndex,
+    ChainOptions,
+    compute_chain,
+    episode_anchors,
+    match_anchors,
+    plot_chain,
+    run_chain,
+    stored_chain,
+)
 from huron_data.processors.chain.anchors import anchors_table
-from huron_data.processors.chain.pipeline import compute_chain, stored_chain
+from huron_data.runner import LocalExecutor
+from huron_data.stage import OptionError
+from tests.processors.test_chain_world import NO_TAGS_EPISODE, build_chain_world, true_T_gt
 
 MATERIALIZE = 20
+OPTIONS = ChainOptions(materialize=MATERIALIZE, seed=1)
 
 
 @pytest.fixture(scope="session")
 def world(tmp_path_factory):
     paths = build_chain_world(tmp_path_factory.getbasetemp() / "chain_world")
-    ds = Dataset(paths["dataset"])
-    summary = run_chain(ds, ChainOptions(), materialize=MATERIALIZE, seed=1)
-    return {"ds": Dataset(paths["dataset"]), "synth": paths["synth"], "summary": summary}
+    report = run_chain(paths["dataset"], OPTIONS, progress=False)
+    return {"ds": Dataset(paths["dataset"]), "synth": paths["synth"], "summary": report.summary, "report": report}
 
 
 def _pairs(ds):
@@ -37,8 +49,13 @@ def test_materialized_T_gt_matches_the_ground_truth(world):
     p = _pairs(world["ds"])
     assert p.num_rows >= 50, world["summary"]
     est = np.stack([p[c].to_numpy() for c in ("x", "y", "yaw")], axis=-1)
-    true = true_T_gt(world["synth"], p["current_episode_id"].to_pylist(), p["current_t_ns"].to_numpy(),
-                     p["goal_episode_id"].to_pylist(), p["goal_t_ns"].to_numpy())
+    true = true_T_gt(
+        world["synth"],
+        p["current_episode_id"].to_pylist(),
+        p["current_t_ns"].to_numpy(),
+        p["goal_episode_id"].to_pylist(),
+        p["goal_t_ns"].to_numpy(),
+    )
     pos_err = np.hypot(est[:, 0] - true[:, 0], est[:, 1] - true[:, 1])
     yaw_err = np.degrees(np.abs(wrap_angle(est[:, 2] - true[:, 2])))
     assert np.median(pos_err) <= 0.10, f"median position error {np.median(pos_err):.3f} m"
@@ -50,8 +67,13 @@ def test_no_pair_has_its_subgoal_behind(world):
     ds = world["ds"]
     p = _pairs(ds)
     assert pc.min(p["x"]).as_py() > 0.0
-    true = true_T_gt(world["synth"], p["current_episode_id"].to_pylist(), p["current_t_ns"].to_numpy(),
-                     p["goal_episode_id"].to_pylist(), p["goal_t_ns"].to_numpy())
+    true = true_T_gt(
+        world["synth"],
+        p["current_episode_id"].to_pylist(),
+        p["current_t_ns"].to_numpy(),
+        p["goal_episode_id"].to_pylist(),
+        p["goal_t_ns"].to_numpy(),
+    )
     assert true[:, 0].min() > -0.10
     batch = ChainIndex.from_dataset(ds).sample_batch(20_000, np.random.default_rng(3))
     assert batch["T_gt_xyyaw"][:, 0].min() > 0.0
@@ -61,11 +83,15 @@ def test_no_pair_has_its_subgoal_behind(world):
 def test_episode_without_ar_tags_is_reported_and_skipped(world):
     ds = world["ds"]
     assert world["summary"]["episodes_without_tags"] == [NO_TAGS_EPISODE]
-    assert ds.manifest["derived"]["chains"]["summary"]["episodes_without_tags"] == [NO_TAGS_EPISODE]
+    assert ds.manifest.derived["chains"].summary["episodes_without_tags"] == [NO_TAGS_EPISODE]
+    report = world["report"]
+    assert [(r.episode_id, r.reason) for r in report.skipped] == [(NO_TAGS_EPISODE, "no AR tag detections")]
+    assert len(report.done) == 2 and all(r.value["anchors"] > 0 for r in report.done) and report.ok
     anchors = ds.derived_table("chain_anchors")
     assert NO_TAGS_EPISODE not in set(anchors["episode_id"].to_pylist())
     assert len(set(anchors["episode_id"].to_pylist())) == 2
-    result = CliRunner().invoke(cli, ["chain", str(ds.root), "--materialize", str(MATERIALIZE), "--seed", "1", "--no-progress"])
+    args = ["chain", str(ds.root), "--materialize", str(MATERIALIZE), "--seed", "1", "--no-progress"]
+    result = CliRunner().invoke(cli, args)
     assert result.exit_code == 0, result.output
     assert f"episode {NO_TAGS_EPISODE}: no AR tag detections, skipped" in result.output
     assert Dataset(ds.root).derived_table("chain_pairs").equals(_pairs(ds))
@@ -81,9 +107,9 @@ def test_tag_seen_in_one_episode_only_gives_no_match_and_no_error(world):
     one = anchors.filter(pc.equal(anchors["episode_id"], "episode_000"))
     one = anchors_table({c: one[c].to_pylist() for c in one.column_names if c != "anchor_id"})
     assert len(match_anchors(one, {}, ChainOptions())) == 0
+    none = match_anchors(one, {}, ChainOptions()).columns | {"match_id": np.zeros(0)}
     with pytest.raises(ProcessingError, match="no chained pairs"):
-        ChainIndex.from_tables(ds.episode_ids, one, match_anchors(one, {}, ChainOptions()).columns | {"match_id": np.zeros(0)},
-                               {}, ChainOptions()).sample_batch(4)
+        ChainIndex.from_tables(ds.episode_ids, one, none, {}, ChainOptions()).sample_batch(4)
 
 
 def test_stored_tables_match_their_declared_schemas(world):
@@ -94,10 +120,12 @@ def test_stored_tables_match_their_declared_schemas(world):
     T = np.asarray(p["T_gt"].combine_chunks().flatten().to_numpy()).reshape(-1, 4, 4)
     xyyaw = np.stack([p[c].to_numpy() for c in ("x", "y", "yaw")], axis=-1)
     assert np.allclose(T, se2_to_se3(xyyaw))
-    entry = ds.manifest["derived"]["chains"]
-    assert entry["options"] == ChainOptions().to_json()
-    assert entry["summary"]["pairs"] == p.num_rows
-    assert entry["summary"]["anchors"] == ds.derived_table("chain_anchors").num_rows
+    entry = ds.manifest.derived["chains"]
+    assert entry.options == OPTIONS.to_json() and entry.options_key == OPTIONS.key
+    assert entry.summary["pairs"] == p.num_rows
+    assert entry.summary["anchors"] == ds.derived_table("chain_anchors").num_rows
+    assert list(entry.episodes) == ds.episode_ids
+    assert entry.extra["tables"] == [f"derived/{t}.parquet" for t in ("chain_anchors", "chain_matches", "chain_pairs")]
 
 
 def _frame_poses(ds, episode, camera):
@@ -107,8 +135,9 @@ def _frame_poses(ds, episode, camera):
 
 def test_sampler_equals_the_materialized_formula(world):
     ds = world["ds"]
-    options = ChainOptions()
-    assert stored_chain(ds, options) is not None
+    assert stored_chain(ds, OPTIONS) is not None
+    assert stored_chain(ds, ChainOptions()) is not None  # materialize and seed do not change anchors or matches
+    assert stored_chain(ds, ChainOptions(nm=10)) is None
     index = ChainIndex.from_dataset(ds, nm=18, rate=3.0, camera="spherical")
     matches, anchors = ds.derived_table("chain_matches"), ds.derived_table("chain_anchors")
     T_mc_all = np.asarray(anchors["T_base_tag"].combine_chunks().flatten().to_numpy()).reshape(-1, 4, 4)
@@ -130,9 +159,11 @@ def test_sampler_equals_the_materialized_formula(world):
     p = _pairs(ds)
     mat = index._compose(p["match_id"].to_numpy(), p["n_cr"].to_numpy(), p["n_gr"].to_numpy())
     assert np.allclose(mat, np.stack([p[c].to_numpy() for c in ("x", "y", "yaw")], axis=-1), atol=1e-12)
-    assert np.array_equal(index.cur_frames[index.match_cur[p["match_id"].to_numpy()], p["n_cr"].to_numpy()], p["current_frame"].to_numpy())
+    cur = index.cur_frames[index.match_cur[p["match_id"].to_numpy()], p["n_cr"].to_numpy()]
+    assert np.array_equal(cur, p["current_frame"].to_numpy())
     one = index.sample(np.random.default_rng(0))
-    assert set(one) >= {"current_episode", "current_frame", "goal_episode", "goal_frame", "T_gt_xyyaw", "T_gt", "match_id"}
+    keys = {"current_episode", "current_frame", "goal_episode", "goal_frame", "T_gt_xyyaw", "T_gt", "match_id"}
+    assert set(one) >= keys
     assert one["T_gt"].shape == (4, 4) and one["current_episode"] in index.episodes
 
 
@@ -141,6 +172,9 @@ def test_stored_and_in_memory_chains_agree(world):
     fresh = compute_chain(ds, ChainOptions())
     assert fresh.anchors.equals(ds.derived_table("chain_anchors"))
     assert fresh.matches.equals(ds.derived_table("chain_matches"))
+    assert isinstance(fresh.index, ChainIndex) and len(fresh.index) == world["summary"]["pairs_available"]
+    pooled = compute_chain(ds, ChainOptions(), executor=LocalExecutor(2))  # anchors on two spawned workers
+    assert pooled.anchors.equals(fresh.anchors) and pooled.matches.equals(fresh.matches)
     other = ChainIndex.from_dataset(ds, nm=10)  # different options: computed in memory
     assert other.nm == 10 and other.cur_frames.shape[1] == 11 and len(other) > 0
 
@@ -174,11 +208,13 @@ def test_inconsistent_detection_is_an_outlier(world):
     shifted = ar.set_column(ar.column_names.index("bx"), "bx", pa.array(bx))
     got = episode_anchors("episode_000", shifted, odom, frames, opts)
     assert got["n_inliers"][0] == clean["n_inliers"][0] - 1
+
     def odom_tag(a):
         pose = np.array([a["odom_x"][0], a["odom_y"][0], a["odom_yaw"][0]])
         return se2_to_se3(pose) @ np.asarray(a["T_base_tag"][0]).reshape(4, 4)
+
     assert np.allclose(odom_tag(got)[:3, 3], odom_tag(clean)[:3, 3], atol=0.02)
-    single = episode_anchors("episode_000", shifted, odom, frames, opts.with_(average=False))
+    single = episode_anchors("episode_000", shifted, odom, frames, replace(opts, average=False))
     assert single["n_inliers"][0] == got["n_inliers"][0]
 
 
@@ -190,8 +226,13 @@ def test_plot_chain_writes_a_png(world, tmp_path):
 
 
 def test_bad_options_and_camera_are_usage_errors(world):
-    with pytest.raises(UsageError, match="rate must be > 0"):
+    with pytest.raises(OptionError, match="rate: must be > 0") as err:
         ChainOptions(rate=0)
+    assert err.value.option == "rate" and isinstance(err.value, UsageError)
+    for field, value in (("nm", -1), ("max_range_m", 0.1), ("min_detections", 0), ("materialize", -1)):
+        with pytest.raises(OptionError) as err:
+            ChainOptions(**{field: value})
+        assert err.value.option == field and field in str(err.value)
     with pytest.raises(UsageError, match="no camera 'nope'"):
         compute_chain(world["ds"], ChainOptions(camera="nope"))
     result = CliRunner().invoke(cli, ["chain", str(world["ds"].root), "--camera", "nope"])

@@ -30,8 +30,14 @@ def copy_without_topic(src: Path, dst: Path, topic: str) -> Path:
         for c in reader.connections:
             if c.topic == topic:
                 continue
-            conns[c.id] = writer.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data, md5sum=c.digest,
-                                                callerid=c.ext.callerid, latching=c.ext.latching)
+            conns[c.id] = writer.add_connection(
+                c.topic,
+                c.msgtype,
+                msgdef=c.msgdef.data,
+                md5sum=c.digest,
+                callerid=c.ext.callerid,
+                latching=c.ext.latching,
+            )
         for c, t_ns, raw in reader.messages(connections=[c for c in reader.connections if c.id in conns]):
             writer.write(conns[c.id], t_ns, raw)
     return dst
@@ -56,8 +62,13 @@ def build_chain_world(base: Path) -> dict:
 def truth_pose(synth_dir: Path, episode: str, t_ns) -> np.ndarray:
     """True world pose (x, y, yaw) of ``episode`` at log times ``t_ns``."""
     robot = load_truth(Path(synth_dir) / f"{episode}.truth")["robot"]
-    x, y, yaw, ok = interpolate_poses(np.asarray(t_ns, dtype=np.int64), robot["t_ns"].to_numpy(),
-                                      robot["x"].to_numpy(), robot["y"].to_numpy(), robot["yaw"].to_numpy())
+    x, y, yaw, ok = interpolate_poses(
+        np.asarray(t_ns, dtype=np.int64),
+        robot["t_ns"].to_numpy(),
+        robot["x"].to_numpy(),
+        robot["y"].to_numpy(),
+        robot["yaw"].to_numpy(),
+    )
     if not ok.all():
         raise ValueError(f"truth of {episode} does not cover the requested times")
     return np.stack([x, y, yaw], axis=-1)
@@ -70,8 +81,10 @@ def true_T_gt(synth_dir: Path, cur_ep, cur_t, goal_ep, goal_t) -> np.ndarray:
         for ge in set(goal_ep):
             sel = np.flatnonzero((np.asarray(cur_ep) == ce) & (np.asarray(goal_ep) == ge))
             if len(sel):
-                out[sel] = se2_relative(truth_pose(synth_dir, ce, np.asarray(cur_t)[sel]),
-                                        truth_pose(synth_dir, ge, np.asarray(goal_t)[sel]))
+                out[sel] = se2_relative(
+                    truth_pose(synth_dir, ce, np.asarray(cur_t)[sel]),
+                    truth_pose(synth_dir, ge, np.asarray(goal_t)[sel]),
+                )
     return out
 
 

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,16 +12,14 @@ from cli.main import cli
 from huron_data.errors import ProcessingError
 from huron_data.format.reader import Dataset
 from huron_data.format.schema import schema_problems
-from huron_data.processors.graph import episode_graph, write_graph
-
-_spec = importlib.util.spec_from_file_location("_chain_world_for_graph", Path(__file__).with_name("test_chain_world.py"))
-_world = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_world)
+from huron_data.processors.graph import GraphOptions, episode_graph, run_graph, write_graph
+from huron_data.stage import OptionError
+from tests.processors.test_chain_world import NO_TAGS_EPISODE, build_chain_world
 
 
 @pytest.fixture(scope="module")
 def ds(tmp_path_factory):
-    return Dataset(_world.build_chain_world(tmp_path_factory.getbasetemp() / "chain_world")["dataset"])
+    return Dataset(build_chain_world(tmp_path_factory.getbasetemp() / "chain_world")["dataset"])
 
 
 def test_nodes_are_two_seconds_apart_and_edges_link_them(ds):
@@ -55,7 +51,7 @@ def test_tag_associations_point_at_the_nearest_node(ds):
         assert np.allclose(T[:3, 3], [row["px"], row["py"], row["pz"]])
         assert 0.2 < np.hypot(row["px"], row["py"]) < 8.0
         assert 0.2 < row["pz"] < 0.8
-    assert episode_graph(ds, _world.NO_TAGS_EPISODE).tags.num_rows == 0
+    assert episode_graph(ds, NO_TAGS_EPISODE).tags.num_rows == 0
 
 
 def test_graph_tables_are_stored_with_their_declared_schemas(ds):
@@ -69,16 +65,49 @@ def test_graph_tables_are_stored_with_their_declared_schemas(ds):
 
 def test_cli_exports_node_images_and_graph_json(ds, tmp_path):
     out = tmp_path / "topomap"
-    result = CliRunner().invoke(cli, ["graph", str(ds.root), "--episode", "episode_000", "--export-images", str(out), "--no-progress"])
+    args = ["graph", str(ds.root), "--episode", "episode_000", "--export-images", str(out), "--no-progress"]
+    result = CliRunner().invoke(cli, args)
     assert result.exit_code == 0, result.output
     doc = json.loads((out / "episode_000" / "graph.json").read_text())
     assert {"nodes", "edges", "tags"} <= set(doc)
     assert len(doc["edges"]) == len(doc["nodes"]) - 1
     for n in doc["nodes"]:
         assert (out / "episode_000" / f"{n['node']}.jpg").read_bytes()[:2] == b"\xff\xd8"
-    assert Dataset(ds.root).manifest["derived"]["graph"]["episodes"]["episode_000"]["nodes"] == len(doc["nodes"])
+    assert Dataset(ds.root).manifest.derived["graph"].episodes["episode_000"]["nodes"] == len(doc["nodes"])
 
 
 def test_missing_camera_is_a_processing_error(ds):
     with pytest.raises(ProcessingError, match="has no camera 'nope'"):
         episode_graph(ds, "episode_000", camera="nope")
+
+
+def test_run_graph_skips_episodes_without_the_camera_and_those_already_built(ds, tmp_path):
+    options = GraphOptions(episodes=("episode_000", "episode_001"))
+    first = run_graph(ds.root, options, progress=False)
+    assert first.ok and {r.episode_id for r in first.results} == set(options.episodes)
+    counts = {r.episode_id: r.value for r in first.results}
+    for eid, c in counts.items():
+        assert c["nodes"] == ds.table("graph_nodes", eid).num_rows == c["edges"] + 1
+    again = run_graph(ds.root, options, progress=False)
+    assert not again.done and {r.episode_id: r.value for r in again.skipped} == {
+        eid: {**c, "options_key": options.key} for eid, c in counts.items()
+    }
+    entry = Dataset(ds.root).manifest.derived["graph"]
+    assert entry.options == {"fps": 0.5, "camera": "spherical"} and entry.options_key == options.key
+    assert entry.summary["nodes"] == sum(e["nodes"] for e in entry.episodes.values())
+    out = tmp_path / "export"  # exporting still works for episodes already built
+    run_graph(ds.root, GraphOptions(episodes=("episode_001",), export_dir=str(out)), progress=False)
+    assert (out / "episode_001" / "graph.json").is_file()
+    fisheye_less = run_graph(ds.root, GraphOptions(camera="nope", episodes=("episode_000",)), progress=False)
+    assert [(r.status, r.reason) for r in fisheye_less.results] == [("skipped", "no camera 'nope'")]
+    assert Dataset(ds.root).manifest.derived["graph"].extra["skipped"] == {"episode_000": "no camera 'nope'"}
+
+
+def test_graph_option_errors_name_the_field():
+    with pytest.raises(OptionError, match="fps: must be > 0") as err:
+        GraphOptions(fps=0)
+    assert err.value.option == "fps"
+    with pytest.raises(OptionError) as err:
+        GraphOptions(camera="")
+    assert err.value.option == "camera"
+    assert GraphOptions(export_dir="x", force=True, workers=2).key == GraphOptions().key  # how-fields

@@ -6,10 +6,10 @@ import cv2
 import numpy as np
 import pytest
 
-from huron_data.processors.pedestrians.detectors import Box, HogDetector, SsdLiteDetector, decode_yolo, make_detector
+from huron_data.errors import UsageError
+from huron_data.processors.pedestrians.detectors import HogDetector, SsdLiteDetector, decode_yolo, make_detector
 from huron_data.processors.pedestrians.lidar import detect_people
 from huron_data.processors.pedestrians.tracker import Measurement, MultiTracker, rts_smooth
-from huron_data.errors import UsageError
 
 # people in vtest_0000.jpg, boxes read off the image by eye (u0, v0, u1, v1)
 PEOPLE_0000 = [(249, 218, 286, 311), (499, 158, 531, 234), (640, 240, 685, 322)]
@@ -69,9 +69,9 @@ def test_panorama_seam_person_is_whole(ssd, real_images):
 
 
 def test_detector_errors_name_the_option():
-    with pytest.raises(UsageError, match="--weights"):
+    with pytest.raises(UsageError, match="needs weights"):
         make_detector("yolo")
-    with pytest.raises(UsageError, match="--onnx"):
+    with pytest.raises(UsageError, match="needs onnx"):
         make_detector("onnx")
     with pytest.raises(UsageError, match="one of"):
         make_detector("rcnn")
@@ -96,7 +96,7 @@ def _scan_with_legs(legs, beams=720):
     r = np.full(beams, 6.0)  # a round room
     for cx, cy, rad in legs:
         proj = d @ np.array([cx, cy])
-        perp2 = cx * cx + cy * cy - proj ** 2
+        perp2 = cx * cx + cy * cy - proj**2
         hit = (perp2 < rad * rad) & (proj > 0)
         t = np.where(hit, proj - np.sqrt(np.maximum(rad * rad - perp2, 0)), np.inf)
         r = np.minimum(r, t)
@@ -140,7 +140,7 @@ def test_tracker_keeps_identity_through_occlusion_and_smooths():
 def _pano_with_person(real_images, u_left):
     img = _rgb(real_images / "vtest_0000.jpg")
     pano = np.full((480, 960, 3), 128, np.uint8)
-    pano[110:370, u_left:u_left + 130] = cv2.resize(img[200:330, 235:300], (130, 260))
+    pano[110:370, u_left : u_left + 130] = cv2.resize(img[200:330, 235:300], (130, 260))
     return pano
 
 
@@ -155,8 +155,9 @@ def test_ssdlite_regions_run_only_the_tiles_that_hold_them(ssd, real_images):
     gated = ssd.detect(pano, regions=[(380.0, 550.0)])
     assert ssd.passes - p0 == 1
     near = [b for b in full if 380 < 0.5 * (b.u0 + b.u1) < 550]
-    assert [(round(b.u0, 3), round(b.v1, 3), round(b.score, 4)) for b in gated] == \
-        [(round(b.u0, 3), round(b.v1, 3), round(b.score, 4)) for b in near]
+    assert [(round(b.u0, 3), round(b.v1, 3), round(b.score, 4)) for b in gated] == [
+        (round(b.u0, 3), round(b.v1, 3), round(b.score, 4)) for b in near
+    ]
     # a region across the seam (its centre at u = -10 wraps to 950) needs the last tile only
     p0 = ssd.passes
     ssd.detect(pano, regions=[(-60.0, 40.0)])
@@ -179,10 +180,10 @@ def test_gate_regions_follow_the_lidar_candidates():
     geom = CameraGeometry("spherical", "equirectangular", 960, 480, np.eye(4))
     assert gate_regions(geom, None, 8.0) == []
     assert gate_regions(geom, np.array([[9.0, 0.0]]), 8.0) == []  # beyond the camera's useful range
-    (a, b), = gate_regions(geom, np.array([[3.0, 0.0]]), 8.0)  # straight ahead: the image centre
+    ((a, b),) = gate_regions(geom, np.array([[3.0, 0.0]]), 8.0)  # straight ahead: the image centre
     assert a < 480 < b and 0.5 * (a + b) == pytest.approx(480, abs=1.0)
     assert b - a == pytest.approx(2 * (np.arctan2(0.4, 3.0) + np.radians(3.0)) * 960 / (2 * np.pi), rel=1e-6)
-    (a, b), = gate_regions(geom, np.array([[-2.0, 0.01]]), 8.0)  # behind: at the seam
+    ((a, b),) = gate_regions(geom, np.array([[-2.0, 0.01]]), 8.0)  # behind: at the seam
     assert min(abs(0.5 * (a + b)), abs(0.5 * (a + b) - 960)) < 2.0
     fish = CameraGeometry("fisheye", "equidistant", 640, 640, np.eye(4), 200.0, 320.0, 320.0)
     assert gate_regions(fish, np.array([[3.0, 0.0]]), 8.0) == [(0.0, 640.0)]  # not a panorama: whole frame

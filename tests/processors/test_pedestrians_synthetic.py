@@ -10,13 +10,15 @@ import pyarrow.parquet as pq
 import pytest
 import yaml
 
+from cli.main import main
 from huron_data.convert import convert
-from huron_data.errors import ProcessingError
+from huron_data.errors import ProcessingError, UsageError
 from huron_data.format.reader import Dataset
 from huron_data.format.schema import check_table
-from huron_data.processors.pedestrians import PedestrianOptions, run_pedestrians
+from huron_data.processors.pedestrians import PedestriansOptions, run_pedestrians
 from huron_data.processors.pedestrians.evaluate import combine, evaluate_episode
 from huron_data.sim.synth import synthesize
+from huron_data.stage import OptionError
 
 PROFILE = Path(__file__).resolve().parents[2] / "schemas" / "profiles" / "huron.yaml"
 
@@ -46,7 +48,8 @@ def _profile_without(tmp_path, roles):
 
 
 def test_lidar_tracks_match_truth(synth_ds, synth_bags):
-    res = run_pedestrians(synth_ds, PedestrianOptions(detector="lidar"), workers=2, progress=False)
+    res = run_pedestrians(synth_ds, PedestriansOptions(detector="lidar", workers=2), progress=False)
+    assert res.ok and len(res.done) == 2
     ds = Dataset(synth_ds)
     scores = [evaluate_episode(ds, e, synth_bags[0] / f"{e}.truth") for e in ds.episode_ids]
     pooled = combine(scores)
@@ -56,30 +59,36 @@ def test_lidar_tracks_match_truth(synth_ds, synth_bags):
     for e in ds.episode_ids:
         check_table(ds.table("pedestrians", e), "pedestrians")
         check_table(ds.table("detections", e), "detections")
-    s = res["summary"]
+    s = res.summary
     assert s["sources"] == ["scan", "odometry"] and s["tracks"] > 0
     assert s["metrics"]["mean_distance_m"] > 0 and s["metrics"]["box_area_px2"] is None
     assert isinstance(s["interactions"], int)
     m = json.loads((synth_ds / "manifest.json").read_text())
     assert m["derived"]["pedestrians"]["options"]["detector"] == "lidar"
     assert set(m["derived"]["pedestrians"]["episodes"]) == set(ds.episode_ids)
+    entry = ds.manifest.derived["pedestrians"]
+    assert entry.options_key == PedestriansOptions(detector="lidar").key and entry.summary == s
 
 
 def test_rerun_skips_processed_episodes(synth_ds):
-    run_pedestrians(synth_ds, PedestrianOptions(detector="lidar"), progress=False)
-    before = {e: (synth_ds / "episodes" / e / "pedestrians.parquet").stat().st_mtime_ns for e in Dataset(synth_ds).episode_ids}
-    logs = []
-    run_pedestrians(synth_ds, PedestrianOptions(detector="lidar"), progress=False, log=logs.append)
-    after = {e: (synth_ds / "episodes" / e / "pedestrians.parquet").stat().st_mtime_ns for e in before}
-    assert before == after and any("already processed" in m for m in logs)
+    run_pedestrians(synth_ds, PedestriansOptions(detector="lidar"), progress=False)
+    paths = {e: synth_ds / "episodes" / e / "pedestrians.parquet" for e in Dataset(synth_ds).episode_ids}
+    before = {e: p.stat().st_mtime_ns for e, p in paths.items()}
+    report = run_pedestrians(synth_ds, PedestriansOptions(detector="lidar"), progress=False)
+    after = {e: p.stat().st_mtime_ns for e, p in paths.items()}
+    assert before == after and report.skipped and all("already processed" in r.reason for r in report.skipped)
+    assert not report.done and set(report.episodes) == set(paths)
 
 
 def test_fused_uses_camera_and_lidar(synth_ds, synth_bags):
     ds = Dataset(synth_ds)
     e = ds.episode_ids[0]
-    res = run_pedestrians(synth_ds, PedestrianOptions(detector="fused", camera_detector="hog", frame_step=12),
-                          episodes=[e], progress=False)
-    ep = res["episodes"][e]
+    res = run_pedestrians(
+        synth_ds,
+        PedestriansOptions(detector="fused", camera_detector="hog", frame_step=12, episodes=(e,)),
+        progress=False,
+    )
+    ep = res.episodes[e]
     assert ep["sources"] == ["spherical", "scan", "odometry"]
     assert ep["image_detector"] == "hog" and ep["detections"]["camera"] > 0
     cf = ep["camera_frames"]  # LiDAR gating (default 8 m): a frame is either looked at or gated out
@@ -91,7 +100,7 @@ def test_fused_uses_camera_and_lidar(synth_ds, synth_bags):
     assert placed, "camera boxes should take their range from the LiDAR legs inside them"
     r = evaluate_episode(Dataset(synth_ds), e, synth_bags[0] / f"{e}.truth")
     assert r["rmse_m"] <= 0.2 and r["recall"] >= 0.8
-    assert res["summary"]["metrics"]["box_area_px2"] > 0
+    assert res.summary["metrics"]["box_area_px2"] > 0
 
 
 def test_camera_only_dataset(synth_bags, tmp_path):
@@ -99,24 +108,31 @@ def test_camera_only_dataset(synth_bags, tmp_path):
     convert([synth_bags[1][0]], root, profile=str(_profile_without(tmp_path, ["scan"])), progress=False)
     ds = Dataset(root)
     assert not ds.has_table("scan", ds.episode_ids[0])
-    res = run_pedestrians(root, PedestrianOptions(detector="fused", camera_detector="hog", frame_step=12), progress=False)
-    ep = res["episodes"][ds.episode_ids[0]]
+    res = run_pedestrians(
+        root, PedestriansOptions(detector="fused", camera_detector="hog", frame_step=12), progress=False
+    )
+    ep = res.episodes[ds.episode_ids[0]]
     assert ep["sources"] == ["spherical", "fisheye"][:1] + ["odometry"] and ep["lidar_detector"] is False
     assert ep["camera_frames"]["gated_out"] == 0 and ep["camera_frames"]["detected"] == ep["camera_frames"]["frames"]
     det = Dataset(root).table("detections", ds.episode_ids[0]).to_pydict()
     assert set(det["range_source"]) <= {"ground", "none"} and set(det["sensor"]) == {"spherical"}
+    lidar_only = run_pedestrians(root, PedestriansOptions(detector="lidar"), progress=False)
+    assert [r.status for r in lidar_only.results] == ["failed"] and "needs a scan" in lidar_only.failed[0].reason
     with pytest.raises(ProcessingError, match="needs a scan"):
-        run_pedestrians(root, PedestrianOptions(detector="lidar"), progress=False)
+        lidar_only.raise_for_failures()
 
 
-def test_lidar_only_dataset_without_camera(synth_bags, tmp_path):
+def test_lidar_only_dataset_without_camera(synth_bags, tmp_path, monkeypatch):
     root = tmp_path / "nocam"
     convert([synth_bags[1][1]], root, profile=str(_profile_without(tmp_path, ["spherical", "fisheye"])), progress=False)
-    res = run_pedestrians(root, PedestrianOptions(detector="fused"), progress=False)
+    monkeypatch.setattr("huron_data.processors.pedestrians.options.ssdlite_available", lambda: False)
+    res = run_pedestrians(root, PedestriansOptions(detector="fused"), progress=False)
+    assert len(res.warnings) == 1 and "using the OpenCV HOG people detector instead" in res.warnings[0]
     ds = Dataset(root)
-    ep = res["episodes"][ds.episode_ids[0]]
+    assert ds.manifest.derived["pedestrians"].options["camera_detector"] == "hog"  # the fallback is recorded
+    ep = res.episodes[ds.episode_ids[0]]
     assert ep["sources"] == ["scan", "odometry"] and ep["image_detector"] is None
-    assert res["summary"]["metrics"]["box_area_px2"] is None
+    assert res.summary["metrics"]["box_area_px2"] is None
     r = evaluate_episode(ds, ds.episode_ids[0], synth_bags[0] / f"{ds.episode_ids[0]}.truth")
     assert r["recall"] >= 0.85
 
@@ -125,8 +141,8 @@ def test_real_scan_without_odometry(realbags, tmp_path):
     root = tmp_path / "tilt"
     convert([realbags / "tilt_laser.bag"], root, progress=False)
     ds = Dataset(root)
-    res = run_pedestrians(root, PedestrianOptions(detector="fused"), progress=False)
-    ep = res["episodes"][ds.episode_ids[0]]
+    res = run_pedestrians(root, PedestriansOptions(detector="fused"), progress=False)
+    ep = res.episodes[ds.episode_ids[0]]
     assert ep["sources"] == ["scan"] and ep["frame"].startswith("base_link")
     t = pq.read_table(root / "episodes" / ds.episode_ids[0] / "pedestrians.parquet")
     check_table(t, "pedestrians")
@@ -134,9 +150,66 @@ def test_real_scan_without_odometry(realbags, tmp_path):
 
 
 def test_camera_gate_option_is_checked():
-    from huron_data.errors import UsageError
+    with pytest.raises(OptionError, match="camera_gate_m") as err:
+        PedestriansOptions(camera_gate_m=-1.0)
+    assert err.value.option == "camera_gate_m" and isinstance(err.value, UsageError)
+    assert PedestriansOptions().camera_gate_m == 8.0
+    assert PedestriansOptions(camera_gate_m=0.0).key != PedestriansOptions().key  # re-run when the gate changes
 
-    with pytest.raises(UsageError, match="--camera-gate"):
-        PedestrianOptions(camera_gate_m=-1.0).check()
-    assert PedestrianOptions().camera_gate_m == 8.0
-    assert PedestrianOptions(camera_gate_m=0.0).key != PedestrianOptions().key  # re-run when the gate changes
+
+@pytest.mark.parametrize(
+    "field, value, problem",
+    [
+        ("detector", "rcnn", "must be one of fused, lidar"),
+        ("camera", "left", "must be one of spherical, fisheye, both"),
+        ("camera_detector", "rcnn", "must be one of ssdlite, hog"),
+        ("score_threshold", 1.5, "must be a score in"),
+        ("frame_step", 0, "must be at least 1"),
+        ("camera_gate_m", -2.0, "must be a range"),
+        ("workers", 0, "must be at least 1"),
+    ],
+)
+def test_option_errors_name_the_field(field, value, problem):
+    with pytest.raises(OptionError) as err:
+        PedestriansOptions(**{field: value})
+    assert err.value.option == field and problem in err.value.problem
+    assert str(err.value).startswith(f"PedestriansOptions.{field}: ") and "--" not in str(err.value)
+
+
+def test_model_detectors_need_their_files():
+    with pytest.raises(OptionError) as err:
+        PedestriansOptions(detector="yolo")
+    assert err.value.option == "weights"
+    with pytest.raises(OptionError) as err:
+        PedestriansOptions(detector="fused", camera_detector="onnx")
+    assert err.value.option == "onnx"
+
+
+def test_how_fields_do_not_change_the_key():
+    base = PedestriansOptions()
+    assert PedestriansOptions(workers=3, threads=1, force=True, episodes=("e",)).key == base.key
+    assert set(base.to_json()) == {
+        "detector",
+        "camera",
+        "camera_detector",
+        "weights",
+        "onnx",
+        "score_threshold",
+        "frame_step",
+        "camera_gate_m",
+        "interaction_distance_m",
+        "interaction_min_s",
+        "moving_speed_mps",
+        "static_extent_m",
+        "lidar",
+        "tracker",
+    }
+    assert base.to_json()["lidar"]["leg_width"] == [0.04, 0.25]
+
+
+def test_cli_shows_the_flag_of_a_bad_option(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["pedestrians", str(tmp_path / "ds"), "--score", "1.5"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert err.strip().splitlines() == ["huron-data: error: --score: must be a score in [0, 1], got 1.5"]

@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from _readers_bagmaker import write_ros1
 from huron_data.errors import ProfileError
 from huron_data.readers import load_profile, open_recording, resolve_roles
+from tests.bagfactory import write_ros1
 
 ODOM = "nav_msgs/msg/Odometry"
 
@@ -16,7 +16,17 @@ ODOM = "nav_msgs/msg/Odometry"
 def test_huron_profile_contents():
     p = load_profile("huron")
     assert p.name == "huron"
-    assert set(p.roles) == {"spherical", "fisheye", "scan", "odometry", "bumper", "ar_tags", "cmd_vel", "tf", "tf_static"}
+    assert set(p.roles) == {
+        "spherical",
+        "fisheye",
+        "scan",
+        "odometry",
+        "bumper",
+        "ar_detections",
+        "cmd_vel",
+        "tf",
+        "tf_static",
+    }
     assert p.require_any == ["odometry", "scan", "spherical", "fisheye"]
     assert not any(r.required for r in p.roles.values())
     assert not p.roles["tf"].by_type and not p.roles["tf_static"].by_type
@@ -25,7 +35,8 @@ def test_huron_profile_contents():
     assert p.cameras["fisheye"]["fx"] == 155.0 and p.cameras["fisheye"]["frame_id"] == "fisheye_optical"
     optical = next(e for e in p.extrinsics if e["child"] == "fisheye_optical")
     assert optical["rpy"] == pytest.approx([-math.pi / 2, 0.0, -math.pi / 2])
-    assert p.ar_tags["frame_id"] == "fisheye_optical"
+    assert p.ar_detections["frame_id"] == "fisheye_optical"
+    assert p.roles["ar_detections"].kind == "ar_detections"
 
 
 def test_name_match_on_real_bag(realbags):
@@ -45,17 +56,23 @@ def test_encoder_name_match_and_commands_by_name_only(realbags):
 
 
 def test_type_match(tmp_path):
-    bag = write_ros1(tmp_path / "a.bag", {"/robot/wheels": ODOM, "/ar_pose_marker": "ar_track_alvar_msgs/msg/AlvarMarkers"}, 3)
+    bag = write_ros1(
+        tmp_path / "a.bag", {"/robot/wheels": ODOM, "/ar_pose_marker": "ar_track_alvar_msgs/msg/AlvarMarkers"}, 3
+    )
     with open_recording(bag) as rec:
         roles = resolve_roles(rec, load_profile("huron"))
     assert roles["odometry"].topic == "/robot/wheels" and roles["odometry"].how == "type"
-    assert roles["ar_tags"].how == "name"
+    assert roles["ar_detections"].how == "name"
 
 
 def test_ambiguous_by_type(tmp_path):
     bag = write_ros1(tmp_path / "a.bag", {"/a": ODOM, "/b": ODOM}, 3)
     with open_recording(bag) as rec:
-        with pytest.raises(ProfileError, match=r"role odometry is ambiguous in .*a\.bag: /a \(nav_msgs/msg/Odometry, 3 msgs\), /b \(nav_msgs/msg/Odometry, 3 msgs\); choose with --topic odometry=/a"):
+        with pytest.raises(
+            ProfileError,
+            match=r"role odometry is ambiguous in .*a\.bag: /a \(nav_msgs/msg/Odometry, 3 msgs\), "
+            r"/b \(nav_msgs/msg/Odometry, 3 msgs\); choose with topics=\{'odometry': '/a'\}",
+        ):
             resolve_roles(rec, load_profile("huron"))
         assert resolve_roles(rec, load_profile("huron"), {"odometry": "/b"})["odometry"].topic == "/b"
 
@@ -63,14 +80,22 @@ def test_ambiguous_by_type(tmp_path):
 def test_candidate_name_with_wrong_type(tmp_path):
     bag = write_ros1(tmp_path / "a.bag", {"/scan": ODOM}, 2)
     with open_recording(bag) as rec:
-        with pytest.raises(ProfileError, match=r"topic /scan in .*a\.bag has type nav_msgs/msg/Odometry; role scan accepts sensor_msgs/msg/LaserScan; pass --topic scan=/other or --profile FILE"):
+        with pytest.raises(
+            ProfileError,
+            match=r"topic /scan in .*a\.bag has type nav_msgs/msg/Odometry; "
+            r"role scan accepts sensor_msgs/msg/LaserScan; pass topics=\{'scan': '/other'\} or profile=FILE",
+        ):
             resolve_roles(rec, load_profile("huron"))
 
 
 def test_require_any_failure(tmp_path):
     bag = write_ros1(tmp_path / "a.bag", {"/bumper": "ca_msgs/msg/Bumper"}, 2)
     with open_recording(bag) as rec:
-        with pytest.raises(ProfileError, match=r"has none of the roles odometry, scan, spherical, fisheye.*/bumper \(ca_msgs/msg/Bumper, 2 msgs\).*--topic ROLE=/name or --profile FILE"):
+        with pytest.raises(
+            ProfileError,
+            match=r"has none of the roles odometry, scan, spherical, fisheye.*/bumper \(ca_msgs/msg/Bumper, 2 msgs\)"
+            r".*topics=\{'ROLE': '/name'\} or profile=FILE",
+        ):
             resolve_roles(rec, load_profile("huron"))
 
 
@@ -80,9 +105,15 @@ def test_override_errors(tmp_path):
     with open_recording(bag) as rec:
         with pytest.raises(ProfileError, match=r"no role 'lidar'; roles are spherical, fisheye, scan"):
             resolve_roles(rec, profile, {"lidar": "/odom"})
-        with pytest.raises(ProfileError, match=r"has no topic /nope; it has /bumper \(ca_msgs/msg/Bumper, 2 msgs\), /odom"):
+        with pytest.raises(
+            ProfileError, match=r"has no topic /nope; it has /bumper \(ca_msgs/msg/Bumper, 2 msgs\), /odom"
+        ):
             resolve_roles(rec, profile, {"odometry": "/nope"})
-        with pytest.raises(ProfileError, match=r"--topic odometry=/bumper: topic /bumper .* has type ca_msgs/msg/Bumper; role odometry accepts nav_msgs/msg/Odometry"):
+        with pytest.raises(
+            ProfileError,
+            match=r"topics=\{'odometry': '/bumper'\}: topic /bumper .* has type ca_msgs/msg/Bumper; "
+            r"role odometry accepts nav_msgs/msg/Odometry",
+        ):
             resolve_roles(rec, profile, {"odometry": "/bumper"})
 
 
@@ -102,7 +133,11 @@ def test_missing_required_role(tmp_path):
     assert profile.roles["odometry"].types == ("nav_msgs/msg/Odometry",)
     bag = write_ros1(tmp_path / "a.bag", {"/odom": ODOM}, 2)
     with open_recording(bag) as rec:
-        with pytest.raises(ProfileError, match=r"required role scan \(sensor_msgs/msg/LaserScan; names tried: /scan\) is not in .*a\.bag; it has /odom \(nav_msgs/msg/Odometry, 2 msgs\); pass --topic scan=/name"):
+        with pytest.raises(
+            ProfileError,
+            match=r"required role scan \(sensor_msgs/msg/LaserScan; names tried: /scan\) is not in .*a\.bag; "
+            r"it has /odom \(nav_msgs/msg/Odometry, 2 msgs\); pass topics=\{'scan': '/name'\}",
+        ):
             resolve_roles(rec, profile)
 
 
@@ -111,12 +146,28 @@ def test_missing_required_role(tmp_path):
     [
         ("roles: [1, 2]", r"'roles' must be a non-empty mapping"),
         ("require_any: []", r"roles is missing"),
-        ("colour: red\nroles: {odometry: {kind: odometry, topics: [/odom], types: [nav_msgs/msg/Odometry]}}", r"colour is not a known key"),
+        (
+            "colour: red\nroles: {odometry: {kind: odometry, topics: [/odom], types: [nav_msgs/msg/Odometry]}}",
+            r"colour is not a known key",
+        ),
         ("roles: {odometry: {kind: odometry, topics: [/odom]}}", r"roles\.odometry\.types is missing"),
-        ("roles: {odometry: {kind: wheels, topics: [/odom], types: [nav_msgs/msg/Odometry]}}", r"roles\.odometry\.kind is 'wheels'"),
-        ("roles: {odometry: {kind: odometry, topics: [/odom], types: [nav_msgs/msg/Odometry], requird: true}}", r"roles\.odometry\.requird is not a known key"),
-        ("require_any: [scan]\nroles: {odometry: {kind: odometry, topics: [/odom], types: [nav_msgs/msg/Odometry]}}", r"require_any names 'scan'"),
-        ("roles: {odometry: {kind: odometry, topics: [/odom], types: [nav_msgs/msg/Odometry]}}\nextrinsics: [{parent: a, child: b, xyz: [0, 0]}]", r"extrinsics\[0\]\.xyz must be a list of 3 numbers.*exactly one of rpy"),
+        (
+            "roles: {odometry: {kind: wheels, topics: [/odom], types: [nav_msgs/msg/Odometry]}}",
+            r"roles\.odometry\.kind is 'wheels'",
+        ),
+        (
+            "roles: {odometry: {kind: odometry, topics: [/odom], types: [nav_msgs/msg/Odometry], requird: true}}",
+            r"roles\.odometry\.requird is not a known key",
+        ),
+        (
+            "require_any: [scan]\nroles: {odometry: {kind: odometry, topics: [/odom], types: [nav_msgs/msg/Odometry]}}",
+            r"require_any names 'scan'",
+        ),
+        (
+            "roles: {odometry: {kind: odometry, topics: [/odom], types: [nav_msgs/msg/Odometry]}}\n"
+            "extrinsics: [{parent: a, child: b, xyz: [0, 0]}]",
+            r"extrinsics\[0\]\.xyz must be a list of 3 numbers.*exactly one of rpy",
+        ),
         ("roles: {odometry: [", r"could not be read as YAML"),
     ],
 )

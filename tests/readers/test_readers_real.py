@@ -1,4 +1,4 @@
-"""Every real recording in data/realbags opens and reads like rosbags reads it."""
+"""Every real recording in tests/data/realbags opens and reads like rosbags reads it."""
 
 from __future__ import annotations
 
@@ -101,7 +101,9 @@ def test_imu_without_definitions_decoded_via_typestore(realbags):
 
 def test_broken_index_gives_clear_error(realbags):
     path = realbags / "broken_index_demo.bag"
-    with pytest.raises(ReaderError, match=r"broken_index_demo\.bag has a non-standard index.*recover=True \(CLI: --recover\)"):
+    with pytest.raises(
+        ReaderError, match=r"broken_index_demo\.bag has a non-standard index.*pass recover=True to read it"
+    ):
         open_recording(path)
 
 

@@ -11,9 +11,9 @@ from rosbags.rosbag1 import Reader as Rosbag1Reader
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.typesys import Stores
 
-from _readers_bagmaker import T0, store_with_shipped, write_ros1, write_ros2
 from huron_data.errors import ReaderError, UsageError
 from huron_data.readers import open_recording
+from tests.bagfactory import T0, make_bumper, make_odom, typestore_with_shipped, write_ros1, write_ros2
 
 CUSTOM = {"/bumper": "ca_msgs/msg/Bumper", "/ar_pose_marker": "ar_track_alvar_msgs/msg/AlvarMarkers"}
 
@@ -54,7 +54,7 @@ def test_bare_storage_file_without_metadata(tmp_path, storage):
     bag = write_ros2(tmp_path / "bag", CUSTOM, 3, storage=storage, embed=False)
     suffix = ".db3" if storage == "sqlite3" else ".mcap"
     (storage_file,) = bag.glob(f"*{suffix}")
-    moved = storage_file.rename(tmp_path / f"renamed.dat")  # detection is by magic bytes, not suffix
+    moved = storage_file.rename(tmp_path / "renamed.dat")  # detection is by magic bytes, not suffix
     with open_recording(moved) as rec:
         assert rec.kind == f"ros2-{storage}"
         assert rec.message_count == 6
@@ -67,12 +67,17 @@ def test_unknown_type_reads_raw_but_not_decoded(tmp_path):
     con.execute("UPDATE topics SET type='acme_msgs/msg/Widget' WHERE name='/bumper'")
     con.commit()
     con.close()
-    (path / "metadata.yaml").write_text((path / "metadata.yaml").read_text().replace("ca_msgs/msg/Bumper", "acme_msgs/msg/Widget"))
+    (path / "metadata.yaml").write_text(
+        (path / "metadata.yaml").read_text().replace("ca_msgs/msg/Bumper", "acme_msgs/msg/Widget")
+    )
     with open_recording(path) as rec:
         assert rec.topics["/bumper"].definition_source == "unknown"
         raw = list(rec.iter_messages(["/bumper"]))
         assert len(raw) == 2 and len(raw[0].rawdata) > 0
-        with pytest.raises(ReaderError, match=r"topic /bumper .* has type acme_msgs/msg/Widget.*msg_paths=\[DIR\].*acme_msgs/Widget\.msg"):
+        with pytest.raises(
+            ReaderError,
+            match=r"topic /bumper .* has type acme_msgs/msg/Widget.*msg_paths=\[DIR\].*acme_msgs/Widget\.msg",
+        ):
             rec.deserialize(raw[0])
     msgs = tmp_path / "msgs" / "acme_msgs"
     msgs.mkdir(parents=True)
@@ -117,8 +122,13 @@ def test_out_of_order_messages_in_a_chunk_come_out_ordered(tmp_path):
 
 
 def _chunked_bag(tmp_path, compression=None):
-    path = write_ros1(tmp_path / "long.bag", {"/odom": "nav_msgs/msg/Odometry", **CUSTOM}, 120,
-                      compression=compression, chunk_threshold=8_000)
+    path = write_ros1(
+        tmp_path / "long.bag",
+        {"/odom": "nav_msgs/msg/Odometry", **CUSTOM},
+        120,
+        compression=compression,
+        chunk_threshold=8_000,
+    )
     with Rosbag1Reader(path) as reader:
         chunks = [(ci.pos, sum(ci.connection_counts.values())) for ci in reader.chunk_infos]
     return path, chunks
@@ -151,8 +161,7 @@ def test_cut_off_inside_the_bag_header(tmp_path):
 
 
 def test_plain_mcap_with_ros1msg_schema(tmp_path):
-    ts = store_with_shipped(Stores.ROS1_NOETIC)
-    from _readers_bagmaker import make_bumper
+    ts = typestore_with_shipped(Stores.ROS1_NOETIC)
 
     path = tmp_path / "plain.mcap"
     msgdef, _ = ts.generate_msgdef("ca_msgs/msg/Bumper")
@@ -164,7 +173,12 @@ def test_plain_mcap_with_ros1msg_schema(tmp_path):
         jid = w.register_schema("Note", "jsonschema", b"{}")
         jcid = w.register_channel("/notes", "json", jid)
         for i in (2, 0, 1):  # log times out of order in the file
-            w.add_message(cid, log_time=T0 + i, data=bytes(ts.serialize_ros1(make_bumper(ts, i, True), "ca_msgs/msg/Bumper")), publish_time=T0 + i)
+            w.add_message(
+                cid,
+                log_time=T0 + i,
+                data=bytes(ts.serialize_ros1(make_bumper(ts, i, True), "ca_msgs/msg/Bumper")),
+                publish_time=T0 + i,
+            )
         w.add_message(jcid, log_time=T0, data=b"{}", publish_time=T0)
         w.finish()
     with open_recording(path) as rec:
@@ -179,9 +193,7 @@ def test_plain_mcap_with_ros1msg_schema(tmp_path):
 
 
 def _write_chunked_mcap(path, n):
-    from _readers_bagmaker import make_odom
-
-    ts = store_with_shipped(Stores.ROS1_NOETIC)
+    ts = typestore_with_shipped(Stores.ROS1_NOETIC)
     msgdef, _ = ts.generate_msgdef("nav_msgs/msg/Odometry")
     with path.open("wb") as f:
         w = McapWriter(f, chunk_size=4000)
@@ -217,7 +229,10 @@ def test_empty_file(tmp_path):
 def test_text_file(tmp_path):
     path = tmp_path / "notes.txt"
     path.write_text("hello robot\n" * 10)
-    with pytest.raises(ReaderError, match=r"notes\.txt is not a recording \(expected a ROS 1 bag, a ROS 2 bag directory, \.db3 or \.mcap\)"):
+    with pytest.raises(
+        ReaderError,
+        match=r"notes\.txt is not a recording \(expected a ROS 1 bag, a ROS 2 bag directory, \.db3 or \.mcap\)",
+    ):
         open_recording(path)
 
 

@@ -13,14 +13,17 @@ from cli.cmd_simulate import command
 from huron_data.errors import DatasetError, UsageError
 from huron_data.format.schema import check_table
 from huron_data.sim.simulate import (
-    SimulationConfig,
+    SimulateOptions,
     generate_scenarios,
     initial_states,
     load_simulation,
     min_robot_ped_distance,
+    run_simulate,
     simulation_arrays,
     write_simulation,
 )
+from huron_data.sim.social_force import SocialForceParams
+from huron_data.stage import OptionError
 
 N = 120
 
@@ -84,7 +87,7 @@ def test_agents_reach_goals_and_keep_apart(arrays, table):
 
 
 def test_shorten_fraction_zero_keeps_original_goals():
-    pos, _, goal, _, original = initial_states(SimulationConfig(n_scenarios=50, shorten_fraction=0.0))
+    pos, _, goal, _, original = initial_states(SimulateOptions(n_scenarios=50, shorten_fraction=0.0))
     np.testing.assert_allclose(goal[:, 0], original)
     np.testing.assert_allclose(goal[:, 0], -pos[:, 0])
 
@@ -98,10 +101,12 @@ def test_deterministic_for_a_seed_and_independent_of_batch_size():
 
 
 def test_write_and_load_round_trip(tmp_path, table):
-    config = SimulationConfig(n_scenarios=N, seed=7)
+    config = SimulateOptions(n_scenarios=N, seed=7)
     sidecar = write_simulation(tmp_path, table, config)
     assert {p.name for p in tmp_path.iterdir()} == {
-        "social_force.parquet", "social_force.json", "social_force_examples.png"
+        "social_force.parquet",
+        "social_force.json",
+        "social_force_examples.png",
     }
     assert (tmp_path / "social_force_examples.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     loaded, params = load_simulation(tmp_path)
@@ -118,10 +123,10 @@ def test_load_missing_or_foreign_directory_is_a_dataset_error(tmp_path, table):
         load_simulation(tmp_path / "nope")
     with pytest.raises(DatasetError, match="social_force.parquet is missing"):
         load_simulation(tmp_path)
-    write_simulation(tmp_path, table.slice(0, 162), SimulationConfig(n_scenarios=1, seed=7))
+    write_simulation(tmp_path, table.slice(0, 162), SimulateOptions(n_scenarios=1, seed=7))
     doc = json.loads((tmp_path / "social_force.json").read_text())
     (tmp_path / "social_force.json").write_text(json.dumps({**doc, "format": "something/else"}))
-    with pytest.raises(DatasetError, match="foreign"):
+    with pytest.raises(DatasetError, match="not a huron-sim document"):
         load_simulation(tmp_path)
     (tmp_path / "social_force.json").write_text(json.dumps(doc))
     pq.write_table(table.slice(0, 162).drop(["goal_x"]), tmp_path / "social_force.parquet")
@@ -136,9 +141,51 @@ def test_bad_config_names_the_setting():
         generate_scenarios(n_scenarios=0)
 
 
+@pytest.mark.parametrize(
+    "kwargs, option",
+    [
+        ({"n_scenarios": 0}, "n_scenarios"),
+        ({"steps": 40000}, "steps"),
+        ({"dt": 1.5}, "dt"),
+        ({"ped_speed": -1.0}, "ped_speed"),
+        ({"shorten_range": (0.9, 0.1)}, "shorten_range"),
+        ({"shorten_fraction": 2.0}, "shorten_fraction"),
+        ({"batch_size": 0}, "batch_size"),
+        ({"force": SocialForceParams(tau=0.0)}, "tau"),
+    ],
+)
+def test_options_errors_name_the_field(kwargs, option):
+    with pytest.raises(OptionError) as info:
+        SimulateOptions(**kwargs)
+    assert info.value.option == option
+    assert "--" not in str(info.value)
+
+
+def test_run_simulate_reports_and_batch_size_is_how():
+    assert SimulateOptions(batch_size=7).key == SimulateOptions().key
+    assert "batch_size" not in SimulateOptions().to_json()
+    assert SimulateOptions(seed=1).key != SimulateOptions().key
+
+
+def test_run_simulate_writes_and_summarizes(tmp_path, table):
+    report = run_simulate(tmp_path, SimulateOptions(n_scenarios=N, seed=7), progress=False)
+    assert report.table.equals(table)
+    d = min_robot_ped_distance(table)
+    assert report.summary == {
+        "scenarios": N,
+        "steps": 80,
+        "rows": len(table),
+        "min_distance_m": {"min": d.min(), "median": np.median(d), "max": d.max()},
+    }
+    loaded, sidecar = load_simulation(tmp_path)
+    assert loaded.equals(table) and sidecar == report.sidecar
+    assert sidecar["format"] == "huron-sim" and sidecar["format_version"] == 1
+
+
 def test_cli_writes_files_and_summary(tmp_path):
     out = tmp_path / "sim"
-    result = CliRunner().invoke(command, ["-o", str(out), "--scenarios", "20", "--steps", "30", "--seed", "2", "--no-progress"])
+    args = ["-o", str(out), "--scenarios", "20", "--steps", "30", "--seed", "2", "--no-progress"]
+    result = CliRunner().invoke(command, args)
     assert result.exit_code == 0, result.output
     assert "simulated 20 scenarios x 30 steps: 1240 rows" in result.output
     assert "min robot-pedestrian distance" in result.output
@@ -146,10 +193,23 @@ def test_cli_writes_files_and_summary(tmp_path):
     assert params["generator"]["steps"] == 30 and len(table) == 20 * 31 * 2
 
 
-@pytest.mark.parametrize(
-    "args",
-    [["--scenarios", "0"], ["--dt", "1.5"], ["--shorten-range", "0.9", "0.1"], ["--ped-speed", "-1"]],
-)
+@pytest.mark.parametrize("args", [["--scenarios", "0"], ["--ped-speed", "-1"]])
 def test_cli_bad_options_exit_2(tmp_path, args):
     result = CliRunner().invoke(command, ["-o", str(tmp_path / "x"), *args])
     assert result.exit_code == 2, result.output
+
+
+@pytest.mark.parametrize(
+    "args, flag",
+    [(["--dt", "1.5"], "--dt"), (["--shorten-range", "0.9", "0.1"], "--shorten-range"), (["--tau", "0.1"], "--dt")],
+)
+def test_cli_option_error_is_one_line_naming_the_flag(tmp_path, capsys, args, flag):
+    from cli.main import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["simulate", "-o", str(tmp_path / "x"), "--no-progress", *args])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"huron-data: error: {flag}: "), err
+    assert "Traceback" not in err
+    assert not (tmp_path / "x").exists()

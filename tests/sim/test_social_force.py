@@ -102,8 +102,16 @@ def test_batch_of_scenarios_equals_each_alone():
     walls = np.array([[[-3.0, -3.0], [3.0, -2.0]]])
     p, v = simulate(pos, vel, goal, speed, 30, DT, walls=walls, fixed=fixed)
     for i in range(s):
-        pi, vi = simulate(pos[i : i + 1], vel[i : i + 1], goal[i : i + 1], speed[i : i + 1], 30, DT,
-                          walls=walls, fixed=fixed[i : i + 1])
+        pi, vi = simulate(
+            pos[i : i + 1],
+            vel[i : i + 1],
+            goal[i : i + 1],
+            speed[i : i + 1],
+            30,
+            DT,
+            walls=walls,
+            fixed=fixed[i : i + 1],
+        )
         np.testing.assert_allclose(p[:, i : i + 1], pi, atol=1e-12, rtol=0, equal_nan=True)
         np.testing.assert_allclose(v[:, i : i + 1], vi, atol=1e-12, rtol=0, equal_nan=True)
 
@@ -181,8 +189,9 @@ def test_field_of_view_weakens_repulsion_from_behind():
     ],
 )
 def test_bad_inputs_name_the_argument(kwargs, match):
-    args = dict(pos=np.zeros((1, 2, 2)), vel=np.zeros((1, 2, 2)), goal=np.ones((1, 2, 2)),
-                desired_speed=np.ones((1, 2)), dt=DT)
+    args = dict(
+        pos=np.zeros((1, 2, 2)), vel=np.zeros((1, 2, 2)), goal=np.ones((1, 2, 2)), desired_speed=np.ones((1, 2)), dt=DT
+    )
     args.update(kwargs)
     with pytest.raises(UsageError, match=match):
         social_force_step(**args)

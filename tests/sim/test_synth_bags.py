@@ -2,23 +2,35 @@
 
 from __future__ import annotations
 
+import json
 from collections import defaultdict
 
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from huron_data.errors import UsageError
+from huron_data.errors import DatasetError, UsageError
 from huron_data.geometry import (
-    interpolate_poses, matrix_to_quat, quat_to_matrix, quat_to_yaw, se2_compose, se2_to_se3, se3_from_pose,
-    se3_inverse,
+    interpolate_poses,
+    quat_to_yaw,
+    se2_compose,
+    se2_to_se3,
+    se3_from_pose,
 )
-from huron_data.sim.synth import load_truth, synthesize, synthesize_episode
+from huron_data.sim.synth import SynthOptions, load_truth, run_synth, synthesize, synthesize_episode
 from huron_data.sim.synth_bag import typestore_for
+from huron_data.stage import OptionError
 
 MINUTES = 0.5
-RATES = {"/theta/image/compressed": 3, "/fisheye_image/compressed": 3, "/ar_pose_marker": 3, "/scan": 10,
-         "/odometry": 20, "/bumper": 10, "/cmd_vel": 10}
+RATES = {
+    "/theta/image/compressed": 3,
+    "/fisheye_image/compressed": 3,
+    "/ar_pose_marker": 3,
+    "/scan": 10,
+    "/odometry": 20,
+    "/bumper": 10,
+    "/cmd_vel": 10,
+}
 
 
 def _read(path, fmt="ros1"):
@@ -30,10 +42,16 @@ def _read(path, fmt="ros1"):
 
 
 @pytest.fixture(scope="session")
-def synth_dir(tmp_path_factory):
+def synth_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("synth")
-    paths = synthesize(out, episodes=2, minutes=MINUTES, seed=11, fmt="ros1", workers=2, progress=False)
-    return out, paths
+    report = run_synth(out, SynthOptions(episodes=2, minutes=MINUTES, seed=11, fmt="ros1", workers=2), progress=False)
+    return out, report
+
+
+@pytest.fixture(scope="session")
+def synth_dir(synth_run):
+    out, report = synth_run
+    return out, report.paths
 
 
 @pytest.fixture(scope="session")
@@ -102,8 +120,13 @@ def test_tag_poses_match_world(episode0):
         assert m.header.frame_id == "fisheye_optical"
         for mk in m.markers:
             stamp = _stamp(mk.pose)
-            x, y, yaw, ok = interpolate_poses(np.array([stamp]), robot["t_ns"].to_numpy(), robot["x"].to_numpy(),
-                                              robot["y"].to_numpy(), robot["yaw"].to_numpy())
+            x, y, yaw, ok = interpolate_poses(
+                np.array([stamp]),
+                robot["t_ns"].to_numpy(),
+                robot["x"].to_numpy(),
+                robot["y"].to_numpy(),
+                robot["yaw"].to_numpy(),
+            )
             assert ok[0]
             p, q = mk.pose.pose.position, mk.pose.pose.orientation
             T_cam_tag = se3_from_pose([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])
@@ -124,8 +147,16 @@ def test_odometry_drifts_plausibly_and_limits(episode0):
     doc = truth["truth"]
     T = doc["T_world_odom"]
     odo = [m for _, m in msgs["/odometry"]]
-    pose = np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
-                      quat_to_yaw(0.0, 0.0, m.pose.pose.orientation.z, m.pose.pose.orientation.w)] for m in odo])
+    pose = np.array(
+        [
+            [
+                m.pose.pose.position.x,
+                m.pose.pose.position.y,
+                quat_to_yaw(0.0, 0.0, m.pose.pose.orientation.z, m.pose.pose.orientation.w),
+            ]
+            for m in odo
+        ]
+    )
     world_est = se2_compose(np.broadcast_to([T["x"], T["y"], T["yaw"]], pose.shape), pose)
     gt = np.stack([robot["x"].to_numpy(), robot["y"].to_numpy()], axis=1)
     err = np.hypot(*(world_est[:, :2] - gt).T)
@@ -181,5 +212,67 @@ def test_ros2_mcap_and_errors(tmp_path):
     assert set(msgs) == set(RATES) | {"/tf_static"}
     with pytest.raises(UsageError, match="exists already"):
         synthesize_episode(tmp_path, 0, 0.1, seed=1, fmt="ros2-mcap")
-    with pytest.raises(UsageError, match="--format"):
+    with pytest.raises(UsageError, match="fmt"):
         synthesize(tmp_path / "x", fmt="ros3")
+    assert not (tmp_path / "x").exists()
+
+
+def test_report_results_in_episode_order(synth_run):
+    out, report = synth_run
+    assert report.ok and [r.episode_id for r in report.results] == ["episode_000", "episode_001"]
+    assert report.paths == [out / "episode_000.bag", out / "episode_001.bag"]
+    for r in report.results:
+        assert r.status == "done" and r.value["truth"] == str(out / f"{r.episode_id}.truth")
+        assert set(r.value["timings"]) == {"sim", "render", "jpeg", "scan", "bag", "other"}
+    assert report.summary["episodes"] == 2 and report.summary["fmt"] == "ros1"
+
+
+def test_truth_uses_profile_names_and_version(episode0):
+    _msgs, truth = episode0
+    doc = truth["truth"]
+    assert doc["format"] == "huron-synth" and doc["format_version"] == 2
+    assert set(doc["camera_models"]) == {"spherical", "fisheye", "laser"}
+    assert doc["camera_models"]["spherical"]["frame_id"] == "theta_link"
+    assert doc["topics"]["spherical"] == {"topic": "/theta/image/compressed", "type": "sensor_msgs/msg/CompressedImage"}
+    assert doc["topics"]["ar_detections"]["topic"] == "/ar_pose_marker"
+    assert {"spherical", "fisheye", "ar_detections"} <= set(doc["rates_hz"])
+    assert doc["parameters"]["sensors"]["spherical_width"] == 960
+    assert not any("theta" in k for k in doc["parameters"]["sensors"])
+
+
+def test_truth_of_another_version_is_refused(tmp_path):
+    synthesize_episode(tmp_path, 0, 0.05, seed=2)
+    path = tmp_path / "episode_000.truth" / "truth.json"
+    doc = json.loads(path.read_text())
+    path.write_text(json.dumps({**doc, "format_version": 1}))
+    with pytest.raises(DatasetError, match=r"huron-synth version 1.*regenerate it with `huron-data synth`"):
+        load_truth(tmp_path / "episode_000.truth")
+
+
+@pytest.mark.parametrize(
+    "kwargs, option",
+    [
+        ({"fmt": "ros3"}, "fmt"),
+        ({"episodes": 0}, "episodes"),
+        ({"minutes": 0}, "minutes"),
+        ({"workers": 0}, "workers"),
+        ({"seed": 1.5}, "seed"),
+    ],
+)
+def test_options_errors_name_the_field(kwargs, option):
+    with pytest.raises(OptionError) as info:
+        SynthOptions(**kwargs)
+    assert info.value.option == option
+    assert "--" not in str(info.value)
+    assert "workers" not in SynthOptions().to_json()
+
+
+def test_cli_option_error_is_one_line_naming_the_flag(tmp_path, capsys):
+    """A value click lets through (NaN is in no range) but the options refuse is reported with its flag."""
+    from cli.main import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["synth", "-o", str(tmp_path / "x"), "--minutes", "nan", "--no-progress"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--minutes" in err and "Traceback" not in err, err

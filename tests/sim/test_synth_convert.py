@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from huron_data import Dataset
-from huron_data.convert import ConvertOptions, convert
+from huron_data.convert import convert
 from huron_data.format.validate import validate_dataset
 from huron_data.geometry import interpolate_poses, se2_relative
 from huron_data.sim.synth import load_truth, synthesize
@@ -15,14 +15,14 @@ from huron_data.sim.synth import load_truth, synthesize
 @pytest.mark.parametrize("fmt", ["ros1", "ros2-mcap"])
 def test_synthetic_bags_convert(tmp_path, fmt):
     paths = synthesize(tmp_path / "rec", episodes=1, minutes=0.25, seed=3, fmt=fmt, progress=False)
-    opts = ConvertOptions(image_sizes={"spherical": (256, 128)})
-    report = convert(paths, tmp_path / "ds", options=opts, progress=False)
+    report = convert(paths, tmp_path / "ds", image_sizes={"spherical": (256, 128)}, progress=False)
     assert report.ok, [o.reason for o in report.failed]
     ds = Dataset(tmp_path / "ds")
     (eid,) = ds.episode_ids
     meta = ds.episode_meta(eid)
-    assert set(meta["roles"]) >= {"spherical", "fisheye", "scan", "odometry", "bumper", "ar_tags", "cmd_vel", "tf_static"}
-    assert meta["extrinsics"]["source"] == "tf_static"
+    roles = {"spherical", "fisheye", "scan", "odometry", "bumper", "ar_detections", "cmd_vel", "tf_static"}
+    assert set(meta.roles) >= roles
+    assert meta.extrinsics.source == "tf_static"
     assert ds.image(eid, "spherical", 0, decode=True).shape == (480, 960, 3)
     assert ds.image(eid, "spherical", 0, size="small", decode=True).shape == (128, 256, 3)
     assert ds.image(eid, "fisheye", 0, decode=True).shape == (480, 640, 3)
@@ -36,7 +36,9 @@ def test_synthetic_bags_convert(tmp_path, fmt):
     ok = np.array([v is not None for v in frames["x"]])
     t = t[ok]
     odo = np.stack([np.asarray(frames[k])[ok].astype(float) for k in ("x", "y", "yaw")], axis=1)
-    tx, ty, tyaw, valid = interpolate_poses(t, robot["t_ns"].to_numpy(), robot["x"].to_numpy(), robot["y"].to_numpy(), robot["yaw"].to_numpy())
+    tx, ty, tyaw, valid = interpolate_poses(
+        t, robot["t_ns"].to_numpy(), robot["x"].to_numpy(), robot["y"].to_numpy(), robot["yaw"].to_numpy()
+    )
     true = np.stack([tx, ty, tyaw], axis=1)
     step = 9  # 3 s at 3 fps
     rel_odo = se2_relative(odo[:-step], odo[step:])

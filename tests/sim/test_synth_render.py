@@ -5,17 +5,27 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from huron_data.sim.render import Figure, figure_parts, FisheyeCamera, LaserScanner, PanoramaRenderer
+from huron_data.geometry import se3_inverse
+from huron_data.sim.render import Figure, FisheyeCamera, LaserScanner, PanoramaRenderer, figure_parts
 from huron_data.sim.synth import T_world_fisheye_optical, extrinsics, visible_tags
 from huron_data.sim.world import default_world
-from huron_data.geometry import se3_inverse
 
 ROBOT = (1.5, 1.5, 0.0)  # south-west corner of the loop, heading east along the south corridor
 
 
 def _figure(x, y, heading=np.pi):
-    return Figure(x=x, y=y, heading=heading, phase=0.0, height=1.75, shirt=(0.1, 0.1, 0.9),
-                  trousers=(0.2, 0.2, 0.2), skin=(0.5, 0.6, 0.8), hair=(0.05, 0.05, 0.05), speed=0.0)
+    return Figure(
+        x=x,
+        y=y,
+        heading=heading,
+        phase=0.0,
+        height=1.75,
+        shirt=(0.1, 0.1, 0.9),
+        trousers=(0.2, 0.2, 0.2),
+        skin=(0.5, 0.6, 0.8),
+        hair=(0.05, 0.05, 0.05),
+        speed=0.0,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -188,7 +198,13 @@ def test_fisheye_bands_equal_one_remap(world):
     fe = FisheyeCamera(world)
     args = (ROBOT[0] + 0.10, ROBOT[1], 0.30, ROBOT[2], [_figure(3.5, 0.8)], [(3.0, 1.6, 0.12)], (1.0, 0.95, 1.1))
     window = fe.pano.render(*args)
-    full = cv2.remap(window, fe.map_x, fe.map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                     borderValue=(0, 0, 0))
+    full = cv2.remap(
+        window,
+        fe.map_x,
+        fe.map_y,
+        interpolation=cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=(0, 0, 0),
+    )
     assert np.array_equal(fe.render(*args), full)
     assert not fe.render(*args)[~fe.valid].any()

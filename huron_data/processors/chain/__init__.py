@@ -2,19 +2,43 @@
 
 ::
 
-    from huron_data.processors.chain import ChainIndex, run_chain, plot_chain
+    from huron_data.processors.chain import ChainIndex, ChainOptions, run_chain, plot_chain
     index = ChainIndex.from_dataset(ds, nm=18, rate=3.0, camera="spherical")
-    batch = index.sample_batch(4096, rng)          # numpy arrays, T_gt [n, 4, 4]
-    run_chain(ds, ChainOptions(), materialize=4)   # derived/chain_{anchors,matches,pairs}.parquet
+    batch = index.sample_batch(4096, rng)                   # numpy arrays, T_gt [n, 4, 4]
+    report = run_chain(ds, ChainOptions(materialize=4))     # derived/chain_{anchors,matches,pairs}.parquet
 
-See ``docs/CHAINING.md`` for the geometry and the conventions.
+Modules, each importing only those before it: :mod:`.options`, :mod:`.anchors` (one
+episode), :mod:`.matches` (across episodes), :mod:`.compute` (a dataset: anchors on the
+runner, stored tables), :mod:`.index` (sampling pairs), :mod:`.pipeline` (the stage);
+:mod:`.plot` draws a pair. See ``docs/CHAINING.md`` for the geometry and the conventions.
 """
 
-from huron_data.processors.chain.anchors import episode_anchors
-from huron_data.processors.chain.index import ChainIndex
-from huron_data.processors.chain.matches import match_anchors
-from huron_data.processors.chain.options import ChainOptions
-from huron_data.processors.chain.pipeline import compute_chain, run_chain
-from huron_data.processors.chain.plot import plot_chain
+from __future__ import annotations
 
-__all__ = ["ChainIndex", "ChainOptions", "compute_chain", "episode_anchors", "match_anchors", "plot_chain", "run_chain"]
+from importlib import import_module
+from typing import Any
+
+_LAZY = {
+    "ChainIndex": "huron_data.processors.chain.index",
+    "ChainOptions": "huron_data.processors.chain.options",
+    "ChainReport": "huron_data.processors.chain.pipeline",
+    "ChainResult": "huron_data.processors.chain.pipeline",
+    "compute_chain": "huron_data.processors.chain.pipeline",
+    "episode_anchors": "huron_data.processors.chain.anchors",
+    "match_anchors": "huron_data.processors.chain.matches",
+    "plot_chain": "huron_data.processors.chain.plot",
+    "run_chain": "huron_data.processors.chain.pipeline",
+    "stored_chain": "huron_data.processors.chain.compute",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(list(globals()) + list(_LAZY))

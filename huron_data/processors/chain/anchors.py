@@ -15,14 +15,41 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from huron_data.geometry import interpolate_poses, se2_to_se3, se3_from_pose, se3_inverse
+from huron_data.geometry import (
+    average_transforms,
+    flatten_se3,
+    interpolate_poses,
+    rotation_angle,
+    se2_to_se3,
+    se3_from_pose,
+    se3_inverse,
+)
 from huron_data.processors.chain.options import ChainOptions
-from huron_data.processors.chain.se3 import average_transforms, flatten_se3, rotation_angle
 
 ANCHOR_COLUMNS = (
-    "episode_id", "tag_id", "pass_index", "pass_start_ns", "pass_end_ns", "n_detections", "n_inliers",
-    "t_ns", "camera", "frame_index", "frame_t_ns", "odom_x", "odom_y", "odom_yaw", "T_base_tag",
-    "tag_x", "tag_y", "tag_z", "distance_m", "view_angle_deg", "confidence", "score", "spread_m",
+    "episode_id",
+    "tag_id",
+    "pass_index",
+    "pass_start_ns",
+    "pass_end_ns",
+    "n_detections",
+    "n_inliers",
+    "t_ns",
+    "camera",
+    "frame_index",
+    "frame_t_ns",
+    "odom_x",
+    "odom_y",
+    "odom_yaw",
+    "T_base_tag",
+    "tag_x",
+    "tag_y",
+    "tag_z",
+    "distance_m",
+    "view_angle_deg",
+    "confidence",
+    "score",
+    "spread_m",
 )
 
 
@@ -43,7 +70,9 @@ def camera_frames(frames: pa.Table) -> dict[str, np.ndarray]:
     keep = np.asarray(frames["x"].is_valid()) & np.asarray(frames["yaw"].is_valid())
     fi = np.asarray(frames["frame_index"].to_numpy(zero_copy_only=False), dtype=np.int64)[keep]
     t = np.asarray(frames["t_ns"].to_numpy(zero_copy_only=False), dtype=np.int64)[keep]
-    pose = np.stack([np.asarray(frames[c].to_numpy(zero_copy_only=False), dtype=float)[keep] for c in ("x", "y", "yaw")], axis=-1)
+    pose = np.stack(
+        [np.asarray(frames[c].to_numpy(zero_copy_only=False), dtype=float)[keep] for c in ("x", "y", "yaw")], axis=-1
+    )
     order = np.argsort(t, kind="stable")
     return {"frame_index": fi[order], "t_ns": t[order], "pose": pose[order].reshape(-1, 3)}
 
@@ -58,8 +87,10 @@ def detection_geometry(ar: pa.Table, odometry: pa.Table, options: ChainOptions) 
     base_ok = np.ones(n, dtype=bool)
     for c in ("bx", "by", "bz", "bqx", "bqy", "bqz", "bqw"):
         base_ok &= np.asarray(ar[c].is_valid())
+
     def filled(c):
         return np.nan_to_num(np.asarray(ar[c].to_numpy(zero_copy_only=False), dtype=float), nan=0.0)
+
     bpos = np.stack([filled(c) for c in ("bx", "by", "bz")], axis=-1)
     bq = np.stack([filled(c) for c in ("bqx", "bqy", "bqz", "bqw")], axis=-1)
     bq[~base_ok] = (0.0, 0.0, 0.0, 1.0)
@@ -78,19 +109,33 @@ def detection_geometry(ar: pa.Table, odometry: pa.Table, options: ChainOptions) 
     ot = _col(odometry, "t_ns", np.int64)
     order = np.argsort(ot, kind="stable")
     ox, oy, oyaw, pose_ok = interpolate_poses(
-        t, ot[order], _col(odometry, "x")[order], _col(odometry, "y")[order], _col(odometry, "yaw")[order],
+        t,
+        ot[order],
+        _col(odometry, "x")[order],
+        _col(odometry, "y")[order],
+        _col(odometry, "yaw")[order],
         tolerance_ns=options.pose_tolerance_ns,
     )
     T_odom_base = se2_to_se3(np.stack([ox, oy, oyaw], axis=-1))
     T_odom_tag = np.matmul(T_odom_base, T_base_tag)
     usable = (
-        base_ok & sq_ok & pose_ok & np.isfinite(distance)
-        & (distance >= options.min_range_m) & (distance <= options.max_range_m)
+        base_ok
+        & sq_ok
+        & pose_ok
+        & np.isfinite(distance)
+        & (distance >= options.min_range_m)
+        & (distance <= options.max_range_m)
         & (view <= options.max_view_angle_deg)
     )
     return {
-        "tag_id": _col(ar, "tag_id", np.int64), "t_ns": t, "T_base_tag": T_base_tag, "T_odom_tag": T_odom_tag,
-        "distance": distance, "view_deg": view, "confidence": _col(ar, "confidence"), "usable": usable,
+        "tag_id": _col(ar, "tag_id", np.int64),
+        "t_ns": t,
+        "T_base_tag": T_base_tag,
+        "T_odom_tag": T_odom_tag,
+        "distance": distance,
+        "view_deg": view,
+        "confidence": _col(ar, "confidence"),
+        "usable": usable,
         "base_ok": base_ok,
     }
 
@@ -128,8 +173,14 @@ def _score_pass(g: dict, rows: np.ndarray, options: ChainOptions):
     return inlier, score, dev_pos
 
 
-def episode_anchors(episode_id: str, ar: pa.Table, odometry: pa.Table, frames: pa.Table, options: ChainOptions,
-                    camera: str | None = None) -> dict[str, list]:
+def episode_anchors(
+    episode_id: str,
+    ar: pa.Table,
+    odometry: pa.Table,
+    frames: pa.Table,
+    options: ChainOptions,
+    camera: str | None = None,
+) -> dict[str, list]:
     """The anchors of one episode as columns (see ``schemas/tables/chain_anchors.yaml``, without anchor_id).
 
     ``frames`` are the rows of the frames table of ``options.camera`` (any order).

@@ -15,13 +15,21 @@ composition per pair.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+from typing import Any
+
 import numpy as np
 import pyarrow as pa
 
 from huron_data.errors import ProcessingError
-from huron_data.geometry import se2_relative, se2_to_se3
+from huron_data.format.reader import Dataset
+from huron_data.geometry import se2_compose_many, se2_relative, se2_to_se3
 from huron_data.processors.chain.anchors import nearest_index
+from huron_data.processors.chain.compute import ChainParts, compute_parts, episode_frames, stored_chain
 from huron_data.processors.chain.options import ChainOptions
+from huron_data.runner import Executor
+
+Rng = np.random.Generator | int | None
 
 _CHUNK = 8192
 
@@ -33,7 +41,14 @@ class ChainIndex:
     indices are ``frame_index`` rows of the frames table of (episode, ``camera``).
     """
 
-    def __init__(self, episodes, anchors: dict, matches: dict, frames: dict, options: ChainOptions):
+    def __init__(
+        self,
+        episodes: Sequence[str],
+        anchors: Mapping[str, Any],
+        matches: Mapping[str, Any],
+        frames: Mapping[str, Mapping[str, np.ndarray]],
+        options: ChainOptions,
+    ):
         self.options = options
         self.nm, self.rate, self.camera = options.nm, options.rate, options.camera
         self.episodes = list(episodes)
@@ -75,7 +90,8 @@ class ChainIndex:
         self.match_id = np.asarray(matches["match_id"], dtype=np.int32)
         self.match_cur = np.asarray([row_of[int(a)] for a in matches["current_anchor_id"]], dtype=np.int64).reshape(-1)
         self.match_goal = np.asarray([row_of[int(a)] for a in matches["goal_anchor_id"]], dtype=np.int64).reshape(-1)
-        self.match_tag_id = np.asarray(matches["tag_id"] if "tag_id" in matches else np.zeros(len(self.match_id)), dtype=np.uint32)
+        tag_ids = matches["tag_id"] if "tag_id" in matches else np.zeros(len(self.match_id))
+        self.match_tag_id = np.asarray(tag_ids, dtype=np.uint32)
         self.T_c_g = np.stack([np.asarray(matches[c], dtype=float) for c in ("x", "y", "yaw")], axis=-1).reshape(-1, 3)
         self.n_valid = self._count_valid()
         self.usable = np.flatnonzero(self.n_valid > 0)
@@ -83,21 +99,46 @@ class ChainIndex:
 
     # ---------------------------------------------------------------- construction
     @classmethod
-    def from_dataset(cls, ds, nm: int = 18, rate: float = 3.0, camera: str = "spherical", *, laps: bool = False,
-                     options: ChainOptions | None = None, progress: bool = False) -> "ChainIndex":
-        """The index of dataset ``ds``: stored chain tables when ``chain`` ran with these options, else computed."""
-        from huron_data.processors.chain.pipeline import compute_chain, episode_frames, stored_chain
+    def from_dataset(
+        cls,
+        ds: Dataset,
+        nm: int = 18,
+        rate: float = 3.0,
+        camera: str = "spherical",
+        *,
+        laps: bool = False,
+        options: ChainOptions | None = None,
+        progress: bool = False,
+        executor: Executor | None = None,
+    ) -> ChainIndex:
+        """The index of dataset ``ds``: stored chain tables when ``chain`` ran with these options, else computed.
 
+        Computing (nothing is written) runs the per-episode anchors on ``executor`` (default: this process).
+        """
         options = options or ChainOptions(nm=nm, rate=rate, camera=camera, laps=laps)
         stored = stored_chain(ds, options)
         if stored is None:
-            return compute_chain(ds, options, progress=progress).index
+            parts = compute_parts(ds, options, executor=executor, progress=progress)
+            parts.raise_first_failure()
+            return cls.from_parts(ds.episode_ids, parts, options)
         anchors, matches = stored
         frames = episode_frames(ds, sorted(set(anchors["episode_id"].to_pylist())), options.camera)
         return cls.from_tables(ds.episode_ids, anchors, matches, frames, options)
 
     @classmethod
-    def from_tables(cls, episodes, anchors: pa.Table, matches, frames: dict, options: ChainOptions) -> "ChainIndex":
+    def from_parts(cls, episodes: Sequence[str], parts: ChainParts, options: ChainOptions) -> ChainIndex:
+        """From anchors and matches computed in memory (:func:`~.compute.compute_parts`)."""
+        return cls.from_tables(episodes, parts.anchors, parts.match_columns(), parts.frames, options)
+
+    @classmethod
+    def from_tables(
+        cls,
+        episodes: Sequence[str],
+        anchors: pa.Table,
+        matches: pa.Table | Mapping[str, Any],
+        frames: Mapping[str, Mapping[str, np.ndarray]],
+        options: ChainOptions,
+    ) -> ChainIndex:
         """From a ``chain_anchors`` table, matches (table or columns with match_id) and per-episode camera frames."""
         a = {
             "anchor_id": anchors["anchor_id"].to_numpy(),
@@ -105,26 +146,17 @@ class ChainIndex:
             "frame_t_ns": anchors["frame_t_ns"].to_numpy(),
         }
         if isinstance(matches, pa.Table):
-            m = {c: matches[c].to_numpy() for c in ("match_id", "tag_id", "current_anchor_id", "goal_anchor_id", "x", "y", "yaw")}
+            cols = ("match_id", "tag_id", "current_anchor_id", "goal_anchor_id", "x", "y", "yaw")
+            m: Mapping[str, Any] = {c: matches[c].to_numpy() for c in cols}
         else:
             m = matches
         return cls(episodes, a, m, frames, options)
 
     # ---------------------------------------------------------------- geometry
-    def _compose(self, m, kc, kg):
+    def _compose(self, m: np.ndarray, kc: np.ndarray, kg: np.ndarray) -> np.ndarray:
         """T_gt (x, y, yaw) [..., 3] of match rows ``m`` at offsets ``kc``, ``kg``: T_oc . T_c_g . T_og."""
-        a = self.cur_rel[self.match_cur[m], kc]
-        b = self.T_c_g[m]
-        c = self.goal_rel[self.match_goal[m], kg]
-        ca, sa = np.cos(a[..., 2]), np.sin(a[..., 2])
-        x1 = a[..., 0] + ca * b[..., 0] - sa * b[..., 1]
-        y1 = a[..., 1] + sa * b[..., 0] + ca * b[..., 1]
-        t1 = a[..., 2] + b[..., 2]
-        c1, s1 = np.cos(t1), np.sin(t1)
-        x = x1 + c1 * c[..., 0] - s1 * c[..., 1]
-        y = y1 + s1 * c[..., 0] + c1 * c[..., 1]
-        yaw = (t1 + c[..., 2] + np.pi) % (2 * np.pi) - np.pi
-        return np.stack([x, y, yaw], axis=-1)
+        cur, goal = self.cur_rel[self.match_cur[m], kc], self.goal_rel[self.match_goal[m], kg]
+        return se2_compose_many(cur, self.T_c_g[m], goal)
 
     def _count_valid(self) -> np.ndarray:
         K = self.nm + 1
@@ -134,7 +166,7 @@ class ChainIndex:
             out[m] = self.valid_grid(m).reshape(len(m), K * K).sum(axis=1)
         return out
 
-    def valid_grid(self, m) -> np.ndarray:
+    def valid_grid(self, m: np.ndarray) -> np.ndarray:
         """[len(m), N_m + 1, N_m + 1] bool: offsets (n_cr, n_gr) with both frames present and the subgoal ahead.
 
         Only T_gt.x is needed: x = a.x + cos(a.yaw) c.x - sin(a.yaw) c.y with a = T_oc[n_cr] and
@@ -161,7 +193,7 @@ class ChainIndex:
     def n_matches(self) -> int:
         return int(len(self.usable))
 
-    def sample_batch(self, n: int, rng=None) -> dict[str, np.ndarray]:
+    def sample_batch(self, n: int, rng: Rng = None) -> dict[str, np.ndarray]:
         """``n`` pairs drawn uniformly over all chained pairs (with replacement), as numpy arrays."""
         if not len(self.usable):
             raise ProcessingError(
@@ -182,9 +214,12 @@ class ChainIndex:
             kg = rng.integers(0, K, draw)
             with np.errstate(invalid="ignore"):
                 pose = self._compose(m, kc, kg)
-                ok = pose[:, 0] > self.options.min_ahead_m
-            ok = np.flatnonzero(ok)[: n - have]
-            ms.append(m[ok]), kcs.append(kc[ok]), kgs.append(kg[ok]), poses.append(pose[ok])
+                ahead = pose[:, 0] > self.options.min_ahead_m
+            ok = np.flatnonzero(ahead)[: n - have]
+            ms.append(m[ok])
+            kcs.append(kc[ok])
+            kgs.append(kg[ok])
+            poses.append(pose[ok])
             have += len(ok)
         m, kc, kg, pose = (np.concatenate(v) for v in (ms, kcs, kgs, poses))
         ca, ga = self.match_cur[m], self.match_goal[m]
@@ -200,7 +235,7 @@ class ChainIndex:
             "n_gr": kg.astype(np.int32),
         }
 
-    def sample(self, rng=None) -> dict:
+    def sample(self, rng: Rng = None) -> dict[str, Any]:
         """One pair: current/goal episode ids and frames, T_gt as (x, y, yaw) and 4x4, and the match id."""
         b = self.sample_batch(1, rng)
         return {
@@ -215,11 +250,11 @@ class ChainIndex:
             "n_gr": int(b["n_gr"][0]),
         }
 
-    def materialize(self, k: int, rng=None) -> dict[str, np.ndarray]:
+    def materialize(self, k: int, rng: Rng = None) -> dict[str, np.ndarray]:
         """Up to ``k`` distinct valid (n_cr, n_gr) per match, drawn without replacement; columns of ``chain_pairs``."""
         rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         K = self.nm + 1
-        parts = {c: [] for c in ("m", "kc", "kg")}
+        parts: dict[str, list[np.ndarray]] = {c: [] for c in ("m", "kc", "kg")}
         for s in range(0, len(self.match_id), _CHUNK):
             m = np.arange(s, min(s + _CHUNK, len(self.match_id)))
             valid = self.valid_grid(m).reshape(len(m), K * K)
@@ -230,23 +265,36 @@ class ChainIndex:
             if take == 1:
                 pick = np.argmin(keys, axis=1)[:, None]
             else:
-                pick = np.argpartition(keys, take - 1, axis=1)[:, :take] if take < K * K else np.tile(np.arange(K * K), (len(m), 1))
+                if take < K * K:
+                    pick = np.argpartition(keys, take - 1, axis=1)[:, :take]
+                else:
+                    pick = np.tile(np.arange(K * K), (len(m), 1))
                 pick = np.take_along_axis(pick, np.argsort(np.take_along_axis(keys, pick, 1), axis=1), 1)
             good = np.isfinite(np.take_along_axis(keys, pick, 1))
             rows = np.broadcast_to(m[:, None], pick.shape)[good]
             flat = pick[good]
-            parts["m"].append(rows), parts["kc"].append(flat // K), parts["kg"].append(flat % K)
+            parts["m"].append(rows)
+            parts["kc"].append(flat // K)
+            parts["kg"].append(flat % K)
         m, kc, kg = (np.concatenate(v).astype(np.int64) if v else np.zeros(0, dtype=np.int64) for v in parts.values())
         pose = self._compose(m, kc, kg).reshape(-1, 3)
         ca, ga = self.match_cur[m], self.match_goal[m]
         return {
-            "match_id": self.match_id[m], "current_episode_idx": self.anchor_episode_idx[ca],
-            "current_frame": self.cur_frames[ca, kc], "current_t_ns": self.cur_t_ns[ca, kc],
-            "goal_episode_idx": self.anchor_episode_idx[ga], "goal_frame": self.goal_frames[ga, kg],
-            "goal_t_ns": self.goal_t_ns[ga, kg], "n_cr": kc.astype(np.int32), "n_gr": kg.astype(np.int32),
-            "T_gt_xyyaw": pose, "T_gt": se2_to_se3(pose),
+            "match_id": self.match_id[m],
+            "current_episode_idx": self.anchor_episode_idx[ca],
+            "current_frame": self.cur_frames[ca, kc],
+            "current_t_ns": self.cur_t_ns[ca, kc],
+            "goal_episode_idx": self.anchor_episode_idx[ga],
+            "goal_frame": self.goal_frames[ga, kg],
+            "goal_t_ns": self.goal_t_ns[ga, kg],
+            "n_cr": kc.astype(np.int32),
+            "n_gr": kg.astype(np.int32),
+            "T_gt_xyyaw": pose,
+            "T_gt": se2_to_se3(pose),
         }
 
     def __repr__(self) -> str:
-        return (f"ChainIndex(episodes={len(self.episodes)}, anchors={len(self.anchor_episode_idx)}, "
-                f"matches={self.n_matches}, pairs={len(self)}, nm={self.nm}, rate={self.rate}, camera={self.camera!r})")
+        return (
+            f"ChainIndex(episodes={len(self.episodes)}, anchors={len(self.anchor_episode_idx)}, "
+            f"matches={self.n_matches}, pairs={len(self)}, nm={self.nm}, rate={self.rate}, camera={self.camera!r})"
+        )

@@ -14,9 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 import pyarrow as pa
 
-from huron_data.geometry import se3_inverse, se3_to_se2
+from huron_data.geometry import se3_inverse, se3_to_se2, unflatten_se3
 from huron_data.processors.chain.options import ChainOptions
-from huron_data.processors.chain.se3 import unflatten_se3
 
 
 @dataclass
@@ -44,7 +43,7 @@ def anchor_arrays(anchors: pa.Table) -> dict[str, np.ndarray]:
 
 
 def match_anchors(anchors: pa.Table, environments: dict[str, str], options: ChainOptions) -> MatchResult:
-    """All ordered pairs of anchors of the same (environment, tag) in different episodes (or any other pass with laps)."""
+    """All ordered pairs of anchors of the same (environment, tag) in different episodes (any other pass with laps)."""
     a = anchor_arrays(anchors)
     n = len(a["anchor_id"])
     env = np.asarray([environments.get(e, "") or "" for e in a["episode_id"]], dtype=object)
@@ -61,8 +60,8 @@ def match_anchors(anchors: pa.Table, environments: dict[str, str], options: Chai
         for members in np.split(order, bounds):
             if len(members) < 2:
                 continue
-            ci, gi = np.meshgrid(members, members, indexing="ij")
-            ci, gi = ci.ravel(), gi.ravel()
+            grid_c, grid_g = np.meshgrid(members, members, indexing="ij")
+            ci, gi = grid_c.ravel(), grid_g.ravel()
             keep = ci != gi
             if not options.laps:
                 keep &= ep_codes[ci] != ep_codes[gi]
@@ -75,8 +74,10 @@ def match_anchors(anchors: pa.Table, environments: dict[str, str], options: Chai
             dropped += int((~ok).sum())
             for k, v in (("ci", ci[ok]), ("gi", gi[ok]), ("pose", pose[ok]), ("tilt", tilt[ok]), ("dz", dz[ok])):
                 cols[k].append(v)
+
     def cat(k, shape=(0,), dtype=float):
         return np.concatenate(cols[k]) if cols[k] else np.zeros(shape, dtype=dtype)
+
     ci, gi = cat("ci", dtype=np.int64), cat("gi", dtype=np.int64)
     pose = cat("pose", (0, 3))
     columns = {
@@ -88,7 +89,9 @@ def match_anchors(anchors: pa.Table, environments: dict[str, str], options: Chai
         "goal_episode_id": a["episode_id"][gi] if n else np.zeros(0, dtype=object),
         "current_frame": a["frame_index"][ci],
         "goal_frame": a["frame_index"][gi],
-        "x": pose[:, 0], "y": pose[:, 1], "yaw": pose[:, 2],
+        "x": pose[:, 0],
+        "y": pose[:, 1],
+        "yaw": pose[:, 2],
         "tilt_deg": np.degrees(cat("tilt")),
         "dz_m": cat("dz"),
         "same_episode": (a["episode_id"][ci] == a["episode_id"][gi]).astype(bool) if n else np.zeros(0, dtype=bool),
@@ -100,7 +103,11 @@ def matches_table(result: MatchResult, n_valid_pairs: np.ndarray) -> pa.Table:
     from huron_data.format.schema import table_spec
 
     m = len(result)
-    data = {"match_id": np.arange(m, dtype=np.int32), **result.columns, "n_valid_pairs": np.asarray(n_valid_pairs, dtype=np.int32)}
+    data = {
+        "match_id": np.arange(m, dtype=np.int32),
+        **result.columns,
+        "n_valid_pairs": np.asarray(n_valid_pairs, dtype=np.int32),
+    }
     schema = table_spec("chain_matches").arrow_schema()
     arrays = []
     for f in schema:

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass
 
-from huron_data.errors import UsageError
+from huron_data.stage import StageOptions, how
+
+PAIR_FIELDS = ("materialize", "seed")
+"""Options that only change ``chain_pairs``: anchors and matches stored with other values are still valid."""
 
 
 @dataclass(frozen=True)
-class ChainOptions:
+class ChainOptions(StageOptions):
     """Every tunable of ``huron-data chain``; two runs with equal options give equal tables."""
 
     nm: int = 18  # N_m: largest offset n_cr, n_gr in frames at ``rate``
@@ -20,7 +23,8 @@ class ChainOptions:
     max_range_m: float = 6.0  # ... nor farther than this
     max_view_angle_deg: float = 70.0  # angle between the tag normal and the direction to the camera
     min_detections: int = 3  # usable detections a pass needs to give an anchor
-    outlier_position_m: float = 0.30  # a detection whose implied tag position (odom frame) is farther from the pass median is an outlier
+    # a detection whose implied tag position (odom frame) is farther from the pass median is an outlier
+    outlier_position_m: float = 0.30
     outlier_angle_deg: float = 15.0  # ... or whose tag orientation differs more from the pass medoid
     average: bool = True  # anchor on the score-weighted mean of the inliers (odom frame) rather than the best one
     max_tilt_deg: float = 8.0  # matches whose relative pose tilts more are dropped
@@ -28,21 +32,29 @@ class ChainOptions:
     frame_tolerance_s: float = 0.0  # nearest frame must lie this close to the wanted time; 0 means 0.5 / rate
     pose_tolerance_s: float = 0.5  # no odometry interpolation across gaps longer than this
     min_ahead_m: float = 0.0  # a pair is kept when the subgoal's x in the current frame exceeds this
+    materialize: int = 1  # pairs written per match to derived/chain_pairs.parquet
+    seed: int = 0  # seed of the materialized pairs
+    workers: int = how(1)  # processes computing the per-episode anchors
 
-    def __post_init__(self):
-        problems = []
+    def validate(self) -> None:
         if self.nm < 0:
-            problems.append(f"nm must be >= 0, got {self.nm}")
+            self.fail("nm", f"must be >= 0, got {self.nm}")
         if not self.rate > 0:
-            problems.append(f"rate must be > 0 frames/s, got {self.rate}")
-        if not 0 <= self.min_range_m < self.max_range_m:
-            problems.append(f"need 0 <= min_range_m < max_range_m, got {self.min_range_m}, {self.max_range_m}")
+            self.fail("rate", f"must be > 0 frames/s, got {self.rate}")
+        if not self.camera:
+            self.fail("camera", "must name a camera (e.g. spherical)")
+        if not self.min_range_m >= 0:
+            self.fail("min_range_m", f"must be >= 0 m, got {self.min_range_m}")
+        if not self.max_range_m > self.min_range_m:
+            self.fail("max_range_m", f"must be greater than min_range_m ({self.min_range_m} m), got {self.max_range_m}")
         if self.min_detections < 1:
-            problems.append(f"min_detections must be >= 1, got {self.min_detections}")
+            self.fail("min_detections", f"must be >= 1, got {self.min_detections}")
         if not self.pass_gap_s > 0:
-            problems.append(f"pass_gap_s must be > 0, got {self.pass_gap_s}")
-        if problems:
-            raise UsageError("invalid chain options: " + "; ".join(problems))
+            self.fail("pass_gap_s", f"must be > 0 s, got {self.pass_gap_s}")
+        if self.materialize < 0:
+            self.fail("materialize", f"must be >= 0 pairs per match, got {self.materialize}")
+        if self.workers < 1:
+            self.fail("workers", f"must be >= 1, got {self.workers}")
 
     @property
     def frame_tolerance_ns(self) -> int:
@@ -52,14 +64,3 @@ class ChainOptions:
     @property
     def pose_tolerance_ns(self) -> int:
         return int(round(self.pose_tolerance_s * 1e9))
-
-    def to_json(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_json(cls, d: dict) -> "ChainOptions":
-        known = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in d.items() if k in known})
-
-    def with_(self, **kw) -> "ChainOptions":
-        return replace(self, **kw)

@@ -1,92 +1,64 @@
-"""The chaining over a dataset: anchors of every episode, matches, materialized pairs, tables and manifest."""
+"""The chain stage: anchors of every episode (on the runner), matches, materialized pairs, tables and manifest."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.compute as pc
 
-from huron_data.errors import ProcessingError, UsageError
-from huron_data.processors.chain.anchors import ANCHOR_COLUMNS, anchors_table, camera_frames, episode_anchors
-from huron_data.processors.chain.matches import match_anchors, matches_table
+from huron_data.errors import ProcessingError
+from huron_data.format.meta import DerivedEntry
+from huron_data.format.reader import Dataset
+from huron_data.format.schema import table_spec
+from huron_data.geometry import flatten_se3
+from huron_data.processors.chain.compute import MANIFEST_KEY, NO_TAGS, TABLES, ChainParts, compute_parts
+from huron_data.processors.chain.index import ChainIndex
+from huron_data.processors.chain.matches import matches_table
 from huron_data.processors.chain.options import ChainOptions
-from huron_data.processors.chain.se3 import flatten_se3
-
-TABLES = ("chain_anchors", "chain_matches", "chain_pairs")
-MANIFEST_KEY = "chains"
+from huron_data.runner import Executor, make_executor
+from huron_data.stage import EpisodeResult, StageReport
 
 
 @dataclass
 class ChainResult:
+    """The chain of a dataset in memory: the two declared tables and the index the pair counts come from."""
+
     anchors: pa.Table
     matches: pa.Table
+    index: ChainIndex
     dropped_matches: int = 0
     episodes_without_tags: list[str] = field(default_factory=list)
     episodes_without_camera: list[str] = field(default_factory=list)
-    index: object = None  # the ChainIndex the matches' n_valid_pairs were counted with
 
 
-def _environments(ds) -> dict[str, str]:
-    t = ds.episodes
-    if t.num_rows == 0 or "environment" not in t.column_names:
-        return {}
-    return {e: (v or "") for e, v in zip(t["episode_id"].to_pylist(), t["environment"].to_pylist())}
+def compute_chain(
+    ds: Dataset, options: ChainOptions, *, executor: Executor | None = None, progress: bool = False
+) -> ChainResult:
+    """Anchors of every episode and their matches, in memory (nothing is written)."""
+    parts = compute_parts(ds, options, executor=executor, progress=progress)
+    parts.raise_first_failure()
+    return _result(ds, parts, options)
 
 
-def episode_frames(ds, episodes, camera: str) -> dict[str, dict]:
-    """Per episode, the camera's frames with a pose (see :func:`camera_frames`); episodes without the camera are left out."""
-    out = {}
-    for eid in episodes:
-        if camera not in ds.episode_meta(eid).get("cameras", {}):
-            continue
-        t = ds.table("frames", eid, columns=["camera", "frame_index", "t_ns", "x", "y", "yaw"])
-        t = t.filter(pc.equal(t["camera"], camera))
-        out[eid] = camera_frames(t)
-    return out
-
-
-def compute_chain(ds, options: ChainOptions, progress: bool = False) -> ChainResult:
-    """Anchors of every episode and their matches, in memory."""
-    from tqdm import tqdm
-
-    cols: dict[str, list] = {c: [] for c in ANCHOR_COLUMNS}
-    no_tags, no_camera = [], []
-    known_cameras = ds.cameras()
-    if ds.episode_ids and options.camera not in known_cameras:
-        raise UsageError(
-            f"dataset {ds.root} has no camera {options.camera!r} in any episode; use --camera with one of: "
-            f"{', '.join(known_cameras) or 'none'}"
-        )
-    for eid in tqdm(ds.episode_ids, desc="chain: anchors", unit="episode", disable=not progress):
-        ar = ds.table("ar_detections", eid)
-        if ar.num_rows == 0:
-            no_tags.append(eid)
-            continue
-        if options.camera not in ds.episode_meta(eid).get("cameras", {}):
-            no_camera.append(eid)
-            continue
-        frames = ds.frames(eid, options.camera).select(["frame_index", "t_ns", "x", "y", "yaw"])
-        got = episode_anchors(eid, ar, ds.table("odometry", eid), frames, options)
-        for c in ANCHOR_COLUMNS:
-            cols[c].extend(got[c])
-    anchors = anchors_table(cols)
-    result = match_anchors(anchors, _environments(ds), options)
-    from huron_data.processors.chain.index import ChainIndex
-
-    frames = episode_frames(ds, sorted(set(cols["episode_id"])), options.camera)
-    index = ChainIndex.from_tables(ds.episode_ids, anchors, {"match_id": np.arange(len(result)), **result.columns}, frames, options)
+def _result(ds: Dataset, parts: ChainParts, options: ChainOptions) -> ChainResult:
+    index = ChainIndex.from_parts(ds.episode_ids, parts, options)
+    no_tags = parts.skipped(NO_TAGS)
+    no_camera = [e for e, a in parts.per_episode.items() if a.skipped is not None and a.skipped != NO_TAGS]
     return ChainResult(
-        anchors=anchors, matches=matches_table(result, index.n_valid), dropped_matches=result.dropped,
-        episodes_without_tags=no_tags, episodes_without_camera=no_camera, index=index,
+        anchors=parts.anchors,
+        matches=matches_table(parts.matches, index.n_valid),
+        index=index,
+        dropped_matches=parts.matches.dropped,
+        episodes_without_tags=no_tags,
+        episodes_without_camera=no_camera,
     )
 
 
-def pairs_table(index, k: int, rng) -> pa.Table:
+def pairs_table(index: ChainIndex, k: int, rng: np.random.Generator | int | None) -> pa.Table:
     """``k`` materialized pairs per match as the declared ``chain_pairs`` table."""
-    from huron_data.format.schema import table_spec
-
     p = index.materialize(k, rng)
     n = len(p["match_id"])
     eps = np.asarray(index.episodes, dtype=object)
@@ -95,11 +67,16 @@ def pairs_table(index, k: int, rng) -> pa.Table:
         "match_id": p["match_id"],
         "tag_id": index.match_tag_id[p["match_id"]],
         "current_episode_id": eps[p["current_episode_idx"]].tolist() if n else [],
-        "current_frame": p["current_frame"], "current_t_ns": p["current_t_ns"],
+        "current_frame": p["current_frame"],
+        "current_t_ns": p["current_t_ns"],
         "goal_episode_id": eps[p["goal_episode_idx"]].tolist() if n else [],
-        "goal_frame": p["goal_frame"], "goal_t_ns": p["goal_t_ns"],
-        "n_cr": p["n_cr"], "n_gr": p["n_gr"],
-        "x": p["T_gt_xyyaw"][:, 0], "y": p["T_gt_xyyaw"][:, 1], "yaw": p["T_gt_xyyaw"][:, 2],
+        "goal_frame": p["goal_frame"],
+        "goal_t_ns": p["goal_t_ns"],
+        "n_cr": p["n_cr"],
+        "n_gr": p["n_gr"],
+        "x": p["T_gt_xyyaw"][:, 0],
+        "y": p["T_gt_xyyaw"][:, 1],
+        "yaw": p["T_gt_xyyaw"][:, 2],
     }
     schema = table_spec("chain_pairs").arrow_schema()
     arrays = []
@@ -112,29 +89,45 @@ def pairs_table(index, k: int, rng) -> pa.Table:
     return pa.Table.from_arrays(arrays, schema=schema)
 
 
-def stored_chain(ds, options: ChainOptions):
-    """(anchors, matches) from ``derived/`` when ``chain`` ran with ``options`` on the current episodes, else None."""
-    entry = ds.manifest.get("derived", {}).get(MANIFEST_KEY)
-    if not entry or entry.get("options") != options.to_json() or entry.get("episodes") != ds.episode_ids:
-        return None
-    if not all(ds.has_table(name) for name in TABLES[:2]):
-        return None
-    return ds.derived_table("chain_anchors"), ds.derived_table("chain_matches")
+@dataclass
+class ChainReport(StageReport):
+    """What ``run_chain`` did: per episode ``done`` (value ``{"anchors": n}``), ``skipped`` (no AR detections, no
+    camera) or ``failed``; ``summary`` as recorded under ``derived.chains``."""
+
+    stage: ClassVar[str] = "chain"
 
 
-def run_chain(ds, options: ChainOptions, materialize: int = 1, seed: int = 0, progress: bool = False) -> dict:
-    """Compute and store the chain tables of ``ds`` and record options + summary under ``derived.chains``."""
-    if materialize < 0:
-        raise UsageError(f"--materialize must be >= 0, got {materialize}")
+def run_chain(
+    dataset: Dataset | str | Path, options: ChainOptions, *, executor: Executor | None = None, progress: bool = True
+) -> ChainReport:
+    """Compute and store the chain tables of ``dataset``; record options and summary under ``derived.chains``.
+
+    The anchors of each episode are one task on ``executor`` (default: ``options.workers`` local processes);
+    matching and the pairs run here. When an episode fails nothing is written (see ``report.failed``).
+    """
+    ds = dataset if isinstance(dataset, Dataset) else Dataset(dataset)
     if not ds.episode_ids:
         raise ProcessingError(f"dataset {ds.root} has no complete episode; convert recordings into it first")
-    result = compute_chain(ds, options, progress=progress)
+    report = ChainReport(ds.root)
+    parts = compute_parts(ds, options, executor=executor or make_executor("local", options.workers), progress=progress)
+    for eid in ds.episode_ids:
+        if eid in parts.failed:
+            report.results.append(EpisodeResult(eid, "failed", str(parts.failed[eid])))
+            continue
+        got = parts.per_episode[eid]
+        if got.skipped is not None:
+            report.results.append(EpisodeResult(eid, "skipped", got.skipped))
+        else:
+            report.results.append(EpisodeResult(eid, "done", value={"anchors": len(got.columns["episode_id"])}))
+    if parts.failed:
+        report.warnings.append(f"chain tables not written: {len(parts.failed)} episode(s) failed")
+        return report
+    result = _result(ds, parts, options)
     index = result.index
-    pairs = pairs_table(index, materialize, np.random.default_rng(seed))
+    pairs = pairs_table(index, options.materialize, np.random.default_rng(options.seed))
     for name, table in (("chain_anchors", result.anchors), ("chain_matches", result.matches), ("chain_pairs", pairs)):
         ds.write_table(name, table)
-    tags_one_episode = _tags_in_one_episode(result.anchors)
-    summary = {
+    report.summary = {
         "episodes": len(ds.episode_ids),
         "anchors": result.anchors.num_rows,
         "matches": result.matches.num_rows,
@@ -144,13 +137,19 @@ def run_chain(ds, options: ChainOptions, materialize: int = 1, seed: int = 0, pr
         "pairs": pairs.num_rows,
         "episodes_without_tags": result.episodes_without_tags,
         "episodes_without_camera": result.episodes_without_camera,
-        "tags_in_one_episode": tags_one_episode,
+        "tags_in_one_episode": _tags_in_one_episode(result.anchors),
     }
-    entry = {"options": options.to_json(), "materialize": int(materialize), "seed": int(seed),
-             "episodes": ds.episode_ids, "tables": [f"derived/{t}.parquet" for t in TABLES], "summary": summary}
+    per_episode = {r.episode_id: r.value if r.status == "done" else {"skipped": r.reason} for r in report.results}
+    entry = DerivedEntry(
+        options=options.to_json(),
+        options_key=options.key,
+        episodes=per_episode,
+        summary=report.summary,
+        extra={"tables": [f"derived/{t}.parquet" for t in TABLES]},
+    )
     with ds.manifest_transaction() as m:
-        m.setdefault("derived", {})[MANIFEST_KEY] = entry
-    return summary
+        m.derived[MANIFEST_KEY] = entry
+    return report
 
 
 def _tags_in_one_episode(anchors: pa.Table) -> list[int]:

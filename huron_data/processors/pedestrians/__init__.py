@@ -2,38 +2,48 @@
 
 ::
 
-    from huron_data.processors.pedestrians import PedestrianOptions, run_pedestrians, extract_episode
-    run_pedestrians("out", PedestrianOptions(detector="fused"), workers=2)
+    from huron_data.processors.pedestrians import PedestriansOptions, run_pedestrians, extract_episode
+    report = run_pedestrians("out", PedestriansOptions(detector="fused", workers=2))
+    report.summary                           # pooled Table IV metrics, interactions
     ds.table("pedestrians", "episode_000")   # tracks, odom frame, smoothed
     ds.table("detections", "episode_000")    # every box / leg candidate and the track it fed
 
 Detectors (:mod:`.detectors`, :mod:`.lidar`), placement (:mod:`.placement`),
-tracking (:mod:`.tracker`), the per-episode and dataset runs (:mod:`.pipeline`),
-scoring against synthetic ground truth (:mod:`.evaluate`) and the map plot
-(:mod:`.plot`). See docs/PEDESTRIANS.md.
+tracking (:mod:`.tracker`), the options (:mod:`.options`), one episode
+(:mod:`.extract`), the stage over a dataset (:mod:`.pipeline`), scoring against
+synthetic ground truth (:mod:`.evaluate`) and the map plot (:mod:`.plot`).
+See docs/PEDESTRIANS.md.
 """
 
 from __future__ import annotations
 
 from importlib import import_module
+from typing import Any
 
 _LAZY = {
-    "PedestrianOptions": "huron_data.processors.pedestrians.pipeline",
-    "extract_episode": "huron_data.processors.pedestrians.pipeline",
-    "run_pedestrians": "huron_data.processors.pedestrians.pipeline",
     "Box": "huron_data.processors.pedestrians.detectors",
     "Detector": "huron_data.processors.pedestrians.detectors",
-    "make_detector": "huron_data.processors.pedestrians.detectors",
-    "detect_people": "huron_data.processors.pedestrians.lidar",
+    "LidarOptions": "huron_data.processors.pedestrians.lidar",
     "MultiTracker": "huron_data.processors.pedestrians.tracker",
+    "PedestriansOptions": "huron_data.processors.pedestrians.options",
+    "PedestriansReport": "huron_data.processors.pedestrians.pipeline",
+    "TrackerOptions": "huron_data.processors.pedestrians.tracker",
+    "detect_people": "huron_data.processors.pedestrians.lidar",
     "evaluate_episode": "huron_data.processors.pedestrians.evaluate",
+    "extract_episode": "huron_data.processors.pedestrians.extract",
+    "make_detector": "huron_data.processors.pedestrians.detectors",
     "plot_episode": "huron_data.processors.pedestrians.plot",
+    "run_pedestrians": "huron_data.processors.pedestrians.pipeline",
 }
 
 __all__ = sorted(_LAZY)
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> Any:
     if name in _LAZY:
         return getattr(import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'huron_data.processors.pedestrians' has no attribute {name!r}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(list(globals()) + list(_LAZY))

@@ -35,8 +35,14 @@ def _world_of(truth_dir: Path):
     return np.asarray(walls, dtype=float).reshape(-1, 2, 2), World
 
 
-def evaluate_episode(ds, episode: str, truth_dir, max_range: float = 5.0, match_distance: float = 0.5,
-                     time_tolerance_ns: int = 70_000_000) -> dict:
+def evaluate_episode(
+    ds,
+    episode: str,
+    truth_dir,
+    max_range: float = 5.0,
+    match_distance: float = 0.5,
+    time_tolerance_ns: int = 70_000_000,
+) -> dict:
     """Position RMSE [m], recall and precision within ``max_range``, identity switches, track-seconds."""
     from huron_data.sim.synth import load_truth
     from huron_data.sim.world import line_of_sight
@@ -55,7 +61,9 @@ def evaluate_episode(ds, episode: str, truth_dir, max_range: float = 5.0, match_
     odo = ds.table("odometry", episode).to_pydict()
     et = np.asarray(est["t_ns"], dtype=np.int64)
     etid = np.asarray(est["track_id"], dtype=np.int64)
-    exy = np.stack([np.asarray(est["x"], dtype=float), np.asarray(est["y"], dtype=float)], axis=1) if len(et) else np.zeros((0, 2))
+    exy = np.zeros((0, 2))
+    if len(et):
+        exy = np.stack([np.asarray(est["x"], dtype=float), np.asarray(est["y"], dtype=float)], axis=1)
     if len(odo["t_ns"]) == 0:
         raise UsageError(f"episode {episode!r} has no odometry; the truth comparison needs it")
     ot, ox, oy, oyaw = (np.asarray(odo[k]) for k in ("t_ns", "x", "y", "yaw"))

@@ -17,14 +17,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 @dataclass(frozen=True)
-class LidarParams:
+class LidarOptions:
+    """The LiDAR detector's parameters (nested in the pedestrians options as ``lidar``)."""
+
     jump: float = 0.12  # [m] gap between consecutive returns that starts a new segment
     jump_per_m: float = 0.02  # extra gap allowed per metre of range
-    leg_width: tuple = (0.04, 0.25)
-    body_width: tuple = (0.25, 0.60)
+    leg_width: tuple[float, float] = (0.04, 0.25)
+    body_width: tuple[float, float] = (0.25, 0.60)
     leg_radius: float = 0.06
     pair_distance: float = 0.50
     min_points: int = 2
@@ -53,7 +56,9 @@ class LidarDetection:
         return float(np.hypot(self.x, self.y))
 
 
-def scan_points(ranges, angle_min: float, angle_increment: float, range_min: float, range_max: float):
+def scan_points(
+    ranges: ArrayLike, angle_min: float, angle_increment: float, range_min: float, range_max: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(x, y, valid) of every beam in the scan frame; invalid beams are NaN."""
     r = np.asarray(ranges, dtype=np.float64)
     a = angle_min + np.arange(len(r)) * angle_increment
@@ -63,7 +68,9 @@ def scan_points(ranges, angle_min: float, angle_increment: float, range_min: flo
     return x, y, valid
 
 
-def segment_scan(r, valid, angle_increment, params: LidarParams, full_turn: bool):
+def segment_scan(
+    r: np.ndarray, valid: np.ndarray, angle_increment: float, params: LidarOptions, full_turn: bool
+) -> list[tuple[int, int]]:
     """Segments [(i0, i1)] (inclusive, indices may wrap past the end on a full turn) of valid returns."""
     n = len(r)
     idx = np.arange(n)
@@ -72,7 +79,7 @@ def segment_scan(r, valid, angle_increment, params: LidarParams, full_turn: bool
     rr = np.where(valid, r, np.nan)
     with np.errstate(invalid="ignore"):
         # distance between consecutive returns (law of cosines)
-        d = np.sqrt(rr ** 2 + rr[nxt] ** 2 - 2 * rr * rr[nxt] * np.cos(dtheta))
+        d = np.sqrt(rr**2 + rr[nxt] ** 2 - 2 * rr * rr[nxt] * np.cos(dtheta))
         limit = params.jump + params.jump_per_m * np.fmin(rr, rr[nxt])
         joined = valid & valid[nxt] & (d <= limit)
     if not full_turn:
@@ -100,8 +107,14 @@ def segment_scan(r, valid, angle_increment, params: LidarParams, full_turn: bool
     return [(a, b) for a, b in segs]
 
 
-def detect_people(ranges, angle_min: float, angle_increment: float, range_min: float, range_max: float,
-                  params: LidarParams = LidarParams()) -> list[LidarDetection]:
+def detect_people(
+    ranges: ArrayLike,
+    angle_min: float,
+    angle_increment: float,
+    range_min: float,
+    range_max: float,
+    params: LidarOptions = LidarOptions(),
+) -> list[LidarDetection]:
     """Person candidates in one scan (laser frame)."""
     r = np.asarray(ranges, dtype=np.float64)
     n = len(r)
@@ -137,7 +150,7 @@ def detect_people(ranges, angle_min: float, angle_increment: float, range_min: f
             push = params.leg_radius
             bodies.append((cx + push * cx / norm, cy + push * cy / norm, width, i0, i1))
     out = []
-    used = set()
+    used: set[int] = set()
     if len(legs) > 1:
         pts = np.array([[lg[0], lg[1]] for lg in legs])
         dist = np.hypot(pts[:, None, 0] - pts[None, :, 0], pts[:, None, 1] - pts[None, :, 1])
@@ -151,8 +164,11 @@ def detect_people(ranges, angle_min: float, angle_increment: float, range_min: f
                 continue
             used.update((i, j))
             a, b = legs[i], legs[j]
-            out.append(LidarDetection(0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), "legs", 0.9, float(dist[i, j]) + a[2],
-                                      a[3], b[4]))
+            out.append(
+                LidarDetection(
+                    0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), "legs", 0.9, float(dist[i, j]) + a[2], a[3], b[4]
+                )
+            )
     for k, lg in enumerate(legs):
         if k not in used:
             out.append(LidarDetection(lg[0], lg[1], "leg", 0.5, lg[2], lg[3], lg[4]))

@@ -16,9 +16,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from huron_data.errors import ProcessingError
+from huron_data.format.reader import Dataset
 from huron_data.geometry import wrap_angle
+from huron_data.processors.pedestrians.detectors import Box
 
 
 @dataclass
@@ -35,26 +38,30 @@ class CameraGeometry:
     cy: float = 0.0
 
     @classmethod
-    def from_dataset(cls, ds, episode: str, camera: str) -> "CameraGeometry":
+    def from_dataset(cls, ds: Dataset, episode: str, camera: str) -> CameraGeometry:
         m = ds.camera_model(episode, camera)
-        frame = m.get("frame_id")
-        if not frame:
-            raise ProcessingError(f"episode {episode!r}: camera {camera!r} has no frame_id; re-convert with a profile that names it")
-        T = ds.transform(episode, "base_link", frame)
-        model = m.get("model")
-        if model == "equirectangular":
-            return cls(camera, model, int(m["width"]), int(m["height"]), T)
-        if model == "equidistant":
-            return cls(camera, model, int(m["width"]), int(m["height"]), T, float(m.get("fx", m.get("f", 0.0))),
-                       float(m["cx"]), float(m["cy"]))
-        raise ProcessingError(f"episode {episode!r}: camera {camera!r} has model {model!r}; "
-                              "pedestrians supports equirectangular and equidistant cameras")
+        if not m.frame_id:
+            raise ProcessingError(
+                f"episode {episode!r}: camera {camera!r} has no frame_id; re-convert with a profile that names it"
+            )
+        T = ds.transform(episode, "base_link", m.frame_id)
+        if m.model == "equirectangular":
+            return cls(camera, m.model, m.width, m.height, T)
+        if m.model == "equidistant":
+            fx = m.fx if m.fx is not None else float(m.extra.get("f", 0.0))
+            if m.cx is None or m.cy is None:
+                raise ProcessingError(f"episode {episode!r}: fisheye camera {camera!r} has no cx/cy in its model")
+            return cls(camera, m.model, m.width, m.height, T, float(fx), float(m.cx), float(m.cy))
+        raise ProcessingError(
+            f"episode {episode!r}: camera {camera!r} has model {m.model!r}; "
+            "pedestrians supports equirectangular and equidistant cameras"
+        )
 
     @property
     def origin(self) -> np.ndarray:
         return self.T_base_cam[:3, 3]
 
-    def rays(self, u, v) -> np.ndarray:
+    def rays(self, u: ArrayLike, v: ArrayLike) -> np.ndarray:
         """Unit rays [N, 3] in base_link through pixels (u, v)."""
         u, v = np.atleast_1d(np.asarray(u, float)), np.atleast_1d(np.asarray(v, float))
         if self.model == "equirectangular":
@@ -68,7 +75,7 @@ class CameraGeometry:
             d = np.stack([np.sin(theta) * np.cos(psi), np.sin(theta) * np.sin(psi), np.cos(theta)], axis=-1)
         return d @ self.T_base_cam[:3, :3].T
 
-    def bearing(self, u, v=None) -> np.ndarray:
+    def bearing(self, u: ArrayLike, v: ArrayLike | None = None) -> np.ndarray:
         """Bearing in base_link (from the camera origin) of pixel column(s) ``u`` (at row ``v``, default the centre)."""
         v = self.height / 2.0 if v is None else v
         r = self.rays(u, np.broadcast_to(v, np.shape(u)) if np.ndim(u) else v)
@@ -82,7 +89,7 @@ class CameraGeometry:
             self.__dict__["_column_bearings"] = cached
         return cached
 
-    def ground_point(self, u, v) -> np.ndarray | None:
+    def ground_point(self, u: float, v: float) -> np.ndarray | None:
         """Where the ray through (u, v) meets the floor z = 0 (base_link xy), or None above the horizon."""
         r = self.rays(u, v)[0]
         if r[2] > -1e-3:
@@ -92,7 +99,7 @@ class CameraGeometry:
         return p[:2]
 
 
-def box_span(geom: CameraGeometry, u0, v0, u1, v1) -> tuple[float, float, float]:
+def box_span(geom: CameraGeometry, u0: float, v0: float, u1: float, v1: float) -> tuple[float, float, float]:
     """(bearing of the centre, half-width of the span) in base_link, and the row of the box middle."""
     vm = 0.5 * (v0 + v1)
     b = geom.bearing(np.array([u0, 0.5 * (u0 + u1), u1]), vm)
@@ -100,8 +107,13 @@ def box_span(geom: CameraGeometry, u0, v0, u1, v1) -> tuple[float, float, float]
     return float(b[1]), half, vm
 
 
-def place_box(geom: CameraGeometry, box, lidar_xy: np.ndarray | None, beams_xy: np.ndarray | None,
-              margin: float = np.radians(2.0)):
+def place_box(
+    geom: CameraGeometry,
+    box: Box,
+    lidar_xy: np.ndarray | None,
+    beams_xy: np.ndarray | None,
+    margin: float = np.radians(2.0),
+) -> tuple[np.ndarray | None, str, float, float | None, int]:
     """(x, y) in base_link, range source, bearing, horizontal range from the camera, and the lidar candidate used."""
     bc, half, _ = box_span(geom, box.u0, box.v0, box.u1, box.v1)
     o = geom.origin[:2]
@@ -135,8 +147,9 @@ def place_box(geom: CameraGeometry, box, lidar_xy: np.ndarray | None, beams_xy: 
 PERSON_HALF_WIDTH_M = 0.4  # half the width of a walking person (arms, stride), with room for 50 ms of motion
 
 
-def gate_regions(geom: CameraGeometry, lidar_xy: np.ndarray | None, max_range: float,
-                 margin: float = np.radians(3.0)) -> list[tuple[float, float]]:
+def gate_regions(
+    geom: CameraGeometry, lidar_xy: np.ndarray | None, max_range: float, margin: float = np.radians(3.0)
+) -> list[tuple[float, float]]:
     """Image column intervals where the LiDAR person candidates within ``max_range`` of the camera appear.
 
     ``[]`` when there is none (the camera detector need not run); for a camera that is not an

@@ -6,11 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
+from huron_data.format.reader import Dataset
 from huron_data.geometry import interpolate_poses, transform_points_2d
 
 
-def plot_episode(ds, episode: str, out_png) -> Path:
-    """Write a PNG with the odometry path, the tracks of ``pedestrians`` and the AR tags seen (composed with odometry)."""
+def plot_episode(ds: Dataset, episode: str, out_png: str | Path) -> Path:
+    """Write a PNG of the odometry path, the tracks of ``pedestrians`` and the AR tags seen (through the odometry)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -27,17 +28,36 @@ def plot_episode(ds, episode: str, out_png) -> Path:
     cmap = plt.get_cmap("tab20")
     for k, i in enumerate(np.unique(tid)):
         m = tid == i
-        ax.plot(np.asarray(ped["x"])[m], np.asarray(ped["y"])[m], "-", color=cmap(k % 20), lw=1,
-                label="pedestrian tracks" if k == 0 else None)
+        ax.plot(
+            np.asarray(ped["x"])[m],
+            np.asarray(ped["y"])[m],
+            "-",
+            color=cmap(k % 20),
+            lw=1,
+            label="pedestrian tracks" if k == 0 else None,
+        )
     if ar["t_ns"] and odo["t_ns"]:
         ok = np.array([v is not None for v in ar["bx"]])
         if ok.any():
             t = np.asarray(ar["t_ns"], dtype=np.int64)[ok]
-            x, y, yaw, valid = interpolate_poses(t, np.asarray(odo["t_ns"]), np.asarray(odo["x"]), np.asarray(odo["y"]),
-                                                 np.asarray(odo["yaw"]), 500_000_000)
-            b = np.stack([np.asarray(ar["bx"], dtype=object)[ok].astype(float),
-                          np.asarray(ar["by"], dtype=object)[ok].astype(float)], axis=1)
-            pts = np.array([transform_points_2d(np.array([x[i], y[i], yaw[i]]), b[i:i + 1])[0] for i in range(len(t))])
+            x, y, yaw, valid = interpolate_poses(
+                t,
+                np.asarray(odo["t_ns"]),
+                np.asarray(odo["x"]),
+                np.asarray(odo["y"]),
+                np.asarray(odo["yaw"]),
+                500_000_000,
+            )
+            b = np.stack(
+                [
+                    np.asarray(ar["bx"], dtype=object)[ok].astype(float),
+                    np.asarray(ar["by"], dtype=object)[ok].astype(float),
+                ],
+                axis=1,
+            )
+            pts = np.array(
+                [transform_points_2d(np.array([x[i], y[i], yaw[i]]), b[i : i + 1])[0] for i in range(len(t))]
+            )
             pts = pts[valid]
             ids = np.asarray(ar["tag_id"])[ok][valid]
             ax.scatter(pts[:, 0], pts[:, 1], marker="s", s=12, c="tab:red", label="AR tags")

@@ -28,8 +28,13 @@ def ssd_anchors(feature_sizes, min_scale=0.2, max_scale=0.95, aspects=ASPECTS) -
         c = (np.arange(size) + 0.5) / size
         cy, cx = np.meshgrid(c, c, indexing="ij")
         centres = np.stack([cy, cx], axis=-1).reshape(-1, 1, 2)
-        a = np.concatenate([np.broadcast_to(centres, (size * size, len(spec), 2)),
-                            np.broadcast_to(hw[None], (size * size, len(spec), 2))], axis=-1)
+        a = np.concatenate(
+            [
+                np.broadcast_to(centres, (size * size, len(spec), 2)),
+                np.broadcast_to(hw[None], (size * size, len(spec), 2)),
+            ],
+            axis=-1,
+        )
         out.append(a.reshape(-1, 4))
     return np.concatenate(out, axis=0)
 
@@ -46,10 +51,10 @@ def decode_boxes(encodings: np.ndarray, anchors: np.ndarray, scales=(10.0, 10.0,
 def nms(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float = 0.5, max_out: int = 100) -> np.ndarray:
     """Indices kept by greedy non-maximum suppression (boxes [N, 4] as x0, y0, x1, y1)."""
     order = np.argsort(-scores)
-    keep = []
+    keep: list[int] = []
     area = np.maximum(boxes[:, 2] - boxes[:, 0], 0) * np.maximum(boxes[:, 3] - boxes[:, 1], 0)
     while len(order) and len(keep) < max_out:
-        i = order[0]
+        i = int(order[0])
         keep.append(i)
         rest = order[1:]
         xx0 = np.maximum(boxes[i, 0], boxes[rest, 0])

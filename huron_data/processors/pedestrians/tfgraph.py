@@ -12,12 +12,24 @@ from the graph's own while-loops.
 from __future__ import annotations
 
 import struct
+from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 from huron_data.errors import ProcessingError
 
-DTYPES = {1: "DT_FLOAT", 2: "DT_DOUBLE", 3: "DT_INT32", 4: "DT_UINT8", 5: "DT_INT16", 6: "DT_INT8", 7: "DT_STRING",
-          9: "DT_INT64", 10: "DT_BOOL", 19: "DT_HALF"}
+DTYPES = {
+    1: "DT_FLOAT",
+    2: "DT_DOUBLE",
+    3: "DT_INT32",
+    4: "DT_UINT8",
+    5: "DT_INT16",
+    6: "DT_INT8",
+    7: "DT_STRING",
+    9: "DT_INT64",
+    10: "DT_BOOL",
+    19: "DT_HALF",
+}
 
 
 def _varint(buf: bytes, pos: int) -> tuple[int, int]:
@@ -33,21 +45,22 @@ def _varint(buf: bytes, pos: int) -> tuple[int, int]:
         shift += 7
 
 
-def iter_fields(buf: bytes):
+def iter_fields(buf: bytes) -> Iterator[tuple[int, int, Any]]:
     """(field number, wire type, value) of one protobuf message; length-delimited values are bytes."""
     pos, n = 0, len(buf)
     while pos < n:
         key, pos = _varint(buf, pos)
         num, wt = key >> 3, key & 7
+        val: int | bytes
         if wt == 0:
             val, pos = _varint(buf, pos)
         elif wt == 1:
-            val, pos = buf[pos:pos + 8], pos + 8
+            val, pos = buf[pos : pos + 8], pos + 8
         elif wt == 2:
             ln, pos = _varint(buf, pos)
-            val, pos = buf[pos:pos + ln], pos + ln
+            val, pos = buf[pos : pos + ln], pos + ln
         elif wt == 5:
-            val, pos = buf[pos:pos + 4], pos + 4
+            val, pos = buf[pos : pos + 4], pos + 4
         else:
             raise ProcessingError(f"unsupported protobuf wire type {wt} (field {num})")
         if pos > n:
@@ -85,10 +98,10 @@ class Node:
 
 def _shape(buf: bytes) -> list[int] | None:
     dims, unknown = [], False
-    for num, wt, val in iter_fields(buf):
+    for num, _, val in iter_fields(buf):
         if num == 2:
             size = -1
-            for n2, w2, v2 in iter_fields(val):
+            for n2, _, v2 in iter_fields(val):
                 if n2 == 1:
                     size = _signed(v2)
             dims.append(size)
@@ -97,10 +110,10 @@ def _shape(buf: bytes) -> list[int] | None:
     return None if unknown else dims
 
 
-def _attr_value(buf: bytes):
-    for num, wt, val in iter_fields(buf):
+def _attr_value(buf: bytes) -> Any:
+    for num, _, val in iter_fields(buf):
         if num == 1:
-            lst = {"s": [], "i": [], "f": [], "b": [], "type": [], "shape": []}
+            lst: dict[str, list[Any]] = {"s": [], "i": [], "f": [], "b": [], "type": [], "shape": []}
             for n2, w2, v2 in iter_fields(val):
                 if n2 == 2:
                     lst["s"].append(bytes(v2))
@@ -164,7 +177,7 @@ def parse_graph_def(data: bytes, where: str = "graph") -> list[Node]:
     return nodes
 
 
-def tensor_values(buf: bytes):
+def tensor_values(buf: bytes) -> Any:
     """(dtype, shape, values) of a serialized TensorProto (float and int tensors only)."""
     import numpy as np
 

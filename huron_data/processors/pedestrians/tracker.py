@@ -18,7 +18,9 @@ CHI2_2DOF_99 = 9.21
 
 
 @dataclass(frozen=True)
-class TrackerParams:
+class TrackerOptions:
+    """The tracker's parameters (nested in the pedestrians options as ``tracker``)."""
+
     accel_sigma: float = 1.2  # [m/s^2] white-acceleration process noise
     init_speed_sigma: float = 0.8  # [m/s]
     gate_chi2: float = CHI2_2DOF_99
@@ -57,7 +59,7 @@ class Track:
 def _F_Q(dt: float, q: float):
     F = np.eye(4)
     F[0, 2] = F[1, 3] = dt
-    g = np.array([[dt ** 4 / 4, dt ** 3 / 2], [dt ** 3 / 2, dt ** 2]]) * q * q
+    g = np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]]) * q * q
     Q = np.zeros((4, 4))
     Q[np.ix_([0, 2], [0, 2])] = g
     Q[np.ix_([1, 3], [1, 3])] = g
@@ -70,7 +72,7 @@ H = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
 class MultiTracker:
     """Feed time-ordered measurement sets with :meth:`step`; :meth:`finish` returns all tracks."""
 
-    def __init__(self, params: TrackerParams = TrackerParams()):
+    def __init__(self, params: TrackerOptions = TrackerOptions()):
         self.p = params
         self.active: list[Track] = []
         self.done: list[Track] = []
@@ -83,16 +85,17 @@ class MultiTracker:
         return F, F @ tr.x, F @ tr.P @ F.T + Q
 
     def step(self, t_ns: int, meas: list[Measurement]) -> dict[int, Track]:
-        """Advance every track to ``t_ns`` and update with ``meas``; returns {measurement index: track it updated or started}.
+        """Advance every track to ``t_ns`` and update with ``meas``.
 
-        A track's ``track_id`` is negative until it is confirmed.
+        Returns {measurement index: the track it updated or started}. A track's ``track_id`` is negative
+        until it is confirmed.
         """
         preds = [self._predict(tr, t_ns) for tr in self.active]
         n, m = len(self.active), len(meas)
         assign: dict[int, int] = {}
         if n and m:
             cost = np.full((n, m), 1e6)
-            for i, (F, x, P) in enumerate(preds):
+            for i, (_, x, P) in enumerate(preds):
                 S_base = P[:2, :2]
                 for j, z in enumerate(meas):
                     d = z.xy - x[:2]
@@ -107,14 +110,14 @@ class MultiTracker:
             for i, j in zip(rows, cols):
                 if cost[i, j] < 1e5:
                     assign[j] = i
-        out = {}
+        out: dict[int, Track] = {}
         for i, tr in enumerate(self.active):
             F, x, P = preds[i]
             x_pred, P_pred = x.copy(), P.copy()
             src, ref = "predicted", -1
-            j = next((jj for jj, ii in assign.items() if ii == i), None)
-            if j is not None:
-                z = meas[j]
+            jm = next((jj for jj, ii in assign.items() if ii == i), None)
+            if jm is not None:
+                z = meas[jm]
                 S = P[:2, :2] + z.R
                 K = P[:, :2] @ np.linalg.inv(S)
                 x = x + K @ (z.xy - x[:2])
@@ -124,7 +127,7 @@ class MultiTracker:
                 tr.last_hit_ns = t_ns
                 tr.camera_hits += int(z.camera)
                 src, ref = z.source, z.ref
-                out[j] = tr
+                out[jm] = tr
             speed = np.hypot(x[2], x[3])
             if speed > self.p.max_speed:
                 x[2:] *= self.p.max_speed / speed
@@ -137,7 +140,7 @@ class MultiTracker:
         for j, z in enumerate(meas):
             if j in assign:
                 continue
-            P0 = np.diag([z.R[0, 0], z.R[1, 1], self.p.init_speed_sigma ** 2, self.p.init_speed_sigma ** 2])
+            P0 = np.diag([z.R[0, 0], z.R[1, 1], self.p.init_speed_sigma**2, self.p.init_speed_sigma**2])
             P0[:2, :2] = z.R
             x0 = np.array([z.xy[0], z.xy[1], 0.0, 0.0])
             tr = Track(self._next_tentative, x0, P0, t_ns, first_ns=t_ns, last_hit_ns=t_ns, camera_hits=int(z.camera))
@@ -150,7 +153,9 @@ class MultiTracker:
             unseen = (t_ns - tr.last_hit_ns) * 1e-9
             if tr.confirmed and unseen > self.p.death_s:
                 self.done.append(tr)
-            elif not tr.confirmed and (unseen > 0.5 * self.p.death_s or (t_ns - tr.first_ns) * 1e-9 > self.p.birth_window_s):
+            elif not tr.confirmed and (
+                unseen > 0.5 * self.p.death_s or (t_ns - tr.first_ns) * 1e-9 > self.p.birth_window_s
+            ):
                 continue
             else:
                 keep.append(tr)
@@ -167,7 +172,7 @@ class MultiTracker:
         return sorted(self.done, key=lambda t: t.track_id)
 
 
-def rts_smooth(history) -> tuple[np.ndarray, np.ndarray]:
+def rts_smooth(history: list[tuple]) -> tuple[np.ndarray, np.ndarray]:
     """Rauch-Tung-Striebel smoothed states [K, 4] and covariances [K, 4, 4] of one track's history."""
     k = len(history)
     xs = np.array([h[3] for h in history])

@@ -8,14 +8,13 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from _torch_helpers import read_episode_tables, to_robot_frame
 from torch.utils.data import DataLoader, default_collate
 
 from huron_data import TorchDataset
 from huron_data.errors import UsageError
 from huron_data.format.reader import Dataset
-from huron_data.torchdata import integrate_unicycle, layouts
-from huron_data.torchdata.dataset import scale_images
+from huron_data.torchdata import integrate_unicycle, scale_images
+from tests.torchdata.helpers import read_episode_tables, to_robot_frame
 
 PERIOD_NS = int(round(1e9 / 3.0))
 
@@ -63,10 +62,14 @@ def test_sacson_matches_default_labels(pol, pol_sacson):
         g = b["goal_pose"]
         # camera axes: x right (= -y), z forward (= x); yaw about the down axis
         assert g[0, 3].item() == pytest.approx(-y, abs=1e-5) and g[2, 3].item() == pytest.approx(x, abs=1e-5)
-        assert g[2, 2].item() == pytest.approx(np.cos(yaw), abs=1e-5) and g[0, 2].item() == pytest.approx(-np.sin(yaw), abs=1e-5)
+        assert g[2, 2].item() == pytest.approx(np.cos(yaw), abs=1e-5) and g[0, 2].item() == pytest.approx(
+            -np.sin(yaw), abs=1e-5
+        )
         fp = a["future_poses"]
         assert torch.allclose(b["future_traj"][:8], -fp[:, 1]) and torch.allclose(b["future_traj"][8:], fp[:, 0])
-        assert torch.allclose(b["vw"][0::2], a["velocities"][:, 0]) and torch.allclose(b["vw"][1::2], a["velocities"][:, 1])
+        assert torch.allclose(b["vw"][0::2], a["velocities"][:, 0]) and torch.allclose(
+            b["vw"][1::2], a["velocities"][:, 1]
+        )
 
 
 def test_labels_recomputed_from_parquet(pol, synth_dataset):
@@ -131,8 +134,13 @@ def test_chained_goals(pol, synth_dataset):
         assert float(s["goal_pose"][0]) > 0  # the subgoal lies ahead
         m = int(s["match_id"])
         assert m in set(index.match_id.tolist())
-        goal_img = ds.image(pol.episode_ids[int(s["goal_episode_idx"])], "spherical", int(s["goal_frame_index"]),
-                            size="small", decode=True)
+        goal_img = ds.image(
+            pol.episode_ids[int(s["goal_episode_idx"])],
+            "spherical",
+            int(s["goal_frame_index"]),
+            size="small",
+            decode=True,
+        )
         assert torch.allclose(s["goal_image"], torch.from_numpy(goal_img).permute(2, 0, 1).float() / 255.0)
 
 
@@ -157,24 +165,6 @@ def test_no_chained_pairs_warns_once_and_uses_same_trajectory(bare_dataset):
     assert not batch["goal_chained"].any() and not batch["ped_mask"].any()
 
 
-def test_front_half_is_the_forward_direction():
-    w, h = 256, 128
-    img = np.zeros((h, w, 3), np.uint8)  # BGR
-    img[:, w // 2 - 4 : w // 2 + 4] = (0, 0, 255)  # red stripe at column W/2: straight ahead
-    img[:, :4] = (255, 0, 0)  # blue stripes at columns 0 and W-1: straight behind
-    img[:, -4:] = (255, 0, 0)
-    img[:, w // 4 + 8 : w // 4 + 12] = (0, 255, 0)  # green: left (bearing +90 deg) lies at column W/4
-    out = layouts.sacson_images([img])
-    assert out.shape == (6, 128, 128)
-    front, back = out[:3], out[3:]
-    red_cols = np.flatnonzero(front[0, 0] > 0.9)  # channel 0 = R of the front half
-    assert red_cols.min() == 60 and red_cols.max() == 67  # centred on column 64 of the 128-wide half
-    blue_cols = np.flatnonzero(back[2, 0] > 0.9)  # channel 5 = B of the back half
-    assert set(blue_cols) == set(range(60, 68))  # columns W-4..W-1 and 0..3 meet in the middle of the back half
-    assert np.flatnonzero(front[1, 0] > 0.9).min() == 8  # left of forward appears at the left of the front half
-    assert float(out.min()) == -1.0 and float(out.max()) == 1.0
-
-
 def test_sacson_front_half_of_a_stored_frame(pol_sacson, synth_dataset):
     ds = Dataset(synth_dataset)
     s = pol_sacson[10]
@@ -185,9 +175,16 @@ def test_sacson_front_half_of_a_stored_frame(pol_sacson, synth_dataset):
     back = np.concatenate([scaled[:, 192:], scaled[:, :64]], axis=1).transpose(2, 0, 1)
     np.testing.assert_allclose(s["image"][:3].numpy(), front, atol=1e-6)
     np.testing.assert_allclose(s["image"][3:6].numpy(), back, atol=1e-6)
-    goal = ds.image(pol_sacson.episode_ids[int(s["goal_episode_idx"])], "spherical", int(s["goal_frame_index"]),
-                    size="small", decode=True).astype(np.float32)
-    np.testing.assert_allclose(s["image"][42:45].numpy(), ((goal - 127.5) / 127.5)[:, 64:192].transpose(2, 0, 1), atol=1e-6)
+    goal = ds.image(
+        pol_sacson.episode_ids[int(s["goal_episode_idx"])],
+        "spherical",
+        int(s["goal_frame_index"]),
+        size="small",
+        decode=True,
+    ).astype(np.float32)
+    np.testing.assert_allclose(
+        s["image"][42:45].numpy(), ((goal - 127.5) / 127.5)[:, 64:192].transpose(2, 0, 1), atol=1e-6
+    )
 
 
 def test_uint8_images_with_collate_equal_float(synth_dataset, pol_sacson):
@@ -211,8 +208,14 @@ def test_two_workers_give_the_same_samples(synth_dataset):
 
 
 def test_split_episodes_are_disjoint(synth_dataset):
-    splits = {s: set(TorchDataset(synth_dataset, task="policy", split=s, chain_ratio=0.0,
-                                  split_fractions=(0.34, 0.33, 0.33)).episode_ids) for s in ("train", "val", "test")}
+    splits = {
+        s: set(
+            TorchDataset(
+                synth_dataset, task="policy", split=s, chain_ratio=0.0, split_fractions=(0.34, 0.33, 0.33)
+            ).episode_ids
+        )
+        for s in ("train", "val", "test")
+    }
     assert all(len(v) == 1 for v in splits.values())
     assert len(set.union(*splits.values())) == 3
 
@@ -242,6 +245,10 @@ def test_fisheye_camera_default_layout(synth_dataset):
     d = TorchDataset(synth_dataset, task="policy", split="all", camera="fisheye", chain_ratio=0.0)
     s = d[0]
     assert s["context"].shape == (6, 3, 120, 160)
-    img = cv2.cvtColor(Dataset(synth_dataset).image(d.episode_ids[int(s["episode_idx"])], "fisheye", int(s["frame_index"]),
-                                                    size="small", decode=True), cv2.COLOR_RGB2BGR)
+    img = cv2.cvtColor(
+        Dataset(synth_dataset).image(
+            d.episode_ids[int(s["episode_idx"])], "fisheye", int(s["frame_index"]), size="small", decode=True
+        ),
+        cv2.COLOR_RGB2BGR,
+    )
     assert torch.allclose(s["context"][0], torch.from_numpy(img[..., ::-1].copy()).permute(2, 0, 1).float() / 255.0)

@@ -36,17 +36,24 @@ def pedestrians_from_truth(ds: Dataset, episode_id: str, truth_dir: Path, camera
     dx, dy = x - pose[r, 0], y - pose[r, 1]
     n = int(ok.sum())
     null_f = pa.nulls(n, pa.float32())
-    return pa.table({
-        "track_id": pa.array(peds["ped_id"].to_numpy()[ok], pa.int32()),
-        "t_ns": pa.array(t_ns[r], pa.int64()),
-        "x": pa.array(x, pa.float64()), "y": pa.array(y, pa.float64()),
-        "vx": pa.array(vx, pa.float64()), "vy": pa.array(vy, pa.float64()),
-        "source": pa.array(["camera"] * n, pa.string()),
-        "frame_index": pa.array(r.astype(np.int32), pa.int32()),
-        "box_u0": null_f, "box_v0": null_f, "box_u1": null_f, "box_v1": null_f,
-        "distance": pa.array(np.hypot(dx, dy), pa.float64()),
-        "bearing": pa.array(wrap_angle(np.arctan2(dy, dx) - pose[r, 2]), pa.float64()),
-    })
+    return pa.table(
+        {
+            "track_id": pa.array(peds["ped_id"].to_numpy()[ok], pa.int32()),
+            "t_ns": pa.array(t_ns[r], pa.int64()),
+            "x": pa.array(x, pa.float64()),
+            "y": pa.array(y, pa.float64()),
+            "vx": pa.array(vx, pa.float64()),
+            "vy": pa.array(vy, pa.float64()),
+            "source": pa.array(["camera"] * n, pa.string()),
+            "frame_index": pa.array(r.astype(np.int32), pa.int32()),
+            "box_u0": null_f,
+            "box_v0": null_f,
+            "box_u1": null_f,
+            "box_v1": null_f,
+            "distance": pa.array(np.hypot(dx, dy), pa.float64()),
+            "bearing": pa.array(wrap_angle(np.arctan2(dy, dx) - pose[r, 2]), pa.float64()),
+        }
+    )
 
 
 def read_episode_tables(root: Path, episode_id: str, camera: str = "spherical") -> dict:

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 
 import pytest
 import torch
@@ -72,8 +70,12 @@ def test_counterfactual_perturbation_by_hand():
 
 def test_personal_space_by_hand():
     robot = torch.zeros(2, 3, 2)
-    ped = torch.tensor([[[1.0, 0.0], [0.5, 0.0], [0.3, 0.0]],  # one step outside R_h + R_r = 0.7: min is 0
-                        [[0.5, 0.0], [0.0, 0.3], [0.6, 0.0]]])  # all inside: min |0.7 - d| = 0.1 at d = 0.6
+    ped = torch.tensor(
+        [
+            [[1.0, 0.0], [0.5, 0.0], [0.3, 0.0]],  # one step outside R_h + R_r = 0.7: min is 0
+            [[0.5, 0.0], [0.0, 0.3], [0.6, 0.0]],
+        ]
+    )  # all inside: min |0.7 - d| = 0.1 at d = 0.6
     assert R_H + R_R == pytest.approx(0.7)
     assert personal_space_loss(robot, ped, reduction="none").tolist() == pytest.approx([0.0, 0.1])
     assert personal_space_loss(robot, ped).item() == pytest.approx(0.05)
@@ -91,7 +93,11 @@ def test_gradients_flow_from_velocities():
     robot = integrate_unicycle(v, w)[..., :2]
     ped = torch.stack([torch.linspace(0.9, 1.1, 8), torch.full((8,), 0.2)], dim=-1).expand(2, 8, 2)
     ped_give_way = ped + 0.1
-    loss = personal_space_loss(robot, ped) + interaction_loss(robot, ped) + counterfactual_perturbation(robot, ped_give_way)
+    loss = (
+        personal_space_loss(robot, ped)
+        + interaction_loss(robot, ped)
+        + counterfactual_perturbation(robot, ped_give_way)
+    )
     loss.backward()
     assert torch.isfinite(v.grad).all() and torch.isfinite(w.grad).all()
     assert v.grad.abs().sum() > 0 and w.grad.abs().sum() > 0
@@ -126,8 +132,3 @@ def test_bad_inputs():
         personal_space_loss(torch.zeros(3), torch.zeros(3, 2))
     with pytest.raises(UsageError, match=r"unknown reduction 'sum'"):
         interaction_loss(torch.zeros(1, 2, 2), torch.zeros(1, 2, 2), reduction="sum")
-
-
-def test_import_huron_data_does_not_import_torch():
-    code = "import sys, huron_data; huron_data.Dataset; import huron_data.format.reader; sys.exit('torch' in sys.modules)"
-    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

@@ -10,10 +10,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from _torch_helpers import pedestrians_from_truth
 
 from huron_data.format.reader import Dataset
 from huron_data.sim.synth import synthesize
+from tests.torchdata.helpers import pedestrians_from_truth
 
 N_EPISODES = 3
 MINUTES = 1.0
@@ -21,13 +21,16 @@ MINUTES = 1.0
 
 @pytest.fixture(scope="session")
 def synth_dataset(tmp_path_factory) -> Path:
-    from huron_data.convert import ConvertOptions, convert
+    from huron_data.convert import convert
 
     base = tmp_path_factory.mktemp("torch_synth")
-    bags = synthesize(base / "synth", episodes=N_EPISODES, minutes=MINUTES, seed=0, fmt="ros1", workers=2, progress=False)
+    bags = synthesize(
+        base / "synth", episodes=N_EPISODES, minutes=MINUTES, seed=0, fmt="ros1", workers=2, progress=False
+    )
     root = base / "ds"
-    report = convert(bags, root, options=ConvertOptions(image_sizes={"spherical": (256, 128), "fisheye": (160, 120)}),
-                     progress=False, workers=2)
+    report = convert(
+        bags, root, image_sizes={"spherical": (256, 128), "fisheye": (160, 120)}, workers=2, progress=False
+    )
     if not report.ok:
         raise RuntimeError(f"synthetic conversion failed: {[o.reason for o in report.failed]}")
     ds = Dataset(root)
@@ -39,23 +42,22 @@ def synth_dataset(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def sim_dir(tmp_path_factory) -> Path:
-    from huron_data.sim.simulate import SimulationConfig, simulate_config, write_simulation
+    from huron_data.sim.simulate import SimulateOptions, run_simulate
 
     out = tmp_path_factory.mktemp("torch_sim")
-    config = SimulationConfig(n_scenarios=200, seed=0)
-    write_simulation(out, simulate_config(config), config, n_examples=2)
+    run_simulate(out, SimulateOptions(n_scenarios=200, seed=0), progress=False)
     return out
 
 
 @pytest.fixture(scope="session")
 def bare_dataset(tmp_path_factory) -> Path:
     """One short episode, converted without a pedestrians table (so also without chained pairs)."""
-    from huron_data.convert import ConvertOptions, convert
+    from huron_data.convert import convert
 
     base = tmp_path_factory.mktemp("torch_bare")
     bags = synthesize(base / "synth", episodes=1, minutes=0.4, seed=1, fmt="ros1", workers=1, progress=False)
     root = base / "ds"
-    report = convert(bags, root, options=ConvertOptions(image_sizes={"spherical": (256, 128)}), progress=False)
+    report = convert(bags, root, image_sizes={"spherical": (256, 128)}, progress=False)
     if not report.ok:
         raise RuntimeError(f"synthetic conversion failed: {[o.reason for o in report.failed]}")
     return root

@@ -6,12 +6,12 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import torch
-from _torch_helpers import read_episode_tables, to_robot_frame
 from torch.utils.data import DataLoader, DistributedSampler
 
 from huron_data import TorchDataset
 from huron_data.errors import DatasetError, UsageError
 from huron_data.format.reader import Dataset
+from tests.torchdata.helpers import read_episode_tables, to_robot_frame
 
 PERIOD_NS = int(round(1e9 / 3.0))
 TOL_NS = 100_000_000
@@ -133,7 +133,7 @@ def test_sim_coordinates_recomputed_from_parquet(pred, sim_dir):
         sc, st = int(s["scenario"]), int(s["frame_index"])
         sel = scen == sc
 
-        def at(a, k):
+        def at(a, k, sel=sel):
             m = sel & (agent == a) & (step == k)
             return x[m][0], y[m][0], vx[m][0], vy[m][0]
 
@@ -144,7 +144,9 @@ def test_sim_coordinates_recomputed_from_parquet(pred, sim_dir):
         r = np.array([at(0, st + k)[:2] for k in range(-7, 9)])
         h = np.array([at(1, st + k)[:2] for k in range(-7, 9)])
         np.testing.assert_allclose(s["robot_past"].numpy(), to_robot_frame(rx, ry, yaw, r[:8, 0], r[:8, 1]), atol=1e-5)
-        np.testing.assert_allclose(s["robot_future"].numpy(), to_robot_frame(rx, ry, yaw, r[8:, 0], r[8:, 1]), atol=1e-5)
+        np.testing.assert_allclose(
+            s["robot_future"].numpy(), to_robot_frame(rx, ry, yaw, r[8:, 0], r[8:, 1]), atol=1e-5
+        )
         np.testing.assert_allclose(s["ped_past"].numpy(), to_robot_frame(rx, ry, yaw, h[:8, 0], h[:8, 1]), atol=1e-5)
         np.testing.assert_allclose(s["ped_future"].numpy(), to_robot_frame(rx, ry, yaw, h[8:, 0], h[8:, 1]), atol=1e-5)
         checked += 1
@@ -154,7 +156,9 @@ def test_sim_coordinates_recomputed_from_parquet(pred, sim_dir):
 def test_splits_never_share_an_episode_or_scenario(synth_dataset, sim_dir):
     eps, scen = {}, {}
     for split in ("train", "val", "test"):
-        d = TorchDataset(synth_dataset, task="predictor", split=split, sim_root=sim_dir, split_fractions=(0.34, 0.33, 0.33))
+        d = TorchDataset(
+            synth_dataset, task="predictor", split=split, sim_root=sim_dir, split_fractions=(0.34, 0.33, 0.33)
+        )
         eps[split] = set(d.episode_ids)
         scen[split] = set(d.sim.scenario.tolist())
         real_eps = {d.episode_ids[int(d[i]["episode_idx"])] for i in range(0, d.lengths[0], 7)}
@@ -167,8 +171,14 @@ def test_splits_never_share_an_episode_or_scenario(synth_dataset, sim_dir):
     assert set().union(*eps.values()) == set(Dataset(synth_dataset).episode_ids)
     again = TorchDataset(synth_dataset, task="predictor", split="train", split_fractions=(0.34, 0.33, 0.33))
     assert again.episode_ids == sorted(eps["train"])
-    other_seed = {tuple(TorchDataset(synth_dataset, task="predictor", split="train", seed=s,
-                                     split_fractions=(0.34, 0.33, 0.33)).episode_ids) for s in range(6)}
+    other_seed = {
+        tuple(
+            TorchDataset(
+                synth_dataset, task="predictor", split="train", seed=s, split_fractions=(0.34, 0.33, 0.33)
+            ).episode_ids
+        )
+        for s in range(6)
+    }
     assert len(other_seed) > 1
 
 

@@ -1,0 +1,107 @@
+"""Camera roles (``spherical``, ``fisheye``): images into ``images/<camera>.mcap``, one frame stream each.
+
+ROS 1 CompressedImage messages are copied byte for byte (parsed, not deserialized);
+other encodings are deserialized, raw ``Image`` messages encoded as JPEG. With
+``image_sizes`` a training-size copy is made of every frame on the episode's threads.
+The frames themselves become rows of the ``frames`` table once every role is written.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from huron_data.convert.frames import FrameStream
+from huron_data.convert.images import SmallCopies, image_format, jpeg_size, raw_image_to_bgr
+from huron_data.convert.roles.base import EpisodeContext, EpisodeParts, RoleWriter, stamp_ns
+from huron_data.errors import ConvertError
+from huron_data.format.images import ImageFileWriter
+from huron_data.format.layout import IMAGES_DIR
+from huron_data.format.meta import CameraMeta
+from huron_data.format.ros1_image import Ros1CompressedImage
+from huron_data.readers.profile import RoleBinding
+from huron_data.readers.recording import Message
+
+UNKNOWN_MODEL = "unknown"  # a camera the profile has no model for
+
+
+class CameraWriter(RoleWriter):
+    def __init__(self, ctx: EpisodeContext, binding: RoleBinding) -> None:
+        super().__init__(ctx, binding)
+        cam, topic = self.role, binding.topic
+        self.model = dict(ctx.profile.cameras.get(cam) or {})
+        self.frame_id = self.model.get("frame_id", cam)
+        self.stream = FrameStream(cam, f"{IMAGES_DIR}/{cam}.mcap")
+        self.images = ImageFileWriter(ctx.staging / self.stream.file, topic, self.frame_id)
+        self.small_size = ctx.options.image_sizes.get(cam)
+        self.small: ImageFileWriter | None = None
+        self.copies: SmallCopies | None = None
+        if self.small_size is not None:
+            w, h = self.small_size
+            self.stream.small_file = f"{IMAGES_DIR}/{cam}_{w}x{h}.mcap"
+            self.small = ImageFileWriter(ctx.staging / self.stream.small_file, f"{topic}/{w}x{h}", self.frame_id)
+            self.copies = SmallCopies(self.small, self.small_size, ctx.options.jpeg_quality, ctx.threads())
+        self.first_size: tuple[int, int] | None = None
+
+    def identity(self, msg: Message) -> int:
+        return len(msg.rawdata)  # hashing every image would cost more than it finds
+
+    def add(self, msg: Message) -> int | None:
+        payload: bytes | memoryview
+        if msg.msgtype.endswith("CompressedImage") and msg.encoding == "ros1":
+            image = Ros1CompressedImage.read(msg.rawdata)
+            stamp, fmt = image.stamp_ns, image_format(image.format)
+            raw = msg.rawdata if isinstance(msg.rawdata, bytes) else bytes(msg.rawdata)  # kept until written
+            self.images.add_raw_ros1(msg.t_ns, stamp, raw, image.data_offset, image.data_length)
+            payload = memoryview(raw)[image.data_offset : image.data_offset + image.data_length]
+        else:
+            decoded = self.decode(msg)
+            stamp = stamp_ns(decoded.header)
+            if msg.msgtype.endswith("CompressedImage"):
+                payload, fmt = np.asarray(decoded.data, dtype=np.uint8).tobytes(), image_format(decoded.format)
+            else:
+                quality = [cv2.IMWRITE_JPEG_QUALITY, self.ctx.options.jpeg_quality]
+                ok, enc = cv2.imencode(".jpg", raw_image_to_bgr(decoded), quality)
+                if not ok:
+                    raise ConvertError(f"{msg.topic}: JPEG encoding of a raw image failed")
+                payload, fmt = enc.tobytes(), "jpeg"
+            self.images.add(msg.t_ns, stamp, fmt, payload)
+        if self.first_size is None and fmt == "jpeg":
+            self.first_size = jpeg_size(payload)
+        if self.copies is not None:
+            self.copies.add(msg.t_ns, stamp, payload)
+        self.stream.t_ns.append(msg.t_ns)
+        self.stream.stamp_ns.append(stamp)
+        self.stream.formats.append(fmt)
+        return stamp
+
+    def finish(self, parts: EpisodeParts) -> None:
+        if self.copies is not None:
+            self.copies.finish()
+        self.stream.locations = self.images.close()
+        parts.checksums[self.stream.file] = str(self.images.checksum)
+        if self.small is not None and self.stream.small_file is not None:
+            self.stream.small_locations = self.small.close()
+            parts.checksums[self.stream.small_file] = str(self.small.checksum)
+        cam = self.role
+        parts.frames[cam] = self.stream
+        parts.counts.frames[cam] = len(self.stream)
+        parts.cameras[cam] = CameraMeta.from_json(
+            {
+                **self._model(),
+                "topic": self.binding.topic,
+                "file": self.stream.file,
+                "small_size": list(self.small_size) if self.small_size else None,
+            }
+        )
+
+    def _model(self) -> dict[str, object]:
+        if "model" in self.model:
+            return self.model
+        width, height = self.first_size or (0, 0)
+        return {"model": UNKNOWN_MODEL, "width": width, "height": height, "frame_id": self.frame_id, **self.model}
+
+    def abort(self) -> None:
+        self.images.abort()
+        if self.small is not None:
+            self.small.abort()

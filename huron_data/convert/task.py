@@ -1,0 +1,185 @@
+"""One unit of convert work: :class:`EpisodeTask` (source bytes + options -> episode directory).
+
+A task is self-contained (source paths, options, profile reference), so it runs
+in this process, a worker process or elsewhere. The episode is written under the
+dataset's staging directory and moved into place only when every file is
+complete; the caller then records it in the manifest.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import struct
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from huron_data.convert.episode import FractionFn, write_episode
+from huron_data.convert.inputs import source_size
+from huron_data.convert.options import ConvertOptions
+from huron_data.errors import ConvertError, HuronError
+from huron_data.format.images import file_checksum, file_hasher
+from huron_data.format.io import durability, fsync_dir, remove_tree, replace_dir
+from huron_data.format.layout import EPISODE_META, EPISODES_DIR, IMAGES_DIR, STAGING_DIR
+from huron_data.format.meta import EpisodeMeta, FileEntry, SourceDigest
+from huron_data.format.versions import DATASET
+from huron_data.runner import ProgressFn
+
+# what a bad input may raise from deep inside the readers or decoders: reported as a ConvertError naming the sources
+_INPUT_ERRORS = (OSError, ValueError, KeyError, IndexError, TypeError, AttributeError, struct.error)
+
+
+@dataclass
+class EpisodeTask:
+    """Convert ``sources`` (one recording) into episode ``episode_id`` of the dataset at ``dataset_root``."""
+
+    episode_id: str
+    sources: list[str]
+    dataset_root: str
+    options: ConvertOptions
+    labels: dict[str, str] = field(default_factory=dict)  # the run's labels over the recording's sidecar
+    source_digests: list[SourceDigest] = field(default_factory=list)
+
+    def key(self) -> str:
+        """Identity of the work: source bytes, episode options, profile, topic overrides, labels, format version.
+
+        Not the run's other inputs, nor how it runs (workers, keep_going, fsync): adding
+        inputs to a rerun still skips the episodes already converted.
+        """
+        payload = {
+            "sources": [d.xxh3_128 for d in self.source_digests],
+            "options": self.options.episode_options(),
+            "profile": profile_digest(self.options.profile),
+            "overrides": dict(sorted(self.options.topics.items())),
+            "labels": dict(sorted(self.labels.items())),
+            "format_version": DATASET.current,
+        }
+        return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+    def digest_sources(self, sha256: bool) -> list[SourceDigest]:
+        return [file_digest(Path(s), sha256=sha256) for s in self.sources]
+
+
+def profile_digest(profile: str) -> str:
+    """sha256 of the profile file (a built-in name or a path)."""
+    from huron_data.resources import profile_path
+
+    return hashlib.sha256(profile_path(profile).read_bytes()).hexdigest()
+
+
+def file_digest(path: Path, sha256: bool = True) -> SourceDigest:
+    """Size, mtime, xxh3-128 and (by default) sha256 of a source file, or of every file of a ROS 2 bag directory.
+
+    xxh3-128 identifies the bytes for resuming (it costs nothing next to reading);
+    sha256 is the provenance digest people publish and compare.
+    """
+    path = Path(path)
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    fast = file_hasher()
+    slow = hashlib.sha256() if sha256 else None
+    size = 0
+    for p in files:
+        with open(p, "rb") as f:
+            while chunk := f.read(8 * 1024 * 1024):
+                fast.update(chunk)
+                if slow is not None:
+                    slow.update(chunk)
+                size += len(chunk)
+    return SourceDigest(
+        str(path.resolve()),
+        path.name,
+        size,
+        path.stat().st_mtime_ns,
+        fast.hexdigest(),
+        slow.hexdigest() if slow is not None else None,
+    )
+
+
+def inventory(directory: Path, known: dict[str, str] | None = None) -> dict[str, FileEntry]:
+    """Size and checksum (xxh3-128) of every file below ``directory`` (relative paths), for ``validate``.
+
+    ``known`` gives checksums already computed while writing (the image files).
+    """
+    known = known or {}
+    out = {}
+    for p in sorted(q for q in Path(directory).rglob("*") if q.is_file() and q.name != EPISODE_META):
+        rel = p.relative_to(directory).as_posix()
+        out[rel] = FileEntry(p.stat().st_size, known.get(rel) or file_checksum(p))
+    return out
+
+
+def run_episode_task(task: EpisodeTask, progress: ProgressFn | None = None) -> EpisodeMeta:
+    """Convert one recording; returns the metadata of the complete episode (also its ``episode.json``).
+
+    ``progress`` is given increments in bytes of the sources. Raises :class:`HuronError`
+    subclasses for bad input; the staging directory is removed on any failure.
+    """
+    with durability(task.options.fsync):
+        return _run(task, _byte_progress(progress, task.sources))
+
+
+def _byte_progress(progress: ProgressFn | None, sources: list[str]) -> FractionFn | None:
+    if progress is None:
+        return None
+    size = source_size(sources)
+    reported = 0
+
+    def fraction(frac: float) -> None:
+        nonlocal reported
+        step = int(frac * size) - reported
+        if step > 0:
+            progress(step)
+            reported += step
+
+    return fraction
+
+
+def _run(task: EpisodeTask, progress: FractionFn | None) -> EpisodeMeta:
+    from huron_data.readers import load_profile, open_recording, resolve_roles
+
+    root = Path(task.dataset_root)
+    staging = root / STAGING_DIR / f"{task.episode_id}.{os.getpid()}.{time.time_ns()}"
+    final = root / EPISODES_DIR / task.episode_id
+    started = time.perf_counter()
+    hashing = None
+    if not task.source_digests:
+        # hash the sources on the other core while converting (hashing releases the GIL)
+        pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="source-digest")
+        hashing = pool.submit(task.digest_sources, task.options.source_sha256)
+        pool.shutdown(wait=False)
+    try:
+        staging.mkdir(parents=True)
+        (staging / IMAGES_DIR).mkdir()
+        profile = load_profile(task.options.profile)
+        with open_recording([Path(s) for s in task.sources], recover=task.options.recover) as rec:
+            bindings = resolve_roles(rec, profile, dict(task.options.topics) or None)
+            meta, checksums = write_episode(
+                staging, task.episode_id, rec, profile, bindings, task.options, task.labels, progress
+            )
+        if hashing is not None:
+            task.source_digests = hashing.result()
+        meta.sources = task.source_digests
+        meta.task_key = task.key()
+        meta.files = inventory(staging, checksums)
+        meta.seconds = round(time.perf_counter() - started, 3)
+        meta.write(staging / EPISODE_META)
+        fsync_dir(staging)
+        final.parent.mkdir(parents=True, exist_ok=True)
+        replace_dir(staging, final, root / STAGING_DIR / f"{task.episode_id}.old.{time.time_ns()}")
+        fsync_dir(final.parent)
+        return meta
+    except HuronError:
+        remove_tree(staging)
+        raise
+    except _INPUT_ERRORS as err:
+        remove_tree(staging)
+        raise ConvertError(f"{', '.join(task.sources)}: conversion failed: {type(err).__name__}: {err}") from err
+    except BaseException:
+        remove_tree(staging)
+        raise
+
+
+__all__ = ["EpisodeTask", "file_digest", "inventory", "profile_digest", "run_episode_task"]

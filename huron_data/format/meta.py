@@ -1,0 +1,561 @@
+"""Typed metadata of a dataset: the manifest and each episode's ``episode.json``.
+
+Every key of these documents is owned by one class here; the rest of huron-data
+reads attributes (``meta.counts.frames["spherical"]``), never ``.get`` chains.
+Each class converts to and from its JSON object (``to_json`` / ``from_json``);
+:meth:`Manifest.load` checks the file against the declared JSON schema
+(``schemas/manifest.schema.json``) and the format-version policy
+(:data:`huron_data.format.versions.DATASET`) before building the objects, and
+:meth:`Manifest.write` replaces the file atomically.
+
+::
+
+    m = Manifest.load(root)
+    m.complete_ids                      # sorted ids of complete episodes
+    meta = m.episodes["episode_000"]    # EpisodeMeta (or FailedEpisode)
+    meta.counts.rows("scan"), meta.counts.frames, meta.cameras["fisheye"].fx
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field, fields
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, ClassVar, Literal
+
+from huron_data import __version__
+from huron_data.errors import DatasetError
+from huron_data.format.io import write_json_atomic
+from huron_data.format.layout import MANIFEST
+from huron_data.format.versions import DATASET
+
+TOOL_NAME = "huron-data"
+CHECKSUM_NAME = "xxh3_128"
+
+
+# --------------------------------------------------------------------------- pieces
+
+
+@dataclass
+class SourceDigest:
+    """One source file (or ROS 2 bag directory) of an episode: where, how big, and its digests."""
+
+    path: str
+    name: str
+    size: int
+    mtime_ns: int
+    xxh3_128: str
+    sha256: str | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "path": self.path,
+            "name": self.name,
+            "size": self.size,
+            "mtime_ns": self.mtime_ns,
+            CHECKSUM_NAME: self.xxh3_128,
+        }
+        if self.sha256 is not None:
+            out["sha256"] = self.sha256
+        return out
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> SourceDigest:
+        return cls(
+            str(d["path"]),
+            str(d["name"]),
+            int(d["size"]),
+            int(d.get("mtime_ns", 0)),
+            str(d[CHECKSUM_NAME]),
+            d.get("sha256"),
+        )
+
+
+@dataclass
+class FileEntry:
+    """Size and checksum of one file of an episode directory (the ``validate`` inventory)."""
+
+    size: int
+    xxh3_128: str
+
+    def to_json(self) -> dict[str, Any]:
+        return {"size": self.size, CHECKSUM_NAME: self.xxh3_128}
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> FileEntry:
+        return cls(int(d["size"]), str(d[CHECKSUM_NAME]))
+
+
+@dataclass
+class RoleMeta:
+    """Which topic filled a role, of which type, and how it was found (``name``, ``type``, ``override``)."""
+
+    topic: str
+    msgtype: str
+    how: str
+
+    def to_json(self) -> dict[str, Any]:
+        return {"topic": self.topic, "msgtype": self.msgtype, "how": self.how}
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> RoleMeta:
+        return cls(str(d["topic"]), str(d["msgtype"]), str(d["how"]))
+
+
+@dataclass
+class Counts:
+    """Rows per stream table (``odometry``, ``scan``, ...) and frames per camera of one episode or a dataset."""
+
+    tables: dict[str, int] = field(default_factory=dict)
+    frames: dict[str, int] = field(default_factory=dict)
+
+    def rows(self, table: str) -> int:
+        """Rows of stream table ``table`` (0 when the recording had no such stream)."""
+        return self.tables.get(table, 0)
+
+    def add(self, other: Counts) -> None:
+        for k, v in other.tables.items():
+            self.tables[k] = self.tables.get(k, 0) + v
+        for k, v in other.frames.items():
+            self.frames[k] = self.frames.get(k, 0) + v
+
+    def to_json(self) -> dict[str, Any]:
+        return {"tables": dict(self.tables), "frames": dict(self.frames)}
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> Counts:
+        return cls(
+            {str(k): int(v) for k, v in d.get("tables", {}).items()},
+            {str(k): int(v) for k, v in d.get("frames", {}).items()},
+        )
+
+
+@dataclass
+class CameraMeta:
+    """A camera of an episode: its model (from the profile), its topic and image files.
+
+    ``model`` is ``equirectangular`` (columns are bearings) or ``equidistant``
+    (fisheye, r = f * theta, with ``fx``/``fy``/``cx``/``cy`` and ``fov_deg``).
+    Profile keys this class does not know are kept in ``extra``.
+    """
+
+    model: str
+    width: int
+    height: int
+    frame_id: str
+    topic: str = ""
+    file: str = ""
+    small_size: tuple[int, int] | None = None
+    fx: float | None = None
+    fy: float | None = None
+    cx: float | None = None
+    cy: float | None = None
+    fov_deg: float | None = None
+    mount_height_m: float | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    _NUMBERS: ClassVar[tuple[str, ...]] = ("fx", "fy", "cx", "cy", "fov_deg", "mount_height_m")
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            **self.extra,
+            "model": self.model,
+            "width": self.width,
+            "height": self.height,
+            "frame_id": self.frame_id,
+        }
+        for k in self._NUMBERS:
+            v = getattr(self, k)
+            if v is not None:
+                out[k] = v
+        out.update(topic=self.topic, file=self.file, small_size=list(self.small_size) if self.small_size else None)
+        return out
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> CameraMeta:
+        known = {f.name for f in fields(cls)}
+        small = d.get("small_size")
+        return cls(
+            model=str(d["model"]),
+            width=int(d["width"]),
+            height=int(d["height"]),
+            frame_id=str(d.get("frame_id", "")),
+            topic=str(d.get("topic", "")),
+            file=str(d.get("file", "")),
+            small_size=(int(small[0]), int(small[1])) if small else None,
+            **{k: (float(d[k]) if d.get(k) is not None else None) for k in cls._NUMBERS},
+            extra={k: v for k, v in d.items() if k not in known},
+        )
+
+
+@dataclass
+class Extrinsics:
+    """The episode's static transforms: from ``/tf_static`` or the profile; edges ``{parent, child, xyz, quat}``."""
+
+    source: str
+    base_frame: str
+    edges: list[dict[str, Any]] = field(default_factory=list)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"source": self.source, "base_frame": self.base_frame, "edges": list(self.edges)}
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> Extrinsics:
+        return cls(str(d["source"]), str(d.get("base_frame", "base_link")), list(d.get("edges", [])))
+
+
+# --------------------------------------------------------------------------- episodes
+
+
+@dataclass
+class EpisodeMeta:
+    """A complete episode: ``episodes/<id>/episode.json``, and its entry in the manifest."""
+
+    episode_id: str
+    kind: str
+    start_ns: int
+    end_ns: int
+    distance_m: float
+    roles: dict[str, RoleMeta]
+    counts: Counts
+    cameras: dict[str, CameraMeta]
+    tables: list[str]
+    extrinsics: Extrinsics
+    options: dict[str, Any]
+    labels: dict[str, str] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    sources: list[SourceDigest] = field(default_factory=list)
+    task_key: str = ""
+    files: dict[str, FileEntry] = field(default_factory=dict)
+    seconds: float = 0.0
+    tool_version: str = __version__
+    last_failure: str | None = None  # a later failed attempt at this episode (the complete one stays)
+
+    status: ClassVar[Literal["complete"]] = "complete"
+
+    @property
+    def duration_s(self) -> float:
+        return (self.end_ns - self.start_ns) / 1e9
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "episode_id": self.episode_id,
+            "status": self.status,
+            "tool_version": self.tool_version,
+            "kind": self.kind,
+            "start_ns": self.start_ns,
+            "end_ns": self.end_ns,
+            "duration_s": self.duration_s,
+            "distance_m": self.distance_m,
+            "roles": {k: v.to_json() for k, v in self.roles.items()},
+            "counts": self.counts.to_json(),
+            "cameras": {k: v.to_json() for k, v in self.cameras.items()},
+            "tables": list(self.tables),
+            "extrinsics": self.extrinsics.to_json(),
+            "labels": dict(self.labels),
+            "options": dict(self.options),
+            "warnings": list(self.warnings),
+            "sources": [s.to_json() for s in self.sources],
+            "task_key": self.task_key,
+            "files": {k: v.to_json() for k, v in self.files.items()},
+            "seconds": self.seconds,
+        }
+        if self.last_failure is not None:
+            out["last_failure"] = self.last_failure
+        return out
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> EpisodeMeta:
+        return cls(
+            episode_id=str(d["episode_id"]),
+            kind=str(d["kind"]),
+            start_ns=int(d["start_ns"]),
+            end_ns=int(d["end_ns"]),
+            distance_m=float(d["distance_m"]),
+            roles={k: RoleMeta.from_json(v) for k, v in d.get("roles", {}).items()},
+            counts=Counts.from_json(d.get("counts", {})),
+            cameras={k: CameraMeta.from_json(v) for k, v in d.get("cameras", {}).items()},
+            tables=list(d.get("tables", [])),
+            extrinsics=Extrinsics.from_json(d["extrinsics"]),
+            options=dict(d.get("options", {})),
+            labels={str(k): str(v) for k, v in d.get("labels", {}).items()},
+            warnings=list(d.get("warnings", [])),
+            sources=[SourceDigest.from_json(s) for s in d.get("sources", [])],
+            task_key=str(d.get("task_key", "")),
+            files={k: FileEntry.from_json(v) for k, v in d.get("files", {}).items()},
+            seconds=float(d.get("seconds", 0.0)),
+            tool_version=str(d.get("tool_version", "")),
+            last_failure=d.get("last_failure"),
+        )
+
+    @classmethod
+    def load(cls, path: Path) -> EpisodeMeta:
+        """Read an ``episode.json``; a missing or malformed file is a :class:`DatasetError` naming it."""
+        try:
+            doc = json.loads(Path(path).read_text())
+            return cls.from_json(doc)
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            raise DatasetError(
+                f"{path} is missing or unreadable ({type(err).__name__}: {err}); "
+                "run `huron-data validate` on the dataset"
+            ) from err
+
+    def write(self, path: Path) -> None:
+        write_json_atomic(path, self.to_json())
+
+
+@dataclass
+class FailedEpisode:
+    """An episode whose conversion failed: recorded so that ``info`` shows it and a rerun retries it."""
+
+    episode_id: str
+    reason: str
+    sources: list[SourceDigest] = field(default_factory=list)
+    task_key: str = ""
+    failed_ns: int = 0
+
+    status: ClassVar[Literal["failed"]] = "failed"
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "episode_id": self.episode_id,
+            "status": self.status,
+            "sources": [s.to_json() for s in self.sources],
+            "task_key": self.task_key,
+            "reason": self.reason,
+            "failed_ns": self.failed_ns,
+        }
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> FailedEpisode:
+        return cls(
+            str(d["episode_id"]),
+            str(d.get("reason", "")),
+            [SourceDigest.from_json(s) for s in d.get("sources", [])],
+            str(d.get("task_key", "")),
+            int(d.get("failed_ns", 0)),
+        )
+
+
+EpisodeEntry = EpisodeMeta | FailedEpisode
+
+
+# --------------------------------------------------------------------------- derived outputs
+
+
+@dataclass
+class DerivedEntry:
+    """What a processor recorded: its options (and their key), per-episode results and a dataset summary.
+
+    ``episodes`` maps an episode id to that episode's result (a JSON object the
+    processor defines); ``extra`` holds processor-specific fields (e.g. the chain's
+    ``materialize`` and ``seed``).
+    """
+
+    options: dict[str, Any] = field(default_factory=dict)
+    options_key: str = ""
+    episodes: dict[str, dict[str, Any]] = field(default_factory=dict)
+    summary: dict[str, Any] = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            **self.extra,
+            "options": self.options,
+            "options_key": self.options_key,
+            "episodes": self.episodes,
+            "summary": self.summary,
+        }
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> DerivedEntry:
+        own = {"options", "options_key", "episodes", "summary"}
+        return cls(
+            dict(d.get("options", {})),
+            str(d.get("options_key", "")),
+            dict(d.get("episodes", {})),
+            dict(d.get("summary", {})),
+            {k: v for k, v in d.items() if k not in own},
+        )
+
+
+@dataclass
+class DatasetCounts:
+    """Totals over the complete episodes (what ``info`` prints first)."""
+
+    episodes: int = 0
+    failed: int = 0
+    hours: float = 0.0
+    km: float = 0.0
+    frames: dict[str, int] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "episodes": self.episodes,
+            "failed": self.failed,
+            "hours": self.hours,
+            "km": self.km,
+            "frames": dict(self.frames),
+        }
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> DatasetCounts:
+        return cls(
+            int(d.get("episodes", 0)),
+            int(d.get("failed", 0)),
+            float(d.get("hours", 0.0)),
+            float(d.get("km", 0.0)),
+            {str(k): int(v) for k, v in d.get("frames", {}).items()},
+        )
+
+
+# --------------------------------------------------------------------------- the manifest
+
+
+@dataclass
+class Manifest:
+    """``manifest.json``: the single authority on which episodes are complete, and what processors recorded."""
+
+    created_ns: int = field(default_factory=time.time_ns)
+    updated_ns: int = 0
+    profile: str | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+    episodes: dict[str, EpisodeEntry] = field(default_factory=dict)
+    counts: DatasetCounts = field(default_factory=DatasetCounts)
+    derived: dict[str, DerivedEntry] = field(default_factory=dict)
+    tool_version: str = __version__
+    format_version: int = DATASET.current
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def complete(self) -> dict[str, EpisodeMeta]:
+        return {k: v for k, v in self.episodes.items() if isinstance(v, EpisodeMeta)}
+
+    @property
+    def complete_ids(self) -> list[str]:
+        return sorted(self.complete)
+
+    @property
+    def failed(self) -> dict[str, FailedEpisode]:
+        return {k: v for k, v in self.episodes.items() if isinstance(v, FailedEpisode)}
+
+    def iter_complete(self) -> Iterator[EpisodeMeta]:
+        for eid in self.complete_ids:
+            yield self.episodes[eid]  # type: ignore[misc]
+
+    # ------------------------------------------------------------------ updates
+    def summarize(self) -> None:
+        """Recompute :attr:`counts` from the episodes."""
+        complete = list(self.complete.values())
+        frames = Counts()
+        for e in complete:
+            frames.add(Counts(frames=e.counts.frames))
+        self.counts = DatasetCounts(
+            episodes=len(complete),
+            failed=len(self.failed),
+            hours=sum(e.duration_s for e in complete) / 3600.0,
+            km=sum(e.distance_m for e in complete) / 1000.0,
+            frames=frames.frames,
+        )
+
+    # ------------------------------------------------------------------ JSON
+    def to_json(self) -> dict[str, Any]:
+        return {
+            **DATASET.stamp(),
+            "tool": {"name": TOOL_NAME, "version": self.tool_version},
+            "created_ns": self.created_ns,
+            "updated_ns": self.updated_ns,
+            "profile": self.profile,
+            "options": self.options,
+            "episodes": {k: v.to_json() for k, v in sorted(self.episodes.items())},
+            "counts": self.counts.to_json(),
+            "derived": {k: v.to_json() for k, v in self.derived.items()},
+        }
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> Manifest:
+        episodes: dict[str, EpisodeEntry] = {}
+        for eid, e in d["episodes"].items():
+            episodes[eid] = EpisodeMeta.from_json(e) if e["status"] == "complete" else FailedEpisode.from_json(e)
+        return cls(
+            created_ns=int(d["created_ns"]),
+            updated_ns=int(d["updated_ns"]),
+            profile=d.get("profile"),
+            options=dict(d.get("options", {})),
+            episodes=episodes,
+            counts=DatasetCounts.from_json(d.get("counts", {})),
+            derived={k: DerivedEntry.from_json(v) for k, v in d.get("derived", {}).items()},
+            tool_version=str(d["tool"]["version"]),
+            format_version=int(d["format_version"]),
+        )
+
+    @classmethod
+    def load(cls, root: Path | str) -> Manifest:
+        """Read and check ``root/manifest.json``; every error names the directory and says what to do."""
+        root = Path(root)
+        path = root / MANIFEST
+        if not root.exists():
+            raise DatasetError(f"dataset {root} does not exist; create it with `huron-data convert INPUT... -o {root}`")
+        if not path.is_file():
+            raise DatasetError(
+                f"{root} is not a huron-data dataset (no {MANIFEST}); "
+                "convert recordings into it with `huron-data convert`"
+            )
+        try:
+            doc = json.loads(path.read_text())
+        except (OSError, ValueError) as err:
+            raise DatasetError(
+                f"{path} is unreadable or not JSON ({err}); restore it or re-run `huron-data convert`"
+            ) from err
+        DATASET.check(doc, root)
+        problems = schema_problems(doc)
+        if problems:
+            shown = "; ".join(problems[:3]) + (f" (and {len(problems) - 3} more)" if len(problems) > 3 else "")
+            raise DatasetError(f"{path} does not match the manifest schema: {shown}; re-run `huron-data convert`")
+        return cls.from_json(doc)
+
+    def write(self, root: Path | str) -> None:
+        """Replace ``root/manifest.json`` atomically (temp file, fsync, rename)."""
+        self.updated_ns = time.time_ns()
+        self.tool_version = __version__
+        write_json_atomic(Path(root) / MANIFEST, self.to_json())
+
+
+@lru_cache(maxsize=1)
+def _validator() -> Any:
+    import jsonschema
+
+    from huron_data.resources import manifest_schema_path
+
+    schema = json.loads(manifest_schema_path().read_text())
+    cls = jsonschema.validators.validator_for(schema)
+    return cls(schema)
+
+
+def schema_problems(doc: Any) -> list[str]:
+    """Every mismatch of a manifest document with ``schemas/manifest.schema.json``, as ``path: message``."""
+    out = []
+    for err in sorted(_validator().iter_errors(doc), key=lambda e: list(map(str, e.absolute_path))):
+        where = "/".join(str(p) for p in err.absolute_path) or "(top)"
+        out.append(f"{where}: {err.message}")
+    return out
+
+
+__all__ = [
+    "CameraMeta",
+    "Counts",
+    "DatasetCounts",
+    "DerivedEntry",
+    "EpisodeEntry",
+    "EpisodeMeta",
+    "Extrinsics",
+    "FailedEpisode",
+    "FileEntry",
+    "Manifest",
+    "RoleMeta",
+    "SourceDigest",
+    "schema_problems",
+]

@@ -1,0 +1,266 @@
+"""The one runner: every stage's per-episode (or per-recording) work goes through it.
+
+A stage describes its work as :class:`Task` objects (a picklable module-level
+function and its arguments, with a weight for the progress bar) and hands them
+to :func:`run_tasks`, which runs them on an :class:`Executor` and yields an
+:class:`Outcome` per task **in completion order**. A task that raises a
+:class:`~huron_data.errors.HuronError` yields an outcome that carries the
+error as a value, so one bad episode never stops the others; the caller decides
+whether to go on (closing the iterator cancels what has not started).
+
+Executors are a table (:data:`EXECUTORS`); stages never know which one runs
+them. ``local`` runs tasks in this process when ``workers`` is 1 and otherwise on
+a pool of ``spawn``-started processes (a forked child of a process that already
+used OpenCV's thread pool can deadlock). A cluster backend is one more class
+with :meth:`Executor.submit_all` and one line in the table.
+
+::
+
+    tasks = [Task(eid, work_on_episode, (root, eid, options), weight=n_frames) for eid in ids]
+    for outcome in run_tasks(tasks, make_executor("local", workers=2), desc="pedestrians", unit="frame"):
+        if outcome.error is not None: ...
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import queue as queue_mod
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Generator, Iterable, Iterator, Mapping
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from typing import Any
+
+from huron_data.errors import HuronError, UsageError
+
+ProgressFn = Callable[[float], None]
+"""Called by a task with an increment of its own progress, in the units of its weight."""
+
+
+@dataclass(frozen=True)
+class Task:
+    """One unit of work: ``fn(*args, **kwargs)``, ``fn`` a module-level function (it may run in another process).
+
+    ``weight`` is what the task counts for on the progress bar (bytes, frames,
+    episodes). With ``reports_progress`` the function is also given
+    ``progress=`` a :data:`ProgressFn` to report partial progress; the runner
+    tops the bar up to ``weight`` when the task ends.
+    """
+
+    key: str
+    fn: Callable[..., Any]
+    args: tuple[Any, ...] = ()
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+    weight: float = 1.0
+    reports_progress: bool = False
+
+
+@dataclass
+class Outcome:
+    """What one task gave: its ``value``, or the :class:`HuronError` it raised (``error``), and how long it ran."""
+
+    key: str
+    value: Any = None
+    error: HuronError | None = None
+    seconds: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+def call_task(task: Task, progress: ProgressFn | None) -> Outcome:
+    """Run one task here, turning a :class:`HuronError` into an outcome (other exceptions are bugs and propagate)."""
+    t0 = time.perf_counter()
+    kwargs = dict(task.kwargs)
+    if task.reports_progress:
+        kwargs["progress"] = progress
+    try:
+        value = task.fn(*task.args, **kwargs)
+    except HuronError as err:
+        return Outcome(task.key, error=err, seconds=time.perf_counter() - t0)
+    return Outcome(task.key, value=value, seconds=time.perf_counter() - t0)
+
+
+class Executor(ABC):
+    """Where tasks run. :meth:`submit_all` yields outcomes as tasks finish; ``on_progress(key, increment)`` is
+    called (in this process) with the partial progress that tasks report."""
+
+    name: str = ""
+
+    @abstractmethod
+    def __init__(self, workers: int = 1) -> None:
+        """``workers``: how many tasks may run at once (a backend may read more settings of its own)."""
+
+    @abstractmethod
+    def submit_all(self, tasks: list[Task], on_progress: Callable[[str, float], None]) -> Iterator[Outcome]:
+        """Run ``tasks``; yield one outcome each, in completion order. Closing the iterator cancels the rest."""
+
+    @property
+    def parallelism(self) -> int:
+        """How many tasks run at once."""
+        return 1
+
+
+class LocalExecutor(Executor):
+    """This machine: in-process with ``workers=1``, else a pool of ``workers`` spawned processes."""
+
+    name = "local"
+
+    def __init__(self, workers: int = 1, *, max_in_flight: int | None = None) -> None:
+        if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+            raise UsageError(f"workers must be a whole number of at least 1, not {workers!r}")
+        self.workers = workers
+        self.max_in_flight = max_in_flight or 2 * workers
+
+    @property
+    def parallelism(self) -> int:
+        return self.workers
+
+    def submit_all(self, tasks: list[Task], on_progress: Callable[[str, float], None]) -> Iterator[Outcome]:
+        if self.workers == 1 or len(tasks) <= 1:
+            yield from self._serial(tasks, on_progress)
+        else:
+            yield from self._pool(tasks, on_progress)
+
+    @staticmethod
+    def _serial(tasks: list[Task], on_progress: Callable[[str, float], None]) -> Iterator[Outcome]:
+        for task in tasks:
+
+            def report(inc: float, key: str = task.key) -> None:
+                on_progress(key, inc)
+
+            yield call_task(task, report)
+
+    def _pool(self, tasks: list[Task], on_progress: Callable[[str, float], None]) -> Iterator[Outcome]:
+        ctx = multiprocessing.get_context("spawn")
+        progress_queue = ctx.Queue() if any(t.reports_progress for t in tasks) else None
+        pool = ProcessPoolExecutor(
+            max_workers=min(self.workers, len(tasks)),
+            mp_context=ctx,
+            initializer=_init_worker,
+            initargs=(progress_queue,),
+        )
+        waiting = list(reversed(tasks))
+        pending: dict[Future[Outcome], Task] = {}
+        try:
+            while waiting or pending:
+                while waiting and len(pending) < self.max_in_flight:
+                    task = waiting.pop()
+                    pending[pool.submit(_call_in_worker, task)] = task
+                done, _ = wait(
+                    pending, timeout=0.1 if progress_queue is not None else None, return_when=FIRST_COMPLETED
+                )
+                if progress_queue is not None:
+                    _drain(progress_queue, on_progress)
+                for fut in done:
+                    task = pending.pop(fut)
+                    yield fut.result()
+        finally:
+            for fut in pending:
+                fut.cancel()
+            pool.shutdown(wait=True, cancel_futures=True)
+            if progress_queue is not None:
+                _drain(progress_queue, on_progress)
+                progress_queue.close()
+
+
+_WORKER_QUEUE: Any = None
+
+
+def _init_worker(progress_queue: Any) -> None:
+    global _WORKER_QUEUE
+    _WORKER_QUEUE = progress_queue
+
+
+def _call_in_worker(task: Task) -> Outcome:
+    q = _WORKER_QUEUE
+    report = (lambda inc: q.put((task.key, float(inc)))) if q is not None else None
+    return call_task(task, report)
+
+
+def _drain(q: Any, on_progress: Callable[[str, float], None]) -> None:
+    while True:
+        try:
+            key, inc = q.get_nowait()
+        except queue_mod.Empty:
+            return
+        on_progress(key, inc)
+
+
+EXECUTORS: dict[str, type[Executor]] = {"local": LocalExecutor}
+
+
+def make_executor(name: str | Executor = "local", workers: int = 1) -> Executor:
+    """The executor called ``name`` (``local``), or ``name`` itself when it already is one."""
+    if isinstance(name, Executor):
+        return name
+    if name not in EXECUTORS:
+        raise UsageError(f"unknown executor {name!r}; executors: {', '.join(sorted(EXECUTORS))}")
+    return EXECUTORS[name](workers=workers)
+
+
+def run_tasks(
+    tasks: Iterable[Task],
+    executor: Executor | None = None,
+    *,
+    desc: str = "",
+    unit: str = "task",
+    progress: bool = True,
+    unit_scale: bool = False,
+) -> Generator[Outcome, None, None]:
+    """Run ``tasks`` on ``executor`` (default: in this process) with a progress bar; yield outcomes as they finish."""
+    from tqdm import tqdm
+
+    tasks = list(tasks)
+    executor = executor or LocalExecutor(1)
+    by_key = {t.key: t for t in tasks}
+    if len(by_key) != len(tasks):
+        raise UsageError("task keys must be unique within one run")
+    reported: dict[str, float] = {}
+    total: float = float(sum(t.weight for t in tasks))
+    if total.is_integer():
+        total = int(total)
+    bar = tqdm(
+        total=total,
+        desc=desc,
+        unit=unit,
+        disable=not progress,
+        leave=True,
+        unit_scale=unit_scale,
+        unit_divisor=1024 if unit == "B" else 1000,
+    )
+
+    def advance(step: float) -> None:
+        bar.update(int(step) if float(step).is_integer() else step)
+
+    def on_progress(key: str, inc: float) -> None:
+        room = by_key[key].weight - reported.get(key, 0.0)
+        step = max(0.0, min(float(inc), room))
+        if step:
+            reported[key] = reported.get(key, 0.0) + step
+            advance(step)
+
+    try:
+        for outcome in executor.submit_all(tasks, on_progress):
+            rest = by_key[outcome.key].weight - reported.get(outcome.key, 0.0)
+            reported[outcome.key] = by_key[outcome.key].weight
+            if rest > 0:
+                advance(rest)
+            yield outcome
+    finally:
+        bar.close()
+
+
+__all__ = [
+    "EXECUTORS",
+    "Executor",
+    "LocalExecutor",
+    "Outcome",
+    "ProgressFn",
+    "Task",
+    "call_task",
+    "make_executor",
+    "run_tasks",
+]

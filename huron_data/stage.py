@@ -1,0 +1,254 @@
+"""The shape every stage has: ``run_<stage>(dataset, options) -> <Stage>Report``.
+
+- :class:`StageOptions` is the base of every ``<Stage>Options`` dataclass: it
+  validates itself on construction (:meth:`StageOptions.validate`, raising
+  :class:`OptionError` that names the option, never a CLI flag), serialises to
+  JSON and has a ``key`` (a hash of the fields that change results; fields made
+  with :func:`how` say *how* to run, e.g. ``workers``, and are left out).
+- :class:`StageReport` is the base of every report: one :class:`EpisodeResult`
+  per episode (``done``, ``skipped`` or ``failed``), a summary and warnings.
+- :func:`run_episode_stage` is the loop that per-episode processors share: pick
+  the episodes, skip those already done with the same options, run the rest on
+  the one runner (:mod:`huron_data.runner`), record each result in the
+  manifest under ``derived.<stage>`` as soon as it is known.
+
+Adding a processor is one options class, one per-episode function and one call
+of :func:`run_episode_stage` (see ``tests/test_extension_points.py``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import MISSING, asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any, ClassVar, Literal, NoReturn, TypeVar
+
+from huron_data.errors import ProcessingError, UsageError
+from huron_data.runner import Executor, Task, make_executor, run_tasks
+
+Status = Literal["done", "skipped", "failed"]
+OptionsT = TypeVar("OptionsT", bound="StageOptions")
+
+
+class OptionError(UsageError):
+    """An option of a stage has a value it cannot use; ``option`` is the field name."""
+
+    def __init__(self, option: str, problem: str, owner: str = ""):
+        self.option = option
+        self.problem = problem
+        self.owner = owner
+        super().__init__(f"{owner}.{option}: {problem}" if owner else f"option {option}: {problem}")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.option, self.problem, self.owner))
+
+
+def how(default: Any = MISSING, *, default_factory: Any = MISSING) -> Any:
+    """A field that says how to run, not what to compute: left out of :attr:`StageOptions.key` and ``to_json``."""
+    if default_factory is not MISSING:
+        return field(default_factory=default_factory, metadata={"identity": False})
+    return field(default=default, metadata={"identity": False})
+
+
+@dataclass(frozen=True)
+class StageOptions:
+    """Base of the options dataclasses of every stage (frozen: options are values)."""
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise :class:`OptionError` (via :meth:`fail`) for a value the stage cannot use."""
+
+    def fail(self, option: str, problem: str) -> NoReturn:
+        raise OptionError(option, problem, type(self).__name__)
+
+    def to_json(self) -> dict[str, Any]:
+        """The options that decide the results, as JSON (nested dataclasses become objects)."""
+        out = {}
+        for f in fields(self):
+            if f.metadata.get("identity", True):
+                value = getattr(self, f.name)
+                out[f.name] = asdict(value) if hasattr(value, "__dataclass_fields__") else value
+        return json.loads(json.dumps(out, default=_jsonable))
+
+    @property
+    def key(self) -> str:
+        """A short hash of :meth:`to_json`: two runs with equal keys give equal results."""
+        return hashlib.sha256(json.dumps(self.to_json(), sort_keys=True).encode()).hexdigest()[:16]
+
+    @classmethod
+    def from_json(cls: type[OptionsT], d: Mapping[str, Any], **how_fields: Any) -> OptionsT:
+        """Options from :meth:`to_json` output (unknown keys are ignored; ``how_fields`` fill the rest)."""
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in known}, **how_fields)
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, Path):
+        return str(obj)
+    if isinstance(obj, (set, frozenset, tuple)):
+        return list(obj)
+    raise TypeError(f"option value of type {type(obj).__name__} is not JSON serialisable")
+
+
+@dataclass
+class EpisodeResult:
+    """What a stage did with one episode (or recording, segment set, ...)."""
+
+    episode_id: str
+    status: Status
+    reason: str = ""
+    seconds: float = 0.0
+    value: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class StageReport:
+    """What a run of a stage did: per-episode results, a summary, warnings."""
+
+    stage: ClassVar[str] = ""
+
+    dataset: Path
+    results: list[EpisodeResult] = field(default_factory=list)
+    summary: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    def _with(self, status: Status) -> list[EpisodeResult]:
+        return [r for r in self.results if r.status == status]
+
+    @property
+    def done(self) -> list[EpisodeResult]:
+        return self._with("done")
+
+    @property
+    def skipped(self) -> list[EpisodeResult]:
+        return self._with("skipped")
+
+    @property
+    def failed(self) -> list[EpisodeResult]:
+        return self._with("failed")
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed
+
+    def raise_for_failures(self) -> None:
+        """One :class:`ProcessingError` naming the first failure, when any episode failed."""
+        if self.failed:
+            first = self.failed[0]
+            raise ProcessingError(
+                f"{self.stage or 'stage'}: {len(self.failed)} episode(s) failed, "
+                f"e.g. {first.episode_id}: {first.reason}"
+            )
+
+
+def check_episodes(ds: Any, episodes: Sequence[str] | None) -> list[str]:
+    """``episodes`` (default: every complete one) after checking each exists; the error lists what does."""
+    chosen = list(episodes) if episodes else list(ds.episode_ids)
+    unknown = [e for e in chosen if e not in ds.episode_ids]
+    if unknown:
+        shown = ", ".join(ds.episode_ids[:10]) or "none"
+        raise UsageError(f"dataset {ds.root} has no complete episode {unknown[0]!r}; episodes: {shown}")
+    return chosen
+
+
+@dataclass(frozen=True)
+class EpisodeStage:
+    """A per-episode processor as :func:`run_episode_stage` drives it.
+
+    ``work(root, episode_id, options)`` is a module-level function that processes
+    one episode (writing its tables through :class:`~huron_data.Dataset`) and
+    returns a JSON object; ``is_done(ds, episode_id)`` says whether an episode's
+    outputs are present; ``summarize(results)`` pools the per-episode results;
+    ``applies(ds, episode_id, options)`` returns why an episode is skipped (or
+    None).
+    """
+
+    name: str
+    work: Callable[..., dict[str, Any]]
+    is_done: Callable[[Any, str], bool]
+    summarize: Callable[[dict[str, dict[str, Any]]], dict[str, Any]] = lambda results: {"episodes": len(results)}
+    applies: Callable[[Any, str, Any], str | None] = lambda ds, eid, options: None
+    weight: Callable[[Any, str], float] = lambda ds, eid: 1.0
+    unit: str = "episode"
+
+
+def run_episode_stage(
+    stage: EpisodeStage,
+    dataset: Any,
+    options: StageOptions,
+    report: StageReport,
+    *,
+    episodes: Sequence[str] | None = None,
+    force: bool = False,
+    executor: Executor | None = None,
+    workers: int = 1,
+    progress: bool = True,
+    extra_args: tuple[Any, ...] = (),
+) -> StageReport:
+    """Run ``stage`` over the episodes of ``dataset``; fills and returns ``report``.
+
+    Episodes already done with the same options key are skipped unless ``force``;
+    each result is written to ``derived.<name>`` of the manifest as it arrives, so
+    an interrupted run keeps what finished.
+    """
+    from huron_data.format.meta import DerivedEntry
+    from huron_data.format.reader import Dataset
+
+    ds = dataset if isinstance(dataset, Dataset) else Dataset(dataset)
+    chosen = check_episodes(ds, episodes)
+    prev = ds.manifest.derived.get(stage.name)
+    done_before = prev.episodes if prev is not None and prev.options_key == options.key else {}
+    todo: list[str] = []
+    for eid in chosen:
+        why = stage.applies(ds, eid, options)
+        if why is not None:
+            report.results.append(EpisodeResult(eid, "skipped", why))
+        elif not force and eid in done_before and stage.is_done(ds, eid):
+            report.results.append(
+                EpisodeResult(eid, "skipped", "already processed with these options", value=done_before[eid])
+            )
+        else:
+            todo.append(eid)
+
+    def record(eid: str, value: dict[str, Any] | None) -> None:
+        with ds.manifest_transaction() as m:
+            cur = m.derived.get(stage.name)
+            kept = cur.episodes if cur is not None and cur.options_key == options.key else {}
+            if value is not None:
+                kept[eid] = {**value, "options_key": options.key}
+            m.derived[stage.name] = DerivedEntry(
+                options=options.to_json(), options_key=options.key, episodes=kept, summary=stage.summarize(kept)
+            )
+
+    tasks = [
+        Task(eid, stage.work, (str(ds.root), eid, options, *extra_args), weight=stage.weight(ds, eid)) for eid in todo
+    ]
+    for out in run_tasks(
+        tasks, executor or make_executor("local", workers), desc=stage.name, unit=stage.unit, progress=progress
+    ):
+        if out.error is not None:
+            report.results.append(EpisodeResult(out.key, "failed", str(out.error), out.seconds))
+        else:
+            record(out.key, out.value)
+            report.results.append(EpisodeResult(out.key, "done", seconds=out.seconds, value=out.value))
+    if not todo and prev is not None and prev.options_key == options.key:
+        record("", None)  # refresh the summary of what is there
+    entry = ds.manifest.derived.get(stage.name)
+    report.summary = entry.summary if entry is not None else {}
+    return report
+
+
+__all__ = [
+    "EpisodeResult",
+    "EpisodeStage",
+    "OptionError",
+    "StageOptions",
+    "StageReport",
+    "check_episodes",
+    "how",
+    "run_episode_stage",
+]

@@ -1,0 +1,191 @@
+"""The contract every torch dataset of huron-data keeps: :class:`TaskDataset` (the torchvision ``VisionDataset`` idea).
+
+A task dataset takes ``root``, ``split``, ``layout``, ``transform`` and its task's options;
+it has two sources of samples (indices ``[0, n_a)`` and ``[n_a, n_a + n_b)``) that
+:meth:`TaskDataset.batch_sampler` mixes per batch, and a ``repr`` that shows what it
+holds. A task is one subclass: it names its options class and builds its index
+(:meth:`TaskDataset._build`), gives one sample (:meth:`TaskDataset._sample`) and
+describes itself (:meth:`TaskDataset.extra_repr`).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any, ClassVar
+
+import torch
+import torch.utils.data
+from torch.utils.data import default_collate
+
+from huron_data.errors import DatasetError, UsageError
+from huron_data.format.reader import Dataset
+from huron_data.torchdata.layouts import Layout, get_layout
+from huron_data.torchdata.mixing import MixedBatchSampler
+from huron_data.torchdata.options import SPLITS, TorchOptions, assign_splits, verify_str_arg
+
+Sample = dict[str, torch.Tensor]
+Transform = Callable[[Sample], Sample]
+
+
+def scale_images(x: torch.Tensor, layout: str | Layout) -> torch.Tensor:
+    """uint8 images of ``image_dtype="uint8"`` as the float32 values of ``layout`` (on any device)."""
+    lay = get_layout(layout)
+    return x.to(torch.float32).mul_(lay.pixel_scale).add_(lay.pixel_offset)
+
+
+class TaskDataset(torch.utils.data.Dataset, ABC):
+    """Samples of one task of a converted dataset, as dicts of tensors.
+
+    Args:
+        root: the dataset directory (``huron-data convert -o``) or an open :class:`~huron_data.Dataset`.
+        split: ``"train"``, ``"val"``, ``"test"`` (by episode, seeded) or ``"all"``.
+        layout: ``"default"`` (REP-103, channels-first images in [0, 1]) or ``"sacson"`` (the tensors
+            of the authors' released code), or a :class:`~huron_data.torchdata.layouts.Layout`.
+        transform: called on every sample dict (after the layout), returns the dict to use.
+        **options: the fields of the task's options class (:attr:`options_type`).
+
+    Indices [0, n_a) are the first source, [n_a, n_a + n_b) the second; :attr:`lengths` holds
+    (n_a, n_b) and :attr:`mix_ratio` the second source's share of a batch.
+    """
+
+    task: ClassVar[str]
+    options_type: ClassVar[type[TorchOptions]] = TorchOptions
+
+    lengths: tuple[int, int]
+    mix_ratio: float
+
+    def __init__(
+        self,
+        root: str | Path | Dataset,
+        split: str = "train",
+        layout: str | Layout = "default",
+        transform: Transform | None = None,
+        **options: Any,
+    ) -> None:
+        self.split = verify_str_arg(split, "split", SPLITS)
+        self.layout = get_layout(layout)
+        if transform is not None and not callable(transform):
+            raise UsageError(f"transform must be callable (sample dict -> sample dict), got {type(transform).__name__}")
+        self.transform = transform
+        self.options = self._make_options(options)
+        self.ds = root if isinstance(root, Dataset) else Dataset(root)
+        self.root = self.ds.root
+        opts = self.options
+        all_ids = self.ds.episode_ids
+        if not all_ids:
+            raise DatasetError(
+                f"dataset {self.root} has no complete episode; convert recordings with `huron-data convert`"
+            )
+        verify_str_arg(opts.camera, "camera", self.ds.cameras())
+        labels = assign_splits(len(all_ids), opts.split_fractions, opts.seed)
+        self.episode_splits = {eid: SPLITS[s] for eid, s in zip(all_ids, labels)}
+        self.episode_ids = [
+            e
+            for e in all_ids
+            if (split == "all" or self.episode_splits[e] == split) and opts.camera in self.ds.episode_meta(e).cameras
+        ]
+        if not self.episode_ids:
+            raise UsageError(
+                f"split {split!r} of {self.root} has no episode with camera {opts.camera!r} "
+                f"({len(all_ids)} episodes, split_fractions={opts.split_fractions}, seed={opts.seed}); "
+                "choose other split_fractions or split='all'"
+            )
+        self.notes: list[str] = []
+        self._build()
+        if len(self) == 0:
+            raise DatasetError(f"{self!r}\nholds no samples: {self._why_empty()}")
+
+    # ------------------------------------------------------------------ what a task defines
+    def _option_defaults(self) -> dict[str, Any]:
+        """Values for options given as None (or not at all) that depend on the layout."""
+        return {}
+
+    @abstractmethod
+    def _build(self) -> None:
+        """Read the split's episodes into index arrays; set :attr:`lengths` and :attr:`mix_ratio`."""
+
+    @abstractmethod
+    def _sample(self, i: int) -> Sample:
+        """Sample ``i`` (0 <= i < len) before the transform."""
+
+    @abstractmethod
+    def _why_empty(self) -> str:
+        """Why no sample was found, in terms of the options."""
+
+    @abstractmethod
+    def extra_repr(self) -> str:
+        """Lines of ``repr`` particular to the task: its sources and windows."""
+
+    # ------------------------------------------------------------------ construction
+    def _make_options(self, given: Mapping[str, Any]) -> TorchOptions:
+        names = self.options_type.names()
+        unknown = [k for k in given if k not in names]
+        if unknown:
+            raise UsageError(f"unknown option {unknown[0]!r} for task={self.task!r}; valid options: {', '.join(names)}")
+        opts = dict(given)
+        for key, value in self._option_defaults().items():
+            if opts.get(key) is None:
+                opts[key] = value
+        return self.options_type(**opts)
+
+    # ------------------------------------------------------------------ map-style access
+    def __len__(self) -> int:
+        return int(sum(self.lengths))
+
+    def source_of(self, i: int) -> int:
+        """0 for the first source, 1 for the second."""
+        return int(i >= self.lengths[0])
+
+    def __getitem__(self, i: int) -> Sample:
+        i = int(i)
+        if i < 0:
+            i += len(self)
+        if not 0 <= i < len(self):
+            raise IndexError(f"index {i} out of range for a {type(self).__name__} of {len(self)} samples")
+        sample = self._sample(i)
+        if self.transform is not None:
+            sample = self.transform(sample)
+        return sample
+
+    # ------------------------------------------------------------------ batching
+    def batch_sampler(
+        self,
+        batch_size: int = 80,
+        seed: int | None = None,
+        num_batches: int | None = None,
+        num_replicas: int = 1,
+        rank: int = 0,
+    ) -> MixedBatchSampler:
+        """A :class:`MixedBatchSampler` that puts :attr:`mix_ratio` of every batch in the second source."""
+        return MixedBatchSampler(
+            self.lengths[0],
+            self.lengths[1],
+            batch_size,
+            ratio=self.mix_ratio,
+            seed=self.options.seed if seed is None else seed,
+            num_batches=num_batches,
+            num_replicas=num_replicas,
+            rank=rank,
+        )
+
+    def collate(self, samples: list[Sample]) -> dict[str, torch.Tensor]:
+        """``default_collate`` (a task with uint8 images scales them here)."""
+        return default_collate(samples)
+
+    # ------------------------------------------------------------------ description
+    def __repr__(self) -> str:
+        o = self.options
+        head = f"{type(self).__name__}: TorchDataset {self.task} ({self.layout.name} layout)"
+        lines = [
+            f"Number of samples: {len(self)}",
+            f"Root location: {self.root}",
+            f"Split: {self.split} ({len(self.episode_ids)} episodes, fractions {o.split_fractions}, seed {o.seed})",
+            f"Sampling: {o.rate} samples/s, tolerance {o.tolerance} s, camera {o.camera!r}",
+            *self.extra_repr().splitlines(),
+        ]
+        if self.transform is not None:
+            lines.append(f"Transform: {self.transform!r}")
+        lines += [f"Note: {n}" for n in self.notes]
+        return "\n".join([head] + ["    " + line for line in lines])
