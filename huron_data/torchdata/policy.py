@@ -319,7 +319,7 @@ class PolicyDataset(TaskDataset):
             raise UsageError(
                 f"layout={self.layout.name!r} reads the training-size copies at {w}x{h}, but episode {eid!r} camera "
                 f"{opts.camera!r} stores {'x'.join(map(str, size)) or 'none'} ({len(wrong)} episodes differ); "
-                f"re-convert with --image-size {opts.camera}={w}x{h}"
+                f"re-convert with `huron-data convert --image-size {opts.camera}={w}x{h}`"
             )
         self.policy = PolicyIndex(self.ds, self.episode_ids, opts)
         self.notes.extend(self.policy.notes)
