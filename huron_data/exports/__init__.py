@@ -11,8 +11,7 @@ when asked for; the CLI's ``--format`` choice is built from that table::
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import Any
+from huron_data._lazy import lazy_exports
 
 _LAZY = {
     "ExportFormat": "huron_data.exports.registry",
@@ -25,12 +24,4 @@ _LAZY = {
 
 __all__ = sorted(_LAZY)
 
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'huron_data.exports' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(list(globals()) + list(_LAZY))
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY, globals())

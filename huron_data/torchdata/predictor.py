@@ -153,7 +153,10 @@ class SimPredictorIndex:
         arr = simulation_arrays(table)
         pos, vel, t_s = arr["pos"], arr["vel"], arr["t_s"]
         if len(t_s) < 2:
-            raise DatasetError(f"simulation {sim_root} has a single step; regenerate it with more steps (`huron-data simulate --steps N`)")
+            raise DatasetError(
+                f"simulation {sim_root} has a single step; "
+                "regenerate it with more steps (`huron-data simulate --steps N`)"
+            )
         self.dt = float(t_s[1] - t_s[0])
         period = 1.0 / opts.rate
         stride = int(round(period / self.dt))

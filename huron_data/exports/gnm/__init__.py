@@ -24,8 +24,7 @@ around them, ``export`` is the stage (:func:`run_export_gnm` with
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import Any
+from huron_data._lazy import lazy_exports
 
 _LAZY = {
     "GnmExportOptions": "huron_data.exports.gnm.export",
@@ -51,12 +50,4 @@ _LAZY = {
 
 __all__ = sorted(_LAZY)
 
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'huron_data.exports.gnm' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(list(globals()) + list(_LAZY))
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY, globals())

@@ -15,8 +15,7 @@ runner, stored tables), :mod:`.index` (sampling pairs), :mod:`.pipeline` (the st
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import Any
+from huron_data._lazy import lazy_exports
 
 _LAZY = {
     "ChainIndex": "huron_data.processors.chain.index",
@@ -33,12 +32,4 @@ _LAZY = {
 
 __all__ = sorted(_LAZY)
 
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(import_module(_LAZY[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(list(globals()) + list(_LAZY))
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY, globals())
