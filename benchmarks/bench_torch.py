@@ -1,14 +1,23 @@
 """Samples per second of the huron_data.torchdata datasets through a DataLoader, against GNM-style JPEG files.
 
-    python benchmarks/bench_torch.py --dataset DATASET [--sim SIM_DIR] [--batches 12] [--workers 2]
+    python benchmarks/bench_torch.py --dataset DATASET [--sim SIM_DIR] [--batches 12] [--workers 2] [--repeat 3]
 
-For each task and layout: a DataLoader with ``--workers`` workers and batches of
-``--batch-size`` (80, the paper's) drawn by the dataset's mixing batch sampler; the
-first batch (worker start-up) is not timed. The baseline reads the very same policy
-samples (same context and goal frames) the way GNM-style training code does: every
-frame exported once as its own JPEG file (the full-size recorded image), then
-``PIL.Image.open`` + ``resize`` to 256x128 per image per sample, converted to the same
-tensors. Both run in the same process, interleaved, so machine load affects both alike.
+For each task and layout: ``--workers`` workers and batches of ``--batch-size`` (80, the
+paper's) drawn by the dataset's mixing batch sampler; the first batch (worker start-up) is
+not timed. Policy configurations, all with the default options unless named:
+
+- ``tds.loader(80, num_workers=2)``, the default loader (float32 batches; uint8 images
+  through the workers, scaled once per batch in the main process);
+- ``DataLoader(tds, batch_sampler=...)`` with ``default_collate``: float32 samples made in the
+  workers (the default way before issue 15);
+- ``image_dtype="uint8"`` with ``collate_fn=tds.collate`` (float32 batches made in the workers),
+  and without (uint8 batches, to scale on the device);
+- GNM style: the very same samples (same context and goal frames) read the way GNM-style
+  training code does: every frame exported once as its own JPEG file (the full-size recorded
+  image), then ``PIL.Image.open`` + ``resize`` to 256x128 per image per sample.
+
+All run in the same process, interleaved, ``--repeat`` rounds (medians), so machine load
+affects them alike; the load average is printed with each round.
 """
 
 from __future__ import annotations
@@ -20,6 +29,7 @@ _sys.path.insert(0, str(_Path(__file__).resolve().parent.parent))  # measure thi
 
 import argparse
 import os
+import statistics
 import tempfile
 import time
 from collections.abc import Callable, Iterable
@@ -82,7 +92,11 @@ def rate(
     dataset: TorchMapDataset, batch_sampler: Iterable[list[int]], workers: int, collate_fn: Callable | None = None
 ) -> float:
     kw = {"collate_fn": collate_fn} if collate_fn is not None else {}
-    loader = DataLoader(dataset, batch_sampler=batch_sampler, num_workers=workers, **kw)
+    return rate_of(DataLoader(dataset, batch_sampler=batch_sampler, num_workers=workers, **kw))
+
+
+def rate_of(loader: Iterable[dict[str, torch.Tensor]]) -> float:
+    """Samples per second of ``loader`` after its first batch."""
     it = iter(loader)
     next(it)
     t0, n = time.perf_counter(), 0
@@ -98,39 +112,67 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--batches", type=int, default=12, help="timed batches per configuration (+1 warm-up)")
     ap.add_argument("--batch-size", type=int, default=80)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=3, help="rounds of every configuration (medians reported)")
+    ap.add_argument("--layouts", nargs="+", default=["sacson", "default"], choices=["sacson", "default"])
+    ap.add_argument("--no-gnm", action="store_true", help="leave out the GNM-style baseline")
     args = ap.parse_args(argv)
     print(
         f"cpus: {os.cpu_count()}, load average: {os.getloadavg()[0]:.2f}, torch {torch.__version__}, "
-        f"workers {args.workers}, batch {args.batch_size}, {args.batches} timed batches"
+        f"workers {args.workers}, batch {args.batch_size}, {args.batches} timed batches, {args.repeat} rounds"
     )
-    rows = []
     n = args.batches + 1
+    runs: dict[str, Callable[[], float]] = {}
     if Dataset(args.dataset).has_table("pedestrians", Dataset(args.dataset).episode_ids[0]):
         for layout in ("default", "sacson"):
             p = PredictorDataset(args.dataset, split="all", layout=layout, sim_root=args.sim)
-            rows.append(
-                (f"predictor {layout}", rate(p, p.batch_sampler(args.batch_size, num_batches=n), args.workers), None)
+            runs[f"predictor {layout}"] = lambda p=p: rate(
+                p, p.batch_sampler(args.batch_size, num_batches=n), args.workers
             )
+    baseline: dict[str, str] = {}
+    w = args.workers
     with tempfile.TemporaryDirectory() as tmp:
-        for layout in ("sacson", "default"):
+        folder = Path(tmp) / "frames"
+        for layout in args.layouts:
             tds = PolicyDataset(args.dataset, split="all", layout=layout)
             u8 = PolicyDataset(args.dataset, split="all", layout=layout, image_dtype="uint8")
-            folder = Path(tmp) / "frames"
-            if not folder.exists():
+            if not folder.exists() and not args.no_gnm:
                 print(f"exported {export_frames(tds, folder)} frames as JPEG files to {folder}")
             sampler = list(tds.batch_sampler(args.batch_size, num_batches=n))
-            ours = rate(tds, sampler, args.workers)
-            ours_u8 = rate(u8, sampler, args.workers, collate_fn=u8.collate)
+            runs[f"policy {layout}: tds.loader() (default options)"] = lambda tds=tds: rate_of(
+                tds.loader(args.batch_size, num_batches=n, num_workers=w)
+            )
+            runs[f"policy {layout}: DataLoader(tds), float32 samples (before)"] = lambda tds=tds, s=sampler: rate(
+                tds, s, w
+            )
+            runs[f"policy {layout}: uint8 samples + collate_fn=tds.collate"] = lambda u8=u8, s=sampler: rate(
+                u8, s, w, collate_fn=u8.collate
+            )
             # uint8 batches, scaled on the accelerator (scale_images) as a training loop would
-            ours_u8_raw = rate(u8, sampler, args.workers)
-            gnm = rate(GnmStyleFiles(tds, folder, layout), sampler, args.workers)
-            rows.append((f"policy {layout} (float32 samples)", ours, gnm))
-            rows.append((f"policy {layout} (uint8 samples, float32 batches via collate)", ours_u8, gnm))
-            rows.append((f"policy {layout} (uint8 batches, scaled on the device)", ours_u8_raw, gnm))
-            rows.append((f"policy {layout}: GNM-style JPEG files (PIL open + resize)", gnm, None))
-    print(f"\n{'configuration':64s} {'samples/s':>10s} {'vs GNM-style':>13s}")
-    for name, r, base in rows:
+            runs[f"policy {layout}: uint8 batches (scaled on the device)"] = lambda u8=u8, s=sampler: rate(u8, s, w)
+            if not args.no_gnm:
+                gnm = f"policy {layout}: GNM-style JPEG files (PIL open + resize)"
+                runs[gnm] = lambda tds=tds, s=sampler, layout=layout: rate(GnmStyleFiles(tds, folder, layout), s, w)
+                for name in list(runs):
+                    if name.startswith(f"policy {layout}:") and name != gnm:
+                        baseline[name] = gnm
+        got: dict[str, list[float]] = {name: [] for name in runs}
+        for rnd in range(args.repeat):
+            for name, run in runs.items():
+                load = os.getloadavg()[0]
+                got[name].append(run())
+                print(f"round {rnd + 1}  {name:64s} {got[name][-1]:8.1f} samples/s  (load {load:.2f})", flush=True)
+    med = {name: statistics.median(v) for name, v in got.items()}
+    print(f"\n{'configuration':64s} {'samples/s':>10s} {'vs GNM-style':>13s}   (median of {args.repeat})")
+    for name, r in med.items():
+        base = med.get(baseline.get(name, ""))
         print(f"{name:64s} {r:10.1f} {('x%.1f' % (r / base)) if base else '':>13s}")
+    for layout in args.layouts:
+        new, old = (
+            med.get(f"policy {layout}: {k}")
+            for k in ("tds.loader() (default options)", "DataLoader(tds), float32 samples (before)")
+        )
+        if new and old:
+            print(f"policy {layout}: default loader / DataLoader(tds) before: x{new / old:.2f}")
 
 
 if __name__ == "__main__":

@@ -6,7 +6,8 @@ import time
 
 import click
 
-from cli.common import workers_option
+from cli.common import executor_options, workers_option
+from huron_data.runner import Executor
 
 # options fields whose flag is not the field name (cli.main maps option errors to these)
 OPTION_FLAGS = {"average": "--no-average"}
@@ -61,6 +62,7 @@ OPTION_FLAGS = {"average": "--no-average"}
     "--no-average", is_flag=True, help="Anchor on the best detection instead of the mean of the consistent ones."
 )
 @workers_option
+@executor_options
 @click.option("--no-progress", is_flag=True, help="Do not show a progress bar.")
 def command(
     dataset: str,
@@ -75,6 +77,7 @@ def command(
     no_average: bool,
     workers: int,
     no_progress: bool,
+    executor: Executor | None,
 ) -> None:
     """Chain trajectories of different episodes through AR tags (SACSoN appendix).
 
@@ -96,7 +99,7 @@ def command(
         workers=workers,
     )
     start = time.perf_counter()
-    report = run_chain(dataset, options, progress=not no_progress)
+    report = run_chain(dataset, options, executor=executor, progress=not no_progress)
     for warning in report.warnings:
         click.echo(f"huron-data: {warning}", err=True)
     report.raise_for_failures()

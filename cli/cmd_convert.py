@@ -8,8 +8,9 @@ from collections.abc import Iterable
 
 import click
 
-from cli.common import parse_key_values, with_flags, workers_option
+from cli.common import executor_options, parse_key_values, with_flags, workers_option
 from huron_data.errors import HuronError, UsageError
+from huron_data.runner import Executor
 from huron_data.stage import OptionError
 
 _SIZE = re.compile(r"^(\d+)x(\d+)$")
@@ -62,6 +63,7 @@ def parse_image_sizes(items: Iterable[str] | None) -> dict[str, tuple[int, int]]
     help="Also store training-size copies, e.g. spherical=256x128,fisheye=160x120.",
 )
 @workers_option
+@executor_options
 @click.option("--keep-going", is_flag=True, help="Record a bad recording as a failed episode and go on.")
 @click.option("--recover", is_flag=True, help="Read ROS 1 bags with a broken index by scanning their chunks.")
 @click.option("--no-group-splits", is_flag=True, help="Do not join <name>_<N>.bag files into one recording.")
@@ -90,6 +92,7 @@ def command(
     no_sha256: bool,
     no_fsync: bool,
     quiet: bool,
+    executor: Executor | None,
 ) -> None:
     """Convert raw recordings (ROS 1 .bag, ROS 2 sqlite3/MCAP, MCAP) into a dataset, one episode per recording.
 
@@ -112,7 +115,7 @@ def command(
         workers=workers,
     )
     try:
-        report = run_convert(output, options, progress=not quiet)
+        report = run_convert(output, options, executor=executor, progress=not quiet)
     except OptionError:
         raise
     except HuronError as err:

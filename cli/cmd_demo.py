@@ -41,8 +41,9 @@ def _echo_summary(report: StageReport) -> None:
 
 @click.command("demo")
 @click.option("-o", "--output", default="demo_out", show_default=True, type=click.Path(file_okay=False))
-@click.option("--episodes", default=3, show_default=True, type=click.IntRange(2, 50), help="Synthetic episodes (days).")
-@click.option("--minutes", default=1.5, show_default=True, type=click.FloatRange(0.2, 60), help="Minutes per episode.")
+# 6 one-minute episodes: 4 to train the predictor on, 2 held out for its Table III (val and test splits)
+@click.option("--episodes", default=6, show_default=True, type=click.IntRange(2, 50), help="Synthetic episodes (days).")
+@click.option("--minutes", default=1.0, show_default=True, type=click.FloatRange(0.2, 60), help="Minutes per episode.")
 @click.option("--workers", "-j", default=2, show_default=True, type=click.IntRange(1, 64))
 @click.option("--seed", default=0, show_default=True, type=int)
 def command(output: str, episodes: int, minutes: float, workers: int, seed: int) -> None:

@@ -6,11 +6,18 @@ from typing import Any
 
 import click
 
-from cli.common import workers_option
+from cli.common import executor_options, workers_option
 from huron_data.exports import FORMATS
 
 # stage option fields whose flag is not their name
-OPTION_FLAGS = {"out": "--output", "tolerance_s": "--tolerance"}
+OPTION_FLAGS = {
+    "out": "--output",
+    "tolerance_s": "--tolerance",
+    "start_s": "--start",
+    "end_s": "--end",
+    "trail_s": "--trail",
+    "images": "--small-images",
+}
 
 
 @click.command("export")
@@ -34,9 +41,8 @@ OPTION_FLAGS = {"out": "--output", "tolerance_s": "--tolerance"}
 @click.option(
     "--rate",
     type=click.FloatRange(min=0.0, min_open=True),
-    default=4.0,
-    show_default=True,
-    help="Sampling rate by time, Hz.",
+    default=None,
+    help="Sampling rate by time, Hz [default: the camera's frame rate, at most 4].",
 )
 @click.option(
     "--image-size", default=None, metavar="WxH", help="Image size [default: 160x120 fisheye, 256x128 spherical]."
@@ -50,6 +56,7 @@ OPTION_FLAGS = {"out": "--output", "tolerance_s": "--tolerance"}
 )
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the episode shuffle (numpy Generator).")
 @workers_option
+@executor_options
 @click.option(
     "--min-length",
     type=click.IntRange(min=1),
@@ -72,19 +79,128 @@ OPTION_FLAGS = {"out": "--output", "tolerance_s": "--tolerance"}
 @click.option(
     "--name", default="sacson", show_default=True, help="Dataset key in the training configs and the split folder name."
 )
+@click.option("--cameras", default=None, metavar="CAM[,CAM]", help="lerobot: cameras to export [default: all].")
+@click.option(
+    "--fps", type=click.IntRange(min=1), default=None, help="lerobot: frames per second [default: the data's]."
+)
+@click.option(
+    "--codec", type=click.Choice(["h264", "av1"]), default="h264", show_default=True, help="lerobot: video codec."
+)
+@click.option(
+    "--episodes", default=None, metavar="ID[,ID]", help="lerobot, foxglove: episodes to export [default: all]."
+)
+@click.option(
+    "--chain", type=click.IntRange(min=0), default=None, metavar="ID", help="foxglove: draw this chained pair."
+)
+@click.option(
+    "--start", "start_s", type=click.FloatRange(min=0.0), default=None, metavar="S", help="foxglove: from S s."
+)
+@click.option("--end", "end_s", type=click.FloatRange(min=0.0), default=None, metavar="S", help="foxglove: up to S s.")
+@click.option("--small-images", is_flag=True, help="foxglove: the training-size image copies.")
+@click.option(
+    "--trail",
+    "trail_s",
+    type=click.FloatRange(min=0.0),
+    default=2.0,
+    show_default=True,
+    help="foxglove: seconds of pedestrian trail.",
+)
+@click.option(
+    "--compression",
+    type=click.Choice(["none", "lz4", "zstd"]),
+    default="none",
+    show_default=True,
+    help="foxglove: MCAP chunk compression.",
+)
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 def command(
-    dataset, fmt, output, camera, rate, image_size, split, seed, workers, min_length, stop_speed, tolerance, name, quiet
+    dataset,
+    fmt,
+    output,
+    camera,
+    rate,
+    image_size,
+    split,
+    seed,
+    workers,
+    min_length,
+    stop_speed,
+    tolerance,
+    name,
+    quiet,
+    executor,
+    cameras=None,
+    fps=None,
+    codec="h264",
+    episodes=None,
+    chain=None,
+    start_s=None,
+    end_s=None,
+    small_images=False,
+    trail_s=2.0,
+    compression="none",
 ):
     """Export a dataset to another training layout.
 
     gnm: the visualnav-transformer layout (GNM, ViNT, NoMaD): one folder of
     0.jpg ... and traj_data.pkl per forward-moving segment, train/test
     traj_names.txt split by episode, and the data_config.yaml entry.
+
+    lerobot: a LeRobot v3.0 dataset (meta/, data/, videos/) that LeRobotDataset reads.
+
+    foxglove: one MCAP per episode with Foxglove's well-known schemas, and a layout.json for the Foxglove app.
     """
     from huron_data.exports import get_exporter
 
     run, options_class = get_exporter(fmt)
+    if fmt == "foxglove":
+        options = options_class(
+            out=output,
+            episodes=tuple(episodes.split(",")) if episodes else (),
+            chain=chain,
+            start_s=start_s,
+            end_s=end_s,
+            images="small" if small_images else "full",
+            trail_s=trail_s,
+            compression=compression,
+            workers=workers,
+        )
+        report = run(dataset, options, executor=executor, progress=not quiet)
+        for w in report.warnings:
+            click.echo(f"warning: {w}", err=True)
+        for r in report.failed:
+            click.echo(f"failed   {r.episode_id}: {r.reason}", err=True)
+        click.echo(
+            f"{report.out}: {len(report.files)} MCAP files ({len(report.done)} written, {len(report.skipped)} "
+            f"unchanged), {report.bytes / 1e6:.1f} MB in {report.seconds:.1f} s; open them in Foxglove with "
+            f"{report.out}/layout.json"
+        )
+        report.raise_for_failures()
+        return
+    if fmt == "lerobot":
+        lerobot = {
+            "out": output,
+            "cameras": cameras,
+            "fps": fps,
+            "codec": codec,
+            "episodes": episodes,
+            "workers": workers,
+        }
+        report = run(
+            dataset,
+            options_class(**{k: v for k, v in lerobot.items() if v is not None}),
+            executor=executor,
+            progress=not quiet,
+        )
+        for eid, reason in ((r.episode_id, r.reason) for r in report.skipped):
+            click.echo(f"skipped  {eid}: {reason}", err=True)
+        for w in report.warnings:
+            click.echo(f"warning: {w}", err=True)
+        click.echo(
+            f"{report.out}: LeRobot v3.0, {len(report.done)} episodes, {report.frames} frames at {report.fps} fps "
+            f"({', '.join(report.cameras)}), {report.seconds:.1f} s"
+        )
+        return
     fields: dict[str, Any] = {
         "out": output,
         "camera": camera,
@@ -99,7 +215,7 @@ def command(
         "name": name,
     }
     options = options_class(**{k: v for k, v in fields.items() if v is not None})
-    echo_report(run(dataset, options, progress=not quiet))
+    echo_report(run(dataset, options, executor=executor, progress=not quiet))
 
 
 def echo_report(report: Any) -> None:

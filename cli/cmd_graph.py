@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import click
 
-from cli.common import workers_option
+from cli.common import executor_options, workers_option
+from huron_data.runner import Executor
 
 # options fields whose flag is not the field name (cli.main maps option errors to these)
 OPTION_FLAGS = {"export_dir": "--export-images", "episodes": "--episode"}
@@ -29,6 +30,7 @@ OPTION_FLAGS = {"export_dir": "--export-images", "episodes": "--episode"}
     help="Also write DIR/<episode>/<node>.jpg and DIR/<episode>/graph.json for deployment tools.",
 )
 @workers_option
+@executor_options
 @click.option("--force", is_flag=True, help="Rebuild episodes already built with the same options.")
 @click.option("--no-progress", is_flag=True, help="Do not show a progress bar.")
 def command(
@@ -40,6 +42,7 @@ def command(
     workers: int,
     force: bool,
     no_progress: bool,
+    executor: Executor | None,
 ) -> None:
     """Build the topological graph of each episode and store graph_nodes, graph_edges and graph_tags."""
     from huron_data.processors.graph import GraphOptions, run_graph
@@ -47,7 +50,7 @@ def command(
     options = GraphOptions(
         fps=fps, camera=camera, episodes=tuple(episodes), export_dir=export_dir, force=force, workers=workers
     )
-    report = run_graph(dataset, options, progress=not no_progress)
+    report = run_graph(dataset, options, executor=executor, progress=not no_progress)
     for warning in report.warnings:
         click.echo(f"huron-data: {warning}", err=True)
     report.raise_for_failures()

@@ -38,6 +38,9 @@ def command(dataset: str, as_json: bool) -> None:
             "Table IV  "
             + "  ".join(f"{k} {v:.3f}" if isinstance(v, (int, float)) else f"{k} n/a" for k, v in m.items())
         )
+    tracks_from = (s["derived"].get("pedestrians") or {}).get("tracks_from") or {}
+    if tracks_from:  # which detector produced the pedestrian tracks, and for how many episodes
+        click.echo("tracks    " + "; ".join(f"{what} ({n} episode{'s' * (n != 1)})" for what, n in tracks_from.items()))
     for name, summ in s["derived"].items():
         if name != "pedestrians" and isinstance(summ, dict):
             scalars = {k: v for k, v in summ.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import click
 
-from cli.common import workers_option
+from cli.common import executor_options, workers_option
+from huron_data.runner import Executor
 
 # options fields whose flag is not the field name (cli.main maps option errors to these)
 OPTION_FLAGS = {
@@ -19,7 +20,7 @@ OPTION_FLAGS = {
 @click.argument("dataset", type=click.Path())
 @click.option(
     "--detector",
-    type=click.Choice(["fused", "lidar", "ssdlite", "hog", "yolo", "onnx"]),
+    type=click.Choice(["fused", "lidar", "ssdlite", "hog", "yolo", "onnx", "ssdlite-or-hog"]),
     default="fused",
     show_default=True,
     help="fused = camera boxes + LiDAR legs; lidar = LiDAR only; others = that camera detector only.",
@@ -33,10 +34,11 @@ OPTION_FLAGS = {
 )
 @click.option(
     "--camera-detector",
-    type=click.Choice(["ssdlite", "hog", "yolo", "onnx"]),
+    type=click.Choice(["ssdlite", "hog", "yolo", "onnx", "ssdlite-or-hog"]),
     default="ssdlite",
     show_default=True,
-    help="Image detector of --detector fused (ssdlite falls back to hog when not installed).",
+    help="Image detector of --detector fused (ssdlite stops when its weights are not installed; "
+    "ssdlite-or-hog uses hog then).",
 )
 @click.option("--weights", type=click.Path(), default=None, help="ultralytics weights (.pt) for the yolo detector.")
 @click.option(
@@ -61,6 +63,7 @@ OPTION_FLAGS = {
 )
 @click.option("--episode", "episodes", multiple=True, help="Only these episodes (repeatable).")
 @workers_option
+@executor_options
 @click.option("--force", is_flag=True, help="Redo episodes already processed with the same options.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
 def command(
@@ -77,6 +80,7 @@ def command(
     workers: int,
     force: bool,
     no_progress: bool,
+    executor: Executor | None,
 ) -> None:
     """Pedestrian tracks (the paper's Table IV metrics and interaction count) for every episode."""
     from huron_data.processors.pedestrians import PedestriansOptions, run_pedestrians
@@ -94,7 +98,7 @@ def command(
         force=force,
         workers=workers,
     )
-    report = run_pedestrians(dataset, options, progress=not no_progress)
+    report = run_pedestrians(dataset, options, executor=executor, progress=not no_progress)
     for warning in report.warnings:
         click.echo(f"huron-data: {warning}", err=True)
     already = [r for r in report.skipped if r.value]

@@ -14,8 +14,10 @@ from huron_data.errors import UsageError
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="PNG file to write.")
 def command(dataset: str, episode: str | None, chain_id: int | None, output: str) -> None:
     """Draw an episode or a chained pair as a PNG."""
+    from huron_data.format.paths import check_output_file
     from huron_data.format.reader import Dataset
 
+    check_output_file(output, "plot output")
     if episode is not None and chain_id is None:
         from huron_data.processors.pedestrians import plot_episode
 

@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from cli.common import workers_option
+from cli.common import executor_options, workers_option
 from huron_data.sim.synth_bag import FORMATS
 
 if TYPE_CHECKING:
@@ -49,8 +49,9 @@ OPTION_FLAGS = {"fmt": "--format"}
     help="ros1: OUT/episode_XXX.bag; ros2-mcap: OUT/episode_XXX/ (rosbag2, mcap storage).",
 )
 @workers_option
+@executor_options
 @click.option("--no-progress", is_flag=True, help="Hide the progress bar.")
-def command(out_dir, episodes, minutes, seed, fmt, workers, no_progress):
+def command(out_dir, episodes, minutes, seed, fmt, workers, no_progress, executor):
     """Synthesize EPISODES recordings of a HuRoN-like world (cameras, LiDAR, odometry, bumper, AR tags).
 
     Ground truth (robot and pedestrian poses, tag poses, T_world_odom) lies beside each
@@ -59,7 +60,7 @@ def command(out_dir, episodes, minutes, seed, fmt, workers, no_progress):
     from huron_data.sim.synth import SynthOptions, run_synth
 
     options = SynthOptions(episodes=episodes, minutes=minutes, seed=seed, fmt=fmt, workers=workers)
-    echo_report(run_synth(out_dir, options, progress=not no_progress))
+    echo_report(run_synth(out_dir, options, executor=executor, progress=not no_progress))
 
 
 def echo_report(report: SynthReport) -> None:

@@ -6,6 +6,7 @@ so ``huron-data --help`` stays fast and converting never imports torch.
 
 from __future__ import annotations
 
+import errno
 import importlib
 import importlib.util
 import sys
@@ -90,6 +91,13 @@ def main(argv=None):
     except HuronError as err:
         click.echo(f"huron-data: error: {err}", err=True)
         sys.exit(err.exit_code)
+    except OSError as err:
+        if err.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        # the write sites say which path and how much space; this is the net under any they miss
+        where = f" writing {err.filename}" if err.filename else ""
+        click.echo(f"huron-data: error: no space left on the device{where}; free space and re-run", err=True)
+        sys.exit(1)
     except KeyboardInterrupt:
         click.echo("huron-data: interrupted", err=True)
         sys.exit(130)

@@ -4,10 +4,12 @@
 
 Every batch is half real (the dataset's pedestrians tables) and half simulated (the
 social force scenarios). The model predicts the pedestrian's 8 future positions in the
-current robot frame from its past, the robot's past and the robot's future; its last
-layer is a tanh scaled to 1.5 m/s, integrated over the 1/3 s steps. Held-out metrics
-(Table III: MSE and cosine similarity, on real samples of the val split) are compared
-with a constant-velocity baseline. ``--out`` saves the weights for train_policy.py.
+current robot frame from its past, the robot's past and the robot's future: each 1/3 s
+step is the pedestrian's last step (constant velocity) plus a learned correction, a tanh
+scaled to 1.5 m/s whose last layer starts at zero, so the untrained model is the
+constant-velocity baseline and training can only start from there. Held-out metrics
+(Table III: MSE and cosine similarity, on the real samples of the episodes of the val and
+test splits) are compared with that baseline. ``--out`` saves the weights for train_policy.py.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import time
 
 import torch
 from torch import nn
-from torch.utils.data import DataLoader
+from torch.utils.data import ConcatDataset, DataLoader
 
 from huron_data import TorchDataset
 from huron_data.torchdata import predictor_metrics
@@ -28,7 +30,8 @@ DT = 1.0 / 3.0
 
 
 class PedestrianPredictor(nn.Module):
-    """FC1 encodes (pedestrian past, robot past); FC2 adds the robot future and outputs per-step displacements."""
+    """FC1 encodes (pedestrian past, robot past); FC2 adds the robot future and outputs per-step corrections
+    to the constant-velocity steps (its last layer zero at first: the untrained model predicts constant velocity)."""
 
     def __init__(self, n_past: int = 8, n_future: int = 8, width: int = 64) -> None:
         super().__init__()
@@ -38,9 +41,10 @@ class PedestrianPredictor(nn.Module):
             return [nn.Linear(i, o), nn.BatchNorm1d(o), nn.ReLU()]
 
         self.fc1 = nn.Sequential(*block(4 * n_past, width), *block(width, width), *block(width, 32))
-        self.fc2 = nn.Sequential(
-            *block(32 + 2 * n_future, width), *block(width, 32), nn.Linear(32, 2 * n_future), nn.Tanh()
-        )
+        last = nn.Linear(32, 2 * n_future)
+        nn.init.zeros_(last.weight)
+        nn.init.zeros_(last.bias)
+        self.fc2 = nn.Sequential(*block(32 + 2 * n_future, width), *block(width, 32), last, nn.Tanh())
 
     def forward(self, ped_past: torch.Tensor, robot_past: torch.Tensor, robot_future: torch.Tensor) -> torch.Tensor:
         """Positions [B, 8, 2] in metres from inputs in metres (robot frame)."""
@@ -49,8 +53,9 @@ class PedestrianPredictor(nn.Module):
         r = (robot_past.clamp(-NORM, NORM) / NORM).reshape(b, -1)
         f = (robot_future.clamp(-NORM, NORM) / NORM).reshape(b, -1)
         z = self.fc1(torch.cat([p, r], dim=1))
-        step = self.fc2(torch.cat([z, f], dim=1)).reshape(b, self.n_future, 2) * (SPEED_LIMIT * DT)
-        return ped_past[:, -1:, :] + torch.cumsum(step, dim=1)
+        correction = self.fc2(torch.cat([z, f], dim=1)).reshape(b, self.n_future, 2) * (SPEED_LIMIT * DT)
+        last_step = (ped_past[:, -1] - ped_past[:, -2])[:, None, :]
+        return ped_past[:, -1:, :] + torch.cumsum(last_step + correction, dim=1)
 
 
 def constant_velocity(ped_past: torch.Tensor, n_future: int = 8) -> torch.Tensor:
@@ -82,15 +87,21 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--lr", type=float, default=3e-3)
     ap.add_argument("--workers", type=int, default=0)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--eval-split", default="val", choices=["val", "test"])
+    ap.add_argument(
+        "--eval-split", default="val+test", choices=["val", "test", "val+test"], help="held-out episodes to score"
+    )
     ap.add_argument("--out", help="save the trained weights here (state_dict)")
     args = ap.parse_args(argv)
     torch.manual_seed(args.seed)
 
     t0 = time.time()
     train = TorchDataset(args.dataset, task="predictor", split="train", sim_root=args.sim, seed=args.seed)
-    held = TorchDataset(args.dataset, task="predictor", split=args.eval_split, seed=args.seed)
-    print(train, "\n", held, sep="")
+    held_parts = [
+        TorchDataset(args.dataset, task="predictor", split=split, seed=args.seed)
+        for split in args.eval_split.split("+")
+    ]
+    held = ConcatDataset(held_parts)
+    print(train, *held_parts, sep="\n")
     sampler = train.batch_sampler(args.batch_size, num_batches=args.steps)
     loader = DataLoader(train, batch_sampler=sampler, num_workers=args.workers)
     eval_loader = DataLoader(held, batch_size=256, shuffle=False)

@@ -44,3 +44,15 @@ class ConvertError(HuronError):
 
 class ProcessingError(HuronError):
     """A processor (pedestrians, chain, graph, export) could not run on the given data."""
+
+
+class DatasetBusyError(DatasetError):
+    """Another process holds the writer lock of a dataset (or export directory); the message names it."""
+
+
+class DiskFullError(HuronError):
+    """A write ran out of space; the message names the path and about how much more space it needs."""
+
+
+class ExecutorError(HuronError):
+    """Tasks cannot run where the executor sends them (a cluster node that cannot see the data, no cluster)."""

@@ -11,8 +11,13 @@ whether to go on (closing the iterator cancels what has not started).
 Executors are a table (:data:`EXECUTORS`); stages never know which one runs
 them. ``local`` runs tasks in this process when ``workers`` is 1 and otherwise on
 a pool of ``spawn``-started processes (a forked child of a process that already
-used OpenCV's thread pool can deadlock). A cluster backend is one more class
-with :meth:`Executor.submit_all` and one line in the table.
+used OpenCV's thread pool can deadlock); ``ray`` runs them on a Ray cluster
+(:mod:`huron_data.ray_executor`, imported only when chosen). A backend is one
+class with :meth:`Executor.submit_all` and one line in the table.
+
+A stage names the paths its tasks read and the directories they write
+(``run_tasks(..., reads=, writes=)``); before the first task the executor's
+:meth:`Executor.prepare` may check that every place tasks run sees them.
 
 ::
 
@@ -27,9 +32,11 @@ import multiprocessing
 import queue as queue_mod
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Generator, Iterable, Iterator, Mapping
+from collections.abc import Callable, Generator, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
+from importlib import import_module
+from pathlib import Path
 from typing import Any
 
 from huron_data.errors import HuronError, UsageError
@@ -102,6 +109,11 @@ class Executor(ABC):
         """How many tasks run at once."""
         return 1
 
+    @abstractmethod
+    def prepare(self, reads: Sequence[Path], writes: Sequence[Path]) -> None:
+        """Before any task runs: check that where tasks run, ``reads`` (inputs: files or directories) can be read
+        and files can be made in the directories ``writes``; raise one clear error otherwise."""
+
 
 class LocalExecutor(Executor):
     """This machine: in-process with ``workers=1``, else a pool of ``workers`` spawned processes."""
@@ -117,6 +129,9 @@ class LocalExecutor(Executor):
     @property
     def parallelism(self) -> int:
         return self.workers
+
+    def prepare(self, reads: Sequence[Path], writes: Sequence[Path]) -> None:
+        """Nothing to check: tasks run on this machine, where the stage has already looked at its paths."""
 
     def submit_all(self, tasks: list[Task], on_progress: Callable[[str, float], None]) -> Iterator[Outcome]:
         if self.workers == 1 or len(tasks) <= 1:
@@ -189,16 +204,32 @@ def _drain(q: Any, on_progress: Callable[[str, float], None]) -> None:
         on_progress(key, inc)
 
 
-EXECUTORS: dict[str, type[Executor]] = {"local": LocalExecutor}
+EXECUTORS: dict[str, str] = {
+    "local": "huron_data.runner:LocalExecutor",
+    "ray": "huron_data.ray_executor:RayExecutor",
+}
+"""Executor name -> ``module:class``, imported when chosen (so ``local`` never imports Ray)."""
 
 
-def make_executor(name: str | Executor = "local", workers: int = 1) -> Executor:
-    """The executor called ``name`` (``local``), or ``name`` itself when it already is one."""
-    if isinstance(name, Executor):
-        return name
+def executor_class(name: str) -> type[Executor]:
+    """The executor class called ``name`` in :data:`EXECUTORS`."""
     if name not in EXECUTORS:
         raise UsageError(f"unknown executor {name!r}; executors: {', '.join(sorted(EXECUTORS))}")
-    return EXECUTORS[name](workers=workers)
+    module, _, cls = EXECUTORS[name].partition(":")
+    found: type[Executor] = getattr(import_module(module), cls)
+    return found
+
+
+def make_executor(name: str | Executor = "local", workers: int | None = None, **settings: Any) -> Executor:
+    """The executor called ``name`` (``local``, ``ray``), or ``name`` itself when it already is one.
+
+    ``workers`` is how many tasks run at once (local: the pool size, default 1; ray: a cap, default none, the
+    cluster's resources decide); ``settings`` are the backend's own (see :class:`~huron_data.ray_executor.RayExecutor`).
+    """
+    if isinstance(name, Executor):
+        return name
+    cls = executor_class(name)
+    return cls(workers=workers, **settings) if workers is not None else cls(**settings)
 
 
 def run_tasks(
@@ -209,8 +240,14 @@ def run_tasks(
     unit: str = "task",
     progress: bool = True,
     unit_scale: bool = False,
+    reads: Iterable[str | Path] = (),
+    writes: Iterable[str | Path] = (),
 ) -> Generator[Outcome, None, None]:
-    """Run ``tasks`` on ``executor`` (default: in this process) with a progress bar; yield outcomes as they finish."""
+    """Run ``tasks`` on ``executor`` (default: in this process) with a progress bar; yield outcomes as they finish.
+
+    ``reads`` are the inputs the tasks read (files or directories) and ``writes`` the directories they write in:
+    the executor checks them where the tasks will run before the first one starts (:meth:`Executor.prepare`).
+    """
     from tqdm import tqdm
 
     tasks = list(tasks)
@@ -218,6 +255,8 @@ def run_tasks(
     by_key = {t.key: t for t in tasks}
     if len(by_key) != len(tasks):
         raise UsageError("task keys must be unique within one run")
+    if tasks:
+        executor.prepare([Path(p) for p in reads], [Path(p) for p in writes])
     reported: dict[str, float] = {}
     total: float = float(sum(t.weight for t in tasks))
     if total.is_integer():
@@ -261,6 +300,7 @@ __all__ = [
     "ProgressFn",
     "Task",
     "call_task",
+    "executor_class",
     "make_executor",
     "run_tasks",
 ]

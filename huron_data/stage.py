@@ -21,11 +21,12 @@ from __future__ import annotations
 import hashlib
 import json
 from collections.abc import Callable, Mapping, Sequence
+from contextlib import closing
 from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, ClassVar, Literal, NoReturn, TypeVar
 
-from huron_data.errors import ProcessingError, UsageError
+from huron_data.errors import DiskFullError, ProcessingError, UsageError
 from huron_data.runner import Executor, Task, make_executor, run_tasks
 
 Status = Literal["done", "skipped", "failed"]
@@ -164,7 +165,9 @@ class EpisodeStage:
     returns a JSON object; ``is_done(ds, episode_id)`` says whether an episode's
     outputs are present; ``summarize(results)`` pools the per-episode results;
     ``applies(ds, episode_id, options)`` returns why an episode is skipped (or
-    None).
+    None); ``reads(options)`` and ``writes(options)`` name the files the work reads
+    and the directories it writes in besides the dataset (model weights, an export
+    directory), for the executor to check where the work will run.
     """
 
     name: str
@@ -174,6 +177,8 @@ class EpisodeStage:
     applies: Callable[[Any, str, Any], str | None] = lambda ds, eid, options: None
     weight: Callable[[Any, str], float] = lambda ds, eid: 1.0
     unit: str = "episode"
+    reads: Callable[[Any], Sequence[str | Path]] = lambda options: ()
+    writes: Callable[[Any], Sequence[str | Path]] = lambda options: ()
 
 
 def run_episode_stage(
@@ -191,14 +196,40 @@ def run_episode_stage(
 ) -> StageReport:
     """Run ``stage`` over the episodes of ``dataset``; fills and returns ``report``.
 
-    Episodes already done with the same options key are skipped unless ``force``;
-    each result is written to ``derived.<name>`` of the manifest as it arrives, so
-    an interrupted run keeps what finished.
+    The run holds the dataset's writer lock (a second writer is refused at once). Episodes
+    already done with the same options key are skipped unless ``force``; the episodes to be
+    redone stop being listed under ``derived.<name>`` before their tables change, and each
+    result is written there as it arrives, so an interrupted run keeps what finished and a
+    rerun redoes what did not. A full disk stops the run with one :class:`DiskFullError`.
     """
-    from huron_data.format.meta import DerivedEntry
+    from huron_data.format.manifest import writer_lock
+    from huron_data.format.meta import Manifest
     from huron_data.format.reader import Dataset
 
     ds = dataset if isinstance(dataset, Dataset) else Dataset(dataset)
+    with writer_lock(ds.root, stage.name) as writer:
+        ds.manifest = Manifest.load(ds.root)  # as the lock found it (and healed it)
+        return _run_episode_stage(
+            stage, ds, options, report, episodes, force, executor, workers, progress, extra_args, writer.token
+        )
+
+
+def _run_episode_stage(
+    stage: EpisodeStage,
+    ds: Any,
+    options: StageOptions,
+    report: StageReport,
+    episodes: Sequence[str] | None,
+    force: bool,
+    executor: Executor | None,
+    workers: int,
+    progress: bool,
+    extra_args: tuple[Any, ...],
+    token: str,
+) -> StageReport:
+    from huron_data.format.layout import MANIFEST
+    from huron_data.format.meta import DerivedEntry
+
     chosen = check_episodes(ds, episodes)
     prev = ds.manifest.derived.get(stage.name)
     done_before = prev.episodes if prev is not None and prev.options_key == options.key else {}
@@ -214,6 +245,13 @@ def run_episode_stage(
         else:
             todo.append(eid)
 
+    if prev is not None and any(eid in prev.episodes for eid in todo):
+        with ds.manifest_transaction() as m:
+            cur = m.derived[stage.name]
+            for eid in todo:
+                cur.episodes.pop(eid, None)
+            cur.summary = stage.summarize(dict(sorted(cur.episodes.items())))  # the same whatever finished first
+
     def record(eid: str, value: dict[str, Any] | None) -> None:
         with ds.manifest_transaction() as m:
             cur = m.derived.get(stage.name)
@@ -221,25 +259,55 @@ def run_episode_stage(
             if value is not None:
                 kept[eid] = {**value, "options_key": options.key}
             m.derived[stage.name] = DerivedEntry(
-                options=options.to_json(), options_key=options.key, episodes=kept, summary=stage.summarize(kept)
+                options=options.to_json(),
+                options_key=options.key,
+                episodes=kept,
+                summary=stage.summarize(dict(sorted(kept.items()))),
             )
 
     tasks = [
-        Task(eid, stage.work, (str(ds.root), eid, options, *extra_args), weight=stage.weight(ds, eid)) for eid in todo
+        Task(
+            eid,
+            guarded_work,
+            (token, stage.work, str(ds.root), eid, options, *extra_args),
+            weight=stage.weight(ds, eid),
+        )
+        for eid in todo
     ]
-    for out in run_tasks(
-        tasks, executor or make_executor("local", workers), desc=stage.name, unit=stage.unit, progress=progress
-    ):
-        if out.error is not None:
-            report.results.append(EpisodeResult(out.key, "failed", str(out.error), out.seconds))
-        else:
-            record(out.key, out.value)
-            report.results.append(EpisodeResult(out.key, "done", seconds=out.seconds, value=out.value))
+    runs = run_tasks(
+        tasks,
+        executor or make_executor("local", workers),
+        desc=stage.name,
+        unit=stage.unit,
+        progress=progress,
+        reads=[ds.root / MANIFEST, *stage.reads(options)],
+        writes=[ds.root, *stage.writes(options)],
+    )
+    with closing(runs):
+        for out in runs:
+            if isinstance(out.error, DiskFullError):
+                raise out.error
+            if out.error is not None:
+                report.results.append(EpisodeResult(out.key, "failed", str(out.error), out.seconds))
+            else:
+                record(out.key, out.value)
+                report.results.append(EpisodeResult(out.key, "done", seconds=out.seconds, value=out.value))
     if not todo and prev is not None and prev.options_key == options.key:
         record("", None)  # refresh the summary of what is there
     entry = ds.manifest.derived.get(stage.name)
     report.summary = entry.summary if entry is not None else {}
     return report
+
+
+def guarded_work(token: str, work: Callable[..., dict[str, Any]], root: str, *args: Any) -> dict[str, Any]:
+    """``work(root, *args)`` on behalf of the writer holding the lock with ``token``: refused, and every commit
+    of the work refused, once that writer is gone (a worker a killed writer left running)."""
+    from huron_data.format.io import commit_guard
+    from huron_data.format.manifest import check_writer
+
+    check_writer(root, token)
+    with commit_guard(lambda: check_writer(root, token)):
+        return work(root, *args)
 
 
 __all__ = [
@@ -249,6 +317,7 @@ __all__ = [
     "StageOptions",
     "StageReport",
     "check_episodes",
+    "guarded_work",
     "how",
     "run_episode_stage",
 ]

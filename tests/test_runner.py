@@ -47,14 +47,20 @@ def test_the_pool_streams_outcomes_in_completion_order():
     assert keys.index("t1") < keys.index("t0") and keys.index("t2") < keys.index("t0")
 
 
-def test_closing_the_iterator_cancels_what_has_not_started():
-    tasks = [Task(f"t{i}", square_after, (i, 0.3)) for i in range(8)]
-    started = time.perf_counter()
+def mark_after(path: str, delay: float) -> str:
+    time.sleep(delay)
+    open(path, "w").close()
+    return path
+
+
+def test_closing_the_iterator_cancels_what_has_not_started(tmp_path):
+    tasks = [Task(f"t{i}", mark_after, (str(tmp_path / f"done_{i}"), 0.3)) for i in range(12)]
     it = run_tasks(tasks, LocalExecutor(2), progress=False)
     first = next(it)
-    it.close()
-    assert isinstance(first, Outcome)
-    assert time.perf_counter() - started < 0.3 * 8 / 2  # the other tasks did not all run
+    it.close()  # returns once the pool has shut down: what was in flight finished, the rest never started
+    assert isinstance(first, Outcome) and first.ok
+    ran = len(list(tmp_path.glob("done_*")))
+    assert 1 <= ran <= 4  # the first, plus at most the 2 x workers that were in flight
 
 
 def test_progress_reaches_the_total_once(capsys):

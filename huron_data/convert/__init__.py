@@ -10,8 +10,8 @@
 Modules: :mod:`.options` (what to do), :mod:`.inputs` (recordings from paths),
 :mod:`.run` (the stage: skip, run, record), :mod:`.task` (one recording -> one
 episode directory), :mod:`.episode` (messages dispatched to the role writers),
-:mod:`.roles` (one writer per role, registered by name), :mod:`.frames` and
-:mod:`.episodes_table` (the derived tables), :mod:`.images` (image bytes).
+:mod:`.roles` (one writer per role, registered by name), :mod:`.frames` (the
+derived frames table), :mod:`.images` (image bytes).
 """
 
 from __future__ import annotations

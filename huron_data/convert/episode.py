@@ -89,7 +89,7 @@ def write_episode(
     aligned = read_aligned_tables(staging, parts.counts.tables)
     frames = build_frames(list(parts.frames.values()), aligned, options.pose_tolerance_ns, options.scan_tolerance_ns)
     check_table(frames, "frames", where=episode_id)
-    write_parquet_atomic(staging / "frames.parquet", frames, compression="zstd")
+    write_parquet_atomic(staging / "frames.parquet", frames, compression="zstd", write_page_checksum=True)
 
     warnings = list(rec.warnings)
     for topic, st in states.items():
@@ -112,8 +112,9 @@ def write_episode(
         tables=sorted(["frames", *parts.tables]),
         extrinsics=Extrinsics(source, BASE_FRAME, transforms.edges),
         options=options.episode_options(),
-        labels=dict(labels),
+        labels={**rec.labels, **labels},
         warnings=warnings,
+        times_derived_hz=rec.times_derived_hz,
     )
     return meta, parts.checksums
 

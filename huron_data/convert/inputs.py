@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import glob
 import re
+import stat
 from collections.abc import Iterable
 from pathlib import Path
 
 import yaml
 
 from huron_data.errors import HuronError, UsageError
+from huron_data.readers.episodic import episode_addresses, episode_mtime_ns, episode_name, episode_size, parse_address
 
 RECORDING_SUFFIXES = {".bag", ".mcap", ".db3"}
 SPLIT_GAP_NS = 2_000_000_000  # split bags that follow each other within this gap are one recording
@@ -25,7 +27,8 @@ def _is_ros2_dir(path: Path) -> bool:
 def find_recordings(inputs: Iterable[str | Path], group_splits: bool = True) -> list[list[Path]]:
     """Expand files, directories and globs into recordings (each a list of files).
 
-    A ROS 2 bag directory is one recording. Other directories are searched
+    A ROS 2 bag directory is one recording; an RLDS or LeRobot dataset directory is one recording
+    per episode (addressed ``DIR#SELECTOR``, see :mod:`huron_data.readers.episodic`). Other directories are searched
     recursively. ROS 1 bags named ``<prefix>_<N>.bag`` that follow each other in
     time (rosbag record --split) are grouped into one recording.
     """
@@ -36,8 +39,16 @@ def find_recordings(inputs: Iterable[str | Path], group_splits: bool = True) -> 
             raise UsageError(f"input {item!r} matches no file")
         for m in matches:
             p = Path(m)
+            episodes = [p] if parse_address(p) else episode_addresses(p)
+            if episodes is not None:  # an RLDS / LeRobot dataset: one recording per episode
+                paths.extend(episodes)
+                continue
             if not p.exists():
                 raise UsageError(f"input {p} does not exist")
+            if not (p.is_file() or p.is_dir()):
+                raise UsageError(
+                    f"input {p} is {_kind_of(p)}, not a recording file or directory; give files or directories"
+                )
             if p.is_dir() and not _is_ros2_dir(p):
                 found = sorted(
                     q
@@ -46,7 +57,10 @@ def find_recordings(inputs: Iterable[str | Path], group_splits: bool = True) -> 
                     or _is_ros2_dir(q)
                 )
                 if not found:
-                    raise UsageError(f"directory {p} holds no recording (.bag, .mcap, .db3 or a ROS 2 bag directory)")
+                    raise UsageError(
+                        f"directory {p} holds no recording (.bag, .mcap, .db3 or a ROS 2 bag directory) and is not an "
+                        "episode dataset (RLDS: dataset_info.json + features.json; LeRobot: meta/info.json)"
+                    )
                 paths.extend(found)
             else:
                 paths.append(p)
@@ -106,9 +120,21 @@ def _contiguous_runs(members: list[Path]) -> list[list[Path]]:
     return runs
 
 
+def _kind_of(path: Path) -> str:
+    """What a path that is neither a regular file nor a directory is (opening a FIFO would wait forever)."""
+    mode = path.stat().st_mode
+    for test, name in ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a character device")):
+        if test(mode):
+            return name
+    return "a block device" if stat.S_ISBLK(mode) else "not a regular file"
+
+
 def recording_name(files: list[Path]) -> str:
     """The name an episode id is made from: the split prefix, the directory name or the file stem."""
     first = files[0]
+    address = parse_address(first)
+    if address is not None:
+        return episode_name(address)
     if len(files) > 1:
         m = _SPLIT.match(first.name)
         return m.group("prefix") if m else first.stem
@@ -136,8 +162,18 @@ def source_size(files: Iterable[Path | str]) -> int:
     """Bytes of a recording's files (every file of a ROS 2 bag directory)."""
     total = 0
     for p in map(Path, files):
+        address = parse_address(p)
+        if address is not None:
+            total += episode_size(address)
+            continue
         total += sum(q.stat().st_size for q in p.rglob("*") if q.is_file()) if p.is_dir() else p.stat().st_size
     return total
 
 
-__all__ = ["find_recordings", "recording_name", "sidecar_labels", "source_size"]
+def source_mtime_ns(path: Path) -> int:
+    """Modification time of a source: the file or directory, or the files an episode-dataset episode is read from."""
+    address = parse_address(path)
+    return episode_mtime_ns(address) if address is not None else Path(path).stat().st_mtime_ns
+
+
+__all__ = ["find_recordings", "recording_name", "sidecar_labels", "source_mtime_ns", "source_size"]

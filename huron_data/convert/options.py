@@ -10,6 +10,10 @@ from typing import Any, Union
 from huron_data.errors import HuronError
 from huron_data.stage import StageOptions, how
 
+# the sides of a training-size copy (``image_sizes``): beyond these, the resize cannot allocate or means nothing
+MIN_IMAGE_SIDE = 8
+MAX_IMAGE_SIDE = 8192
+
 Inputs = Union[Sequence[Union[str, "os.PathLike[str]"]], str, "os.PathLike[str]"]
 
 
@@ -81,6 +85,12 @@ class ConvertOptions(StageOptions):
                 )
             if not (isinstance(size, (tuple, list)) and len(size) == 2 and all(_positive_int(v) for v in size)):
                 self.fail("image_sizes", f"the size of {cam!r} must be (width, height) in pixels, got {size!r}")
+            if not all(MIN_IMAGE_SIDE <= v <= MAX_IMAGE_SIDE for v in size):
+                self.fail(
+                    "image_sizes",
+                    f"the size of {cam!r} must be from {MIN_IMAGE_SIDE} to {MAX_IMAGE_SIDE} pixels a side "
+                    f"(a training-size copy is usually smaller than the camera's images), got {size[0]}x{size[1]}",
+                )
         if not (_positive_int(self.jpeg_quality) and self.jpeg_quality <= 100):
             self.fail("jpeg_quality", f"must be a whole number from 1 to 100, got {self.jpeg_quality!r}")
         for name in ("pose_tolerance_ns", "scan_tolerance_ns"):

@@ -12,19 +12,36 @@ from __future__ import annotations
 
 import hashlib
 import time
-from dataclasses import dataclass
+from contextlib import closing
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, ClassVar
 
-from huron_data.convert.episodes_table import rebuild_episodes_table
-from huron_data.convert.inputs import find_recordings, recording_name, sidecar_labels, source_size
+from huron_data.convert.inputs import find_recordings, recording_name, sidecar_labels, source_mtime_ns, source_size
 from huron_data.convert.options import ConvertOptions, Inputs, as_inputs
-from huron_data.convert.task import EpisodeTask, file_digest, run_episode_task
-from huron_data.errors import UsageError
-from huron_data.format.io import remove_tree
+from huron_data.convert.task import EpisodeTask, StagedEpisode, file_digest, run_episode_task
+from huron_data.errors import DatasetBusyError, DatasetError, DiskFullError, UsageError
+from huron_data.format.io import (
+    commit_rename,
+    disk_full_as_error,
+    fsync_dir,
+    install_dir,
+    is_leftover_temp,
+    remove_tree,
+)
 from huron_data.format.layout import EPISODES_DIR, MANIFEST, STAGING_DIR, sanitize_episode_id
-from huron_data.format.manifest import LOCK_FILE, dataset_lock
-from huron_data.format.meta import EpisodeMeta, FailedEpisode, Manifest
+from huron_data.format.manifest import (
+    ASIDE,
+    LOCK_FILE,
+    WRITER_LOCK_FILE,
+    dataset_lock,
+    staged_name,
+    sync_episodes_table,
+    take_in,
+    writer_lock,
+)
+from huron_data.format.meta import EpisodeMeta, FailedEpisode, Manifest, SourceDigest
+from huron_data.format.paths import check_output_dir
 from huron_data.format.reader import Dataset
 from huron_data.runner import Executor, Task, make_executor, run_tasks
 from huron_data.stage import EpisodeResult, StageReport
@@ -58,22 +75,43 @@ def convert(
 def run_convert(
     dataset: Path | str | Dataset, options: ConvertOptions, *, executor: Executor | None = None, progress: bool = True
 ) -> ConvertReport:
-    """Convert ``options.inputs`` into the dataset directory ``dataset`` (created, or resumed)."""
+    """Convert ``options.inputs`` into the dataset directory ``dataset`` (created, or resumed).
+
+    The run holds the dataset's writer lock throughout (a second writer is refused at once);
+    each episode is committed by this process as its task finishes (:func:`commit_episode`).
+    """
     root = dataset.root if isinstance(dataset, Dataset) else Path(dataset)
     recordings = find_recordings(options.inputs, group_splits=options.group_splits)
-    manifest = prepare_output(root)
-    ids = _assign_ids(recordings, manifest)
+    check_output(root)
+    with writer_lock(root, "convert") as writer:
+        return _convert(root, recordings, options, writer.token, executor, progress)
+
+
+def _convert(
+    root: Path,
+    recordings: list[list[Path]],
+    options: ConvertOptions,
+    token: str,
+    executor: Executor | None,
+    progress: bool,
+) -> ConvertReport:
     with dataset_lock(root):
-        current = Manifest.load(root)
-        current.profile = options.profile
-        current.options = {**options.episode_options(), "topics": dict(options.topics)}
-        current.write(root)
+        manifest = Manifest.load(root) if (root / MANIFEST).is_file() else Manifest()
+        manifest.profile = options.profile
+        manifest.options = {**options.episode_options(), "topics": dict(options.topics)}
+        manifest.write(root)
+    ids = _assign_ids(recordings, manifest)
 
     report = ConvertReport(root)
     tasks: dict[str, EpisodeTask] = {}
     for eid, files in zip(ids, recordings):
         task = EpisodeTask(
-            eid, [str(p) for p in files], str(root), options, {**sidecar_labels(files), **options.labels}
+            eid,
+            [str(p) for p in files],
+            str(root),
+            options,
+            {**sidecar_labels(files), **options.labels},
+            writer_token=token,
         )
         existing = manifest.episodes.get(eid)
         if (
@@ -82,7 +120,8 @@ def run_convert(
             and (root / EPISODES_DIR / eid).is_dir()
         ):
             # same paths, sizes and mtimes: hash to be sure the bytes are the same
-            task.source_digests = task.digest_sources(sha256=False)
+            digests = task.digest_sources(sha256=False)
+            task.source_digests = digests
             if existing.task_key == task.key():
                 report.results.append(
                     EpisodeResult(
@@ -93,6 +132,8 @@ def run_convert(
                     )
                 )
                 continue
+            # the same bytes with other options: their sha256 is known already
+            task.source_digests = _with_known_sha256(digests, existing, options.source_sha256)
         # otherwise the task hashes its sources itself, alongside the conversion
         tasks[eid] = task
 
@@ -101,54 +142,106 @@ def run_convert(
         for eid, t in tasks.items()
     ]
     executor = executor or make_executor("local", options.workers)
-    # breaking out of the loop closes the runner's iterator, which cancels what has not started
-    for out in run_tasks(runner_tasks, executor, desc="convert", unit="B", unit_scale=True, progress=progress):
-        task = tasks[out.key]
-        value: dict[str, Any] = {"sources": task.sources, "bytes": source_size(task.sources)}
-        if out.error is None:
-            meta: EpisodeMeta = out.value
-            _record(root, meta)
-            done = {**value, "warnings": list(meta.warnings)}
-            report.results.append(EpisodeResult(out.key, "done", seconds=out.seconds, value=done))
-        else:
-            _record_failure(root, task, str(out.error))
-            report.results.append(EpisodeResult(out.key, "failed", str(out.error), out.seconds, value))
-            if not options.keep_going:
-                break
+    # leaving the loop (a break, or an error raised here) closes the runner's iterator, which cancels
+    # what has not started
+    runs = run_tasks(
+        runner_tasks,
+        executor,
+        desc="convert",
+        unit="B",
+        unit_scale=True,
+        progress=progress,
+        reads=[source for t in tasks.values() for source in t.sources],
+        writes=[root],
+    )
+    with closing(runs) as it:
+        for out in it:
+            task = tasks[out.key]
+            value: dict[str, Any] = {"sources": task.sources, "bytes": source_size(task.sources)}
+            if out.error is None:
+                staged: StagedEpisode = out.value
+                commit_episode(root, staged)
+                done = {**value, "warnings": list(staged.meta.warnings)}
+                report.results.append(EpisodeResult(out.key, "done", seconds=out.seconds, value=done))
+            elif isinstance(out.error, (DiskFullError, DatasetBusyError)):
+                raise out.error  # not the recording's fault: stop, and record nothing against it
+            else:
+                _record_failure(root, task, str(out.error))
+                report.results.append(EpisodeResult(out.key, "failed", str(out.error), out.seconds, value))
+                if not options.keep_going:
+                    break
     report.summary = Manifest.load(root).counts.to_json()
     return report
 
 
-def prepare_output(root: Path) -> Manifest:
-    """Open or create the dataset at ``root``; refuse a directory that holds something else.
-
-    Leftovers of an interrupted run (``.staging/``, episode directories the
-    manifest does not list) are removed: they were never part of the dataset.
-    """
+def check_output(root: Path) -> None:
+    """Refuse an output that is a file, or a non-empty directory that is neither a dataset nor what a killed
+    convert into it left (the writer lock, staging, temporary files of atomic writes)."""
+    check_output_dir(root)  # under a file, /proc or /sys, not writable: one clear line before anything is made
     if root.exists() and not root.is_dir():
         raise UsageError(f"output {root} exists and is not a directory; choose a new or empty directory")
     if root.is_dir() and not (root / MANIFEST).exists():
-        foreign = sorted(p.name for p in root.iterdir() if p.name not in (LOCK_FILE, STAGING_DIR))
+        ours = (LOCK_FILE, WRITER_LOCK_FILE, STAGING_DIR)
+        foreign = sorted(p.name for p in root.iterdir() if p.name not in ours and not is_leftover_temp(p.name))
         if foreign:
             shown = ", ".join(foreign[:5]) + (" ..." if len(foreign) > 5 else "")
             raise UsageError(
                 f"output {root} is not a huron-data dataset and not empty (holds {shown}); "
                 "choose a new or empty directory"
             )
-    root.mkdir(parents=True, exist_ok=True)
+
+
+def commit_episode(root: Path, staged: StagedEpisode) -> None:
+    """Make a staged episode part of the dataset (the caller holds the writer lock).
+
+    The directory goes into ``episodes/`` first (an older one is exchanged for it atomically), then
+    the manifest lists it and ``episodes.parquet`` follows. Killed between the two, the directory is
+    complete and the next writer takes it into the manifest (:func:`heal_dataset`): at every instant
+    the episode is the old conversion or the new one.
+    """
+    meta = staged.meta
+    eid = meta.episode_id
+    staging = Path(staged.staging)
+    final = root / EPISODES_DIR / eid
+    with disk_full_as_error(root, lambda: _tree_size(staging), what=f"episode {eid}"):
+        final.parent.mkdir(parents=True, exist_ok=True)
+    aside = root / STAGING_DIR / staged_name(eid, ASIDE)
     with dataset_lock(root):
-        if (root / MANIFEST).exists():
+        old = install_dir(staging, final, aside)
+        try:
+            fsync_dir(final.parent)
             manifest = Manifest.load(root)
-        else:
-            manifest = Manifest()
+            take_in(manifest, meta)
+            manifest.summarize()
             manifest.write(root)
-        remove_tree(root / STAGING_DIR)
-        episodes_dir = root / EPISODES_DIR
-        if episodes_dir.is_dir():
-            for d in episodes_dir.iterdir():
-                if d.name not in manifest.complete:
-                    remove_tree(d)
-    return manifest
+        except BaseException:  # a full disk, an interrupt: put the old state back unless the manifest made it
+            if not _listed(root, meta):
+                _uninstall(staging, final, aside, old)
+            raise
+        sync_episodes_table(root, manifest)
+    if old is not None:
+        remove_tree(old)
+
+
+def _listed(root: Path, meta: EpisodeMeta) -> bool:
+    try:
+        entry = Manifest.load(root).episodes.get(meta.episode_id)
+    except DatasetError:
+        return False
+    return isinstance(entry, EpisodeMeta) and entry.task_key == meta.task_key
+
+
+def _uninstall(staging: Path, final: Path, aside: Path, old: Path | None) -> None:
+    """Undo :func:`install_dir`: the older directory back at ``final`` (or none), the new one removed."""
+    if old is None:
+        remove_tree(final)  # not listed: never part of the dataset
+        return
+    if old == staging:
+        install_dir(staging, final, aside)  # exchanged back
+    else:
+        commit_rename(final, staging)
+        commit_rename(aside, final)
+    remove_tree(staging)
 
 
 def _assign_ids(recordings: list[list[Path]], manifest: Manifest) -> list[str]:
@@ -174,18 +267,9 @@ def _may_be_unchanged(entry: EpisodeMeta, files: list[Path]) -> bool:
     if len(entry.sources) != len(files):
         return False
     for rec, p in zip(entry.sources, files):
-        if rec.path != str(p.resolve()) or rec.size != source_size([p]) or rec.mtime_ns != p.stat().st_mtime_ns:
+        if rec.path != str(p.resolve()) or rec.size != source_size([p]) or rec.mtime_ns != source_mtime_ns(p):
             return False
     return True
-
-
-def _record(root: Path, meta: EpisodeMeta) -> None:
-    with dataset_lock(root):
-        manifest = Manifest.load(root)
-        manifest.episodes[meta.episode_id] = meta
-        manifest.summarize()
-        manifest.write(root)
-        rebuild_episodes_table(root, manifest)
 
 
 def _record_failure(root: Path, task: EpisodeTask, reason: str) -> None:
@@ -198,7 +282,21 @@ def _record_failure(root: Path, task: EpisodeTask, reason: str) -> None:
             manifest.episodes[task.episode_id] = _failed_episode(task, reason)
         manifest.summarize()
         manifest.write(root)
-        rebuild_episodes_table(root, manifest)
+        sync_episodes_table(root, manifest)
+
+
+def _with_known_sha256(digests: list[SourceDigest], existing: EpisodeMeta, wanted: bool) -> list[SourceDigest]:
+    """``digests`` (same bytes as ``existing``'s sources) with the sha256 ``existing`` recorded; empty when
+    a sha256 is wanted and not known, so that the task computes every digest."""
+    known = {(d.xxh3_128, d.size): d.sha256 for d in existing.sources if d.sha256}
+    out = [replace(d, sha256=known.get((d.xxh3_128, d.size))) for d in digests]
+    if wanted and any(d.sha256 is None for d in out):
+        return []
+    return out
+
+
+def _tree_size(path: Path) -> int:
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
 
 
 def _failed_episode(task: EpisodeTask, reason: str) -> FailedEpisode:
@@ -210,4 +308,4 @@ def _failed_episode(task: EpisodeTask, reason: str) -> FailedEpisode:
     return FailedEpisode(task.episode_id, reason, task.source_digests, task.key(), time.time_ns())
 
 
-__all__ = ["ConvertReport", "convert", "prepare_output", "run_convert"]
+__all__ = ["ConvertReport", "check_output", "commit_episode", "convert", "run_convert"]

@@ -1,9 +1,11 @@
 """One unit of convert work: :class:`EpisodeTask` (source bytes + options -> episode directory).
 
 A task is self-contained (source paths, options, profile reference), so it runs
-in this process, a worker process or elsewhere. The episode is written under the
-dataset's staging directory and moved into place only when every file is
-complete; the caller then records it in the manifest.
+in this process, a worker process or elsewhere. It writes the episode into its own
+directory under the dataset's ``.staging/`` and returns it there
+(:class:`StagedEpisode`); the writer's driver, which holds the writer lock, commits
+it (:func:`huron_data.convert.run.commit_episode`), so a worker left running by a
+killed writer can never change the dataset.
 """
 
 from __future__ import annotations
@@ -20,12 +22,14 @@ from pathlib import Path
 from huron_data.convert.episode import FractionFn, write_episode
 from huron_data.convert.inputs import source_size
 from huron_data.convert.options import ConvertOptions
-from huron_data.errors import ConvertError, HuronError
+from huron_data.errors import ConvertError, DiskFullError, HuronError
 from huron_data.format.images import file_checksum, file_hasher
-from huron_data.format.io import durability, fsync_dir, remove_tree, replace_dir
-from huron_data.format.layout import EPISODE_META, EPISODES_DIR, IMAGES_DIR, STAGING_DIR
+from huron_data.format.io import disk_full_error, durability, fsync_dir, is_disk_full, remove_tree
+from huron_data.format.layout import EPISODE_META, IMAGES_DIR, STAGING_DIR
+from huron_data.format.manifest import check_writer, staged_name
 from huron_data.format.meta import EpisodeMeta, FileEntry, SourceDigest
 from huron_data.format.versions import DATASET
+from huron_data.readers.episodic import episode_digest, parse_address
 from huron_data.runner import ProgressFn
 
 # what a bad input may raise from deep inside the readers or decoders: reported as a ConvertError naming the sources
@@ -42,6 +46,7 @@ class EpisodeTask:
     options: ConvertOptions
     labels: dict[str, str] = field(default_factory=dict)  # the run's labels over the recording's sidecar
     source_digests: list[SourceDigest] = field(default_factory=list)
+    writer_token: str = ""  # the writer lock this task works for (checked before it writes anything)
 
     def key(self) -> str:
         """Identity of the work: source bytes, episode options, profile, topic overrides, labels, format version.
@@ -77,6 +82,10 @@ def file_digest(path: Path, sha256: bool = True) -> SourceDigest:
     sha256 is the provenance digest people publish and compare.
     """
     path = Path(path)
+    episode = parse_address(path)
+    if episode is not None:  # one episode of an RLDS / LeRobot dataset: the digests of its own bytes
+        size, mtime_ns, xxh3, sha = episode_digest(episode, sha256)
+        return SourceDigest(str(path.resolve()), path.name, size, mtime_ns, xxh3, sha)
     files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
     fast = file_hasher()
     slow = hashlib.sha256() if sha256 else None
@@ -111,11 +120,21 @@ def inventory(directory: Path, known: dict[str, str] | None = None) -> dict[str,
     return out
 
 
-def run_episode_task(task: EpisodeTask, progress: ProgressFn | None = None) -> EpisodeMeta:
-    """Convert one recording; returns the metadata of the complete episode (also its ``episode.json``).
+@dataclass
+class StagedEpisode:
+    """A finished episode, not yet part of the dataset: its metadata (also its ``episode.json``) and the
+    staging directory that holds it."""
+
+    meta: EpisodeMeta
+    staging: str
+
+
+def run_episode_task(task: EpisodeTask, progress: ProgressFn | None = None) -> StagedEpisode:
+    """Convert one recording into a staging directory of the dataset; returns it for the writer to commit.
 
     ``progress`` is given increments in bytes of the sources. Raises :class:`HuronError`
-    subclasses for bad input; the staging directory is removed on any failure.
+    subclasses for bad input (:class:`DiskFullError` for a full disk); the staging
+    directory is removed on any failure.
     """
     with durability(task.options.fsync):
         return _run(task, _byte_progress(progress, task.sources))
@@ -137,12 +156,20 @@ def _byte_progress(progress: ProgressFn | None, sources: list[str]) -> FractionF
     return fraction
 
 
-def _run(task: EpisodeTask, progress: FractionFn | None) -> EpisodeMeta:
+def _run(task: EpisodeTask, progress: FractionFn | None) -> StagedEpisode:
     from huron_data.readers import load_profile, open_recording, resolve_roles
 
+    read = [0.0]  # how far through the sources: sizes a full disk's message
+
+    def tracked(frac: float) -> None:
+        read[0] = frac
+        if progress is not None:
+            progress(frac)
+
     root = Path(task.dataset_root)
-    staging = root / STAGING_DIR / f"{task.episode_id}.{os.getpid()}.{time.time_ns()}"
-    final = root / EPISODES_DIR / task.episode_id
+    if task.writer_token:
+        check_writer(root, task.writer_token)
+    staging = root / STAGING_DIR / staged_name(task.episode_id, str(os.getpid()))
     started = time.perf_counter()
     hashing = None
     if not task.source_digests:
@@ -154,10 +181,10 @@ def _run(task: EpisodeTask, progress: FractionFn | None) -> EpisodeMeta:
         staging.mkdir(parents=True)
         (staging / IMAGES_DIR).mkdir()
         profile = load_profile(task.options.profile)
-        with open_recording([Path(s) for s in task.sources], recover=task.options.recover) as rec:
+        with open_recording([Path(s) for s in task.sources], recover=task.options.recover, profile=profile) as rec:
             bindings = resolve_roles(rec, profile, dict(task.options.topics) or None)
             meta, checksums = write_episode(
-                staging, task.episode_id, rec, profile, bindings, task.options, task.labels, progress
+                staging, task.episode_id, rec, profile, bindings, task.options, task.labels, tracked
             )
         if hashing is not None:
             task.source_digests = hashing.result()
@@ -167,10 +194,14 @@ def _run(task: EpisodeTask, progress: FractionFn | None) -> EpisodeMeta:
         meta.seconds = round(time.perf_counter() - started, 3)
         meta.write(staging / EPISODE_META)
         fsync_dir(staging)
-        final.parent.mkdir(parents=True, exist_ok=True)
-        replace_dir(staging, final, root / STAGING_DIR / f"{task.episode_id}.old.{time.time_ns()}")
-        fsync_dir(final.parent)
-        return meta
+        return StagedEpisode(meta, str(staging))
+    except DiskFullError as err:
+        raise _disk_full(task, staging, read[0]) from err
+    except OSError as err:
+        if is_disk_full(err):
+            raise _disk_full(task, staging, read[0]) from err
+        remove_tree(staging)
+        raise ConvertError(f"{', '.join(task.sources)}: conversion failed: {type(err).__name__}: {err}") from err
     except HuronError:
         remove_tree(staging)
         raise
@@ -182,4 +213,21 @@ def _run(task: EpisodeTask, progress: FractionFn | None) -> EpisodeMeta:
         raise
 
 
-__all__ = ["EpisodeTask", "file_digest", "inventory", "profile_digest", "run_episode_task"]
+def _disk_full(task: EpisodeTask, staging: Path, read: float) -> DiskFullError:
+    """The full-disk error of a task, after its staging directory is gone: the episode needs about its
+    sources' size (images are copied byte for byte), or more when what it wrote for the part of the
+    sources it had read says so (with a tenth to spare)."""
+    written = _tree_size(staging)
+    remove_tree(staging)
+    needed = max(source_size(task.sources), int(written / max(read, 0.01))) * 11 // 10
+    return disk_full_error(task.dataset_root, needed, what=f"episode {task.episode_id}")
+
+
+def _tree_size(path: Path) -> int:
+    try:
+        return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+    except OSError:
+        return 0
+
+
+__all__ = ["EpisodeTask", "StagedEpisode", "file_digest", "inventory", "profile_digest", "run_episode_task"]

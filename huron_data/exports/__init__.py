@@ -20,6 +20,11 @@ _LAZY = {
     "GnmExportOptions": "huron_data.exports.gnm",
     "GnmExportReport": "huron_data.exports.gnm",
     "run_export_gnm": "huron_data.exports.gnm",
+    "LeRobotExportOptions": "huron_data.exports.lerobot",
+    "run_export_lerobot": "huron_data.exports.lerobot",
+    "FoxgloveExportOptions": "huron_data.exports.foxglove",
+    "FoxgloveExportReport": "huron_data.exports.foxglove",
+    "run_export_foxglove": "huron_data.exports.foxglove",
 }
 
 __all__ = sorted(_LAZY)

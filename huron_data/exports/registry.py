@@ -1,10 +1,8 @@
 """The export formats: a name -> where its stage lives, so adding a format is one module and one line here.
 
-=========  ==========================================  ==================================
-format     module                                      readers
-=========  ==========================================  ==================================
-``gnm``    :mod:`huron_data.exports.gnm`               visualnav-transformer (GNM, ViNT, NoMaD)
-=========  ==========================================  ==================================
+- ``gnm``: :mod:`huron_data.exports.gnm`, read by visualnav-transformer (GNM, ViNT, NoMaD);
+- ``lerobot``: :mod:`huron_data.exports.lerobot`, read by LeRobot (``LeRobotDataset``, v3.0);
+- ``foxglove``: :mod:`huron_data.exports.foxglove`, read by Foxglove (MCAP with its well-known schemas).
 """
 
 from __future__ import annotations
@@ -39,6 +37,15 @@ FORMATS: dict[str, ExportFormat] = {
         "run_export_gnm",
         "GnmExportOptions",
         "visualnav-transformer training layout (GNM / ViNT / NoMaD)",
+    ),
+    "lerobot": ExportFormat(
+        "huron_data.exports.lerobot", "run_export_lerobot", "LeRobotExportOptions", "LeRobot v3.0 dataset"
+    ),
+    "foxglove": ExportFormat(
+        "huron_data.exports.foxglove",
+        "run_export_foxglove",
+        "FoxgloveExportOptions",
+        "Foxglove: one MCAP per episode (well-known schemas) and a layout",
     ),
 }
 

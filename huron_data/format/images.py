@@ -9,6 +9,7 @@ message indexes, so the official ``mcap`` tools and Foxglove open them as usual.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import queue
 import struct
@@ -216,11 +217,14 @@ class ImageFileWriter:
     def abort(self) -> None:
         """Stop writing (after an error); the file is left incomplete for the caller to remove."""
         if not self._closed:
-            self._hasher.finish()
-            if self._syncer is not None:
-                self._syncer.stop()
-            self._file.close()
             self._closed = True
+            try:
+                with contextlib.suppress(OSError):  # the write error that led here is being raised already
+                    self._hasher.finish()
+                if self._syncer is not None:
+                    self._syncer.stop()
+            finally:
+                self._file.close()  # a deleted file keeps its space while it is open
 
     def __enter__(self) -> ImageFileWriter:
         return self
@@ -332,13 +336,18 @@ def message_data_offsets(path: Path, channel_id: int) -> list[int]:
     """Absolute file offsets of the message data of ``channel_id``, in log-time-then-file order.
 
     Read from the summary's chunk indexes and the message index records; valid for
-    uncompressed chunks only (the layout this module writes).
+    uncompressed chunks only (the layout this module writes). A damaged file is a
+    :class:`DatasetError` naming it.
     """
+    from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
     offsets: list[int] = []
     with open(path, "rb") as f:
-        summary = make_reader(f).get_summary()
+        try:
+            summary = make_reader(f).get_summary()
+        except (McapError, ValueError, struct.error, EOFError) as err:
+            raise DatasetError(f"{path} is not a readable MCAP file ({type(err).__name__}: {err})") from err
         if summary is None:
             raise DatasetError(f"{path} has no MCAP summary; the file is incomplete, re-run the conversion")
         for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
@@ -347,13 +356,18 @@ def message_data_offsets(path: Path, channel_id: int) -> list[int]:
             if channel_id not in ci.message_index_offsets:
                 continue
             records_start = ci.chunk_start_offset + _CHUNK_RECORDS_FIXED + len(ci.compression or "")
-            f.seek(ci.message_index_offsets[channel_id])
+            at = ci.message_index_offsets[channel_id]
+            f.seek(at)
             head = f.read(1 + 8 + 2 + 4)
+            if len(head) != 15:
+                raise DatasetError(f"{path}: the message index at byte {at} is cut off")
             opcode, _length, chan, nbytes = struct.unpack("<BQHI", head)
-            if opcode != _OP_MESSAGE_INDEX or chan != channel_id:
-                at = ci.message_index_offsets[channel_id]
+            if opcode != _OP_MESSAGE_INDEX or chan != channel_id or nbytes % 16:
                 raise DatasetError(f"{path}: no message index for channel {channel_id} at {at}")
-            pairs = struct.unpack(f"<{nbytes // 8}Q", f.read(nbytes))
+            body = f.read(nbytes)
+            if len(body) != nbytes:
+                raise DatasetError(f"{path}: the message index at byte {at} is cut off")
+            pairs = struct.unpack(f"<{nbytes // 8}Q", body)
             for off in sorted(pairs[1::2]):
                 offsets.append(records_start + off + _MESSAGE_PREFIX)
     return offsets

@@ -12,7 +12,8 @@
         images/<camera>.mcap        full-size images, sensor_msgs/CompressedImage (ros1), uncompressed chunks
         images/<camera>_<W>x<H>.mcap  training-size copies (optional)
         <processor tables>.parquet  pedestrians, detections, graph_* (written by processors)
-      derived/                      dataset-level processor outputs (chains)
+        outputs.json                their inventory: size, xxh3-128, rows (huron_data.format.outputs)
+      derived/                      dataset-level processor outputs (chains), with their outputs.json
       .staging/                     work in progress; never part of the dataset
 """
 

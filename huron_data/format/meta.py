@@ -233,6 +233,8 @@ class EpisodeMeta:
     seconds: float = 0.0
     tool_version: str = __version__
     last_failure: str | None = None  # a later failed attempt at this episode (the complete one stays)
+    # set when the source had no time stamps (RLDS, LeRobot copies): times are derived, step index / this rate
+    times_derived_hz: float | None = None
 
     status: ClassVar[Literal["complete"]] = "complete"
 
@@ -265,6 +267,8 @@ class EpisodeMeta:
         }
         if self.last_failure is not None:
             out["last_failure"] = self.last_failure
+        if self.times_derived_hz is not None:
+            out["times_derived_hz"] = self.times_derived_hz
         return out
 
     @classmethod
@@ -289,6 +293,7 @@ class EpisodeMeta:
             seconds=float(d.get("seconds", 0.0)),
             tool_version=str(d.get("tool_version", "")),
             last_failure=d.get("last_failure"),
+            times_derived_hz=float(d["times_derived_hz"]) if d.get("times_derived_hz") is not None else None,
         )
 
     @classmethod
@@ -449,7 +454,7 @@ class Manifest:
     # ------------------------------------------------------------------ updates
     def summarize(self) -> None:
         """Recompute :attr:`counts` from the episodes."""
-        complete = list(self.complete.values())
+        complete = [e for _, e in sorted(self.complete.items())]  # sums that do not depend on the order of commits
         frames = Counts()
         for e in complete:
             frames.add(Counts(frames=e.counts.frames))

@@ -77,7 +77,7 @@ class TableWriter:
                 arrays.append(pa.array(values, type=field.type))
         batch = pa.Table.from_arrays(arrays, schema=schema)
         if self._writer is None:
-            self._writer = pq.ParquetWriter(self.path, schema, compression=self.compression)
+            self._writer = pq.ParquetWriter(self.path, schema, compression=self.compression, write_page_checksum=True)
         self._writer.write_table(batch)
         for col in self._cols.values():
             col.clear()

@@ -1,118 +1,305 @@
-"""``huron-data validate``: check a dataset against its manifest and declared schemas.
+"""``huron-data validate``: check a dataset against its manifest, its inventories and the declared schemas.
 
-Every problem is collected, then reported at once.
+Every file of an episode is in an inventory: ``episode.json`` → ``files`` (what convert
+wrote), ``outputs.json`` (the tables processors wrote later); ``episode.json`` itself must
+equal the manifest's entry, and ``derived/`` has its own ``outputs.json``. A file that is
+missing, of another size, failing its checksum, unreadable, of the wrong schema or row
+count, or in no inventory at all, is one problem. Every problem is collected and reported
+at once, one line each, naming the file and what to do; nothing that a damaged file makes
+a library raise escapes as a traceback.
 """
 
 from __future__ import annotations
 
+import math
 import struct
 from collections.abc import Callable
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
+import pyarrow as pa
 import pyarrow.parquet as pq
 
-from huron_data.errors import DatasetError, SchemaError
+from huron_data.errors import DatasetError, HuronError
 from huron_data.format.images import file_checksum, message_data_offsets
-from huron_data.format.layout import EPISODE_META, EPISODES_TABLE, episode_dir
+from huron_data.format.layout import DERIVED_DIR, EPISODE_META, EPISODES_TABLE, MANIFEST, episode_dir
+from huron_data.format.manifest import episodes_table
 from huron_data.format.meta import CHECKSUM_NAME, EpisodeMeta, Manifest
+from huron_data.format.outputs import OUTPUTS, OutputInventory
 from huron_data.format.schema import schema_problems, table_spec
 
-# tables processors may add to an episode, checked against their declarations when present
-PROCESSOR_TABLES = ("pedestrians", "detections", "graph_nodes", "graph_edges", "graph_tags")
+# the per-episode tables of each processor's manifest entry (``derived.<stage>.episodes`` lists the episodes done)
+STAGE_TABLES = {
+    "pedestrians": ("pedestrians", "detections"),
+    "graph": ("graph_nodes", "graph_edges", "graph_tags"),
+}
+# the command that rewrites a processor table
+_COMMAND_OF = {
+    **{t: stage for stage, tables in STAGE_TABLES.items() for t in tables},
+    "chain_anchors": "chain",
+    "chain_matches": "chain",
+    "chain_pairs": "chain",
+}
+# manifest-entry fields that may differ from episode.json (a later failed attempt is noted in the manifest only)
+_NOT_COMPARED = ("last_failure",)
+
+Versions = list[tuple[int, str]]
+
+
+def episode_differences(meta: EpisodeMeta, entry: EpisodeMeta) -> list[str]:
+    """The fields (``cameras.fisheye.fx``, ``start_ns``) in which ``episode.json`` differs from the manifest's entry."""
+    a, b = meta.to_json(), entry.to_json()
+    for key in _NOT_COMPARED:
+        a.pop(key, None)
+        b.pop(key, None)
+    return _differences(a, b, "")
+
+
+def _differences(a: Any, b: Any, where: str) -> list[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out: list[str] = []
+        for k in sorted(set(a) | set(b), key=str):
+            path = f"{where}.{k}" if where else str(k)
+            out.extend(_differences(a[k], b[k], path) if k in a and k in b else [path])
+        return out
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        return [d for i, (x, y) in enumerate(zip(a, b)) for d in _differences(x, y, f"{where}[{i}]")]
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return []
+    return [] if a == b and type(a) is type(b) else [where or "(document)"]
 
 
 def validate_dataset(
     root: Path | str, checksums: bool = True, progress: Callable[[str], None] | None = None
 ) -> list[str]:
-    """All problems found in the dataset at ``root`` (empty when it is sound)."""
+    """All problems found in the dataset at ``root``, one line each (empty when it is sound)."""
     root = Path(root)
     try:
         manifest = Manifest.load(root)
     except DatasetError as err:
         return [str(err)]
     problems: list[str] = []
-    complete = manifest.complete_ids
     for entry in manifest.iter_complete():
-        eid = entry.episode_id
-        edir = episode_dir(root, eid)
-        where = f"episode {eid}"
-        if not edir.is_dir():
-            problems.append(f"{where}: listed complete but {edir} is missing; re-run `huron-data convert`")
-            continue
-        try:
-            meta = EpisodeMeta.load(edir / EPISODE_META)
-        except DatasetError as err:
-            cause = err.__cause__ or err
-            problems.append(f"{where}: {EPISODE_META} missing or unreadable ({type(cause).__name__}: {cause})")
-            continue
-        problems.extend(_check_episode(edir, meta, entry, where, checksums))
+        problems.extend(_check_episode(root, entry, manifest, checksums))
         if progress is not None:
-            progress(eid)
-    ep_path = root / EPISODES_TABLE
-    if complete:
-        if not ep_path.is_file():
-            problems.append(f"{EPISODES_TABLE} is missing")
-        else:
-            t = pq.read_table(ep_path)
-            problems.extend(schema_problems(t.schema, "episodes"))
-            if sorted(t["episode_id"].to_pylist()) != complete:
-                problems.append(
-                    f"{EPISODES_TABLE} lists {t.num_rows} episodes, the manifest {len(complete)} complete ones"
-                )
+            progress(entry.episode_id)
+    problems.extend(_check_episodes_table(root, manifest))
+    problems.extend(_check_derived(root, manifest, checksums))
     return problems
 
 
-def _check_episode(edir: Path, meta: EpisodeMeta, entry: EpisodeMeta, where: str, checksums: bool) -> list[str]:
-    problems = []
-    if meta.task_key != entry.task_key:
-        problems.append(f"{where}: {EPISODE_META} does not belong to the manifest's conversion (task_key differs)")
-    for rel, info in meta.files.items():
-        path = edir / rel
-        if not path.is_file():
-            problems.append(f"{where}: file {rel} is missing")
-        elif path.stat().st_size != info.size:
-            problems.append(f"{where}: file {rel} has {path.stat().st_size} bytes, expected {info.size}")
-        elif checksums and file_checksum(path) != info.xxh3_128:
-            problems.append(f"{where}: file {rel} fails its {CHECKSUM_NAME} checksum (corrupted or modified)")
-    for table in meta.tables:
-        path = edir / f"{table}.parquet"
+# --------------------------------------------------------------------------- files against inventories
+
+
+class _Files:
+    """Checks files of one directory against inventory entries; remembers the ones found broken."""
+
+    def __init__(self, directory: Path, where: str, checksums: bool, problems: list[str]) -> None:
+        self.directory = directory
+        self.where = where
+        self.checksums = checksums
+        self.problems = problems
+        self.broken: set[str] = set()  # reported: missing, of another size, failing its checksum
+        self.missing: set[str] = set()
+
+    def check(self, rel: str, versions: Versions, listed: str, remedy: str) -> None:
+        path = self.directory / rel
         try:
-            pf = pq.ParquetFile(path)
-        except (OSError, ValueError) as err:
-            problems.append(f"{where}: {table}.parquet unreadable ({err})")
-            continue
-        problems.extend(schema_problems(pf.schema_arrow, table, where))
-        rows = pf.metadata.num_rows
-        if table in meta.counts.tables and rows != meta.counts.rows(table):
-            problems.append(f"{where}: {table} has {rows} rows, manifest says {meta.counts.rows(table)}")
-    for name in PROCESSOR_TABLES:
-        path = edir / f"{name}.parquet"
-        if path.is_file():
-            try:
-                table_spec(name)
-                problems.extend(schema_problems(pq.ParquetFile(path).schema_arrow, name, where))
-            except (OSError, ValueError, SchemaError) as err:
-                problems.append(f"{where}: {name}.parquet cannot be checked ({err})")
-    problems.extend(_check_frames(edir, meta, where))
+            size = path.stat().st_size if path.is_file() else None
+            if size is None:
+                self.missing.add(rel)
+                self._broken(rel, f"{rel} is missing ({listed} lists it); {remedy}")
+            elif size not in {s for s, _ in versions}:
+                expected = " or ".join(str(s) for s, _ in versions)
+                self._broken(rel, f"file {rel} has {size} bytes, expected {expected} (truncated or modified); {remedy}")
+            elif self.checksums and file_checksum(path) not in {c for _, c in versions}:
+                self._broken(rel, f"file {rel} fails its {CHECKSUM_NAME} checksum (corrupted or modified); {remedy}")
+        except OSError as err:
+            self._broken(rel, f"file {rel} cannot be read ({err.strerror}); {remedy}")
+
+    def _broken(self, rel: str, problem: str) -> None:
+        self.broken.add(rel)
+        self.problems.append(f"{self.where}: {problem}")
+
+    def unlisted(self, listed: set[str]) -> list[str]:
+        """Every file below the directory that no inventory lists (hidden temp files of a writer excepted)."""
+        return [
+            rel
+            for p in sorted(self.directory.rglob("*"))
+            if p.is_file()
+            and (rel := p.relative_to(self.directory).as_posix()) not in listed
+            and not any(part.startswith(".") for part in Path(rel).parts)
+        ]
+
+
+def _load_outputs(directory: Path, where: str, problems: list[str]) -> OutputInventory:
+    try:
+        return OutputInventory.load(directory)
+    except DatasetError as err:
+        problems.append(f"{where}: {err}")
+        return OutputInventory()
+
+
+def _rerun(table: str) -> str:
+    command = _COMMAND_OF.get(table)
+    return f"re-run `huron-data {command} --force`" if command else "re-run the processor that writes it with --force"
+
+
+def _check_table_file(
+    path: Path, name: str, rows: set[int] | None, where: str, listed: str, remedy: str, reported: bool, deep: bool
+) -> list[str]:
+    """Footer, schema and row count of one Parquet file, and with ``deep`` its data pages (their CRCs).
+
+    ``reported``: the file was found damaged already, so an unreadable one is not reported again.
+    """
+    try:
+        table_spec(name)
+        pf = pq.ParquetFile(path, page_checksum_verification=True)
+        problems = schema_problems(pf.schema_arrow, name, where)
+        n = pf.metadata.num_rows
+        if deep:
+            pf.read()
+    except (OSError, ValueError, pa.ArrowException, HuronError) as err:
+        return [] if reported else [f"{where}: {path.name} cannot be read as table {name} ({one_line(err)}); {remedy}"]
+    if rows is not None and n not in rows:
+        shown = " or ".join(map(str, sorted(rows)))
+        problems.append(f"{where}: {name} has {n} rows, {listed} says {shown}; {remedy}")
     return problems
 
 
-def _indexed_starts(path: Path, where: str, problems: list[str]) -> list[int] | None:
+def one_line(err: BaseException) -> str:
+    """A library's message as one printable line of at most 200 characters."""
+    text = " ".join("".join(ch if ch.isprintable() else " " for ch in str(err)).split())
+    return text if len(text) <= 200 else text[:197] + "..."
+
+
+# --------------------------------------------------------------------------- episodes
+
+
+def _check_episode(root: Path, entry: EpisodeMeta, manifest: Manifest, checksums: bool) -> list[str]:
+    eid = entry.episode_id
+    edir = episode_dir(root, eid)
+    where = f"episode {eid}"
+    reconvert = f"delete {edir} and re-run `huron-data convert` on its sources"
+    deep = not checksums  # without checksums, read the tables' data pages (their CRCs) instead
+    if not edir.is_dir():
+        return [f"{where}: listed complete but {edir} is missing; re-run `huron-data convert`"]
+    problems: list[str] = []
+    try:
+        meta = EpisodeMeta.load(edir / EPISODE_META)
+    except DatasetError as err:
+        cause = err.__cause__ or err
+        problems.append(
+            f"{where}: {EPISODE_META} missing or unreadable ({type(cause).__name__}: {one_line(cause)}); {reconvert}"
+        )
+    else:
+        if meta.task_key != entry.task_key:
+            problems.append(
+                f"{where}: {EPISODE_META} does not belong to the manifest's conversion (task_key differs); {reconvert}"
+            )
+        else:
+            differs = episode_differences(meta, entry)
+            if differs:
+                shown = ", ".join(differs[:5]) + (f" (and {len(differs) - 5} more)" if len(differs) > 5 else "")
+                problems.append(
+                    f"{where}: {EPISODE_META} differs from its entry in {MANIFEST} at {shown} (edited or damaged); "
+                    f"restore it, or {reconvert}"
+                )
+    # the manifest's entry is the authority on what the episode holds
+    files = _Files(edir, where, checksums, problems)
+    for rel, info in entry.files.items():
+        files.check(rel, [(info.size, info.xxh3_128)], EPISODE_META, reconvert)
+    try:
+        outputs, unreadable = OutputInventory.load(edir), None
+    except DatasetError as err:
+        outputs, unreadable = OutputInventory(), err
+    for rel in sorted(set(outputs.files) | set(outputs.pending)):
+        versions = outputs.entries(rel)
+        files.check(rel, [(e.size, e.xxh3_128) for e in versions], OUTPUTS, _rerun(versions[0].table))
+    problems.extend(_check_inventoried(edir, where, entry, manifest, outputs, unreadable, files))
+    for table in entry.tables:
+        rel = f"{table}.parquet"
+        if rel not in entry.files:
+            problems.append(f"{where}: {EPISODE_META} lists table {table} but not its file {rel}; {reconvert}")
+        elif rel not in files.missing:
+            expected = sum(entry.counts.frames.values()) if table == "frames" else entry.counts.rows(table)
+            reported = rel in files.broken
+            problems.extend(
+                _check_table_file(edir / rel, table, {expected}, where, MANIFEST, reconvert, reported, deep)
+            )
+    for rel in sorted(set(outputs.files) | set(outputs.pending)):
+        versions = outputs.entries(rel)
+        if rel not in files.missing:
+            rows = {e.rows for e in versions}
+            remedy = _rerun(versions[0].table)
+            reported = rel in files.broken
+            problems.extend(
+                _check_table_file(edir / rel, versions[0].table, rows, where, OUTPUTS, remedy, reported, deep)
+            )
+    if "frames.parquet" in entry.files and "frames.parquet" not in files.missing:
+        problems.extend(_check_frames(edir, entry, where, files.broken, reconvert))
+    return problems
+
+
+def _check_inventoried(
+    edir: Path,
+    where: str,
+    entry: EpisodeMeta,
+    manifest: Manifest,
+    outputs: OutputInventory,
+    unreadable: DatasetError | None,
+    files: _Files,
+) -> list[str]:
+    """Files no inventory lists, and processor tables the manifest says were written but no inventory lists.
+
+    Without a readable ``outputs.json`` (missing, or ``unreadable``), that is one line saying what to re-run.
+    """
+    unlisted = files.unlisted({*entry.files, *outputs.files, *outputs.pending, EPISODE_META, OUTPUTS})
+    missing: dict[str, list[str]] = {}
+    for stage, tables in STAGE_TABLES.items():
+        derived = manifest.derived.get(stage)
+        if derived is not None and entry.episode_id in derived.episodes:
+            absent = [t for t in tables if not outputs.entries(f"{t}.parquet")]
+            if absent:
+                missing[stage] = absent
+    processor_files = [rel for rel in unlisted if Path(rel).stem in _COMMAND_OF]
+    if unreadable is not None or (not (edir / OUTPUTS).is_file() and (processor_files or missing)):
+        stages = sorted({*missing, *(_COMMAND_OF[Path(rel).stem] for rel in processor_files)})
+        found = ", ".join(processor_files) or "none of them"
+        commands = " and ".join(f"`huron-data {stage} --force`" for stage in stages) or "the processors"
+        state = f"is damaged ({one_line(unreadable.__cause__ or unreadable)})" if unreadable else "is missing"
+        problems = [
+            f"{where}: {OUTPUTS} {state}, so the processor tables cannot be checked (found: {found}); re-run {commands}"
+        ]
+        unlisted = [rel for rel in unlisted if rel not in processor_files]
+    else:
+        problems = [
+            f"{where}: derived.{stage} lists the episode as processed, but {OUTPUTS} lists no "
+            f"{', '.join(tables)}; re-run `huron-data {stage} --force`"
+            for stage, tables in missing.items()
+        ]
+    problems.extend(
+        f"{where}: {rel} is in no inventory (added by hand?); {_rerun(Path(rel).stem)} to record it, or remove it"
+        for rel in unlisted
+    )
+    return problems
+
+
+def _indexed_starts(path: Path, where: str, problems: list[str], remedy: str) -> list[int] | None:
     """Message data offsets of the image file's one channel, from its own MCAP indexes."""
     try:
         return message_data_offsets(path, 1)
-    except (DatasetError, OSError, ValueError, struct.error) as err:
-        problems.append(f"{where}: {path.name}: MCAP indexes unreadable ({err})")
+    except (DatasetError, OSError) as err:
+        problems.append(f"{where}: {path.name}: MCAP indexes unreadable ({one_line(err)}); {remedy}")
         return None
 
 
-def _check_frames(edir: Path, meta: EpisodeMeta, where: str) -> list[str]:
-    problems = []
-    path = edir / "frames.parquet"
-    if not path.is_file():
-        return [f"{where}: frames.parquet is missing"]
-    frames = pq.read_table(path)
+def _check_frames(edir: Path, meta: EpisodeMeta, where: str, broken: set[str], remedy: str) -> list[str]:
+    problems: list[str] = []
+    try:
+        frames = pq.read_table(edir / "frames.parquet", page_checksum_verification=True)
+    except (OSError, ValueError, pa.ArrowException):
+        return problems  # reported by the table check
     cameras = frames["camera"].to_pylist()
     for cam in meta.cameras:
         n = sum(1 for c in cameras if c == cam)
@@ -129,12 +316,12 @@ def _check_frames(edir: Path, meta: EpisodeMeta, where: str) -> list[str]:
             lens = frames[f"{kind}_length"].to_pylist()
             fmts = frames["image_format"].to_pylist() if kind == "image" else ["jpeg"] * len(files)
             for i, (rel, off, ln, fmt) in enumerate(zip(files, offs, lens, fmts)):
-                if rel is None:
+                if rel is None or rel in broken:
                     continue
                 p = edir / rel
                 if rel not in sizes:
                     if not p.is_file():
-                        problems.append(f"{where}: image file {rel} is missing")
+                        problems.append(f"{where}: image file {rel} is missing; {remedy}")
                         sizes[rel] = -1
                         continue
                     sizes[rel] = p.stat().st_size
@@ -144,7 +331,9 @@ def _check_frames(edir: Path, meta: EpisodeMeta, where: str) -> list[str]:
                 if off < 0 or off + ln > sizes[rel]:
                     problems.append(f"{where}: frame row {i} points past the end of {rel}")
                     continue
-                starts = indexed.setdefault(rel, _indexed_starts(p, where, problems))
+                if rel not in indexed:
+                    indexed[rel] = _indexed_starts(p, where, problems, remedy)
+                starts = indexed[rel]
                 k = index_pos.get(rel, 0)
                 index_pos[rel] = k + 1
                 if starts is not None and (
@@ -154,13 +343,89 @@ def _check_frames(edir: Path, meta: EpisodeMeta, where: str) -> list[str]:
                         f"{where}: frame row {i} does not lie in message {k} of {rel} per the MCAP message index"
                     )
                 f = handles[rel]
-                f.seek(off)
-                head = f.read(2)
+                f.seek(off - 4)
+                head = f.read(6)
                 f.seek(off + ln - 2)
                 tail = f.read(2)
-                if fmt == "jpeg" and (head != b"\xff\xd8" or tail != b"\xff\xd9"):
+                if len(head) != 6 or struct.unpack("<I", head[:4])[0] != ln:
+                    problems.append(f"{where}: frame row {i} in {rel} at {off} is not the data of an image message")
+                elif fmt == "jpeg" and (head[4:] != b"\xff\xd8" or tail != b"\xff\xd9"):
                     problems.append(f"{where}: frame row {i} in {rel} at {off} is not a complete JPEG")
+    except OSError as err:
+        problems.append(f"{where}: image files cannot be read ({err}); {remedy}")
     finally:
         for f in handles.values():
             f.close()
     return problems
+
+
+# --------------------------------------------------------------------------- dataset-level files
+
+
+def _check_episodes_table(root: Path, manifest: Manifest) -> list[str]:
+    """``episodes.parquet`` is derived from the manifest: it must be readable and agree with it, row by row."""
+    complete = manifest.complete
+    path = root / EPISODES_TABLE
+    rewrite = "re-run `huron-data convert` on the dataset's inputs to rewrite it"
+    if not complete:
+        return []
+    if not path.is_file():
+        return [f"{EPISODES_TABLE} is missing; {rewrite}"]
+    try:
+        t = pq.read_table(path, page_checksum_verification=True)
+    except (OSError, ValueError, pa.ArrowException) as err:
+        return [f"{EPISODES_TABLE} cannot be read ({one_line(err)}); {rewrite}"]
+    problems = schema_problems(t.schema, "episodes")
+    if problems or "episode_id" not in t.column_names:
+        return problems
+    ids = t["episode_id"].to_pylist()
+    if sorted(ids) != sorted(complete):
+        return [f"{EPISODES_TABLE} lists {t.num_rows} episodes, the manifest {len(complete)} complete ones; {rewrite}"]
+    want = {row["episode_id"]: row for row in episodes_table(manifest).to_pylist()}
+    for row in t.to_pylist():
+        wrong = sorted(k for k, v in want[row["episode_id"]].items() if row.get(k) != v)
+        if wrong:
+            problems.append(
+                f"{EPISODES_TABLE}: the row of episode {row['episode_id']} differs from the manifest in "
+                f"{', '.join(wrong)}; {rewrite}"
+            )
+    return problems
+
+
+def _check_derived(root: Path, manifest: Manifest, checksums: bool) -> list[str]:
+    problems: list[str] = []
+    directory = root / DERIVED_DIR
+    where = DERIVED_DIR
+    deep = not checksums
+    outputs = _load_outputs(directory, where, problems) if directory.is_dir() else OutputInventory()
+    files = _Files(directory, where, checksums, problems)
+    for rel in sorted(set(outputs.files) | set(outputs.pending)):
+        versions = outputs.entries(rel)
+        files.check(
+            rel, [(e.size, e.xxh3_128) for e in versions], f"{DERIVED_DIR}/{OUTPUTS}", _rerun(versions[0].table)
+        )
+        if rel not in files.missing:
+            rows = {e.rows for e in versions}
+            listed = f"{DERIVED_DIR}/{OUTPUTS}"
+            remedy = _rerun(versions[0].table)
+            reported = rel in files.broken
+            problems.extend(
+                _check_table_file(directory / rel, versions[0].table, rows, where, listed, remedy, reported, deep)
+            )
+    if directory.is_dir():
+        problems.extend(
+            f"{where}: {rel} is in no inventory (added by hand?); {_rerun(Path(rel).stem)} to record it, or remove it"
+            for rel in files.unlisted({*outputs.files, *outputs.pending, OUTPUTS})
+        )
+    for stage, entry in manifest.derived.items():
+        for rel in entry.extra.get("tables", []) if isinstance(entry.extra.get("tables"), list) else []:
+            name = Path(str(rel)).name
+            if Path(str(rel)).parent.as_posix() == DERIVED_DIR and not outputs.entries(name):
+                problems.append(
+                    f"derived.{stage} lists {rel}, but {DERIVED_DIR}/{OUTPUTS} does not; re-run `huron-data "
+                    f"{_COMMAND_OF.get(Path(name).stem, stage)}`"
+                )
+    return problems
+
+
+__all__ = ["STAGE_TABLES", "episode_differences", "one_line", "validate_dataset"]

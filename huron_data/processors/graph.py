@@ -12,7 +12,9 @@ in time to the anchor detection and the tag pose re-expressed in that node's
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -22,6 +24,9 @@ import numpy as np
 import pyarrow as pa
 
 from huron_data.errors import ProcessingError, UsageError
+from huron_data.format.io import disk_full_as_error, remove_tree, replace_dir
+from huron_data.format.layout import STAGING_DIR
+from huron_data.format.manifest import ASIDE, staged_name, writer_lock
 from huron_data.format.meta import DerivedEntry
 from huron_data.format.reader import Dataset
 from huron_data.format.schema import table_spec
@@ -215,25 +220,39 @@ def stored_graph(ds: Dataset, episode: str, camera: str, fps: float) -> EpisodeG
 
 
 def export_graph(ds: Dataset, graph: EpisodeGraph, out_dir: str | Path) -> Path:
-    """``out_dir/<episode>/<node>.jpg`` for every node plus ``graph.json`` (nodes, edges, tags)."""
+    """``out_dir/<episode>/<node>.jpg`` for every node plus ``graph.json`` (nodes, edges, tags).
+
+    The folder is written under ``out_dir/.staging/`` and moved into place in one step, so
+    ``out_dir/<episode>`` is at every instant the earlier export or the new one; a full disk
+    is one :class:`~huron_data.errors.DiskFullError`.
+    """
     import cv2
 
     from huron_data.format.reader import decode_image
 
-    dest = Path(out_dir) / graph.episode_id
-    dest.mkdir(parents=True, exist_ok=True)
+    out = Path(out_dir)
+    dest = out / graph.episode_id
+    staging = out / STAGING_DIR / staged_name(graph.episode_id, str(os.getpid()))
     frames = ds.frames(graph.episode_id, graph.camera)
     fmt = dict(zip(frames["frame_index"].to_pylist(), frames["image_format"].to_pylist()))
-    for node, fi in zip(graph.nodes["node"].to_pylist(), graph.nodes["frame_index"].to_pylist()):
-        data = ds.image(graph.episode_id, graph.camera, fi)
-        if fmt.get(fi) != "jpeg":
-            rgb = decode_image(data, where=f"{graph.episode_id}/{graph.camera}/{fi}")
-            ok, enc = cv2.imencode(".jpg", rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 95])
-            if not ok:
-                raise ProcessingError(f"could not encode node {node} of {graph.episode_id} as JPEG")
-            data = enc.tobytes()
-        (dest / f"{node}.jpg").write_bytes(data)
-    (dest / "graph.json").write_text(json.dumps(graph.to_json(), indent=1))
+    length = dict(zip(frames["frame_index"].to_pylist(), frames["image_length"].to_pylist()))
+    needed = sum(int(length.get(fi) or 0) for fi in graph.nodes["frame_index"].to_pylist())
+    try:
+        with disk_full_as_error(out, needed, what=f"the graph images of episode {graph.episode_id}"):
+            staging.mkdir(parents=True)
+            for node, fi in zip(graph.nodes["node"].to_pylist(), graph.nodes["frame_index"].to_pylist()):
+                data = ds.image(graph.episode_id, graph.camera, fi)
+                if fmt.get(fi) != "jpeg":
+                    rgb = decode_image(data, where=f"{graph.episode_id}/{graph.camera}/{fi}")
+                    ok, enc = cv2.imencode(".jpg", rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 95])
+                    if not ok:
+                        raise ProcessingError(f"could not encode node {node} of {graph.episode_id} as JPEG")
+                    data = enc.tobytes()
+                (staging / f"{node}.jpg").write_bytes(data)
+            (staging / "graph.json").write_text(json.dumps(graph.to_json(), indent=1))
+            replace_dir(staging, dest, out / STAGING_DIR / staged_name(graph.episode_id, ASIDE))
+    finally:
+        remove_tree(staging)
     return dest
 
 
@@ -262,6 +281,14 @@ class GraphOptions(StageOptions):
             self.fail("camera", "must name a camera (e.g. spherical)")
         if self.workers < 1:
             self.fail("workers", f"must be >= 1, got {self.workers}")
+
+    def check_camera(self, cameras: list[str]) -> None:
+        """``camera`` must be one the dataset has (else every episode would be skipped)."""
+        if self.camera not in cameras:
+            self.fail(
+                "camera",
+                f"no episode has camera {self.camera!r}; the dataset's cameras: {', '.join(cameras) or 'none'}",
+            )
 
 
 @dataclass
@@ -297,7 +324,12 @@ def _graph_summary(episodes: dict[str, dict[str, Any]]) -> dict[str, Any]:
 
 
 GRAPH_STAGE = EpisodeStage(
-    name="graph", work=graph_episode_task, is_done=_graph_done, summarize=_graph_summary, applies=_without_camera
+    name="graph",
+    work=graph_episode_task,
+    is_done=_graph_done,
+    summarize=_graph_summary,
+    applies=_without_camera,
+    writes=lambda options: [options.export_dir] if options.export_dir is not None else [],
 )
 
 
@@ -311,6 +343,17 @@ def run_graph(
     stored graph is still exported when ``options.export_dir`` is set).
     """
     ds = dataset if isinstance(dataset, Dataset) else Dataset(dataset)
+    options.check_camera(ds.cameras())
+    with contextlib.ExitStack() as locks:
+        locks.enter_context(writer_lock(ds.root, GRAPH_STAGE.name))
+        if options.export_dir is not None:
+            export = Path(options.export_dir)
+            locks.enter_context(writer_lock(export, "graph export", heal=False))
+            remove_tree(export / STAGING_DIR)  # what a killed export left (the lock says none is running)
+        return _run_graph(ds, options, executor, progress)
+
+
+def _run_graph(ds: Dataset, options: GraphOptions, executor: Executor | None, progress: bool) -> GraphReport:
     report = GraphReport(ds.root)
     run_episode_stage(
         GRAPH_STAGE,

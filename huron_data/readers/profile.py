@@ -15,6 +15,7 @@ from typing import Any
 import yaml
 
 from huron_data.errors import ProfileError
+from huron_data.readers.episodic import StepsSpec, check_steps
 from huron_data.readers.recording import Recording
 from huron_data.readers.ros1scan import normalize_msgtype
 from huron_data.resources import profile_path
@@ -22,7 +23,7 @@ from huron_data.resources import profile_path
 # ``other``: a role that only an extension's role writer knows (see huron_data.convert.roles)
 ROLE_KINDS = ("camera", "scan", "odometry", "bumper", "ar_detections", "twist", "tf", "other")
 CAMERA_MODELS = ("equirectangular", "equidistant", "pinhole")
-_TOP_KEYS = {"name", "description", "require_any", "roles", "cameras", "extrinsics", "ar_detections"}
+_TOP_KEYS = {"name", "description", "require_any", "roles", "cameras", "extrinsics", "ar_detections", "steps"}
 _ROLE_KEYS = {"kind", "topics", "types", "required", "by_type", "description"}
 _ROLE_REQUIRED = ("kind", "topics", "types")
 _EXTRINSIC_KEYS = {"parent", "child", "xyz", "rpy", "quat"}
@@ -62,6 +63,7 @@ class Profile:
     ar_detections: dict[str, Any] = field(default_factory=dict)
     description: str = ""
     path: Path | None = None
+    steps: StepsSpec | None = None  # episode datasets (RLDS, LeRobot): what each feature becomes, the step rate
 
 
 def _numbers(value: Any, n: int) -> bool:
@@ -205,6 +207,7 @@ def _load_profile(path: Path, _mtime_ns: int, _size: int) -> Profile:
         elif not isinstance(cam.get("frame_id"), str):
             problems.append(f"cameras.{role}.frame_id is missing")
     extrinsics = _check_extrinsics(doc.get("extrinsics"), problems)
+    steps = check_steps(doc.get("steps"), problems)
     ar_detections = doc.get("ar_detections") or {}
     if not isinstance(ar_detections, dict):
         problems.append("ar_detections must be a mapping such as {frame_id: fisheye_optical}")
@@ -223,6 +226,7 @@ def _load_profile(path: Path, _mtime_ns: int, _size: int) -> Profile:
         dict(ar_detections),
         str(doc.get("description", "")),
         path,
+        steps,
     )
 
 

@@ -13,6 +13,7 @@ from contextlib import ExitStack
 from dataclasses import dataclass
 from operator import itemgetter
 from pathlib import Path, PurePath
+from typing import TYPE_CHECKING
 
 import yaml
 from rosbags.rosbag1 import ReaderError as Rosbag1ReaderError
@@ -21,6 +22,7 @@ from rosbags.typesys import Stores, TypesysError
 
 from huron_data.errors import ReaderError, UsageError
 from huron_data.readers import ros1scan
+from huron_data.readers.episodic import EpisodeAddress, open_episode, parse_address
 from huron_data.readers.sources import (
     LIBRARY_ERRORS,
     Conn,
@@ -33,6 +35,9 @@ from huron_data.readers.sources import (
     mcap_profile,
 )
 from huron_data.readers.typestores import TypeResolver, ros2_store_for, types_from_embedded
+
+if TYPE_CHECKING:
+    from huron_data.readers.profile import Profile
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 SQLITE_MAGIC = b"SQLite format 3\x00"
@@ -136,9 +141,16 @@ class Recording:
                 resolver = self._resolvers.get(conn.encoding)
                 if resolver is None or conn.definition_format == "none" or not conn.definition.strip():
                     continue
-                typs = types_from_embedded(
-                    conn.definition_format, conn.definition, conn.msgtype, f"{source.path} topic {conn.topic}"
-                )
+                try:
+                    typs = types_from_embedded(
+                        conn.definition_format, conn.definition, conn.msgtype, f"{source.path} topic {conn.topic}"
+                    )
+                except ReaderError as err:
+                    self.warnings.append(
+                        f"{err}; it was ignored: the type comes from the shipped .msg files or the ROS type store "
+                        "(if neither has it, pass its .msg with msg_paths=[DIR])"
+                    )
+                    continue
                 if conn.msgtype in typs:
                     resolver.add_embedded(typs, f"{source.path} topic {conn.topic}")
                     self._embedded_ok.add(conn.key)
@@ -156,6 +168,8 @@ class Recording:
         self.start_ns = min(starts) if starts else 0
         self.end_ns = max(ends) if ends else 0
         self.message_count = sum(s.message_count for s in sources)
+        self.labels: dict[str, str] = {}  # labels the recording itself carries (episode datasets: task, source)
+        self.times_derived_hz: float | None = None  # episode datasets: times are step index / this rate
 
     def _summarize_topics(self) -> dict[str, TopicInfo]:
         by_topic: dict[str, list[Conn]] = {}
@@ -228,9 +242,12 @@ class Recording:
             return
         merged = streams[0] if len(streams) == 1 else heapq.merge(*streams, key=itemgetter(0))
         conns = self._conns
+        noted = [len(s.warnings) for s in self._sources]
         for t_ns, key, data in merged:
             conn = conns[key]
             yield Message(conn.topic, conn.msgtype, t_ns, data, conn.encoding)
+        for source, n in zip(self._sources, noted):
+            self.warnings.extend(source.warnings[n:])
 
     def deserialize(self, msg: Message) -> object:
         """The rosbags message object (dataclass; numeric arrays as numpy) of a raw message."""
@@ -282,6 +299,11 @@ def _as_paths(paths: str | Path | Sequence[str | Path]) -> list[Path]:
             path = path.parent
         if not path.exists():
             raise UsageError(f"recording {path} does not exist; check the path")
+        if not (path.is_file() or path.is_dir()):
+            raise UsageError(
+                f"recording {path} is not a regular file or a directory (a FIFO, socket or device?); "
+                "give the recording's file"
+            )
         out.append(path)
     return out
 
@@ -293,7 +315,7 @@ def _open_ros1(path: Path, keys: _KeyCounter, recover: bool) -> Source:
     if header.index_pos == 0 or header.index_pos >= size:
         return Ros1ScannedSource(path, keys, "was cut off (it has no index: the recorder did not close it)")
     try:
-        return Ros1IndexedSource(path, keys)
+        source = Ros1IndexedSource(path, keys, recover)
     except Rosbag1ReaderError as err:
         return Ros1ScannedSource(path, keys, f"has a damaged index ({err}); it was read by scanning the chunks")
     except LIBRARY_ERRORS as err:
@@ -305,6 +327,18 @@ def _open_ros1(path: Path, keys: _KeyCounter, recover: bool) -> Source:
         return Ros1ScannedSource(
             path, keys, f"has a non-standard index ({type(err).__name__}); it was read by scanning the chunks instead"
         )
+    problem = source.index_problem
+    if problem is None:
+        return source
+    source.close()
+    if not recover:
+        raise ReaderError(
+            f"{path} has an index that does not match its chunks ({problem}); reading it through the index would "
+            "drop or repeat messages: pass recover=True to read it by scanning the chunks instead"
+        )
+    return Ros1ScannedSource(
+        path, keys, f"has an index that does not match its chunks ({problem}); it was read by scanning the chunks"
+    )
 
 
 def _open_storage_file(path: Path, keys: _KeyCounter, recover: bool) -> tuple[str, Source]:
@@ -314,7 +348,7 @@ def _open_storage_file(path: Path, keys: _KeyCounter, recover: bool) -> tuple[st
     if found == "sqlite":
         return "ros2-sqlite3", SqliteSource(path, keys)
     kind = "ros2-mcap" if mcap_profile(path) == "ros2" else "mcap"
-    return kind, McapSource(path, keys)
+    return kind, McapSource(path, keys, recover)
 
 
 def _directory_files(directory: Path) -> tuple[list[Path], Stores]:
@@ -351,12 +385,19 @@ def open_recording(
     *,
     recover: bool = False,
     msg_paths: Sequence[str | Path] = (),
+    profile: Profile | None = None,
 ) -> Recording:
     """Open a ROS 1 bag (or several, read as one), a ROS 2 bag directory, a bare .db3 or a .mcap.
 
     ``recover`` reads ROS 1 bags whose index rosbags cannot parse by scanning their chunks.
     ``msg_paths`` adds directories of ``.msg`` files (``DIR/pkg/Type.msg``) for custom types.
+    An episode of an RLDS or LeRobot dataset (``DIR#SELECTOR``, see :mod:`huron_data.readers.episodic`)
+    opens with its messages made from its steps as ``profile``'s ``steps`` section says.
     """
+    items = [paths] if isinstance(paths, (str, PurePath)) else list(paths)
+    episode = parse_address(items[0]) if len(items) == 1 and isinstance(items[0], (str, PurePath)) else None
+    if episode is not None:
+        return _open_episode(episode, profile, [Path(p) for p in msg_paths])
     inputs = _as_paths(paths)
     extra = [Path(p) for p in msg_paths]
     stack = ExitStack()
@@ -388,3 +429,15 @@ def open_recording(
     except BaseException:
         stack.close()
         raise
+
+
+def _open_episode(address: EpisodeAddress, profile: Profile | None, msg_paths: list[Path]) -> Recording:
+    """One episode of an episode dataset as a recording of synthesized ROS 1 messages."""
+    keys = _KeyCounter()
+    source = open_episode(address, profile.steps if profile is not None else None, keys)
+    stack = ExitStack()
+    stack.callback(source.close)
+    rec = Recording([Path(str(address))], address.kind, [source], stack, Stores.LATEST, msg_paths, [])
+    rec.labels = dict(source.labels)
+    rec.times_derived_hz = source.rate_hz
+    return rec

@@ -10,15 +10,19 @@ from __future__ import annotations
 import heapq
 import struct
 from abc import ABC, abstractmethod
-from collections.abc import Iterator, Sequence
+from collections import Counter
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from operator import itemgetter
 from pathlib import Path
 from typing import Any, BinaryIO
 
 import apsw
+import lz4.frame
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Schema
+from mcap.records import Channel, Chunk, ChunkIndex, Schema
 from mcap.records import Message as McapMessage
 from mcap.stream_reader import CRCValidationError, StreamReader
 from rosbags.interfaces import MessageDefinitionFormat
@@ -89,11 +93,17 @@ class _KeyCounter:
 
 
 class Ros1IndexedSource(Source):
-    """A complete ROS 1 bag, read through its index with rosbags."""
+    """A complete ROS 1 bag, read through its index with rosbags.
 
-    def __init__(self, path: Path, keys: _KeyCounter) -> None:
+    :attr:`index_problem` says how the index disagrees with the chunks it points at (two
+    chunk-info records naming one chunk, or a chunk whose index data holds other counts
+    or times than its chunk-info record), or is None; the caller decides what to do.
+    """
+
+    def __init__(self, path: Path, keys: _KeyCounter, recover: bool = False) -> None:
         self.path = path
         self.warnings = []
+        self._recover = recover
         self._reader = Rosbag1Reader(path)
         self._reader.open()  # callers translate the library's errors
         self.conns = []
@@ -116,23 +126,78 @@ class Ros1IndexedSource(Source):
             self.end_ns = self._reader.end_time - 1
         else:
             self.start_ns = self.end_ns = None
+        topics = {c.native.id: c.topic for c in self.conns}
+        self.index_problem = ros1_index_problem(self._reader.chunk_infos, self._reader.indexes, topics)
 
     def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes]]:
         if not conns:
             return
         by_native = {id(c.native): c.key for c in conns}
+        last_t = None
         try:
             for conn, t_ns, data in self._reader.messages(connections=[c.native for c in conns]):
+                last_t = t_ns
                 yield t_ns, by_native[id(conn)], data
         except (Rosbag1ReaderError, *LIBRARY_ERRORS) as err:
+            after = f" after t={last_t}" if last_t is not None else ""
+            if self._recover:
+                remedy = (
+                    "the bag is damaged inside a chunk its index points at, which recover=True cannot repair "
+                    "(it rebuilds a missing or damaged index only); cut the bag before that chunk or leave it out"
+                )
+            else:
+                remedy = "the bag is corrupt, try recover=True"
             raise ReaderError(
-                f"{self.path}: a chunk could not be read ({type(err).__name__}: {err}); "
-                "the bag is corrupt, try recover=True"
+                f"{self.path}: a chunk could not be read{after} ({type(err).__name__}: {err}); {remedy}"
             ) from err
 
     def close(self) -> None:
         if self._reader.bio is not None:
             self._reader.close()
+
+
+def ros1_index_problem(
+    chunk_infos: Sequence[Any], indexes: Mapping[int, Sequence[Any]], topics: Mapping[int, str]
+) -> str | None:
+    """How a ROS 1 bag's chunk-info records disagree with the index data read behind each chunk, or None.
+
+    rosbags reads the index data that follows the chunk at each chunk-info record's
+    ``chunk_pos``; a ``chunk_pos`` that points at another chunk makes that chunk's messages
+    appear twice and the real chunk's vanish. Every chunk must be named once, and hold the
+    messages per connection, and the time span, that its chunk-info record says.
+    """
+    positions = [ci.pos for ci in chunk_infos]
+    if len(set(positions)) != len(positions):
+        twice = sorted({p for p in positions if positions.count(p) > 1})
+        return f"several chunk-info records point at the chunk at byte {twice[0]}"
+    counts: dict[tuple[int, int], int] = {}
+    first: dict[tuple[int, int], int] = {}
+    last: dict[tuple[int, int], int] = {}
+    for conn_id, entries in indexes.items():
+        pos_of = list(map(itemgetter(1), entries))
+        times = list(map(itemgetter(0), entries))
+        for pos, n in Counter(pos_of).items():
+            counts[(pos, conn_id)] = n
+        last.update(zip(((p, conn_id) for p in pos_of), times))
+        first.update(zip(((p, conn_id) for p in reversed(pos_of)), reversed(times)))
+    for i, ci in enumerate(chunk_infos):
+        for conn_id in sorted(set(ci.connection_counts) | {c for p, c in counts if p == ci.pos}):
+            want = ci.connection_counts.get(conn_id, 0)
+            have = counts.get((ci.pos, conn_id), 0)
+            topic = topics.get(conn_id, f"connection {conn_id}")
+            if want != have:
+                return (
+                    f"chunk-info record {i} says the chunk at byte {ci.pos} holds {want} messages of {topic}, "
+                    f"the index data behind that chunk lists {have}"
+                )
+            t_first, t_last = first.get((ci.pos, conn_id), 0), last.get((ci.pos, conn_id), 0)
+            if have and not ci.start_time <= t_first <= t_last < ci.end_time:
+                return (
+                    f"chunk-info record {i} says the chunk at byte {ci.pos} spans "
+                    f"t={ci.start_time}..{ci.end_time - 1}, but the index data behind it lists messages of {topic} "
+                    f"at t={t_first}..{t_last}"
+                )
+    return None
 
 
 class Ros1ScannedSource(Source):
@@ -259,6 +324,73 @@ class SqliteSource(Source):
 # --------------------------------------------------------------------------- MCAP
 
 
+_MCAP_MESSAGE = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
+_MCAP_INDEX_HEAD = struct.Struct("<BQHI")  # opcode, record length, channel, length of the (log time, offset) pairs
+
+
+def _iter_by_message_index(
+    f: BinaryIO, chunk_indexes: Sequence[ChunkIndex], channels: set[int]
+) -> Iterator[tuple[int, int, bytes]]:
+    """``(log_time, channel_id, data)`` of ``channels``, each message read on its own at the offset its chunk's
+    message index gives, in log-time order (recover=True).
+
+    A message is kept only if its record lies before the next indexed one and carries the channel and log
+    time the index says, so a damaged record length or a zeroed block costs the messages it covers, not the
+    rest of the chunk as a sequential read would; a chunk or index that cannot be read at all is skipped.
+    """
+    heap: list[tuple[int, int, int, bytes]] = []
+    seq = 0
+    for ci in sorted(chunk_indexes, key=lambda c: (c.message_start_time, c.chunk_start_offset)):
+        while heap and heap[0][0] < ci.message_start_time:  # no later chunk holds anything earlier
+            t, _, cid, data = heapq.heappop(heap)
+            yield t, cid, data
+        if not channels & set(ci.message_index_offsets):
+            continue
+        records = _chunk_records(f, ci)
+        entries = sorted(e for cid, at in ci.message_index_offsets.items() for e in _index_entries(f, cid, at))
+        for k, (offset, log_time, cid) in enumerate(entries):
+            if cid not in channels or records is None:
+                continue
+            end = entries[k + 1][0] if k + 1 < len(entries) else len(records)
+            if offset + _MCAP_MESSAGE.size > end:
+                continue
+            op, length, channel, _seq, t, _pub = _MCAP_MESSAGE.unpack_from(records, offset)
+            if op == 0x05 and channel == cid and t == log_time and _MCAP_MESSAGE.size - 9 <= length <= end - offset - 9:
+                heapq.heappush(heap, (t, seq, cid, bytes(records[offset + _MCAP_MESSAGE.size : offset + 9 + length])))
+                seq += 1
+    while heap:
+        t, _, cid, data = heapq.heappop(heap)
+        yield t, cid, data
+
+
+def _chunk_records(f: BinaryIO, ci: ChunkIndex) -> bytes | None:
+    """The (decompressed) records of the chunk at ``ci``, or None when the chunk cannot be read."""
+    try:
+        f.seek(ci.chunk_start_offset + 1 + 8)
+        chunk = Chunk.read(ReadDataStream(f))
+        if chunk.compression == "lz4":
+            return bytes(lz4.frame.decompress(chunk.data))
+        if chunk.compression == "":
+            return bytes(chunk.data)
+    except _MCAP_ERRORS:
+        return None
+    return None  # zstd and others: not decompressed here
+
+
+def _index_entries(f: BinaryIO, channel_id: int, at: int) -> list[tuple[int, int, int]]:
+    """``(offset, log_time, channel_id)`` of a message index record; empty when it is damaged."""
+    f.seek(at)
+    head = f.read(_MCAP_INDEX_HEAD.size)
+    if len(head) != _MCAP_INDEX_HEAD.size:
+        return []
+    op, _length, channel, nbytes = _MCAP_INDEX_HEAD.unpack(head)
+    body = f.read(nbytes) if op == 0x07 and channel == channel_id and nbytes % 16 == 0 else b""
+    if len(body) != nbytes or not body:
+        return []
+    pairs = struct.unpack(f"<{nbytes // 8}Q", body)
+    return [(offset, log_time, channel_id) for log_time, offset in zip(pairs[0::2], pairs[1::2])]
+
+
 def mcap_profile(path: Path) -> str:
     """The profile string of an MCAP file's header record (``ros1``, ``ros2`` or other)."""
     with path.open("rb") as f:
@@ -278,9 +410,10 @@ class McapSource(Source):
     as the largest time step backwards that the first pass saw.
     """
 
-    def __init__(self, path: Path, keys: _KeyCounter) -> None:
+    def __init__(self, path: Path, keys: _KeyCounter, recover: bool = False) -> None:
         self.path = path
         self.warnings = []
+        self._recover = recover
         self._file: BinaryIO = path.open("rb")
         try:
             self._open(keys)
@@ -297,6 +430,7 @@ class McapSource(Source):
                 f"{self.path}: the MCAP summary could not be read ({err}); the file was read by streaming instead"
             )
         self._streaming = summary is None or summary.statistics is None
+        self._chunk_indexes = list(summary.chunk_indexes) if summary is not None else []
         self._lateness = 0
         self._stream_limit: int | None = None
         schemas: dict[int, Schema]
@@ -399,18 +533,48 @@ class McapSource(Source):
             yield from self._iter_streaming(wanted)
             return
         topics = sorted({c.topic for c in conns})
+        read = dict.fromkeys(wanted, 0)
         # Each iteration reads through its own handle, so several may run at once.
         with self.path.open("rb") as f:
-            try:
-                reader = SeekingReader(f)
-                for _, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
-                    key = wanted.get(channel.id)
-                    if key is not None:
-                        yield message.log_time, key, message.data
-            except _MCAP_ERRORS as err:
-                raise ReaderError(
-                    f"{self.path}: MCAP messages could not be read ({type(err).__name__}: {err}); the file is corrupt"
-                ) from err
+            if self._recover and self._chunk_indexes:
+                for t_ns, channel_id, data in _iter_by_message_index(f, self._chunk_indexes, set(wanted)):
+                    read[channel_id] += 1
+                    yield t_ns, wanted[channel_id], data
+            else:
+                try:
+                    reader = SeekingReader(f, validate_crcs=True)
+                    for _, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
+                        key = wanted.get(channel.id)
+                        if key is not None:
+                            read[channel.id] += 1
+                            yield message.log_time, key, message.data
+                except _MCAP_ERRORS as err:
+                    raise ReaderError(
+                        f"{self.path}: MCAP messages could not be read ({type(err).__name__}: {err}); "
+                        "the file is corrupt" + ("" if self._recover else ", try recover=True")
+                    ) from err
+        self._check_counts([c for c in conns if read[c.native] != c.count], read)
+
+    def _check_counts(self, wrong: list[Conn], read: dict[int, int]) -> None:
+        """Messages read against the summary's counts: a difference is an error, or with ``recover`` a warning.
+
+        Chunks without a CRC (rosbag2 and many writers leave it 0) let a damaged record length
+        or a zeroed block cut a chunk short without the MCAP reader noticing.
+        """
+        if not wrong:
+            return
+        per_topic = ", ".join(f"{c.topic} {read[c.native]} of {c.count}" for c in wrong)
+        expected = sum(c.count for c in self.conns if c.native in read)
+        text = (
+            f"{self.path}: the MCAP summary counts {expected} messages of the topics read, {sum(read.values())} "
+            f"were read ({per_topic}): the file is damaged inside its chunks"
+        )
+        if not self._recover:
+            raise ReaderError(f"{text}; pass recover=True to keep what could be read")
+        self.warnings.append(
+            f"{text}; kept the messages whose records are intact (recover); without chunk CRCs, damage inside a "
+            "message's data cannot be seen"
+        )
 
     def _iter_streaming(self, wanted: dict[int, int]) -> Iterator[tuple[int, int, bytes]]:
         with self.path.open("rb") as f:

@@ -92,8 +92,24 @@ def types_from_embedded(fmt: str, text: str, msgtype: str, where: str) -> dict[s
                 typs.update(get_types_from_idl(text))
             return typs
     except (TypesysError, ValueError, KeyError, IndexError) as err:
-        raise ReaderError(f"{where}: the embedded definition of {msgtype} could not be parsed ({err})") from err
+        raise ReaderError(
+            f"{where}: the embedded definition of {msgtype} could not be parsed ({parse_error_summary(err, text)})"
+        ) from err
     return {}
+
+
+def parse_error_summary(err: Exception, text: str) -> str:
+    """A parser's error as one short line: rosbags quotes the whole definition and the rest of it from the
+    failing position (dozens of lines); this keeps the line number and the text where parsing stopped."""
+    lines = str(err).splitlines()
+    at = next((i for i, ln in enumerate(lines) if ln.strip().isdigit()), None)
+    if lines and lines[0].startswith("Could not parse") and at is not None:
+        rest = next((ln.strip() for ln in lines[at + 1 :] if ln.strip()), "")
+        found = text.find(rest) if rest else -1
+        line = f"line {text.count(chr(10), 0, found) + 1}: " if found >= 0 else ""
+        return f"syntax error at {line}{rest[:60]!r}"
+    flat = " ".join(str(err).split())
+    return flat if len(flat) <= 160 else flat[:157] + "..."
 
 
 @dataclass

@@ -136,6 +136,7 @@ def run_synth(
         desc="synth (recorded seconds)",
         unit="s",
         progress=progress,
+        writes=[out],
     ):
         if outcome.error is not None:
             report.results.append(EpisodeResult(outcome.key, "failed", str(outcome.error), outcome.seconds))

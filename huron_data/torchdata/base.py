@@ -2,22 +2,24 @@
 
 A task dataset takes ``root``, ``split``, ``layout``, ``transform`` and its task's options;
 it has two sources of samples (indices ``[0, n_a)`` and ``[n_a, n_a + n_b)``) that
-:meth:`TaskDataset.batch_sampler` mixes per batch, and a ``repr`` that shows what it
-holds. A task is one subclass: it names its options class and builds its index
-(:meth:`TaskDataset._build`), gives one sample (:meth:`TaskDataset._sample`) and
-describes itself (:meth:`TaskDataset.extra_repr`).
+:meth:`TaskDataset.batch_sampler` mixes per batch, :meth:`TaskDataset.loader` (a
+:class:`TaskLoader`: those batches through a ``DataLoader``, finished in the main process),
+and a ``repr`` that shows what it holds. A task is one subclass: it names its options class
+and builds its index (:meth:`TaskDataset._build`), gives one sample (:meth:`TaskDataset._sample`)
+and describes itself (:meth:`TaskDataset.extra_repr`); it may carry lighter samples through the
+loader's workers (:meth:`TaskDataset._for_workers`) and finish each batch (:meth:`TaskDataset._finisher`).
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any, ClassVar
 
 import torch
 import torch.utils.data
-from torch.utils.data import default_collate
+from torch.utils.data import DataLoader, default_collate
 
 from huron_data.errors import DatasetError, UsageError
 from huron_data.format.reader import Dataset
@@ -35,6 +37,23 @@ def scale_images(x: torch.Tensor, layout: str | Layout) -> torch.Tensor:
     return x.to(torch.float32).mul_(lay.pixel_scale).add_(lay.pixel_offset)
 
 
+class TaskLoader(DataLoader):
+    """A ``DataLoader`` whose every batch is passed through ``finish`` in the main process (see
+    :meth:`TaskDataset.loader`); otherwise a plain ``DataLoader`` (``len``, workers, ``persistent_workers``)."""
+
+    def __init__(self, dataset: torch.utils.data.Dataset, finish: Callable[[Sample], Sample], **kwargs: Any) -> None:
+        super().__init__(dataset, **kwargs)
+        self.finish = finish
+
+    def __iter__(self) -> Iterator[Sample]:  # type: ignore[override]
+        for batch in super().__iter__():
+            yield self.finish(batch)
+
+
+# DataLoader arguments that loader() sets itself
+_LOADER_OWN = ("batch_size", "batch_sampler", "sampler", "shuffle", "drop_last", "collate_fn")
+
+
 class TaskDataset(torch.utils.data.Dataset, ABC):
     """Samples of one task of a converted dataset, as dicts of tensors.
 
@@ -44,6 +63,8 @@ class TaskDataset(torch.utils.data.Dataset, ABC):
         layout: ``"default"`` (REP-103, channels-first images in [0, 1]) or ``"sacson"`` (the tensors
             of the authors' released code), or a :class:`~huron_data.torchdata.layouts.Layout`.
         transform: called on every sample dict (after the layout), returns the dict to use.
+        verify: check every file's checksum as it is first read (see :class:`~huron_data.Dataset`); the
+            cheap checks (sizes, row counts, a re-convert since construction) run regardless.
         **options: the fields of the task's options class (:attr:`options_type`).
 
     Indices [0, n_a) are the first source, [n_a, n_a + n_b) the second; :attr:`lengths` holds
@@ -62,6 +83,8 @@ class TaskDataset(torch.utils.data.Dataset, ABC):
         split: str = "train",
         layout: str | Layout = "default",
         transform: Transform | None = None,
+        *,
+        verify: bool = False,
         **options: Any,
     ) -> None:
         self.split = verify_str_arg(split, "split", SPLITS)
@@ -70,7 +93,11 @@ class TaskDataset(torch.utils.data.Dataset, ABC):
             raise UsageError(f"transform must be callable (sample dict -> sample dict), got {type(transform).__name__}")
         self.transform = transform
         self.options = self._make_options(options)
-        self.ds = root if isinstance(root, Dataset) else Dataset(root)
+        if isinstance(root, Dataset) and verify and not root.verify:
+            raise UsageError(
+                "verify=True needs the dataset's path, or a Dataset opened with Dataset(root, verify=True)"
+            )
+        self.ds = root if isinstance(root, Dataset) else Dataset(root, verify=verify)
         self.root = self.ds.root
         opts = self.options
         all_ids = self.ds.episode_ids
@@ -174,6 +201,51 @@ class TaskDataset(torch.utils.data.Dataset, ABC):
         """``default_collate`` (a task with uint8 images scales them here)."""
         return default_collate(samples)
 
+    def loader(
+        self,
+        batch_size: int = 80,
+        *,
+        num_workers: int = 0,
+        seed: int | None = None,
+        num_batches: int | None = None,
+        num_replicas: int = 1,
+        rank: int = 0,
+        **dataloader_options: Any,
+    ) -> TaskLoader:
+        """The fast way to iterate batches: :meth:`batch_sampler` batches through a ``DataLoader``.
+
+        The batches equal ``default_collate`` of the samples (values, shapes, dtypes), but a task may carry
+        lighter samples through the workers and finish the batch in the main process (the policy: uint8
+        images, scaled to float32 once per batch). ``dataloader_options`` go to ``DataLoader``
+        (``pin_memory``, ``persistent_workers``, ``prefetch_factor``, ``multiprocessing_context``, ...).
+        """
+        own = [k for k in _LOADER_OWN if k in dataloader_options]
+        if own:
+            raise UsageError(
+                f"loader() draws its own mixed batches and collates them; do not pass {', '.join(own)} "
+                "(or build a DataLoader yourself with batch_sampler=tds.batch_sampler(...))"
+            )
+        sampler = self.batch_sampler(
+            batch_size, seed=seed, num_batches=num_batches, num_replicas=num_replicas, rank=rank
+        )
+        return TaskLoader(
+            self._for_workers(),
+            self._finisher(),
+            batch_sampler=sampler,
+            num_workers=num_workers,
+            collate_fn=default_collate,
+            **dataloader_options,
+        )
+
+    def _for_workers(self) -> TaskDataset:
+        """The dataset the loader's workers read (default: this one; a task may return a copy with lighter samples)."""
+        return self
+
+    def _finisher(self) -> Callable[[Sample], Sample]:
+        """What turns a collated batch from the workers into the batch the user receives (in the main process; one
+        per loader, so it may keep state such as reusable buffers). Default: the batch as it is."""
+        return _as_is
+
     # ------------------------------------------------------------------ description
     def __repr__(self) -> str:
         o = self.options
@@ -189,3 +261,7 @@ class TaskDataset(torch.utils.data.Dataset, ABC):
             lines.append(f"Transform: {self.transform!r}")
         lines += [f"Note: {n}" for n in self.notes]
         return "\n".join([head] + ["    " + line for line in lines])
+
+
+def _as_is(batch: Sample) -> Sample:
+    return batch

@@ -37,6 +37,8 @@ def TorchDataset(
     split: str = "train",
     layout: str | Layout = "default",
     transform: Transform | None = None,
+    *,
+    verify: bool = False,
     **options: Any,
 ) -> TaskDataset:
     """The dataset of ``task``: a :class:`PredictorDataset` (``"predictor"``) or :class:`PolicyDataset` (``"policy"``).
@@ -48,6 +50,7 @@ def TorchDataset(
         layout: ``"default"`` (REP-103, channels-first images in [0, 1]) or ``"sacson"``
             (the tensors of the authors' released code; see docs/TORCH.md).
         transform: called on every sample dict (after the layout), returns the dict to use.
+        verify: check every file's checksum as it is first read (``Dataset(root, verify=True)``).
         **options: the task's options: :class:`~huron_data.torchdata.options.PredictorOptions` or
             :class:`~huron_data.torchdata.options.PolicyOptions` (rate, tolerance, n_past, n_future,
             split_fractions, seed, camera, ...; sim_root, sim_ratio; context, goal_range, chain_ratio, ...).
@@ -58,4 +61,4 @@ def TorchDataset(
         owners = [name for name, other in TASKS.items() if key in other.options_type.names()]
         if key not in own and owners:
             raise UsageError(f"option {key!r} applies to task={owners[0]!r} only, not task={task!r}")
-    return cls(root, split=split, layout=layout, transform=transform, **options)
+    return cls(root, split=split, layout=layout, transform=transform, verify=verify, **options)

@@ -10,8 +10,10 @@ computed on access.
 
 from __future__ import annotations
 
+import copy
+import sys
 import warnings
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import cv2
@@ -321,6 +323,7 @@ class PolicyDataset(TaskDataset):
                 f"{opts.camera!r} stores {'x'.join(map(str, size)) or 'none'} ({len(wrong)} episodes differ); "
                 f"re-convert with `huron-data convert --image-size {opts.camera}={w}x{h}`"
             )
+        self.sample_image_dtype = opts.image_dtype  # of the samples' images; the loader's workers carry uint8
         self.policy = PolicyIndex(self.ds, self.episode_ids, opts)
         self.notes.extend(self.policy.notes)
         self.lengths = (self.policy.n_same, self.policy.n_chained)
@@ -348,7 +351,7 @@ class PolicyDataset(TaskDataset):
         bgr += self._read_images(ids[lab["goal_episode"]], [lab["goal_row"]])
         lay = self.layout
         arrays = {
-            **lay.images(bgr, self.options.image_dtype),
+            **lay.images(bgr, self.sample_image_dtype),
             **lay.motion(lab["goal_pose"], lab["future_poses"], lab["velocities"]),
             "ped_past": lay.past(lab["ped_past"]),
             "robot_past": lay.past(lab["robot_past"]),
@@ -380,6 +383,41 @@ class PolicyDataset(TaskDataset):
             batch[k] = _scaled_stack(items, self.layout.pixel_scale, self.layout.pixel_offset)
         return batch
 
+    def _for_workers(self) -> PolicyDataset:
+        """A copy whose samples carry uint8 images (a quarter of the bytes through the workers' shared memory);
+        :meth:`_finisher` scales them once per batch. Not with a ``transform``, which sees the float images."""
+        if self.options.image_dtype != "float32" or self.transform is not None:
+            return self
+        light = copy.copy(self)
+        light.sample_image_dtype = "uint8"
+        return light
+
+    def _finisher(self) -> Callable[[Sample], Sample]:
+        """uint8 images of :meth:`_for_workers` scaled to the float32 of ``image_dtype="float32"`` (same values),
+        into buffers reused once the batches that held them are gone (:class:`_BatchBuffers`)."""
+        if self.options.image_dtype != "float32":
+            return super()._finisher()
+        keys = self.layout.image_keys
+        scale, offset = np.float32(self.layout.pixel_scale), np.float32(self.layout.pixel_offset)
+        buffers = _BatchBuffers()
+
+        def finish(batch: Sample) -> Sample:
+            for k in keys:
+                x = batch.get(k)
+                if x is not None and x.dtype == torch.uint8:
+                    out, src = buffers.take(tuple(x.shape)), x.numpy()
+                    # numpy, one sample at a time: single-threaded (torch's threads would fight the workers for the
+                    # cores), the add reads what the multiply left in the cache, and the float32 operations are
+                    # those of the layouts, so the values are the same
+                    for i in range(len(out)):
+                        np.multiply(src[i], scale, out=out[i])
+                        if offset:
+                            out[i] += offset
+                    batch[k] = torch.from_numpy(out)
+            return batch
+
+        return finish
+
     def _why_empty(self) -> str:
         o = self.options
         return f"no frame has {o.n_future} future poses at {o.rate} samples/s within the tolerance {o.tolerance} s"
@@ -404,8 +442,30 @@ def _scaled_stack(items: list[torch.Tensor], scale: float, offset: float) -> tor
         out = elem.new(storage).resize_(*shape)
     else:
         out = torch.empty(shape, dtype=torch.float32)
-    for o, t in zip(out, items):
+    for o, t in zip(out, items):  # one item at a time: the add reads what the multiply left in the cache
         torch.mul(t, scale, out=o)
         if offset:
             o.add_(offset)
     return out
+
+
+class _BatchBuffers:
+    """float32 batch buffers of one loader, reused once nothing refers to them any more.
+
+    A batch's images are ``torch.from_numpy(buffer)``: that tensor and every view of it keep the numpy buffer
+    alive, so a buffer whose reference count is back to the pool's own is free to refill. Refilling warm memory
+    takes about half the time of filling a fresh 252 MB allocation here (one page fault per 4 kB page); a user who
+    keeps batches gets new buffers (at most ``keep`` are kept for reuse)."""
+
+    def __init__(self, keep: int = 3) -> None:
+        self.buffers: list[np.ndarray] = []
+        self.keep = keep
+
+    def take(self, shape: tuple[int, ...]) -> np.ndarray:
+        for buf in self.buffers:
+            if buf.shape == shape and sys.getrefcount(buf) <= 3:  # the list, this loop and getrefcount's argument
+                return buf
+        buf = np.empty(shape, dtype=np.float32)
+        if len(self.buffers) < self.keep:
+            self.buffers.append(buf)
+        return buf

@@ -12,6 +12,7 @@ fields:
   - {name: n_bumper, type: int64, description: bumper messages}
   - {name: n_ar_detections, type: int64, description: AR marker detections (rows of ar_detections)}
   - {name: n_cmd_vel, type: int64, description: velocity commands}
+  - {name: n_actions, type: int64, description: action rows (episode datasets, RLDS / LeRobot; 0 for recordings)}
   - {name: n_frames, type: "map<string, int64>", description: frames per camera (camera role -> frames)}
   - {name: environment, type: string, nullable: true, description: label environment (from the labels option or the sidecar)}
   - {name: subset, type: string, nullable: true, description: "label subset, e.g. interaction-enriched or naive"}

@@ -105,6 +105,6 @@ def test_registering_needs_a_writer_class_and_a_declared_table():
 
 def test_every_built_in_stream_table_has_its_count_column():
     declared = set(table_spec("episodes").names)
-    assert stream_tables() == ["odometry", "scan", "bumper", "ar_detections", "cmd_vel"]
+    assert stream_tables() == ["odometry", "scan", "bumper", "ar_detections", "cmd_vel", "actions"]
     assert all(f"n_{t}" in declared for t in stream_tables())
     assert [r for r, w in ROLE_WRITERS.items() if issubclass(w, CameraWriter)] == ["spherical", "fisheye"]

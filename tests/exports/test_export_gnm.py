@@ -508,10 +508,10 @@ def test_options_sizes_and_how_fields(tmp_path):
 
 
 def test_registry_maps_format_to_stage_and_options():
-    assert set(FORMATS) == {"gnm"}
+    assert "gnm" in FORMATS
     run, options_class = get_exporter("gnm")
     assert run is run_export_gnm and options_class is GnmExportOptions
-    with pytest.raises(UsageError, match="formats: gnm"):
+    with pytest.raises(UsageError, match=r"unknown export format 'rlds'; formats: .*gnm"):
         get_exporter("rlds")
 
 

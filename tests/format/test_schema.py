@@ -34,6 +34,7 @@ def test_episodes_declares_frames_per_camera_as_a_map(tmp_path):
         n_bumper=3,
         n_ar_detections=4,
         n_cmd_vel=5,
+        n_actions=0,
         n_frames={"spherical": 6, "fisheye": 7},
         labels_json="{}",
     )

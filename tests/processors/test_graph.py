@@ -98,9 +98,9 @@ def test_run_graph_skips_episodes_without_the_camera_and_those_already_built(ds,
     out = tmp_path / "export"  # exporting still works for episodes already built
     run_graph(ds.root, GraphOptions(episodes=("episode_001",), export_dir=str(out)), progress=False)
     assert (out / "episode_001" / "graph.json").is_file()
-    fisheye_less = run_graph(ds.root, GraphOptions(camera="nope", episodes=("episode_000",)), progress=False)
-    assert [(r.status, r.reason) for r in fisheye_less.results] == [("skipped", "no camera 'nope'")]
-    assert Dataset(ds.root).manifest.derived["graph"].extra["skipped"] == {"episode_000": "no camera 'nope'"}
+    # a camera no episode has is an error listing the cameras (issue 11), not every episode "skipped"
+    with pytest.raises(OptionError, match=r"GraphOptions\.camera: no episode has camera 'nope'; .*: spherical"):
+        run_graph(ds.root, GraphOptions(camera="nope", episodes=("episode_000",)), progress=False)
 
 
 def test_graph_option_errors_name_the_field():

@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import json
+
 import cv2
 import numpy as np
 import pytest
 
-from huron_data.errors import UsageError
-from huron_data.processors.pedestrians.detectors import HogDetector, SsdLiteDetector, decode_yolo, make_detector
+from huron_data.errors import ProcessingError, UsageError
+from huron_data.processors.pedestrians.detectors import (
+    HogDetector,
+    SsdLiteDetector,
+    decode_yolo,
+    make_detector,
+    resolve_ssdlite_runtime,
+)
 from huron_data.processors.pedestrians.lidar import detect_people
 from huron_data.processors.pedestrians.tracker import Measurement, MultiTracker, rts_smooth
 
@@ -187,3 +195,82 @@ def test_gate_regions_follow_the_lidar_candidates():
     assert min(abs(0.5 * (a + b)), abs(0.5 * (a + b) - 960)) < 2.0
     fish = CameraGeometry("fisheye", "equidistant", 640, 640, np.eye(4), 200.0, 320.0, 320.0)
     assert gate_regions(fish, np.array([[3.0, 0.0]]), 8.0) == [(0.0, 640.0)]  # not a panorama: whole frame
+
+
+def _people(real_images):
+    doc = json.loads((real_images / "people.json").read_text())
+    return {name: [tuple(b) for b in boxes] for name, boxes in doc.items() if name.endswith(".jpg")}
+
+
+def _panorama_of(img, scale=0.625, top=60):
+    """A 960x480 panorama holding the photograph twice side by side (people where 1-10 m would be)."""
+    small = cv2.resize(img, (round(img.shape[1] * scale), round(img.shape[0] * scale)), interpolation=cv2.INTER_AREA)
+    pano = np.full((480, 960, 3), 128, np.uint8)
+    h, w = small.shape[:2]
+    pano[top : top + h, :w] = small
+    pano[top : top + h, w:] = small[:, : 960 - w]
+    return pano, lambda b: [
+        (b[0] * scale + du, b[1] * scale + top, b[2] * scale + du, b[3] * scale + top)
+        for du in (0, w)
+        if b[2] * scale + du <= 960
+    ]
+
+
+@pytest.fixture(scope="module")
+def ssd_opencv():
+    return SsdLiteDetector(runtime="opencv")
+
+
+def test_onnxruntime_and_opencv_find_the_same_boxes(ssd, ssd_opencv, real_images):
+    assert ssd.runtime == "onnxruntime" and ssd.description.startswith("ssdlite (onnxruntime ")
+    assert ssd_opencv.description.startswith("ssdlite (opencv ")
+    for name in ("vtest_0000.jpg", "vtest_0150.jpg", "vtest_0300.jpg"):
+        img = _rgb(real_images / name)
+        pano, _ = _panorama_of(img)
+        for image in (img, pano):
+            a, b = ssd.detect(image), ssd_opencv.detect(image)
+            assert len(a) == len(b) >= 2, name
+            for x, y in zip(a, b):
+                assert max(abs(x.u0 - y.u0), abs(x.v0 - y.v0), abs(x.u1 - y.u1), abs(x.v1 - y.v1)) < 0.01
+                assert x.score == pytest.approx(y.score, abs=1e-4)
+
+
+def test_centred_tiles_find_at_least_the_people_grid_tiles_find(ssd, real_images):
+    """Each labelled person of panoramas made from the real photographs, looked for where the LiDAR would
+    gate (its centre +- its width + 8 px): one pass either way, and centred tiles lose nobody the grid finds."""
+    centred = SsdLiteDetector(tiling="centred")
+    found = {"grid": set(), "centred": set()}
+    n = 0
+    for name, people in _people(real_images).items():
+        pano, to_pano = _panorama_of(_rgb(real_images / name))
+        for person in people:
+            for truth in to_pano(person):
+                c, half = 0.5 * (truth[0] + truth[2]), 0.8 * (truth[2] - truth[0]) + 8
+                for tiling, det in (("grid", ssd), ("centred", centred)):
+                    p0 = det.passes
+                    boxes = det.detect(pano, regions=[(c - half, c + half)])
+                    assert det.passes - p0 == 1
+                    if any(_iou((b.u0, b.v0, b.u1, b.v1), truth) >= 0.4 for b in boxes):
+                        found[tiling].add((name, truth))
+                n += 1
+    assert n == 34 and len(found["grid"]) >= 10
+    assert found["grid"] <= found["centred"]
+
+
+def test_centred_tiles_are_the_fewest_that_hold_the_regions():
+    det = SsdLiteDetector.__new__(SsdLiteDetector)  # tile geometry only, no model
+    assert det._centred_tiles(1200, 480, [(500.0, 560.0)]) == [(290, 770)]  # centred on the region
+    assert det._centred_tiles(1200, 480, [(100.0, 160.0), (400.0, 460.0)]) == [(40, 520)]  # one tile holds both
+    assert det._centred_tiles(1200, 480, [(10.0, 60.0), (1100.0, 1160.0)]) == [(0, 480), (720, 1200)]  # clipped
+    assert det._centred_tiles(1200, 480, [(0.0, 700.0)]) == [(0, 480), (360, 840)]  # wider: the grid tiles
+
+
+def test_ssdlite_runtime_and_tiling_are_checked(monkeypatch):
+    with pytest.raises(UsageError, match="runtime must be one of auto, onnxruntime, opencv"):
+        resolve_ssdlite_runtime("tensorrt")
+    with pytest.raises(UsageError, match="tiling must be one of grid, centred"):
+        SsdLiteDetector(tiling="spiral")
+    monkeypatch.setattr("huron_data.processors.pedestrians.detectors.onnxruntime_available", lambda: False)
+    assert resolve_ssdlite_runtime("auto") == "opencv"
+    with pytest.raises(ProcessingError, match="pip install onnxruntime"):
+        resolve_ssdlite_runtime("onnxruntime")

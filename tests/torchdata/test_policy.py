@@ -252,3 +252,42 @@ def test_fisheye_camera_default_layout(synth_dataset):
         cv2.COLOR_RGB2BGR,
     )
     assert torch.allclose(s["context"][0], torch.from_numpy(img[..., ::-1].copy()).permute(2, 0, 1).float() / 255.0)
+
+
+@pytest.mark.parametrize("layout", ["sacson", "default"])
+def test_loader_batches_equal_the_collated_samples(synth_dataset, layout):
+    """tds.loader() carries uint8 images through its workers and scales them once per batch: the batches are
+    those of DataLoader(tds, batch_sampler=...) with default_collate, in values, shapes and dtypes."""
+    tds = TorchDataset(synth_dataset, task="policy", split="all", layout=layout)
+    assert tds.options.image_dtype == "float32"
+    ids = list(tds.batch_sampler(batch_size=8, num_batches=3, seed=5))
+    for workers in (0, 2):
+        loader = tds.loader(8, num_batches=3, seed=5, num_workers=workers)
+        assert len(loader) == 3
+        batches = list(loader)
+        assert len(batches) == 3
+        for batch, idx in zip(batches, ids):
+            ref = default_collate([tds[i] for i in idx])
+            assert batch.keys() == ref.keys()
+            for k in ref:
+                assert batch[k].dtype == ref[k].dtype and batch[k].shape == ref[k].shape, k
+                assert torch.equal(batch[k], ref[k]), k
+    image = "image" if layout == "sacson" else "goal_image"
+    assert batches[0][image].dtype == torch.float32 and tds.sample_image_dtype == "float32"  # tds itself untouched
+
+
+def test_loader_keeps_uint8_when_asked_and_float_for_transforms(synth_dataset):
+    u8 = TorchDataset(synth_dataset, task="policy", split="all", layout="sacson", image_dtype="uint8")
+    batch = next(iter(u8.loader(4, num_batches=1)))
+    assert batch["image"].dtype == torch.uint8 and batch["image"].shape == (4, 48, 128, 128)
+    seen = []
+
+    def transform(sample):
+        seen.append(sample["image"].dtype)
+        return sample
+
+    t = TorchDataset(synth_dataset, task="policy", split="all", layout="sacson", transform=transform)
+    batch = next(iter(t.loader(4, num_batches=1)))
+    assert seen == [torch.float32] * 4 and batch["image"].dtype == torch.float32
+    with pytest.raises(UsageError, match="loader\\(\\) draws its own mixed batches.*collate_fn"):
+        t.loader(4, collate_fn=default_collate)

@@ -10,6 +10,7 @@ this order.
 
 from __future__ import annotations
 
+from huron_data.convert.roles.actions import ActionsWriter
 from huron_data.convert.roles.ar_detections import ArDetectionsWriter
 from huron_data.convert.roles.base import RoleWriter
 from huron_data.convert.roles.bumper import BumperWriter
@@ -31,6 +32,7 @@ ROLE_WRITERS: dict[str, type[RoleWriter]] = {
     "spherical": CameraWriter,
     "fisheye": CameraWriter,
     "tf_static": TfStaticWriter,
+    "actions": ActionsWriter,  # episode datasets (RLDS, LeRobot): their per-step actions
 }
 
 

@@ -7,12 +7,16 @@ error comes before the output is touched), then writes one task per segment on t
 
 from __future__ import annotations
 
+import math
 import os
 import shlex
 import time
-from dataclasses import asdict, dataclass, field
+from contextlib import closing
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, ClassVar
+
+import numpy as np
 
 from huron_data import __version__
 from huron_data.errors import ProcessingError, UsageError
@@ -37,8 +41,9 @@ from huron_data.exports.gnm.write import (
     write_splits,
     write_text_atomic,
 )
-from huron_data.format.io import remove_tree, write_json_atomic
-from huron_data.format.layout import STAGING_DIR
+from huron_data.format.io import remove_leftover_temps, remove_tree, write_json_atomic
+from huron_data.format.layout import MANIFEST, STAGING_DIR
+from huron_data.format.manifest import writer_lock
 from huron_data.format.versions import EXPORT
 from huron_data.runner import Executor, Task, make_executor, run_tasks
 from huron_data.stage import EpisodeResult, StageOptions, StageReport, how
@@ -49,12 +54,15 @@ DEFAULT_IMAGE_SIZES = {"fisheye": (160, 120), "spherical": (256, 128)}
 # 15 samples give one training sample in every released config: ViNT/GNM need
 # context 5 + horizon 5 + end_slack 3 + 1, NoMaD context 3 + horizon 8 + end_slack 3 + 1
 DEFAULT_MIN_LENGTH = 15
+# the default sampling rate: the camera's frame rate, at most this (Hz)
+DEFAULT_MAX_RATE = 4.0
 
 
 @dataclass(frozen=True)
 class GnmExportOptions(StageOptions):
     """What to export and where: ``out`` (new, empty, or an earlier gnm export), the ``camera`` role sampled at
-    ``rate`` Hz, resized to ``image_size`` (W, H) or "WxH" (default 160x120 fisheye, 256x128 spherical).
+    ``rate`` Hz (default: the camera's frame rate in the dataset, at most 4 Hz), resized to ``image_size``
+    (W, H) or "WxH" (default 160x120 fisheye, 256x128 spherical).
 
     ``split`` is the training share of episodes (shuffled with ``seed``); segments shorter than ``min_length``
     samples are dropped; a step slower than ``stop_speed`` m/s cuts a segment; ``tolerance_s`` is the largest gap
@@ -64,7 +72,7 @@ class GnmExportOptions(StageOptions):
 
     out: Path
     camera: str = "fisheye"
-    rate: float = 4.0
+    rate: float | None = None
     image_size: tuple[int, int] | None = None
     split: float = 0.8
     seed: int = 0
@@ -91,7 +99,7 @@ class GnmExportOptions(StageOptions):
     def validate(self) -> None:
         if not isinstance(self.camera, str) or not self.camera:
             self.fail("camera", f"must be a camera role such as fisheye, not {self.camera!r}")
-        if not _number(self.rate) or not self.rate > 0:
+        if self.rate is not None and (not _number(self.rate) or not self.rate > 0):
             self.fail("rate", f"must be positive (Hz), not {self.rate!r}")
         size = self.image_size
         if size is not None and not (
@@ -123,10 +131,15 @@ class GnmExportOptions(StageOptions):
         return DEFAULT_IMAGE_SIZES.get(self.camera, (160, 120))
 
     @property
+    def rate_hz(self) -> float:
+        """``rate``, which :func:`run_export_gnm` sets from the camera before it plans (4 Hz until then)."""
+        return DEFAULT_MAX_RATE if self.rate is None else float(self.rate)
+
+    @property
     def tolerance_ns(self) -> int:
         """``tolerance_s`` in ns; half a sample period by default."""
         if self.tolerance_s is None:
-            return int(round(1e9 / self.rate)) // 2
+            return int(round(1e9 / self.rate_hz)) // 2
         return int(round(self.tolerance_s * 1e9))
 
 
@@ -204,7 +217,7 @@ def equivalent_command(dataset_root: str | Path, options: GnmExportOptions) -> s
         "--camera",
         options.camera,
         "--rate",
-        f"{options.rate:g}",
+        f"{options.rate_hz:g}",
         "--image-size",
         f"{w}x{h}",
         "--split",
@@ -223,6 +236,27 @@ def equivalent_command(dataset_root: str | Path, options: GnmExportOptions) -> s
     if options.tolerance_s is not None:
         parts += ["--tolerance", f"{options.tolerance_s:g}"]
     return " ".join(shlex.quote(p) for p in parts)
+
+
+def camera_rate(ds: Any, camera: str) -> float:
+    """The default sampling rate: the frame rate of ``camera`` over the dataset (from the median frame
+    interval, rounded down to 0.01 Hz unless within 0.001 Hz of the next step), at most
+    :data:`DEFAULT_MAX_RATE`.
+
+    Sampling faster than the camera leaves targets without a frame and cuts every segment short.
+    """
+    intervals = []
+    for eid in ds.episode_ids:
+        if camera in ds.episode_meta(eid).cameras:
+            t = ds.frames(eid, camera)["t_ns"].to_numpy()
+            if len(t) > 1:
+                intervals.append(np.diff(np.sort(t)))
+    steps = np.concatenate(intervals) if intervals else np.zeros(0)
+    steps = steps[steps > 0]
+    if not len(steps):
+        return DEFAULT_MAX_RATE
+    fps = 1e9 / float(np.median(steps))
+    return min(DEFAULT_MAX_RATE, math.floor(fps * 100 + 0.1) / 100)
 
 
 def run_export_gnm(
@@ -248,10 +282,12 @@ def run_export_gnm(
         )
     if out.resolve() == root.resolve() or root.resolve() in out.resolve().parents:
         raise UsageError(f"output {out} lies inside the dataset {root}; choose a directory outside it")
+    if options.rate is None:
+        options = replace(options, rate=camera_rate(ds, camera))
 
     # plan everything before touching the output: errors come before any write
     report = GnmExportReport(
-        dataset=root, out=out, name=options.name, camera=camera, rate_hz=options.rate, image_size=size
+        dataset=root, out=out, name=options.name, camera=camera, rate_hz=options.rate_hz, image_size=size
     )
     plans: list[SegmentPlan] = []
     for eid in ds.episode_ids:
@@ -263,7 +299,7 @@ def run_export_gnm(
             continue
         frames = ds.frames(eid, camera)
         kept, counts, arrays = plan_episode(
-            frames, options.rate, options.tolerance_ns, options.stop_speed, options.min_length
+            frames, options.rate_hz, options.tolerance_ns, options.stop_speed, options.min_length
         )
         small_size = meta_cams[camera].small_size
         use_small = small_size is not None and tuple(small_size) == tuple(size)
@@ -278,14 +314,13 @@ def run_export_gnm(
             )
     if not plans:
         raise ProcessingError(
-            f"dataset {root}: no trajectory segment of at least {options.min_length} samples at {options.rate:g} Hz "
+            f"dataset {root}: no trajectory segment of at least {options.min_length} samples at {options.rate_hz:g} Hz "
             f"with camera {camera!r}; lower min_length or stop_speed, or check that the episodes have odometry"
         )
 
     report.spacing_m = waypoint_spacing(plans)
     seg_eps = sorted({p.episode_id for p in plans})
     train_eps, test_eps = split_episodes(seg_eps, options.split, options.seed)
-    side = {e: "train" for e in train_eps} | {e: "test" for e in test_eps}
     if not test_eps and options.split < 1.0:
         report.warnings.append(
             f"only {len(seg_eps)} episode(s) with segments: the test split is empty; "
@@ -294,13 +329,38 @@ def run_export_gnm(
     if not train_eps:
         report.warnings.append("the train split is empty (split 0); the export is for evaluation only")
 
+    check_output(out)
+    with writer_lock(out, "export_gnm", heal=False):
+        _write_export(ds, out, options, plans, report, (train_eps, test_eps, seg_eps), executor, progress, started)
+    report.seconds = time.perf_counter() - started
+    return report
+
+
+def _write_export(
+    ds: Any,
+    out: Path,
+    options: GnmExportOptions,
+    plans: list[SegmentPlan],
+    report: GnmExportReport,
+    episodes: tuple[list[str], list[str], list[str]],
+    executor: Executor | None,
+    progress: bool,
+    started: float,
+) -> None:
+    """Write the planned export into ``out`` (the caller holds its writer lock): the marker ``incomplete``, the
+    segments, the provenance and configs, the splits, and last the marker ``complete``."""
+    root = Path(ds.root)
+    train_eps, test_eps, seg_eps = episodes
+    side = {e: "train" for e in train_eps} | {e: "test" for e in test_eps}
+    camera = options.camera
+    size = options.size
     previous = check_output(out)
-    out.mkdir(parents=True, exist_ok=True)
-    remove_tree(out / STAGING_DIR)
+    remove_tree(out / STAGING_DIR)  # what a killed export left (the lock says none is running)
+    remove_leftover_temps(out)
     command = equivalent_command(root, options)
     marker_options = {
         "camera": camera,
-        "rate_hz": options.rate,
+        "rate_hz": options.rate_hz,
         "image_size": list(size),
         "split": options.split,
         "seed": options.seed,
@@ -327,16 +387,20 @@ def run_export_gnm(
         Task(p.name, write_segment, (str(root), str(out), p, camera, size, options.quality), weight=len(p.frame_index))
         for p in plans
     ]
-    failure = None
-    for outcome in run_tasks(
-        tasks, executor or make_executor("local", options.workers), desc="export gnm", unit="frame", progress=progress
-    ):
-        if outcome.error is not None:
-            failure = outcome.error
-            break  # leaving the loop cancels the segments not yet written
-        report.copied_images += outcome.value["copied"]
-    if failure is not None:
-        raise failure
+    runs = run_tasks(
+        tasks,
+        executor or make_executor("local", options.workers),
+        desc="export gnm",
+        unit="frame",
+        progress=progress,
+        reads=[root / MANIFEST],
+        writes=[out],
+    )
+    with closing(runs):  # leaving the loop cancels the segments not yet written
+        for outcome in runs:
+            if outcome.error is not None:
+                raise outcome.error
+            report.copied_images += outcome.value["copied"]
 
     new_names = {p.name for p in plans}
     remove_stale_segments(out, new_names)
@@ -381,16 +445,16 @@ def run_export_gnm(
     )
     write_json_atomic(out / MARKER, marker)
     remove_tree(out / STAGING_DIR)
-    report.seconds = time.perf_counter() - started
-    return report
 
 
 __all__ = [
     "DEFAULT_IMAGE_SIZES",
+    "DEFAULT_MAX_RATE",
     "DEFAULT_MIN_LENGTH",
     "GnmExportOptions",
     "GnmExportReport",
     "SegmentInfo",
+    "camera_rate",
     "equivalent_command",
     "run_export_gnm",
 ]

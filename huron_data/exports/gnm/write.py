@@ -1,8 +1,9 @@
 """Writing a GNM export: segment folders (JPEGs + ``traj_data.pkl``), splits, provenance and config files.
 
-Every segment folder is written under ``.staging/`` and renamed into place; file data
-is flushed once (``os.sync``) by the caller before the splits and the marker's
-``complete`` status, which are written last.
+Every segment folder is written under ``.staging/`` and moved into place in one step
+(:func:`~huron_data.format.io.install_dir`); file data is flushed once (``os.sync``) by
+the caller before the splits and the marker's ``complete`` status, which are written
+last. A full disk is one :class:`~huron_data.errors.DiskFullError` naming the folder.
 """
 
 from __future__ import annotations
@@ -11,7 +12,6 @@ import io
 import json
 import os
 import pickle
-import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -21,8 +21,19 @@ import pyarrow as pa
 from huron_data import __version__
 from huron_data.errors import DatasetError, HuronError, ProcessingError, UsageError
 from huron_data.exports.gnm.plan import SegmentPlan
-from huron_data.format.io import fsync_dir, remove_tree, replace_dir, write_parquet_atomic
+from huron_data.format.io import (
+    disk_full_as_error,
+    disk_full_error,
+    fsync_dir,
+    is_disk_full,
+    is_leftover_temp,
+    remove_tree,
+    replace_dir,
+    write_bytes_atomic,
+    write_parquet_atomic,
+)
 from huron_data.format.layout import STAGING_DIR
+from huron_data.format.manifest import ASIDE, LOCK_FILE, WRITER_LOCK_FILE, staged_name
 from huron_data.format.versions import EXPORT
 
 if TYPE_CHECKING:
@@ -120,11 +131,12 @@ def write_segment(
     """
     root = Path(out)
     name = plan.name
-    staging = root / STAGING_DIR / f"{name}.{os.getpid()}.{time.time_ns()}"
+    staging = root / STAGING_DIR / staged_name(name, str(os.getpid()))
     ds = _dataset(dataset)
     size = "small" if plan.use_small else "full"
     copied = 0
     nbytes = 0
+    written = 0
     try:
         staging.mkdir(parents=True)
         for i, frame in enumerate(plan.frame_index):
@@ -137,13 +149,18 @@ def write_segment(
             copied += was_copied
             nbytes += len(data)
             _write_file(staging / f"{i}.jpg", data, durable=False)
+            written += 1
         _write_file(staging / TRAJ_DATA, traj_data_bytes(plan.position, plan.yaw), durable=False)
-        replace_dir(staging, root / name, root / STAGING_DIR / f"{name}.old.{os.getpid()}.{time.time_ns()}")
+        replace_dir(staging, root / name, root / STAGING_DIR / staged_name(name, ASIDE))
     except HuronError:
         remove_tree(staging)
         raise
     except OSError as err:
         remove_tree(staging)
+        if is_disk_full(err):
+            # the mean size of the images so far, times the images of the segment
+            needed = (nbytes // max(written, 1) + 1) * len(plan.frame_index)
+            raise disk_full_error(root, needed, what=f"segment {name} of the export") from err
         raise ProcessingError(
             f"export of segment {name} (episode {plan.episode_id!r}) to {root} failed: {err}"
         ) from err
@@ -160,7 +177,9 @@ def check_output(out: Path) -> dict[str, Any] | None:
         raise UsageError(f"output {out} exists and is not a directory; choose a new or empty directory")
     if not out.is_dir():
         return None
-    entries = sorted(p.name for p in out.iterdir())
+    # what a killed export leaves beside the marker is ours too: the locks, staging, temporary files
+    ours = (LOCK_FILE, WRITER_LOCK_FILE, STAGING_DIR)
+    entries = sorted(p.name for p in out.iterdir() if p.name not in ours and not is_leftover_temp(p.name))
     if not entries:
         return None
     marker = out / MARKER
@@ -193,32 +212,26 @@ def remove_stale_segments(out: Path, keep: set[str]) -> None:
 
 
 def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    _write_file(tmp, text.encode())
-    os.replace(tmp, path)
+    """Write ``text`` to ``path`` through a temporary file and a rename (fsynced)."""
+    write_bytes_atomic(path, text.encode(), durable=True)
 
 
 def write_splits(out: Path, name: str, train: list[str], test: list[str]) -> None:
     """Replace ``splits/<name>`` as a whole: a fresh folder (no stale caches of their loader), then a rename."""
     splits = out / SPLITS_DIR
-    splits.mkdir(parents=True, exist_ok=True)
-    tmp = splits / f".{name}.{os.getpid()}.{time.time_ns()}"
-    for side, names in (("train", train), ("test", test)):
-        (tmp / side).mkdir(parents=True)
-        _write_file(tmp / side / "traj_names.txt", "".join(f"{n}\n" for n in names).encode())
-        fsync_dir(tmp / side)
-    final = splits / name
-    if final.exists():
-        trash = out / STAGING_DIR / f"splits.{name}.old.{time.time_ns()}"
-        trash.parent.mkdir(parents=True, exist_ok=True)
-        os.replace(final, trash)
-        os.replace(tmp, final)
-        remove_tree(trash)
-    else:
-        os.replace(tmp, final)
-    fsync_dir(splits)
+    tmp = out / STAGING_DIR / staged_name(f"splits.{name}", str(os.getpid()))
+    texts = [(side, "".join(f"{n}\n" for n in names).encode()) for side, names in (("train", train), ("test", test))]
+    try:
+        with disk_full_as_error(out, sum(len(t) for _, t in texts), what=f"the splits {SPLITS_DIR}/{name}"):
+            splits.mkdir(parents=True, exist_ok=True)
+            for side, text in texts:
+                (tmp / side).mkdir(parents=True)
+                _write_file(tmp / side / "traj_names.txt", text)
+                fsync_dir(tmp / side)
+            replace_dir(tmp, splits / name, out / STAGING_DIR / staged_name(f"splits.{name}", ASIDE))
+            fsync_dir(splits)
+    finally:
+        remove_tree(tmp)
 
 
 def write_samples(out: Path, plans: list[SegmentPlan]) -> None:

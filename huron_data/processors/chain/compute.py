@@ -18,6 +18,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from huron_data.errors import HuronError, UsageError
+from huron_data.format.layout import MANIFEST
 from huron_data.format.reader import Dataset
 from huron_data.processors.chain.anchors import ANCHOR_COLUMNS, anchors_table, camera_frames, episode_anchors
 from huron_data.processors.chain.matches import MatchResult, match_anchors
@@ -105,7 +106,9 @@ def compute_parts(
     tasks = [Task(eid, episode_anchor_task, (str(ds.root), eid, options)) for eid in ds.episode_ids]
     got: dict[str, EpisodeAnchors] = {}
     failed: dict[str, HuronError] = {}
-    for out in run_tasks(tasks, executor, desc="chain: anchors", unit="episode", progress=progress):
+    for out in run_tasks(
+        tasks, executor, desc="chain: anchors", unit="episode", progress=progress, reads=[ds.root / MANIFEST]
+    ):
         if out.error is not None:
             failed[out.key] = out.error
         else:

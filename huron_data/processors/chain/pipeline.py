@@ -9,8 +9,9 @@ from typing import ClassVar
 import numpy as np
 import pyarrow as pa
 
-from huron_data.errors import ProcessingError
-from huron_data.format.meta import DerivedEntry
+from huron_data.errors import DiskFullError, ProcessingError
+from huron_data.format.manifest import writer_lock
+from huron_data.format.meta import DerivedEntry, Manifest
 from huron_data.format.reader import Dataset
 from huron_data.format.schema import table_spec
 from huron_data.geometry import flatten_se3
@@ -104,8 +105,16 @@ def run_chain(
 
     The anchors of each episode are one task on ``executor`` (default: ``options.workers`` local processes);
     matching and the pairs run here. When an episode fails nothing is written (see ``report.failed``).
+    The run holds the dataset's writer lock; ``derived.chains`` is removed before the tables are replaced
+    and written again after them, so a killed run leaves no entry describing tables it did not finish.
     """
     ds = dataset if isinstance(dataset, Dataset) else Dataset(dataset)
+    with writer_lock(ds.root, "chain"):
+        ds.manifest = Manifest.load(ds.root)
+        return _run_chain(ds, options, executor, progress)
+
+
+def _run_chain(ds: Dataset, options: ChainOptions, executor: Executor | None, progress: bool) -> ChainReport:
     if not ds.episode_ids:
         raise ProcessingError(f"dataset {ds.root} has no complete episode; convert recordings into it first")
     report = ChainReport(ds.root)
@@ -119,12 +128,18 @@ def run_chain(
             report.results.append(EpisodeResult(eid, "skipped", got.skipped))
         else:
             report.results.append(EpisodeResult(eid, "done", value={"anchors": len(got.columns["episode_id"])}))
+    disk_full = [e for e in parts.failed.values() if isinstance(e, DiskFullError)]
+    if disk_full:
+        raise disk_full[0]
     if parts.failed:
         report.warnings.append(f"chain tables not written: {len(parts.failed)} episode(s) failed")
         return report
     result = _result(ds, parts, options)
     index = result.index
     pairs = pairs_table(index, options.materialize, np.random.default_rng(options.seed))
+    if MANIFEST_KEY in ds.manifest.derived:
+        with ds.manifest_transaction() as m:
+            m.derived.pop(MANIFEST_KEY, None)
     for name, table in (("chain_anchors", result.anchors), ("chain_matches", result.matches), ("chain_pairs", pairs)):
         ds.write_table(name, table)
     report.summary = {

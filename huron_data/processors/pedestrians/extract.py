@@ -21,7 +21,7 @@ from huron_data.format.schema import table_spec
 from huron_data.geometry import interpolate_poses, se3_to_se2, transform_points_2d, wrap_angle
 from huron_data.processors.pedestrians.detectors import Box, Detector, make_detector
 from huron_data.processors.pedestrians.lidar import detect_people, scan_points
-from huron_data.processors.pedestrians.options import PedestriansOptions
+from huron_data.processors.pedestrians.options import PedestriansOptions, resolve_detector
 from huron_data.processors.pedestrians.placement import CameraGeometry, gate_regions, place_box
 from huron_data.processors.pedestrians.tracker import Measurement, MultiTracker, Track, rts_smooth
 
@@ -83,6 +83,26 @@ def episode_sources(ds: Dataset, episode: str, options: PedestriansOptions) -> d
     return {"cameras": use_cams, "scan": bool(has_scan), "odometry": bool(has_odo)}
 
 
+def detector_for(options: PedestriansOptions) -> Detector:
+    """The camera detector of ``options`` (a fallback such as ``ssdlite-or-hog`` settled first)."""
+    options, _ = resolve_detector(options)
+    return make_detector(
+        cast(str, options.image_detector),
+        weights=options.weights,
+        onnx=options.onnx,
+        score_threshold=options.score_threshold,
+        threads=options.threads,
+        runtime=options.ssdlite_runtime,
+        tiling=options.camera_tiling,
+    )
+
+
+def tracks_from(options: PedestriansOptions, detector: Detector | None, lidar: bool) -> str:
+    """What produced an episode's tracks, in words: ``fused: ssdlite (onnxruntime 1.31.1) + LiDAR legs``."""
+    parts = ([detector.description] if detector is not None else []) + (["LiDAR legs"] if lidar else [])
+    return f"{options.detector}: {' + '.join(parts) or 'nothing'}"
+
+
 def extract_episode(
     ds: Dataset, episode: str, options: PedestriansOptions, detector: Detector | None = None
 ) -> dict[str, Any]:
@@ -96,11 +116,8 @@ def extract_episode(
             f"episode {episode!r} has {have} and {'a' if src['scan'] else 'no'} scan: detector {options.detector!r} "
             f"needs {need}; choose another detector or camera"
         )
-    name = options.image_detector
-    if src["cameras"] and detector is None and name is not None:
-        detector = make_detector(
-            name, weights=options.weights, onnx=options.onnx, score_threshold=options.score_threshold
-        )
+    if src["cameras"] and detector is None:
+        detector = detector_for(options)
     camera_detector = cast(Detector, detector)  # set whenever src["cameras"] is not empty
     poses = _Poses(ds.table("odometry", episode) if src["odometry"] else ds.table("odometry", episode).slice(0, 0))
 
@@ -284,6 +301,7 @@ def extract_episode(
             "sources": sources,
             "detector": options.detector,
             "image_detector": camera_detector.name if src["cameras"] else None,
+            "tracks_from": tracks_from(options, camera_detector if src["cameras"] else None, use_lidar_det),
             "lidar_detector": use_lidar_det,
             "frame": "odom" if src["odometry"] else "base_link (no odometry: positions are relative to the robot)",
             "detections": {

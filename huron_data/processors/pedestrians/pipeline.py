@@ -16,8 +16,8 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from huron_data.format.reader import Dataset
-from huron_data.processors.pedestrians.detectors import Detector, make_detector
-from huron_data.processors.pedestrians.extract import episode_sources, extract_episode
+from huron_data.processors.pedestrians.detectors import Detector
+from huron_data.processors.pedestrians.extract import detector_for, episode_sources, extract_episode
 from huron_data.processors.pedestrians.options import PedestriansOptions, resolve_detector
 from huron_data.runner import Executor, make_executor
 from huron_data.stage import EpisodeStage, StageReport, run_episode_stage
@@ -39,6 +39,10 @@ def dataset_summary(episodes: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]
         for s in e.get("sources", []):
             if s not in sources:
                 sources.append(s)
+    tracks_from: dict[str, int] = {}  # what produced the tracks -> episodes
+    for e in eps:
+        what = e.get("tracks_from") or f"{e.get('detector')}: {e.get('image_detector') or 'LiDAR legs'}"
+        tracks_from[what] = tracks_from.get(what, 0) + 1
     return {
         "interactions": int(sum(e.get("interactions", 0) for e in eps)),
         "tracks": int(sum(e.get("tracks", 0) for e in eps)),
@@ -49,18 +53,19 @@ def dataset_summary(episodes: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]
             "center_offset_px": pooled("offset_sum", "offset_n"),
         },
         "sources": sources,
+        "tracks_from": tracks_from,
         "episodes": len(eps),
     }
 
 
-_DETECTORS: dict[str, Detector] = {}  # per process: a model is loaded once for all its episodes
+_DETECTORS: dict[tuple, Detector] = {}  # per process: a model is loaded once for all its episodes
 
 
-def _detector(name: str, options: PedestriansOptions) -> Detector:
-    det = _DETECTORS.get(options.key)
+def _detector(options: PedestriansOptions) -> Detector:
+    key = (options.key, options.ssdlite_runtime, options.threads)
+    det = _DETECTORS.get(key)
     if det is None:
-        det = make_detector(name, weights=options.weights, onnx=options.onnx, score_threshold=options.score_threshold)
-        _DETECTORS[options.key] = det
+        det = _DETECTORS[key] = detector_for(options)
     return det
 
 
@@ -70,8 +75,7 @@ def pedestrians_episode_task(root: str, episode: str, options: PedestriansOption
 
     cv2.setNumThreads(max(1, options.threads or 1))
     ds = Dataset(root)
-    name = options.image_detector
-    det = _detector(name, options) if name and episode_sources(ds, episode, options)["cameras"] else None
+    det = _detector(options) if options.image_detector and episode_sources(ds, episode, options)["cameras"] else None
     out = extract_episode(ds, episode, options, detector=det)
     ds.write_table("pedestrians", out["pedestrians"], episode)
     ds.write_table("detections", out["detections"], episode)
@@ -83,7 +87,11 @@ def _tables_present(ds: Dataset, episode: str) -> bool:
 
 
 PEDESTRIANS_STAGE = EpisodeStage(
-    name=STAGE_NAME, work=pedestrians_episode_task, is_done=_tables_present, summarize=dataset_summary
+    name=STAGE_NAME,
+    work=pedestrians_episode_task,
+    is_done=_tables_present,
+    summarize=dataset_summary,
+    reads=lambda options: [p for p in (options.weights, options.onnx) if p],
 )
 
 
@@ -100,6 +108,15 @@ class PedestriansReport(StageReport):
         return {r.episode_id: r.value for r in self.results if r.value}
 
 
+def _uses_a_camera(ds: Dataset, options: PedestriansOptions) -> bool:
+    """Whether an episode to process has a camera the image detector would run on."""
+    if options.image_detector is None:
+        return False
+    wanted = {"spherical", "fisheye"} if options.camera == "both" else {options.camera}
+    complete = set(ds.episode_ids)
+    return any(wanted & set(ds.cameras(e)) for e in (options.episodes or ds.episode_ids) if e in complete)
+
+
 def run_pedestrians(
     dataset: Dataset | str | Path,
     options: PedestriansOptions,
@@ -109,15 +126,16 @@ def run_pedestrians(
 ) -> PedestriansReport:
     """Pedestrian tracks for every complete episode of ``dataset`` (or ``options.episodes``).
 
-    Runs on ``executor`` (default: ``options.workers`` local processes, each with ``options.threads`` OpenCV
-    threads, by default the CPUs shared out). An episode that cannot be processed is a ``failed`` result;
-    ``report.raise_for_failures()`` turns that into an error.
+    Runs on ``executor`` (default: ``options.workers`` local processes, each with ``options.threads`` OpenCV /
+    ONNX Runtime threads, by default the CPUs shared out). The camera detector is settled first
+    (:func:`~.options.resolve_detector`): ``ssdlite`` without its weights stops here with what to install,
+    ``ssdlite-or-hog`` falls back with a note in ``report.warnings``. An episode that cannot be processed is a
+    ``failed`` result; ``report.raise_for_failures()`` turns that into an error.
     """
     ds = dataset if isinstance(dataset, Dataset) else Dataset(dataset)
     report = PedestriansReport(ds.root)
-    options, note = resolve_detector(options)
-    if note is not None:
-        report.warnings.append(note)
+    options, notes = resolve_detector(options, needs_camera=_uses_a_camera(ds, options))
+    report.warnings.extend(notes)
     executor = executor or make_executor("local", options.workers)
     if options.threads is None:
         options = replace(options, threads=max(1, (os.cpu_count() or 1) // max(1, executor.parallelism)))
