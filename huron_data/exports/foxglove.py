@@ -67,13 +67,19 @@ from huron_data.format.versions import EXPORT
 from huron_data.geometry import matrix_to_quat
 from huron_data.runner import Executor, Task, make_executor, run_tasks
 from huron_data.stage import EpisodeResult, StageOptions, StageReport, check_episodes, how
-from huron_data.viewers.scene import INTERACTION_COLOR, ODOM_FRAME, EpisodeScene, track_color
+from huron_data.viewers.scene import (
+    INTERACTION_COLOR,
+    ODOM_FRAME,
+    EpisodeScene,
+    check_scene_window,
+    is_whole,
+    track_color,
+)
 
 EXPORT_FORMAT = "foxglove"
 MARKER = "huron_export.json"
 LAYOUT = "layout.json"
 COMPRESSIONS = ("none", "lz4", "zstd")
-IMAGE_SIZES = ("full", "small")
 WINDOW_S = 1.0
 PATH_PERIOD_S = 1.0
 PATH_STEP_S = 0.5
@@ -124,14 +130,6 @@ def import_foxglove() -> Any:
     return foxglove
 
 
-def _whole(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
 @dataclass(frozen=True)
 class FoxgloveExportOptions(StageOptions):
     """Where (``out``: new, empty, or an earlier foxglove export) and what: ``episodes`` (default all), cut to
@@ -159,19 +157,10 @@ class FoxgloveExportOptions(StageOptions):
     def validate(self) -> None:
         if not all(isinstance(e, str) and e for e in self.episodes):
             self.fail("episodes", f"must be episode ids, not {self.episodes!r}")
-        if self.chain is not None and (not _whole(self.chain) or self.chain < 0):
-            self.fail("chain", f"must be a pair id >= 0 of derived/chain_pairs, not {self.chain!r}")
-        if self.start_s is not None and (not _number(self.start_s) or not self.start_s >= 0):
-            self.fail("start_s", f"must be >= 0 s from the episode start, not {self.start_s!r}")
-        if self.end_s is not None and (not _number(self.end_s) or not self.end_s > (self.start_s or 0.0)):
-            self.fail("end_s", f"must be after the start ({self.start_s or 0:g} s), not {self.end_s!r}")
-        if self.images not in IMAGE_SIZES:
-            self.fail("images", f"must be one of {', '.join(IMAGE_SIZES)}, not {self.images!r}")
-        if not _number(self.trail_s) or not self.trail_s >= 0:
-            self.fail("trail_s", f"must be >= 0 s, not {self.trail_s!r}")
+        check_scene_window(self)
         if self.compression not in COMPRESSIONS:
             self.fail("compression", f"must be one of {', '.join(COMPRESSIONS)}, not {self.compression!r}")
-        if not _whole(self.workers) or self.workers < 1:
+        if not is_whole(self.workers) or self.workers < 1:
             self.fail("workers", f"must be a whole number of at least 1, not {self.workers!r}")
 
     @property

@@ -52,7 +52,14 @@ from huron_data.format.reader import Dataset
 from huron_data.geometry import matrix_to_quat
 from huron_data.runner import Executor, Task, make_executor, run_tasks
 from huron_data.stage import EpisodeResult, OptionError, StageOptions, StageReport, check_episodes, how
-from huron_data.viewers.scene import INTERACTION_COLOR, EpisodeScene, chain_pair, track_color
+from huron_data.viewers.scene import (
+    INTERACTION_COLOR,
+    EpisodeScene,
+    chain_pair,
+    check_scene_window,
+    is_whole,
+    track_color,
+)
 
 APPLICATION_ID = "huron-data"
 TIMELINE = "t_ns"
@@ -63,7 +70,6 @@ HOLD_S = 0.5  # a pedestrian or tag detection stays drawn this long after its la
 TAG_HALF_SIZES = (0.1, 0.1, 0.005)  # AR tag boxes in the tag frame (the tag plane is its x-y plane)
 PEDESTRIAN_RADIUS_M = 0.25
 SINKS = ("spawn", "save", "web")
-IMAGE_SIZES = ("full", "small")
 LOOPBACK = "127.0.0.1"
 INSTALL_HINT = "pip install 'huron-data[view]'"
 
@@ -75,14 +81,6 @@ def import_rerun() -> Any:
     except ImportError as err:
         raise UsageError(f"huron-data view needs the Rerun SDK (rerun-sdk 0.41): {INSTALL_HINT}") from err
     return rerun
-
-
-def _whole(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)
@@ -120,16 +118,7 @@ class ViewOptions(StageOptions):
             self.fail("episodes", f"must be episode ids, not {self.episodes!r}")
         if not self.episodes and self.chain is None:
             self.fail("episodes", "name at least one episode to view (or a chain, whose current episode is shown)")
-        if self.chain is not None and (not _whole(self.chain) or self.chain < 0):
-            self.fail("chain", f"must be a pair id >= 0 of derived/chain_pairs, not {self.chain!r}")
-        if self.start_s is not None and (not _number(self.start_s) or not self.start_s >= 0):
-            self.fail("start_s", f"must be >= 0 s from the episode start, not {self.start_s!r}")
-        if self.end_s is not None and (not _number(self.end_s) or not self.end_s > (self.start_s or 0.0)):
-            self.fail("end_s", f"must be after the start ({self.start_s or 0:g} s), not {self.end_s!r}")
-        if self.images not in IMAGE_SIZES:
-            self.fail("images", f"must be one of {', '.join(IMAGE_SIZES)}, not {self.images!r}")
-        if not _number(self.trail_s) or not self.trail_s >= 0:
-            self.fail("trail_s", f"must be >= 0 s, not {self.trail_s!r}")
+        check_scene_window(self)
         if self.sink not in SINKS:
             self.fail("sink", f"must be one of {', '.join(SINKS)}, not {self.sink!r}")
         if self.sink == "save" and self.out is None:
@@ -142,11 +131,11 @@ class ViewOptions(StageOptions):
             )
         for name in ("port", "web_port"):
             value = getattr(self, name)
-            if not _whole(value) or not 1 <= value <= 65535:
+            if not is_whole(value) or not 1 <= value <= 65535:
                 self.fail(name, f"must be a TCP port in 1..65535, not {value!r}")
         if self.sink == "web" and self.port == self.web_port:
             self.fail("web_port", f"must differ from port ({self.port}): one serves the page, the other the data")
-        if not _whole(self.workers) or self.workers < 1:
+        if not is_whole(self.workers) or self.workers < 1:
             self.fail("workers", f"must be a whole number of at least 1, not {self.workers!r}")
 
 
