@@ -3,7 +3,7 @@
 Imports are lazy so that ``import huron_data`` is cheap and never needs torch::
 
     import huron_data
-    report = huron_data.convert(["run.bag"], "my_dataset")   # run_convert(root, ConvertOptions(...))
+    report = huron_data.run_convert("my_dataset", huron_data.ConvertOptions(inputs=("run.bag",)))
     ds = huron_data.Dataset("my_dataset")                     # the converted dataset
     ds.manifest, ds.episode_meta(ds.episode_ids[0])           # typed metadata (Manifest, EpisodeMeta)
     rec = huron_data.open_recording("run.bag")                # a raw recording
@@ -25,7 +25,6 @@ _LAZY = {
     "Manifest": "huron_data.format.meta",
     "EpisodeMeta": "huron_data.format.meta",
     "open_recording": "huron_data.readers",
-    "convert": "huron_data.convert",
     "run_convert": "huron_data.convert",
     "ConvertOptions": "huron_data.convert",
     "TorchDataset": "huron_data.torchdata",

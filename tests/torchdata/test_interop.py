@@ -16,9 +16,8 @@ RLDS = Path(__file__).resolve().parent.parent / "data" / "rlds" / "berkeley_gnm_
 @pytest.fixture(scope="module")
 def oxe_dataset(tmp_path_factory):
     root = tmp_path_factory.mktemp("oxe") / "ds"
-    report = huron_data.convert(
-        [RLDS], root, profile="oxe_sac_son", image_sizes={"fisheye": (160, 120)}, progress=False
-    )
+    options = huron_data.ConvertOptions(inputs=(RLDS,), profile="oxe_sac_son", image_sizes={"fisheye": (160, 120)})
+    report = huron_data.run_convert(root, options, progress=False)
     assert report.ok and len(report.done) == 3
     return root
 
