@@ -6,7 +6,7 @@ from typing import Any
 
 import click
 
-from cli.common import executor_options, workers_option
+from cli.common import executor_options, scene_window_options, workers_option
 from huron_data.exports import FORMATS
 
 # stage option fields whose flag is not their name
@@ -89,22 +89,7 @@ OPTION_FLAGS = {
 @click.option(
     "--episodes", default=None, metavar="ID[,ID]", help="lerobot, foxglove: episodes to export [default: all]."
 )
-@click.option(
-    "--chain", type=click.IntRange(min=0), default=None, metavar="ID", help="foxglove: draw this chained pair."
-)
-@click.option(
-    "--start", "start_s", type=click.FloatRange(min=0.0), default=None, metavar="S", help="foxglove: from S s."
-)
-@click.option("--end", "end_s", type=click.FloatRange(min=0.0), default=None, metavar="S", help="foxglove: up to S s.")
-@click.option("--small-images", is_flag=True, help="foxglove: the training-size image copies.")
-@click.option(
-    "--trail",
-    "trail_s",
-    type=click.FloatRange(min=0.0),
-    default=2.0,
-    show_default=True,
-    help="foxglove: seconds of pedestrian trail.",
-)
+@scene_window_options("foxglove: ")
 @click.option(
     "--compression",
     type=click.Choice(["none", "lz4", "zstd"]),

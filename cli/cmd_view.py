@@ -8,6 +8,8 @@ from typing import Any
 
 import click
 
+from cli.common import scene_window_options
+
 # option fields whose flag is not named like the field (cli/main.py maps errors to flags with this)
 OPTION_FLAGS = {
     "episodes": "--episode",
@@ -34,29 +36,7 @@ def _interrupt(signum: int, frame: Any) -> None:
     metavar="E",
     help="Episode to view; repeat for several (one recording each). Default: the chain's current episode.",
 )
-@click.option(
-    "--chain",
-    type=click.IntRange(min=0),
-    default=None,
-    metavar="ID",
-    help="Also draw this chained pair (pair_id of derived/chain_pairs): both trajectories and T_gt.",
-)
-@click.option(
-    "--start",
-    "start_s",
-    type=click.FloatRange(min=0.0),
-    default=None,
-    metavar="S",
-    help="Start this many seconds after the episode start.",
-)
-@click.option(
-    "--end",
-    "end_s",
-    type=click.FloatRange(min=0.0),
-    default=None,
-    metavar="S",
-    help="End this many seconds after the episode start.",
-)
+@scene_window_options()
 @click.option(
     "-o",
     "--output",
@@ -80,15 +60,6 @@ def _interrupt(signum: int, frame: Any) -> None:
     default=9090,
     show_default=True,
     help="Port of the web viewer page (--web).",
-)
-@click.option("--small-images", is_flag=True, help="Log the training-size image copies instead of the full-size ones.")
-@click.option(
-    "--trail",
-    "trail_s",
-    type=click.FloatRange(min=0.0),
-    default=2.0,
-    show_default=True,
-    help="Seconds of pedestrian trail to draw.",
 )
 @click.option(
     "--workers",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 from collections.abc import Callable, Iterable, Mapping
 from functools import partial, wraps
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
@@ -149,3 +149,60 @@ def with_flags(message: str, command: click.Command, flags: Mapping[str, str]) -
 def _replace(render: Render, command: click.Command, flags: Mapping[str, str], m: re.Match[str]) -> str:
     flag = flag_of(command, flags, m[1])
     return render(flag, m) if flag is not None else m[0]
+
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def scene_window_options(applies: str = "") -> Callable[[F], F]:
+    """The options that choose what of an episode a viewer shows: ``--chain``, ``--start``/``--end``,
+    ``--small-images`` and ``--trail`` (view and ``export --format foxglove``); ``applies`` prefixes the help."""
+
+    def h(text: str) -> str:
+        return applies + text if applies else text[0].upper() + text[1:]
+
+    def decorate(f: F) -> F:
+        for opt in reversed(
+            [
+                click.option(
+                    "--chain",
+                    type=click.IntRange(min=0),
+                    default=None,
+                    metavar="ID",
+                    help=h("also draw this chained pair (pair_id of derived/chain_pairs)."),
+                ),
+                click.option(
+                    "--start",
+                    "start_s",
+                    type=click.FloatRange(min=0.0),
+                    default=None,
+                    metavar="S",
+                    help=h("start this many seconds after the episode start."),
+                ),
+                click.option(
+                    "--end",
+                    "end_s",
+                    type=click.FloatRange(min=0.0),
+                    default=None,
+                    metavar="S",
+                    help=h("end this many seconds after the episode start."),
+                ),
+                click.option(
+                    "--small-images",
+                    is_flag=True,
+                    help=h("the training-size image copies instead of the full-size ones."),
+                ),
+                click.option(
+                    "--trail",
+                    "trail_s",
+                    type=click.FloatRange(min=0.0),
+                    default=2.0,
+                    show_default=True,
+                    help=h("seconds of pedestrian trail to draw."),
+                ),
+            ]
+        ):
+            f = opt(f)
+        return f
+
+    return decorate
