@@ -1,13 +1,15 @@
 """Samples per second of the huron_data.torchdata datasets through a DataLoader, against GNM-style JPEG files.
 
-    python benchmarks/bench_torch.py --dataset DATASET [--sim SIM_DIR] [--batches 12] [--workers 2] [--repeat 3]
+    python benchmarks/bench_torch.py --dataset DATASET [--sim SIM_DIR] [--batches 40] [--workers 2] [--repeat 3]
 
 For each task and layout: ``--workers`` workers and batches of ``--batch-size`` (80, the
 paper's) drawn by the dataset's mixing batch sampler; the first batch (worker start-up) is
-not timed. Policy configurations, all with the default options unless named:
+not timed, and is printed apart (seconds to the first batch). Policy configurations, all
+with the default options unless named:
 
-- ``tds.loader(80, num_workers=2)``, the default loader (float32 batches; uint8 images
-  through the workers, scaled once per batch in the main process);
+- ``tds.loader(80, num_workers=2)``, the default loader (float32 batches; the workers write
+  uint8 images and labels into reused shared-memory slots, the main process scales the images
+  once per batch into reused buffers);
 - ``DataLoader(tds, batch_sampler=...)`` with ``default_collate``: float32 samples made in the
   workers (the default way before issue 15);
 - ``image_dtype="uint8"`` with ``collate_fn=tds.collate`` (float32 batches made in the workers),
@@ -90,26 +92,33 @@ def export_frames(tds: PolicyDataset, folder: Path) -> int:
 
 def rate(
     dataset: TorchMapDataset, batch_sampler: Iterable[list[int]], workers: int, collate_fn: Callable | None = None
-) -> float:
+) -> tuple[float, float]:
     kw = {"collate_fn": collate_fn} if collate_fn is not None else {}
     return rate_of(DataLoader(dataset, batch_sampler=batch_sampler, num_workers=workers, **kw))
 
 
-def rate_of(loader: Iterable[dict[str, torch.Tensor]]) -> float:
-    """Samples per second of ``loader`` after its first batch."""
+def rate_of(loader: Iterable[dict[str, torch.Tensor]]) -> tuple[float, float]:
+    """Samples per second of ``loader`` after its first batch, and the seconds to that first batch (start-up)."""
+    t_start = time.perf_counter()
     it = iter(loader)
     next(it)
     t0, n = time.perf_counter(), 0
     for batch in it:
         n += len(next(iter(batch.values())))
-    return n / (time.perf_counter() - t0)
+    return n / (time.perf_counter() - t0), t0 - t_start
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dataset", required=True)
     ap.add_argument("--sim", help="social force simulation for the predictor's mixed batches")
-    ap.add_argument("--batches", type=int, default=12, help="timed batches per configuration (+1 warm-up)")
+    ap.add_argument(
+        "--batches",
+        type=int,
+        default=40,
+        help="timed batches per configuration (+1 warm-up); enough that the batches the workers prefetched during "
+        "the warm-up do not flatter the rate",
+    )
     ap.add_argument("--batch-size", type=int, default=80)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--repeat", type=int, default=3, help="rounds of every configuration (medians reported)")
@@ -121,12 +130,15 @@ def main(argv: list[str] | None = None) -> None:
         f"workers {args.workers}, batch {args.batch_size}, {args.batches} timed batches, {args.repeat} rounds"
     )
     n = args.batches + 1
-    runs: dict[str, Callable[[], float]] = {}
+    runs: dict[str, Callable[[], tuple[float, float]]] = {}
     if Dataset(args.dataset).has_table("pedestrians", Dataset(args.dataset).episode_ids[0]):
         for layout in ("default", "sacson"):
             p = PredictorDataset(args.dataset, split="all", layout=layout, sim_root=args.sim)
-            runs[f"predictor {layout}"] = lambda p=p: rate(
+            runs[f"predictor {layout}: DataLoader(tds)"] = lambda p=p: rate(
                 p, p.batch_sampler(args.batch_size, num_batches=n), args.workers
+            )
+            runs[f"predictor {layout}: tds.loader()"] = lambda p=p: rate_of(
+                p.loader(args.batch_size, num_batches=n, num_workers=args.workers)
             )
     baseline: dict[str, str] = {}
     w = args.workers
@@ -149,6 +161,9 @@ def main(argv: list[str] | None = None) -> None:
             )
             # uint8 batches, scaled on the accelerator (scale_images) as a training loop would
             runs[f"policy {layout}: uint8 batches (scaled on the device)"] = lambda u8=u8, s=sampler: rate(u8, s, w)
+            runs[f"policy {layout}: uint8 batches through u8.loader()"] = lambda u8=u8: rate_of(
+                u8.loader(args.batch_size, num_batches=n, num_workers=w)
+            )
             if not args.no_gnm:
                 gnm = f"policy {layout}: GNM-style JPEG files (PIL open + resize)"
                 runs[gnm] = lambda tds=tds, s=sampler, layout=layout: rate(GnmStyleFiles(tds, folder, layout), s, w)
@@ -156,16 +171,26 @@ def main(argv: list[str] | None = None) -> None:
                     if name.startswith(f"policy {layout}:") and name != gnm:
                         baseline[name] = gnm
         got: dict[str, list[float]] = {name: [] for name in runs}
+        startup: dict[str, list[float]] = {name: [] for name in runs}
         for rnd in range(args.repeat):
             for name, run in runs.items():
                 load = os.getloadavg()[0]
-                got[name].append(run())
-                print(f"round {rnd + 1}  {name:64s} {got[name][-1]:8.1f} samples/s  (load {load:.2f})", flush=True)
+                r, first = run()
+                got[name].append(r)
+                startup[name].append(first)
+                print(
+                    f"round {rnd + 1}  {name:64s} {r:8.1f} samples/s, first batch {first:5.2f} s  (load {load:.2f})",
+                    flush=True,
+                )
     med = {name: statistics.median(v) for name, v in got.items()}
-    print(f"\n{'configuration':64s} {'samples/s':>10s} {'vs GNM-style':>13s}   (median of {args.repeat})")
+    print(
+        f"\n{'configuration':64s} {'samples/s':>10s} {'vs GNM-style':>13s} {'first batch s':>14s}"
+        f"   (median of {args.repeat})"
+    )
     for name, r in med.items():
         base = med.get(baseline.get(name, ""))
-        print(f"{name:64s} {r:10.1f} {('x%.1f' % (r / base)) if base else '':>13s}")
+        first = statistics.median(startup[name])
+        print(f"{name:64s} {r:10.1f} {('x%.1f' % (r / base)) if base else '':>13s} {first:14.2f}")
     for layout in args.layouts:
         new, old = (
             med.get(f"policy {layout}: {k}")

@@ -12,8 +12,11 @@ loader's workers (:meth:`TaskDataset._for_workers`) and finish each batch (:meth
 
 from __future__ import annotations
 
+import copy
+import shutil
+import warnings
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -26,6 +29,7 @@ from huron_data.format.reader import Dataset
 from huron_data.torchdata.layouts import Layout, get_layout
 from huron_data.torchdata.mixing import MixedBatchSampler
 from huron_data.torchdata.options import SPLITS, TorchOptions, assign_splits, verify_str_arg
+from huron_data.torchdata.slots import BufferPool, SlotRing, SlotSampler, collate_with_slots, fields_of, ring_bytes
 
 Sample = dict[str, torch.Tensor]
 Transform = Callable[[Sample], Sample]
@@ -39,15 +43,112 @@ def scale_images(x: torch.Tensor, layout: str | Layout) -> torch.Tensor:
 
 class TaskLoader(DataLoader):
     """A ``DataLoader`` whose every batch is passed through ``finish`` in the main process (see
-    :meth:`TaskDataset.loader`); otherwise a plain ``DataLoader`` (``len``, workers, ``persistent_workers``)."""
+    :meth:`TaskDataset.loader`); otherwise a plain ``DataLoader`` (``len``, workers, ``persistent_workers``).
 
-    def __init__(self, dataset: torch.utils.data.Dataset, finish: Callable[[Sample], Sample], **kwargs: Any) -> None:
-        super().__init__(dataset, **kwargs)
+    With workers and ``slot_fields`` (the keys of a sample with their shapes and dtypes), the batches reach the
+    main process through reused shared memory (:mod:`~huron_data.torchdata.slots`) instead of fresh shared memory
+    per batch and key: ``finish(batch, ring)`` reads what it finishes there, and the loader copies out the rest.
+    """
+
+    def __init__(
+        self,
+        dataset: torch.utils.data.Dataset,
+        finish: Callable[[Sample, SlotRing | None], Sample],
+        *,
+        batch_sampler: Iterable[list[int]],
+        slot_fields: Mapping[str, tuple[tuple[int, ...], torch.dtype]] | None = None,
+        slot_batch_size: int = 0,
+        **kwargs: Any,
+    ) -> None:
+        use_slots = bool(slot_fields) and slot_batch_size > 0 and kwargs.get("num_workers", 0) > 0
+        sampler: Iterable[list[int]] = SlotSampler(batch_sampler) if use_slots else batch_sampler
+        if use_slots:
+            kwargs["worker_init_fn"] = _TouchRing(kwargs.get("worker_init_fn"))
+        super().__init__(dataset, batch_sampler=sampler, **kwargs)
         self.finish = finish
+        self._slot_fields = dict(slot_fields or {}) if use_slots else {}
+        self._slot_batch_size = slot_batch_size
+        self._ring: SlotRing | None = None
+        # what the slots hold and the finisher leaves is copied into reused buffers, page-locked as DataLoader would
+        self._pool = BufferPool(pin=self.pin_memory and torch.accelerator.is_available())
 
     def __iter__(self) -> Iterator[Sample]:  # type: ignore[override]
-        for batch in super().__iter__():
-            yield self.finish(batch)
+        ring = self._ring_for_iteration()
+        try:
+            for batch in super().__iter__():
+                batch = self.finish(batch, ring)
+                yield ring.collect(batch, self._pool) if ring is not None else batch
+        finally:
+            if ring is not None:
+                ring.users -= 1
+
+    def _ring_for_iteration(self) -> SlotRing | None:
+        """The slots of the iteration that starts now, set on the sampler and (before they start) the workers.
+
+        Persistent workers keep what they started with: their ring, whose slots are all free again because
+        ``DataLoader`` drains the last iteration's batches before it sends the new one's (or no ring). Fresh
+        workers get the loader's ring when no other iteration uses it and no slot is still held (an abandoned
+        iteration's workers may still write those); otherwise a new one. None: batches without slots."""
+        ring = self._ring
+        started = self.persistent_workers and self._iterator is not None
+        if not self._slot_fields or (started and ring is None):
+            ring = None
+        elif started and ring is not None:
+            ring.reset()
+        elif ring is None or ring.users > 0 or not ring.idle:
+            assert self.prefetch_factor is not None  # set by DataLoader whenever num_workers > 0
+            count = self.prefetch_factor * self.num_workers + 1
+            fits = _shm_fits(ring_bytes(self._slot_fields, self._slot_batch_size, count))
+            ring = self._ring = SlotRing(self._slot_fields, self._slot_batch_size, count) if fits else None
+        if not started and self._slot_fields:
+            self.dataset._slot_ring = ring  # type: ignore[attr-defined]  # the workers about to start get it
+        if ring is not None:
+            ring.users += 1
+        if isinstance(self.batch_sampler, SlotSampler):
+            self.batch_sampler.ring = ring
+        return ring
+
+
+_SHM = Path("/dev/shm")
+_SHM_WARNED: set[int] = set()
+
+
+def _shm_fits(need: int) -> bool:
+    """Whether ``need`` bytes of shared memory fit in /dev/shm (where torch puts it on Linux) with room to spare for
+    everything else; if not, warn once: a full /dev/shm is a bus error, not an exception."""
+    try:
+        free = shutil.disk_usage(_SHM).free
+    except OSError:
+        return True  # no /dev/shm: not Linux, or shared memory elsewhere
+    if need * 1.25 <= free:
+        return True
+    if need not in _SHM_WARNED:
+        _SHM_WARNED.add(need)
+        warnings.warn(
+            f"the loader's reused shared memory needs {need / 1e6:.0f} MB but {_SHM} has {free / 1e6:.0f} MB free: "
+            "its batches go through DataLoader's shared memory per batch instead (slower, and still short of room); "
+            "give the machine or container more shared memory (docker: --shm-size), or fewer workers or a smaller "
+            "batch_size / prefetch_factor",
+            RuntimeWarning,
+            stacklevel=4,
+        )
+    return False
+
+
+class _TouchRing:
+    """A worker's ``worker_init_fn``: map the pages of the worker's :class:`SlotRing` in at start-up (not one page
+    fault per 4 kB during the first batches), then call the user's ``worker_init_fn``."""
+
+    def __init__(self, user: Callable[[int], None] | None) -> None:
+        self.user = user
+
+    def __call__(self, worker_id: int) -> None:
+        info = torch.utils.data.get_worker_info()
+        ring = getattr(info.dataset, "_slot_ring", None) if info is not None else None
+        if ring is not None:
+            ring.touch()
+        if self.user is not None:
+            self.user(worker_id)
 
 
 # DataLoader arguments that loader() sets itself
@@ -73,6 +174,7 @@ class TaskDataset(torch.utils.data.Dataset, ABC):
 
     task: ClassVar[str]
     options_type: ClassVar[type[TorchOptions]] = TorchOptions
+    _slot_ring: SlotRing | None = None  # set on the copy a loader's workers read (TaskLoader)
 
     lengths: tuple[int, int]
     mix_ratio: float
@@ -176,6 +278,15 @@ class TaskDataset(torch.utils.data.Dataset, ABC):
             sample = self.transform(sample)
         return sample
 
+    def __getitems__(self, indices: Sequence[int]) -> list[Sample]:
+        """The samples of one batch (``DataLoader`` calls this in its workers). A batch of :meth:`loader` may name
+        a shared-memory slot (:class:`~huron_data.torchdata.slots.SlotBatch`): its images are written there."""
+        samples = [self[i] for i in indices]
+        slot, ring = getattr(indices, "slot", None), self._slot_ring
+        if slot is not None and ring is not None:
+            return ring.write(slot, samples)
+        return samples
+
     # ------------------------------------------------------------------ batching
     def batch_sampler(
         self,
@@ -228,12 +339,19 @@ class TaskDataset(torch.utils.data.Dataset, ABC):
         sampler = self.batch_sampler(
             batch_size, seed=seed, num_batches=num_batches, num_replicas=num_replicas, rank=rank
         )
+        light = self._for_workers()
+        if light is self:  # the loader's workers get a shared-memory ring set on their dataset: never on this one
+            light = copy.copy(self)
+        pin = bool(dataloader_options.get("pin_memory")) and torch.accelerator.is_available()
         return TaskLoader(
-            self._for_workers(),
-            self._finisher(),
+            light,
+            self._finisher(pin),
             batch_sampler=sampler,
+            # the fields of a sample (one made now, without the transform, which may vary them or have side effects)
+            slot_fields=fields_of(light._sample(0)) if num_workers > 0 and light.transform is None else None,
+            slot_batch_size=batch_size,
             num_workers=num_workers,
-            collate_fn=default_collate,
+            collate_fn=collate_with_slots,
             **dataloader_options,
         )
 
@@ -241,9 +359,11 @@ class TaskDataset(torch.utils.data.Dataset, ABC):
         """The dataset the loader's workers read (default: this one; a task may return a copy with lighter samples)."""
         return self
 
-    def _finisher(self) -> Callable[[Sample], Sample]:
+    def _finisher(self, pin_memory: bool = False) -> Callable[[Sample, SlotRing | None], Sample]:
         """What turns a collated batch from the workers into the batch the user receives (in the main process; one
-        per loader, so it may keep state such as reusable buffers). Default: the batch as it is."""
+        per loader, so it may keep state such as reusable buffers), given the iteration's shared-memory slots
+        (None without workers; what it leaves in the slots, the loader copies out). ``pin_memory``: the tensors
+        it makes go to an accelerator, so page-locked memory pays. Default: the batch as it is."""
         return _as_is
 
     # ------------------------------------------------------------------ description
@@ -263,5 +383,5 @@ class TaskDataset(torch.utils.data.Dataset, ABC):
         return "\n".join([head] + ["    " + line for line in lines])
 
 
-def _as_is(batch: Sample) -> Sample:
+def _as_is(batch: Sample, ring: SlotRing | None = None) -> Sample:
     return batch

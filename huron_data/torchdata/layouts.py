@@ -96,6 +96,32 @@ def default_images(images_bgr: list[np.ndarray], dtype: str = "float32") -> np.n
     return out
 
 
+def pixel_lut(layout: Layout) -> np.ndarray:
+    """The 256 float32 values ``p * pixel_scale + pixel_offset`` of ``layout``, computed by the operations of
+    :func:`sacson_images` / :func:`default_images` (so a lookup gives the very same values)."""
+    lut = np.arange(256, dtype=np.float32)
+    lut *= np.float32(layout.pixel_scale)
+    if layout.pixel_offset:
+        lut += np.float32(layout.pixel_offset)
+    return lut
+
+
+# cv2.LUT runs in the calling thread below 2**18 pixels (a larger image goes to OpenCV's thread pool, which must not
+# start in a process that forks DataLoader workers later, and would fight them for the cores)
+_LUT_CHUNK = 1 << 17
+
+
+def lut_scale(src: np.ndarray, lut: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``out[...] = lut[src]`` for a C-contiguous uint8 ``src`` and float32 ``out`` of its shape, in the calling
+    thread: one pass over the memory, about twice as fast as numpy's multiply and add."""
+    if src.shape != out.shape or not (src.flags.c_contiguous and out.flags.c_contiguous):
+        raise ValueError(f"lut_scale needs C-contiguous arrays of one shape, got {src.shape} and {out.shape}")
+    s, o = src.reshape(-1), out.reshape(-1)
+    for a in range(0, s.size, _LUT_CHUNK):
+        cv2.LUT(s[a : a + _LUT_CHUNK], lut, dst=o[a : a + _LUT_CHUNK])
+    return out
+
+
 class Layout(ABC):
     """How the arrays of a sample (REP-103, robot frame at t) are laid out as tensors.
 

@@ -11,7 +11,6 @@ computed on access.
 from __future__ import annotations
 
 import copy
-import sys
 import warnings
 from collections.abc import Callable, Iterable
 from typing import Any
@@ -26,8 +25,10 @@ from huron_data.format.reader import Dataset
 from huron_data.geometry import points_to_frame_2d, se2_relative, wrap_angle
 from huron_data.torchdata.base import Sample, TaskDataset
 from huron_data.torchdata.episodes import EpisodeFrames, read_tracks
+from huron_data.torchdata.layouts import lut_scale, pixel_lut
 from huron_data.torchdata.options import PolicyOptions
 from huron_data.torchdata.sampling import Tracks, grid_anchors, select_pedestrians, window
+from huron_data.torchdata.slots import BufferPool, InSlot, SlotRing
 
 _NO_CHAIN_WARNED: set[tuple[str, str]] = set()
 
@@ -392,28 +393,28 @@ class PolicyDataset(TaskDataset):
         light.sample_image_dtype = "uint8"
         return light
 
-    def _finisher(self) -> Callable[[Sample], Sample]:
-        """uint8 images of :meth:`_for_workers` scaled to the float32 of ``image_dtype="float32"`` (same values),
-        into buffers reused once the batches that held them are gone (:class:`_BatchBuffers`)."""
-        if self.options.image_dtype != "float32":
-            return super()._finisher()
+    def _finisher(self, pin_memory: bool = False) -> Callable[[Sample, SlotRing | None], Sample]:
+        """uint8 images of :meth:`_for_workers` (in the batch, or in a shared-memory slot) scaled to the float32 of
+        ``image_dtype="float32"`` (same values), into buffers reused once the batches that held them are gone
+        (:class:`~huron_data.torchdata.slots.BufferPool`, page-locked with ``pin_memory``)."""
+        if self.options.image_dtype != "float32" or self.transform is not None:
+            return super()._finisher(pin_memory)
         keys = self.layout.image_keys
-        scale, offset = np.float32(self.layout.pixel_scale), np.float32(self.layout.pixel_offset)
-        buffers = _BatchBuffers()
+        lut = pixel_lut(self.layout)
+        buffers = BufferPool(pin=pin_memory)
 
-        def finish(batch: Sample) -> Sample:
+        def finish(batch: Sample, ring: SlotRing | None) -> Sample:
             for k in keys:
-                x = batch.get(k)
-                if x is not None and x.dtype == torch.uint8:
-                    out, src = buffers.take(tuple(x.shape)), x.numpy()
-                    # numpy, one sample at a time: single-threaded (torch's threads would fight the workers for the
-                    # cores), the add reads what the multiply left in the cache, and the float32 operations are
-                    # those of the layouts, so the values are the same
-                    for i in range(len(out)):
-                        np.multiply(src[i], scale, out=out[i])
-                        if offset:
-                            out[i] += offset
-                    batch[k] = torch.from_numpy(out)
+                x: Any = batch.get(k)
+                if isinstance(x, InSlot) and ring is not None:
+                    src = ring.view(k, x)
+                elif isinstance(x, torch.Tensor) and x.dtype == torch.uint8:
+                    src = x.numpy()
+                else:
+                    continue
+                out = buffers.take(src.shape, np.float32)
+                lut_scale(src, lut, out)
+                batch[k] = torch.from_numpy(out)
             return batch
 
         return finish
@@ -447,25 +448,3 @@ def _scaled_stack(items: list[torch.Tensor], scale: float, offset: float) -> tor
         if offset:
             o.add_(offset)
     return out
-
-
-class _BatchBuffers:
-    """float32 batch buffers of one loader, reused once nothing refers to them any more.
-
-    A batch's images are ``torch.from_numpy(buffer)``: that tensor and every view of it keep the numpy buffer
-    alive, so a buffer whose reference count is back to the pool's own is free to refill. Refilling warm memory
-    takes about half the time of filling a fresh 252 MB allocation here (one page fault per 4 kB page); a user who
-    keeps batches gets new buffers (at most ``keep`` are kept for reuse)."""
-
-    def __init__(self, keep: int = 3) -> None:
-        self.buffers: list[np.ndarray] = []
-        self.keep = keep
-
-    def take(self, shape: tuple[int, ...]) -> np.ndarray:
-        for buf in self.buffers:
-            if buf.shape == shape and sys.getrefcount(buf) <= 3:  # the list, this loop and getrefcount's argument
-                return buf
-        buf = np.empty(shape, dtype=np.float32)
-        if len(self.buffers) < self.keep:
-            self.buffers.append(buf)
-        return buf
