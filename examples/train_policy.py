@@ -18,7 +18,6 @@ import time
 
 import torch
 from torch import nn
-from torch.utils.data import DataLoader
 
 from huron_data import TorchDataset
 from huron_data.torchdata import counterfactual_perturbation, integrate_unicycle, personal_space_loss
@@ -60,16 +59,11 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     torch.manual_seed(args.seed)
     t0 = time.time()
-    data = TorchDataset(
-        args.dataset, task="policy", split=args.split, layout="sacson", image_dtype="uint8", seed=args.seed
-    )
+    data = TorchDataset(args.dataset, task="policy", split=args.split, layout="sacson", seed=args.seed)
     print(data)
-    loader = DataLoader(
-        data,
-        batch_sampler=data.batch_sampler(args.batch_size, num_batches=args.steps),
-        num_workers=args.workers,
-        collate_fn=data.collate,
-        persistent_workers=args.workers > 0,
+    # the fast way: float32 batches, uint8 images through reused shared memory, scaled once per batch
+    loader = data.loader(
+        args.batch_size, num_batches=args.steps, num_workers=args.workers, persistent_workers=args.workers > 0
     )
     model = SmallPolicy(in_channels=data[0]["image"].shape[0])
     predictor = None

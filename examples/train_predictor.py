@@ -102,8 +102,7 @@ def main(argv: list[str] | None = None) -> None:
     ]
     held = ConcatDataset(held_parts)
     print(train, *held_parts, sep="\n")
-    sampler = train.batch_sampler(args.batch_size, num_batches=args.steps)
-    loader = DataLoader(train, batch_sampler=sampler, num_workers=args.workers)
+    loader = train.loader(args.batch_size, num_batches=args.steps, num_workers=args.workers)
     eval_loader = DataLoader(held, batch_size=256, shuffle=False)
 
     model = PedestrianPredictor(train.options.n_past + 1, train.options.n_future)

@@ -1,26 +1,26 @@
-"""Reused shared-memory slots that carry a loader's uint8 images from its workers to the main process.
+"""Reused shared-memory slots that carry a loader's batches from its workers to the main process.
 
-``DataLoader`` hands every batch from a worker to the main process in *fresh* shared memory:
-the worker faults in every page as it writes the batch, the main process faults them in again as
-it reads, and both unmap them afterwards. For the policy's images (63 MB of uint8 per sacson
-batch of 80) that costs more than scaling them. A :class:`SlotRing` allocates a few batches'
-worth of shared memory once, before the workers start; each batch the loader's sampler sends
-names a free slot (:class:`SlotBatch`), the worker writes the batch's images there and sends an
-:class:`InSlot` marker in their place, and the main process reads the slot, scales the images into
-the batch it hands out and frees the slot.
+``DataLoader`` hands every batch from a worker to the main process in *fresh* shared memory, one
+segment and one file descriptor per key: the worker faults in every page as it writes the batch, the
+main process faults them in again as it reads, and both unmap them afterwards. For the policy's
+images (63 MB of uint8 per sacson batch of 80) that costs more than scaling them. A :class:`SlotRing`
+allocates a few batches' worth of shared memory once, before the workers start; each batch the
+loader's sampler sends names a free slot (:class:`SlotBatch`); the worker writes every fixed-shape
+tensor of the batch's samples there (images and labels) and sends :class:`InSlot` markers in their
+place; the main process scales the images out of the slot into the batch it hands out, copies the
+labels out (:meth:`SlotRing.collect`) and frees the slot.
 
 Enough slots: ``DataLoader`` keeps at most ``prefetch_factor * num_workers`` batches in flight and
 sends the next index while the batch it just received is still being finished, so
 ``prefetch_factor * num_workers + 1`` slots never run out for one iteration. When they do (two live
-iterations of one loader), a batch goes without a slot: its images travel in the batch as before.
-The ring is used only by the main process's bookkeeping (:meth:`SlotRing.take`, :meth:`SlotRing.release`);
-the workers only write the slot they are given. Every fixed-shape tensor of a sample goes through the slot (the
-small labels too: a batch then crosses to the main process as a few markers, without a shared-memory file and a
-file descriptor per key); the main process copies the labels out and scales the images into the batch.
+iterations of one loader), a batch goes without a slot, the ordinary way. Only the main process keeps
+the books (:meth:`SlotRing.take`, :meth:`SlotRing.release`); a worker only writes the slot it is given.
 """
 
 from __future__ import annotations
 
+import ctypes
+import mmap
 import sys
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -32,8 +32,8 @@ from torch.utils.data import default_collate
 
 
 class SlotBatch(list[int]):
-    """The sample indices of one batch, and the slot of the loader's :class:`SlotRing` its images go to
-    (``None``: the images travel in the batch)."""
+    """The sample indices of one batch, and the slot of the loader's :class:`SlotRing` its tensors go to
+    (``None``: they travel in the batch)."""
 
     def __init__(self, indices: Iterable[int], slot: int | None) -> None:
         super().__init__(indices)
@@ -45,7 +45,7 @@ class SlotBatch(list[int]):
 
 @dataclass(frozen=True)
 class InSlot:
-    """Stands for the ``n`` images of a batch that a worker wrote into slot ``slot`` (key by key)."""
+    """Stands for the ``n`` values of one key of a batch that a worker wrote into slot ``slot``."""
 
     slot: int
     n: int
@@ -110,11 +110,12 @@ class SlotRing:
         return batch
 
     # ------------------------------------------------------------------ workers
-    def touch(self) -> None:
-        """Write one byte of every page, so that this process maps them all for writing now (a worker, at start-up,
-        before any slot is in use; a read would map them read-only, and the first write fault again)."""
-        for a in self.arrays.values():
-            a.reshape(-1).view(np.uint8)[::4096] = 0
+    def touch(self) -> bool:
+        """Map every page of the ring into this process for writing now (a worker, at start-up), rather than one
+        page fault per 4 kB during its first batches. Never by writing: another worker may already be filling a
+        slot. Linux's ``madvise(MADV_POPULATE_WRITE)`` (5.14+) maps without touching the data; elsewhere this does
+        nothing. True if the pages were mapped."""
+        return all(_populate_write(t) for t in self.tensors.values())
 
     def write(self, slot: int, samples: list[Any]) -> list[Any]:
         """Copy the ring's keys of ``samples`` into ``slot`` and put :class:`InSlot` markers in their place.
@@ -155,6 +156,35 @@ def fields_of(sample: Any) -> dict[str, tuple[tuple[int, ...], torch.dtype]]:
     return {k: (tuple(v.shape), v.dtype) for k, v in sample.items() if isinstance(v, torch.Tensor)}
 
 
+_MADV_POPULATE_WRITE = 23  # linux/mman.h (Python's mmap module names it from 3.12 on)
+
+
+def _populate_write(t: torch.Tensor) -> bool:
+    """``madvise(MADV_POPULATE_WRITE)`` over the pages of ``t``'s memory; False where it is not available."""
+    if not sys.platform.startswith("linux") or t.numel() == 0:
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+    except OSError:
+        return False
+    page = mmap.PAGESIZE
+    start = t.data_ptr() & ~(page - 1)
+    end = t.data_ptr() + t.numel() * t.element_size()
+    length = (end - start + page - 1) // page * page
+    libc.madvise.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int]
+    return int(libc.madvise(start, length, _MADV_POPULATE_WRITE)) == 0
+
+
+def _refs(buffers: list[np.ndarray], i: int) -> int:
+    """The references to ``buffers[i]``, counted the same way for every buffer and for :data:`_FREE`."""
+    return sys.getrefcount(buffers[i])
+
+
+# what _refs gives for a buffer only its list refers to, in this interpreter (the count of the temporaries
+# getrefcount sees differs between Python versions; a wrong constant would refill a batch still in use)
+_FREE = _refs([np.empty(0)], 0)
+
+
 def _torch_dtype(dtype: np.dtype) -> torch.dtype:
     return torch.from_numpy(np.empty(0, dtype)).dtype
 
@@ -185,10 +215,9 @@ class BufferPool:
         self.keep, self.pin = keep, pin
 
     def _free(self, shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray | None:
-        for buf in self.buffers:
-            # references: the list, this loop and getrefcount's argument
-            if buf.shape == shape and buf.dtype == dtype and sys.getrefcount(buf) <= 3:
-                return buf
+        for i in range(len(self.buffers)):
+            if self.buffers[i].shape == shape and self.buffers[i].dtype == dtype and _refs(self.buffers, i) <= _FREE:
+                return self.buffers[i]
         return None
 
     def take(self, shape: tuple[int, ...], dtype: Any) -> np.ndarray:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import sys
 import warnings
 
 import numpy as np
@@ -204,6 +205,20 @@ def test_ring_write_collect_and_fallbacks():
     assert ring.write(s1, [(1, 2)]) == [(1, 2)]
     ring.reset()
     assert ring.idle and fields_of((1, 2)) == {}
+
+
+def test_touch_maps_the_slots_without_changing_them():
+    """A worker maps the ring in at start-up while another may already be filling a slot: touch() must not write
+    (it once zeroed a byte per page: a batch written by a faster worker came out with -1.0 at every 4 kB)."""
+    ring = SlotRing({"img": ((64, 1024), torch.uint8), "y": ((3,), torch.float32)}, batch_size=8, count=2)
+    rng = np.random.default_rng(1)
+    for a in ring.arrays.values():
+        a[...] = rng.integers(1, 255, a.shape).astype(a.dtype)
+    before = {k: a.copy() for k, a in ring.arrays.items()}
+    mapped = ring.touch()
+    assert mapped == sys.platform.startswith("linux")  # this kernel has MADV_POPULATE_WRITE
+    for k, a in ring.arrays.items():
+        assert np.array_equal(a, before[k]), k
 
 
 def ring_bytes_match(ring):
