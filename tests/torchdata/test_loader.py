@@ -165,6 +165,16 @@ def test_too_little_shared_memory_warns_and_still_loads(sacson, monkeypatch):
     assert loader._ring is None
 
 
+def test_pin_memory_without_an_accelerator_gives_the_same_batches(sacson):
+    loader = sacson.loader(8, num_batches=2, seed=14, num_workers=2, pin_memory=True)
+    ids = list(sacson.batch_sampler(8, num_batches=2, seed=14))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # DataLoader's "no accelerator is found"
+        batches = list(loader)
+    assert_batches_equal(sacson, batches, ids)
+    assert loader._pool.pin == torch.accelerator.is_available()
+
+
 def test_no_slots_without_workers(sacson):
     loader = sacson.loader(8, num_batches=2, seed=12)
     ids = list(sacson.batch_sampler(8, num_batches=2, seed=12))
