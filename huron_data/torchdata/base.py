@@ -42,8 +42,8 @@ def scale_images(x: torch.Tensor, layout: str | Layout) -> torch.Tensor:
 
 
 class TaskLoader(DataLoader):
-    """A ``DataLoader`` whose every batch is passed through ``finish`` in the main process (see
-    :meth:`TaskDataset.loader`); otherwise a plain ``DataLoader`` (``len``, workers, ``persistent_workers``).
+    """A ``DataLoader`` whose every batch is passed through ``finish = finisher(pin_memory)`` in the main process
+    (see :meth:`TaskDataset.loader`); otherwise a plain ``DataLoader`` (``len``, workers, ``persistent_workers``).
 
     With workers and ``slot_fields`` (the keys of a sample with their shapes and dtypes), the batches reach the
     main process through reused shared memory (:mod:`~huron_data.torchdata.slots`) instead of fresh shared memory
@@ -53,7 +53,7 @@ class TaskLoader(DataLoader):
     def __init__(
         self,
         dataset: torch.utils.data.Dataset,
-        finish: Callable[[Sample, SlotRing | None], Sample],
+        finisher: Callable[[bool], Callable[[Sample, SlotRing | None], Sample]],
         *,
         batch_sampler: Iterable[list[int]],
         slot_fields: Mapping[str, tuple[tuple[int, ...], torch.dtype]] | None = None,
@@ -65,12 +65,13 @@ class TaskLoader(DataLoader):
         if use_slots:
             kwargs["worker_init_fn"] = _TouchRing(kwargs.get("worker_init_fn"))
         super().__init__(dataset, batch_sampler=sampler, **kwargs)
-        self.finish = finish
+        # the finished tensors are made after DataLoader's pinning thread: page-locked here when it would pin
+        pin = self.pin_memory and torch.accelerator.is_available()
+        self.finish = finisher(pin)
         self._slot_fields = dict(slot_fields or {}) if use_slots else {}
         self._slot_batch_size = slot_batch_size
         self._ring: SlotRing | None = None
-        # what the slots hold and the finisher leaves is copied into reused buffers, page-locked as DataLoader would
-        self._pool = BufferPool(pin=self.pin_memory and torch.accelerator.is_available())
+        self._pool = BufferPool(pin=pin)  # for what the slots hold and the finisher leaves
 
     def __iter__(self) -> Iterator[Sample]:  # type: ignore[override]
         ring = self._ring_for_iteration()
@@ -280,7 +281,7 @@ class TaskDataset(torch.utils.data.Dataset, ABC):
 
     def __getitems__(self, indices: Sequence[int]) -> list[Sample]:
         """The samples of one batch (``DataLoader`` calls this in its workers). A batch of :meth:`loader` may name
-        a shared-memory slot (:class:`~huron_data.torchdata.slots.SlotBatch`): its images are written there."""
+        a shared-memory slot (:class:`~huron_data.torchdata.slots.SlotBatch`): its tensors are written there."""
         samples = [self[i] for i in indices]
         slot, ring = getattr(indices, "slot", None), self._slot_ring
         if slot is not None and ring is not None:
@@ -342,10 +343,9 @@ class TaskDataset(torch.utils.data.Dataset, ABC):
         light = self._for_workers()
         if light is self:  # the loader's workers get a shared-memory ring set on their dataset: never on this one
             light = copy.copy(self)
-        pin = bool(dataloader_options.get("pin_memory")) and torch.accelerator.is_available()
         return TaskLoader(
             light,
-            self._finisher(pin),
+            self._finisher,
             batch_sampler=sampler,
             # the fields of a sample (one made now, without the transform, which may vary them or have side effects)
             slot_fields=fields_of(light._sample(0)) if num_workers > 0 and light.transform is None else None,

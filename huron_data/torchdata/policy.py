@@ -381,7 +381,7 @@ class PolicyDataset(TaskDataset):
         images = {k: [s[k] for s in samples] for k in keys}
         batch = super().collate([{k: v for k, v in s.items() if k not in images} for s in samples])
         for k, items in images.items():
-            batch[k] = _scaled_stack(items, self.layout.pixel_scale, self.layout.pixel_offset)
+            batch[k] = _scaled_stack(items, pixel_lut(self.layout))
         return batch
 
     def _for_workers(self) -> PolicyDataset:
@@ -434,8 +434,9 @@ class PolicyDataset(TaskDataset):
         )
 
 
-def _scaled_stack(items: list[torch.Tensor], scale: float, offset: float) -> torch.Tensor:
-    """``torch.stack(items) * scale + offset`` as float32, written into shared memory inside a worker."""
+def _scaled_stack(items: list[torch.Tensor], lut: np.ndarray) -> torch.Tensor:
+    """The uint8 ``items`` stacked and scaled by the layout's table (:func:`lut_scale`) as float32, written into
+    shared memory inside a worker (as ``default_collate`` does)."""
     shape = (len(items), *items[0].shape)
     if torch.utils.data.get_worker_info() is not None:
         elem = torch.empty(0, dtype=torch.float32)
@@ -443,8 +444,7 @@ def _scaled_stack(items: list[torch.Tensor], scale: float, offset: float) -> tor
         out = elem.new(storage).resize_(*shape)
     else:
         out = torch.empty(shape, dtype=torch.float32)
-    for o, t in zip(out, items):  # one item at a time: the add reads what the multiply left in the cache
-        torch.mul(t, scale, out=o)
-        if offset:
-            o.add_(offset)
+    dst = out.numpy()
+    for j, t in enumerate(items):
+        lut_scale(np.ascontiguousarray(t.numpy()), lut, dst[j])
     return out
