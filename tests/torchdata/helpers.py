@@ -74,3 +74,17 @@ def to_robot_frame(x0, y0, yaw0, x, y):
     """Independent of huron_data.geometry: rotate (x - x0, y - y0) by -yaw0."""
     dx, dy = np.asarray(x) - x0, np.asarray(y) - y0
     return np.stack([np.cos(yaw0) * dx + np.sin(yaw0) * dy, -np.sin(yaw0) * dx + np.cos(yaw0) * dy], axis=-1)
+
+
+def assert_batches_equal(tds, batches, ids):
+    """Every batch equals ``default_collate`` of its samples ``tds[i]``: same keys, dtypes, shapes and values."""
+    import torch
+    from torch.utils.data import default_collate
+
+    assert len(batches) == len(ids)
+    for batch, idx in zip(batches, ids):
+        ref = default_collate([tds[i] for i in idx])
+        assert batch.keys() == ref.keys()
+        for k in ref:
+            assert batch[k].dtype == ref[k].dtype and batch[k].shape == ref[k].shape, k
+            assert torch.equal(batch[k], ref[k]), k

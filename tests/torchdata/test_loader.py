@@ -19,21 +19,12 @@ from huron_data.errors import DatasetError
 from huron_data.torchdata import base as tbase
 from huron_data.torchdata.layouts import DEFAULT, SACSON, default_images, lut_scale, pixel_lut, sacson_images
 from huron_data.torchdata.slots import BufferPool, InSlot, SlotRing, collate_with_slots, fields_of
+from tests.torchdata.helpers import assert_batches_equal
 
 
 @pytest.fixture(scope="module")
 def sacson(synth_dataset):
     return TorchDataset(synth_dataset, task="policy", split="all", layout="sacson")
-
-
-def assert_batches_equal(tds, batches, ids):
-    assert len(batches) == len(ids)
-    for batch, idx in zip(batches, ids):
-        ref = default_collate([tds[i] for i in idx])
-        assert batch.keys() == ref.keys()
-        for k in ref:
-            assert batch[k].dtype == ref[k].dtype and batch[k].shape == ref[k].shape, k
-            assert torch.equal(batch[k], ref[k]), k
 
 
 def test_the_default_loader_goes_through_slots(sacson):

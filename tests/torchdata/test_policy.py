@@ -14,7 +14,7 @@ from huron_data import TorchDataset
 from huron_data.errors import UsageError
 from huron_data.format.reader import Dataset
 from huron_data.torchdata import integrate_unicycle, scale_images
-from tests.torchdata.helpers import read_episode_tables, to_robot_frame
+from tests.torchdata.helpers import assert_batches_equal, read_episode_tables, to_robot_frame
 
 PERIOD_NS = int(round(1e9 / 3.0))
 
@@ -265,13 +265,7 @@ def test_loader_batches_equal_the_collated_samples(synth_dataset, layout):
         loader = tds.loader(8, num_batches=3, seed=5, num_workers=workers)
         assert len(loader) == 3
         batches = list(loader)
-        assert len(batches) == 3
-        for batch, idx in zip(batches, ids):
-            ref = default_collate([tds[i] for i in idx])
-            assert batch.keys() == ref.keys()
-            for k in ref:
-                assert batch[k].dtype == ref[k].dtype and batch[k].shape == ref[k].shape, k
-                assert torch.equal(batch[k], ref[k]), k
+        assert_batches_equal(tds, batches, ids)
     image = "image" if layout == "sacson" else "goal_image"
     assert batches[0][image].dtype == torch.float32 and tds.sample_image_dtype == "float32"  # tds itself untouched
 
