@@ -20,6 +20,7 @@ OPTION_FLAGS = {
     "topics": "--topic",
     "labels": "--label",
     "image_sizes": "--image-size",
+    "camera_models": "--camera-model",
     "group_splits": "--no-group-splits",
     "source_sha256": "--no-sha256",
     "fsync": "--no-fsync",
@@ -62,6 +63,14 @@ def parse_image_sizes(items: Iterable[str] | None) -> dict[str, tuple[int, int]]
     metavar="CAM=WxH",
     help="Also store training-size copies, e.g. spherical=256x128,fisheye=160x120.",
 )
+@click.option(
+    "--camera-model",
+    "camera_models",
+    multiple=True,
+    metavar="CAM=MODEL",
+    help="Override a camera's model, e.g. spherical=equirectangular for stitched panoramas "
+    "(dual_fisheye, equirectangular; docs/CAMERAS.md).",
+)
 @workers_option
 @executor_options
 @click.option("--keep-going", is_flag=True, help="Record a bad recording as a failed episode and go on.")
@@ -85,6 +94,7 @@ def command(
     topics: tuple[str, ...],
     labels: tuple[str, ...],
     image_sizes: tuple[str, ...],
+    camera_models: tuple[str, ...],
     workers: int,
     keep_going: bool,
     recover: bool,
@@ -107,6 +117,7 @@ def command(
         topics=parse_key_values(topics, "--topic"),
         labels=parse_key_values(labels, "--label"),
         image_sizes=parse_image_sizes(image_sizes),
+        camera_models=parse_key_values(camera_models, "--camera-model"),
         recover=recover,
         keep_going=keep_going,
         group_splits=not no_group_splits,

@@ -23,6 +23,7 @@ COMMANDS = {
     "convert": "cli.cmd_convert",
     "info": "cli.cmd_info",
     "validate": "cli.cmd_validate",
+    "calibrate": "cli.cmd_calibrate",
     "simulate": "cli.cmd_simulate",
     "synth": "cli.cmd_synth",
     "pedestrians": "cli.cmd_pedestrians",

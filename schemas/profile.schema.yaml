@@ -17,11 +17,21 @@ cameras:
   type: "mapping camera role -> intrinsics"
   required: false
   camera:
-    model: {one_of: [equirectangular, equidistant, pinhole], required: true}
-    width: {type: "positive int", required: true}
+    model: {one_of: [dual_fisheye, equirectangular, equidistant, pinhole], required: true}
+    width: {type: "positive int", required: true, doc: "nominal; convert records the images' own size"}
     height: {type: "positive int", required: true}
     frame_id: {type: string, required: true}
-    other keys: "model parameters (fov_deg, fx, fy, cx, cy, mount_height_m), passed through"
+    mount_height_m: {type: number, required: false, doc: "camera height above the floor (ground-plane ranges)"}
+    lenses:
+      type: "list of lenses, dual_fisheye only (docs/CAMERAS.md)"
+      item: {name: string, cx: "fraction of width", cy: "fraction of height", rx: "radius at fov/2, fraction of width",
+             ry: "radius at fov/2, fraction of height", fov_deg: "number, default 190",
+             projection: "equidistant (default) | equisolid | stereographic",
+             yaw_deg: "lens axis about z of frame_id: 0 = +x, 180 = -x", pitch_deg: number, roll_deg: number}
+    occlusions:
+      type: "list, dual_fisheye only: pixels that see the robot, not the scene"
+      item: {lens: "lens name", what: string, polygon: "[[u, v], ...] fractions of the image"}
+    other keys: "model parameters (fov_deg, fx, fy, cx, cy), passed through"
 extrinsics:
   type: "list of transforms T_parent_child, used when a recording has no /tf_static"
   item: {parent: string, child: string, xyz: "3 numbers, m", rpy: "3 numbers, rad (or) quat: 4 numbers x y z w"}

@@ -66,6 +66,9 @@ class BagSpec:
     duplicate_odometry: int = 0
     stamp_jitter_back: bool = False
     topics: dict = field(default_factory=dict)
+    # BGR images for the spherical camera (frame i shows spherical_images[i % n], JPEG quality 95) instead of
+    # the numbered grey frames; their size replaces image_size
+    spherical_images: tuple = ()
 
 
 TOPICS = {
@@ -148,9 +151,13 @@ def _messages(ts, spec: BagSpec, ros1: bool):
         for role, size in (("spherical", spec.image_size), ("fisheye", spec.fisheye_size)):
             if role not in spec.roles:
                 continue
-            img = np.full((size[1], size[0], 3), (40 + 5 * i) % 255, dtype=np.uint8)
-            cv2.putText(img, str(i), (5, size[1] // 2), cv2.FONT_HERSHEY_SIMPLEX, 1.0, (255, 255, 255), 2)
-            ok, jpg = cv2.imencode(".jpg", img)
+            if role == "spherical" and spec.spherical_images:
+                img = spec.spherical_images[i % len(spec.spherical_images)]
+                ok, jpg = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 95])
+            else:
+                img = np.full((size[1], size[0], 3), (40 + 5 * i) % 255, dtype=np.uint8)
+                cv2.putText(img, str(i), (5, size[1] // 2), cv2.FONT_HERSHEY_SIMPLEX, 1.0, (255, 255, 255), 2)
+                ok, jpg = cv2.imencode(".jpg", img)
             msg = T["sensor_msgs/msg/CompressedImage"](
                 header=_header(ts, t_ns - 1_000_000, "theta_link" if role == "spherical" else "fisheye_optical", ros1),
                 format="jpeg",

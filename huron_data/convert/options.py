@@ -34,6 +34,7 @@ class ConvertOptions(StageOptions):
     topics: Mapping[str, str] = field(default_factory=dict)  # role -> topic, overriding the profile
     labels: Mapping[str, str] = field(default_factory=dict)  # labels of every episode (beside any sidecar's)
     image_sizes: Mapping[str, tuple[int, int]] = field(default_factory=dict)  # camera -> (W, H) training copies
+    camera_models: Mapping[str, str] = field(default_factory=dict)  # camera -> model, overriding the profile
     jpeg_quality: int = 90
     pose_tolerance_ns: int = 500_000_000  # no pose interpolation across odometry gaps longer than this
     scan_tolerance_ns: int = 150_000_000  # nearest scan must be this close to a frame
@@ -50,7 +51,7 @@ class ConvertOptions(StageOptions):
                 object.__setattr__(self, "inputs", as_inputs(self.inputs))
             except TypeError as err:
                 self.fail("inputs", f"must be paths (str or Path), got {self.inputs!r} ({err})")
-        for name in ("topics", "labels"):
+        for name in ("topics", "labels", "camera_models"):
             value = getattr(self, name)
             if isinstance(value, Mapping):
                 object.__setattr__(self, name, {str(k): str(v) for k, v in value.items()})
@@ -60,7 +61,7 @@ class ConvertOptions(StageOptions):
     def validate(self) -> None:
         if not isinstance(self.inputs, tuple) or not self.inputs:
             self.fail("inputs", "give at least one recording: a file, a directory or a glob")
-        for name in ("topics", "labels", "image_sizes"):
+        for name in ("topics", "labels", "image_sizes", "camera_models"):
             if not isinstance(getattr(self, name), Mapping):
                 self.fail(name, f"must be a mapping, not {type(getattr(self, name)).__name__}")
         from huron_data.convert.roles.registry import camera_roles
@@ -77,6 +78,22 @@ class ConvertOptions(StageOptions):
                 f"unknown role {unknown[0]!r}; roles of profile {self.profile!r}: {', '.join(sorted(profile.roles))}",
             )
         cameras = camera_roles(profile)
+        from huron_data.cameras.models import MODELS
+
+        for cam, model in self.camera_models.items():
+            if cam not in cameras:
+                self.fail(
+                    "camera_models",
+                    f"unknown camera {cam!r}; cameras of profile {self.profile!r}: {', '.join(cameras) or 'none'}",
+                )
+            if model not in MODELS:
+                self.fail("camera_models", f"the model of {cam!r} must be one of {', '.join(MODELS)}, got {model!r}")
+            if model in ("equidistant", "pinhole") and profile.cameras.get(cam, {}).get("model") != model:
+                self.fail(
+                    "camera_models",
+                    f"{cam!r} as {model!r} needs intrinsics in pixels (fx, cx, cy): declare them in a profile "
+                    "(--profile FILE, docs/CAMERAS.md) instead",
+                )
         for cam, size in self.image_sizes.items():
             if cam not in cameras:
                 self.fail(
@@ -104,6 +121,7 @@ class ConvertOptions(StageOptions):
         """The conversion options of every episode: stored in ``episode.json`` and part of its ``task_key``."""
         return {
             "image_sizes": {k: list(v) for k, v in sorted(self.image_sizes.items())},
+            **({"camera_models": dict(sorted(self.camera_models.items()))} if self.camera_models else {}),
             "jpeg_quality": self.jpeg_quality,
             "pose_tolerance_ns": self.pose_tolerance_ns,
             "scan_tolerance_ns": self.scan_tolerance_ns,

@@ -24,13 +24,16 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, fields
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 from huron_data import __version__
 from huron_data.errors import DatasetError
 from huron_data.format.io import write_json_atomic
 from huron_data.format.layout import MANIFEST
 from huron_data.format.versions import DATASET
+
+if TYPE_CHECKING:
+    from huron_data.cameras.models import CameraModel
 
 TOOL_NAME = "huron-data"
 CHECKSUM_NAME = "xxh3_128"
@@ -137,8 +140,11 @@ class Counts:
 class CameraMeta:
     """A camera of an episode: its model (from the profile), its topic and image files.
 
-    ``model`` is ``equirectangular`` (columns are bearings) or ``equidistant``
-    (fisheye, r = f * theta, with ``fx``/``fy``/``cx``/``cy`` and ``fov_deg``).
+    ``model`` is one of :data:`huron_data.cameras.models.MODELS`: ``dual_fisheye`` (the raw image of
+    a two-lens 360 degree camera, ``lenses`` and ``occlusions`` in fractions of the image),
+    ``equirectangular`` (columns are bearings), ``equidistant`` (fisheye, r = f * theta, with
+    ``fx``/``fy``/``cx``/``cy`` and ``fov_deg``) or ``pinhole``. ``width``/``height`` are the recorded
+    images' size. :meth:`geometry` gives the pixel <-> ray model at that size or a copy's.
     Profile keys this class does not know are kept in ``extra``.
     """
 
@@ -155,6 +161,8 @@ class CameraMeta:
     cy: float | None = None
     fov_deg: float | None = None
     mount_height_m: float | None = None
+    lenses: list[dict[str, Any]] | None = None
+    occlusions: list[dict[str, Any]] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     _NUMBERS: ClassVar[tuple[str, ...]] = ("fx", "fy", "cx", "cy", "fov_deg", "mount_height_m")
@@ -171,6 +179,10 @@ class CameraMeta:
             v = getattr(self, k)
             if v is not None:
                 out[k] = v
+        if self.lenses is not None:
+            out["lenses"] = [dict(x) for x in self.lenses]
+        if self.occlusions is not None:
+            out["occlusions"] = [dict(x) for x in self.occlusions]
         out.update(topic=self.topic, file=self.file, small_size=list(self.small_size) if self.small_size else None)
         return out
 
@@ -178,6 +190,7 @@ class CameraMeta:
     def from_json(cls, d: Mapping[str, Any]) -> CameraMeta:
         known = {f.name for f in fields(cls)}
         small = d.get("small_size")
+        lenses, occ = d.get("lenses"), d.get("occlusions")
         return cls(
             model=str(d["model"]),
             width=int(d["width"]),
@@ -187,8 +200,19 @@ class CameraMeta:
             file=str(d.get("file", "")),
             small_size=(int(small[0]), int(small[1])) if small else None,
             **{k: (float(d[k]) if d.get(k) is not None else None) for k in cls._NUMBERS},
+            lenses=[dict(x) for x in lenses] if lenses is not None else None,
+            occlusions=[dict(x) for x in occ] if occ is not None else None,
             extra={k: v for k, v in d.items() if k not in known},
         )
+
+    def geometry(self, width: int | None = None, height: int | None = None) -> CameraModel:
+        """The camera's pixel <-> ray model for its images (or a copy of ``width`` x ``height``).
+
+        Raises :class:`huron_data.cameras.CameraModelError` (a ``ValueError``) naming the key at fault.
+        """
+        from huron_data.cameras.models import model_from_params
+
+        return model_from_params(self.to_json(), width, height)
 
 
 @dataclass

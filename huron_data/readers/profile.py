@@ -22,7 +22,7 @@ from huron_data.resources import profile_path
 
 # ``other``: a role that only an extension's role writer knows (see huron_data.convert.roles)
 ROLE_KINDS = ("camera", "scan", "odometry", "bumper", "ar_detections", "twist", "tf", "other")
-CAMERA_MODELS = ("equirectangular", "equidistant", "pinhole")
+CAMERA_MODELS = ("dual_fisheye", "equirectangular", "equidistant", "pinhole")  # huron_data.cameras.models.MODELS
 _TOP_KEYS = {"name", "description", "require_any", "roles", "cameras", "extrinsics", "ar_detections", "steps"}
 _ROLE_KEYS = {"kind", "topics", "types", "required", "by_type", "description"}
 _ROLE_REQUIRED = ("kind", "topics", "types")
@@ -206,6 +206,10 @@ def _load_profile(path: Path, _mtime_ns: int, _size: int) -> Profile:
             problems.append(f"cameras.{role} needs positive integer width and height")
         elif not isinstance(cam.get("frame_id"), str):
             problems.append(f"cameras.{role}.frame_id is missing")
+        else:
+            problem = camera_model_problem(cam)
+            if problem:
+                problems.append(f"cameras.{role}: {problem}")
     extrinsics = _check_extrinsics(doc.get("extrinsics"), problems)
     steps = check_steps(doc.get("steps"), problems)
     ar_detections = doc.get("ar_detections") or {}
@@ -316,3 +320,28 @@ def resolve_roles(rec: Recording, profile: Profile, overrides: dict[str, str] | 
             f"it has {_listing(rec)}; pass {topics_hint('ROLE', '/name')} or profile=FILE"
         )
     return {role: bindings[role] for role in profile.roles if role in bindings}
+
+
+def camera_model_problem(cam: dict[str, Any]) -> str | None:
+    """Why a camera declaration cannot be built into a model (lens keys, projections, polygons), or None."""
+    from huron_data.cameras.models import CameraModelError, model_from_params
+
+    try:
+        model_from_params(cam)
+    except CameraModelError as e:
+        return str(e)
+    return None
+
+
+def with_camera_model(cam: dict[str, Any], model: str) -> dict[str, Any]:
+    """A camera declaration switched to ``model`` (``--camera-model spherical=equirectangular``): the
+    other model's parameters are dropped, the frame and mount height kept; a switch to ``dual_fisheye``
+    without lenses takes the RICOH THETA S lenses of the huron profile."""
+    if model == cam.get("model"):
+        return dict(cam)
+    out: dict[str, Any] = {k: cam[k] for k in ("width", "height", "frame_id", "mount_height_m") if k in cam}
+    out["model"] = model
+    if model == "dual_fisheye":
+        theta = load_profile("huron").cameras["spherical"]
+        out.update({k: theta[k] for k in ("lenses", "occlusions") if k in theta})
+    return out

@@ -1,7 +1,7 @@
 # Topic roles of the HuRoN robot (SACSoN). Format: schemas/profile.schema.yaml.
 name: huron
 description: >
-  HuRoN: RICOH THETA S spherical camera, 170 degree fisheye, 2D LiDAR, wheel odometry,
+  HuRoN: RICOH THETA S spherical camera (raw dual fisheye), 170 degree fisheye, 2D LiDAR, wheel odometry,
   Create bumper, ar_track_alvar tags. All roles are optional; a recording needs at least
   one of require_any.
 require_any: [odometry, scan, spherical, fisheye]
@@ -66,11 +66,26 @@ roles:
     by_type: false
 cameras:
   spherical:
-    model: equirectangular      # column W/2 = forward; columns grow to the right: phi = (W/2 - u) * 2*pi / W
-    width: 960
-    height: 480
+    # RICOH THETA S streaming its raw dual-fisheye image (the authors' released sample, NHirose/SACSoN):
+    # front lens (along +x of theta_link) in the left half, back lens (along -x) in the right half,
+    # image up = +z. Lens centres and radii are fractions of the image, so this serves 1280x640,
+    # 1920x960 and the 256x128 training copy alike (docs/CAMERAS.md derives every number).
+    model: dual_fisheye
+    width: 1280                 # replaced by the recorded images' size at convert time
+    height: 640
     frame_id: theta_link
-    mount_height_m: 0.35
+    mount_height_m: 0.35        # the authors' README: camera at 0.35 m; consistent with the sample (docs/CAMERAS.md)
+    lenses:
+      - {name: front, cx: 0.25, cy: 0.5, rx: 0.25, ry: 0.5, fov_deg: 190.0, projection: equidistant, yaw_deg: 0.0}
+      - {name: back, cx: 0.75, cy: 0.5, rx: 0.25, ry: 0.5, fov_deg: 190.0, projection: equidistant, yaw_deg: 180.0}
+    occlusions:
+      # the robot's body at the bottom of the back lens, traced from the released mask (utils/mask_360view.csv):
+      # IoU of the resulting mask with the released one 0.997 at 256x128
+      - lens: back
+        what: robot body
+        polygon: [[0.6016, 1.0312], [0.6016, 0.7656], [0.6172, 0.75], [0.6484, 0.7344], [0.6797, 0.7109],
+                  [0.7109, 0.6875], [0.7891, 0.6875], [0.8203, 0.7109], [0.8516, 0.7344], [0.8828, 0.7539],
+                  [0.8984, 0.7617], [0.8984, 1.0312]]
   fisheye:
     model: equidistant          # r = f * theta
     fov_deg: 170

@@ -183,9 +183,10 @@ def test_tile_selection_prefers_one_tile_that_holds_the_region():
 
 
 def test_gate_regions_follow_the_lidar_candidates():
+    from huron_data.cameras.models import Equidistant, Equirectangular
     from huron_data.processors.pedestrians.placement import CameraGeometry, gate_regions
 
-    geom = CameraGeometry("spherical", "equirectangular", 960, 480, np.eye(4))
+    geom = CameraGeometry("spherical", Equirectangular(960, 480), np.eye(4))
     assert gate_regions(geom, None, 8.0) == []
     assert gate_regions(geom, np.array([[9.0, 0.0]]), 8.0) == []  # beyond the camera's useful range
     ((a, b),) = gate_regions(geom, np.array([[3.0, 0.0]]), 8.0)  # straight ahead: the image centre
@@ -193,7 +194,7 @@ def test_gate_regions_follow_the_lidar_candidates():
     assert b - a == pytest.approx(2 * (np.arctan2(0.4, 3.0) + np.radians(3.0)) * 960 / (2 * np.pi), rel=1e-6)
     ((a, b),) = gate_regions(geom, np.array([[-2.0, 0.01]]), 8.0)  # behind: at the seam
     assert min(abs(0.5 * (a + b)), abs(0.5 * (a + b) - 960)) < 2.0
-    fish = CameraGeometry("fisheye", "equidistant", 640, 640, np.eye(4), 200.0, 320.0, 320.0)
+    fish = CameraGeometry("fisheye", Equidistant(640, 640, 200.0, 200.0, 320.0, 320.0, 170.0), np.eye(4))
     assert gate_regions(fish, np.array([[3.0, 0.0]]), 8.0) == [(0.0, 640.0)]  # not a panorama: whole frame
 
 

@@ -19,10 +19,12 @@ from huron_data.format.images import ImageFileWriter
 from huron_data.format.layout import IMAGES_DIR
 from huron_data.format.meta import CameraMeta
 from huron_data.format.ros1_image import Ros1CompressedImage
-from huron_data.readers.profile import RoleBinding
+from huron_data.readers.profile import RoleBinding, with_camera_model
 from huron_data.readers.recording import Message
 
 UNKNOWN_MODEL = "unknown"  # a camera the profile has no model for
+# models declared without pixel units: the profile's width/height are nominal, the recorded images' size is stored
+SCALE_FREE_MODELS = ("dual_fisheye", "equirectangular")
 
 
 class CameraWriter(RoleWriter):
@@ -30,6 +32,9 @@ class CameraWriter(RoleWriter):
         super().__init__(ctx, binding)
         cam, topic = self.role, binding.topic
         self.model = dict(ctx.profile.cameras.get(cam) or {})
+        override = ctx.options.camera_models.get(cam)
+        if override:
+            self.model = with_camera_model(self.model, override)
         self.frame_id = self.model.get("frame_id", cam)
         self.stream = FrameStream(cam, f"{IMAGES_DIR}/{cam}.mcap")
         self.images = ImageFileWriter(ctx.staging / self.stream.file, topic, self.frame_id)
@@ -66,8 +71,8 @@ class CameraWriter(RoleWriter):
                     raise ConvertError(f"{msg.topic}: JPEG encoding of a raw image failed")
                 payload, fmt = enc.tobytes(), "jpeg"
             self.images.add(msg.t_ns, stamp, fmt, payload)
-        if self.first_size is None and fmt == "jpeg":
-            self.first_size = jpeg_size(payload)
+        if self.first_size is None:
+            self.first_size = self._size(fmt, payload, msg)
         if self.copies is not None:
             self.copies.add(msg.t_ns, stamp, payload)
         self.stream.t_ns.append(msg.t_ns)
@@ -95,8 +100,19 @@ class CameraWriter(RoleWriter):
             }
         )
 
+    def _size(self, fmt: str, payload: bytes | memoryview, msg: Message) -> tuple[int, int] | None:
+        """(W, H) of the first image: the JPEG header, else one decode (PNG, raw)."""
+        if fmt == "jpeg":
+            return jpeg_size(payload)
+        img = cv2.imdecode(np.frombuffer(payload, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+        return None if img is None else (int(img.shape[1]), int(img.shape[0]))
+
     def _model(self) -> dict[str, object]:
         if "model" in self.model:
+            if self.model["model"] in SCALE_FREE_MODELS and self.first_size is not None:
+                # lens geometry in fractions / bearings per column: the recorded size is the camera's size
+                width, height = self.first_size
+                return {**self.model, "width": width, "height": height}
             return self.model
         width, height = self.first_size or (0, 0)
         return {"model": UNKNOWN_MODEL, "width": width, "height": height, "frame_id": self.frame_id, **self.model}

@@ -15,15 +15,17 @@ from typing import Any, cast
 import numpy as np
 import pyarrow as pa
 
+from huron_data.cameras.models import CameraModel, DualFisheye, Equirectangular
 from huron_data.errors import DatasetError, ProcessingError
 from huron_data.format.reader import Dataset
 from huron_data.format.schema import table_spec
 from huron_data.geometry import interpolate_poses, se3_to_se2, transform_points_2d, wrap_angle
-from huron_data.processors.pedestrians.detectors import Box, Detector, make_detector
+from huron_data.processors.pedestrians.detectors import Detector, make_detector
 from huron_data.processors.pedestrians.lidar import detect_people, scan_points
 from huron_data.processors.pedestrians.options import PedestriansOptions, resolve_detector
-from huron_data.processors.pedestrians.placement import CameraGeometry, gate_regions, place_box
+from huron_data.processors.pedestrians.placement import CameraGeometry, gate_regions, gate_views, place_box
 from huron_data.processors.pedestrians.tracker import Measurement, MultiTracker, Track, rts_smooth
+from huron_data.processors.pedestrians.views import CameraBox, detect_in_views, sphere_views
 
 POSE_TOLERANCE_NS = 500_000_000
 LIDAR_SIGMA = {"legs": 0.07, "leg": 0.12, "body": 0.10}
@@ -207,21 +209,34 @@ def extract_episode(
             lid = np.array([p for p, _ in lidar_dets[si]]) if si >= 0 and lidar_dets and lidar_dets[si] else None
             beams = scans_xy[si] if si >= 0 else None
             # LiDAR gating: look only where the scan sees a person candidate the camera could detect
-            regions = gate_regions(geom, lid, options.camera_gate_m) if gate_on and si >= 0 else None
+            gate = gate_on and si >= 0
             cam_frames["frames"] += 1
-            boxes: list[Box]
-            if regions is not None and not regions:
-                boxes = []
-                cam_frames["gated_out"] += 1
+            cboxes: list[CameraBox]
+            if geom.uses_views:  # dual fisheye: the detector sees perspective views, never the raw lenses
+                views = gate_views(geom, lid, options.camera_gate_m) if gate else sphere_views()
+                if not views:
+                    cboxes = []
+                    cam_frames["gated_out"] += 1
+                else:
+                    img = _decode_rgb(ds.image(episode, kind, idx), f"{episode}/{kind}/{idx}")
+                    cboxes = detect_in_views(camera_detector, img, geom.model, views)
+                    cam_frames["detected"] += 1
             else:
-                img = _decode_rgb(ds.image(episode, kind, idx), f"{episode}/{kind}/{idx}")
-                boxes = camera_detector.detect(img, panorama=geom.model == "equirectangular", regions=regions)
-                cam_frames["detected"] += 1
+                regions = gate_regions(geom, lid, options.camera_gate_m) if gate else None
+                if regions is not None and not regions:
+                    cboxes = []
+                    cam_frames["gated_out"] += 1
+                else:
+                    img = _decode_rgb(ds.image(episode, kind, idx), f"{episode}/{kind}/{idx}")
+                    found = camera_detector.detect(img, panorama=geom.kind == "equirectangular", regions=regions)
+                    cboxes = [geom.camera_box(b) for b in found]
+                    cam_frames["detected"] += 1
             used = set()
-            for b in boxes:
-                xy_b, rsrc, bearing, rng, li = place_box(geom, b, lid, beams)
+            for cb in cboxes:
+                b = cb.box
+                xy_b, rsrc, bearing, rng, li = place_box(geom, cb, lid, beams)
                 if li >= 0 and li in used:
-                    xy_b, rsrc, bearing, rng, li = place_box(geom, b, None, beams)
+                    xy_b, rsrc, bearing, rng, li = place_box(geom, cb, None, beams)
                 if li >= 0:
                     used.add(li)
                 xy_o = transform_points_2d(pose, xy_b[None])[0] if xy_b is not None else None
@@ -315,6 +330,19 @@ def extract_episode(
     return {"pedestrians": ped_table, "detections": det_table, "summary": summary}
 
 
+def center_offset(model: CameraModel, u: float, v: float) -> float:
+    """Table IV's horizontal offset (px) of a box centre from the image centre: for a dual-fisheye image
+    from the centre of the lens that holds it, for a panorama from its forward column (wrapped)."""
+    w = model.width
+    if isinstance(model, DualFisheye):
+        idx, _ = model.lens_of(u, v)
+        lens = model.lenses[int(idx)] if int(idx) >= 0 else min(model.lenses, key=lambda ln: abs(ln.cx * w - u))
+        return float(u - lens.cx * w)
+    if isinstance(model, Equirectangular):
+        return float((u - w / 2.0 + w / 2.0) % w - w / 2.0)
+    return float(u - w / 2.0)
+
+
 def _laser_transform(ds: Dataset, episode: str) -> np.ndarray:
     for frame in ("laser", "base_laser", "laser_link", "base_scan"):
         try:
@@ -354,11 +382,7 @@ def episode_metrics(
         u0, v0, u1, v1 = d["box_u0"][k], d["box_v0"][k], d["box_u1"][k], d["box_v1"][k]
         areas.append((u1 - u0) * (v1 - v0))
         if sph is not None:
-            w = sph.width
-            off = 0.5 * (u0 + u1) - w / 2.0
-            if sph.model == "equirectangular":
-                off = (0.5 * (u0 + u1) - w / 2.0 + w / 2.0) % w - w / 2.0
-            offsets.append(abs(off))
+            offsets.append(abs(center_offset(sph.model, 0.5 * (u0 + u1), 0.5 * (v0 + v1))))
     # interactions: a track within interaction_distance_m of the robot while moving for >= interaction_min_s
     interactions = 0
     for tr, xs in kept:
