@@ -9,6 +9,10 @@ import click
 from cli.common import executor_options, workers_option
 from huron_data.sim.synth_bag import FORMATS
 
+# what the spherical camera can render: huron_data.sim.synth.SPHERICAL_MODELS (a test keeps them equal), named here
+# so that --help loads no renderer (cv2, pyarrow)
+SPHERICAL_MODELS = ("dual_fisheye", "equirectangular")
+
 if TYPE_CHECKING:
     from huron_data.sim.synth import SynthReport
 
@@ -48,10 +52,20 @@ OPTION_FLAGS = {"fmt": "--format"}
     show_default=True,
     help="ros1: OUT/episode_XXX.bag; ros2-mcap: OUT/episode_XXX/ (rosbag2, mcap storage).",
 )
+@click.option(
+    "--spherical-model",
+    "spherical_model",
+    type=click.Choice(list(SPHERICAL_MODELS)),
+    default="dual_fisheye",
+    show_default=True,
+    help="What the spherical camera records: dual_fisheye = the RICOH THETA S raw image (1280x640, two lens "
+    "circles, the robot's body in the back lens; the huron profile's model); equirectangular = a stitched "
+    "960x480 panorama (convert it with --camera-model spherical=equirectangular).",
+)
 @workers_option
 @executor_options
 @click.option("--no-progress", is_flag=True, help="Hide the progress bar.")
-def command(out_dir, episodes, minutes, seed, fmt, workers, no_progress, executor):
+def command(out_dir, episodes, minutes, seed, fmt, spherical_model, workers, no_progress, executor):
     """Synthesize EPISODES recordings of a HuRoN-like world (cameras, LiDAR, odometry, bumper, AR tags).
 
     Ground truth (robot and pedestrian poses, tag poses, T_world_odom) lies beside each
@@ -59,7 +73,9 @@ def command(out_dir, episodes, minutes, seed, fmt, workers, no_progress, executo
     """
     from huron_data.sim.synth import SynthOptions, run_synth
 
-    options = SynthOptions(episodes=episodes, minutes=minutes, seed=seed, fmt=fmt, workers=workers)
+    options = SynthOptions(
+        episodes=episodes, minutes=minutes, seed=seed, fmt=fmt, spherical_model=spherical_model, workers=workers
+    )
     echo_report(run_synth(out_dir, options, executor=executor, progress=not no_progress))
 
 

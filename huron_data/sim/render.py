@@ -1,4 +1,4 @@
-"""Sensors of the synthetic robot: equirectangular and fisheye cameras by ray casting, 2D LiDAR.
+"""Sensors of the synthetic robot: equirectangular, dual-fisheye and fisheye cameras by ray casting, 2D LiDAR.
 
 Pixel conventions (integer pixel index = pixel centre, as OpenCV):
 
@@ -7,13 +7,15 @@ Pixel conventions (integer pixel index = pixel centre, as OpenCV):
   the right); row ``v`` looks at elevation ``(H/2 - v) * pi/H`` (v = H/2 the horizon).
 * fisheye (equidistant): pixel (x, y) with ``r = hypot(x - cx, y - cy) = f * theta``,
   theta the angle from the optical axis (optical frame: z forward, x right, y down).
+* dual fisheye (RICOH THETA S raw image): :class:`huron_data.cameras.models.DualFisheye`, whose
+  pixels are continuous (pixel i spans [i, i + 1)); :class:`DualFisheyeCamera` remaps a panorama.
 """
 
 from __future__ import annotations
 
 import sys
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, lru_cache
 
 import cv2
 import numpy as np
@@ -572,6 +574,120 @@ class FisheyeCamera:
         psi = np.arctan2(p[..., 1], p[..., 0])
         r = self.f * theta
         return np.stack([self.cx + r * np.cos(psi), self.cy + r * np.sin(psi)], axis=-1)
+
+
+# the robot's body as the back lens sees it (dark grey plastic, B, G, R at lighting gain 1): top edge and bottom
+BODY_BGR = ((46.0, 44.0, 42.0), (26.0, 25.0, 24.0))
+
+
+class DualFisheyeCamera:
+    """A two-lens 360 degree camera (RICOH THETA S raw image, :class:`huron_data.cameras.models.DualFisheye`)
+    rendered by remapping an equirectangular panorama taken at its centre.
+
+    Each pixel of the dual-fisheye image looks along its model ray (pixel centres at ``i + 0.5``, the
+    convention of :mod:`huron_data.cameras.models`); the panorama (``pano_width`` x ``pano_height``,
+    :class:`PanoramaRenderer`, integer column centres) is sampled there bilinearly, wrapping across
+    its left/right edge (straight behind the robot, the centre of the back lens). Pixels outside the
+    lens circles are black; pixels inside a circle but under an occlusion polygon (the robot's body)
+    show the body: dark grey plastic (:data:`BODY_BGR`, from the polygon's top row to its bottom row,
+    times the lighting gain), not the scene. The maps are built once per (model, panorama size) in a
+    process.
+    """
+
+    def __init__(self, world: World, model, pano_width: int | None = None, pano_height: int | None = None):
+        from huron_data.cameras.models import DualFisheye
+
+        if not isinstance(model, DualFisheye):
+            raise TypeError(f"DualFisheyeCamera needs a DualFisheye model, got {type(model).__name__}")
+        self.model = model
+        self.width, self.height = int(model.width), int(model.height)
+        ph = int(pano_height or self.height)
+        pw = int(pano_width or 2 * ph)
+        self.pano_width, self.pano_height = pw, ph
+        self.valid, self.inside, self._bands, self._occ_rows = _dual_fisheye_maps(model, pw, ph)
+        self.occluded = self.inside & ~self.valid  # the robot's body
+        self.pano = PanoramaRenderer(world, pw, ph)
+        self._bg_key: tuple[float, ...] | None = None
+        self._bg: np.ndarray | None = None
+
+    def background(self, gain=(1.0, 1.0, 1.0)) -> np.ndarray:
+        """The image where nothing of the scene is seen: black outside the lens circles, the body under the
+        occlusion polygons (uint8 BGR [H, W, 3], read-only; cached for one lighting gain)."""
+        key = tuple(float(g) for g in gain)
+        if self._bg is None or key != self._bg_key:
+            top, bottom = (np.asarray(c, dtype=np.float64) for c in BODY_BGR)
+            r0, r1 = self._occ_rows
+            bg = np.zeros((self.height, self.width, 3), dtype=np.uint8)
+            if r1 > r0:
+                t = ((np.arange(r0, r1) - r0) / max(1, r1 - r0 - 1))[:, None]
+                rows = np.clip(np.rint((top * (1.0 - t) + bottom * t) * np.asarray(key)), 0, 255).astype(np.uint8)
+                band = np.broadcast_to(rows[:, None, :], (r1 - r0, self.width, 3))
+                occ = self.occluded[r0:r1]
+                bg[r0:r1][occ] = band[occ]
+            bg.setflags(write=False)
+            self._bg, self._bg_key = bg, key
+        return self._bg
+
+    def render(self, x, y, z, yaw, figures=(), floor_marks=(), gain=(1.0, 1.0, 1.0)) -> np.ndarray:
+        """BGR uint8 image [H, W, 3] seen from (x, y, z) with heading ``yaw`` (as :meth:`PanoramaRenderer.render`)."""
+        pano = self.pano.render(x, y, z, yaw, figures, floor_marks, gain)
+        bg = self.background(gain)
+        img = bg.copy()
+        for b0, b1, x0, x1, m1, m2, fill in self._bands:
+            dst = img[b0:b1, x0:x1]
+            cv2.remap(pano, m1, m2, interpolation=cv2.INTER_LINEAR, dst=dst, borderMode=cv2.BORDER_WRAP)
+            if fill is not None:  # the band's pixels that do not see the scene get the background back
+                cv2.copyTo(bg[b0:b1, x0:x1], fill, dst)
+        return img
+
+    def project(self, rays):
+        """Pixels (u, v) of directions ``[..., 3]`` in the camera frame, and whether each is seen (the model's)."""
+        return self.model.project(rays)
+
+
+@lru_cache(maxsize=8)
+def _dual_fisheye_maps(model, pw: int, ph: int):
+    """(valid, inside, bands, occluded rows) of a dual-fisheye image remapped from a ``pw`` x ``ph`` panorama:
+    bands of 16 rows, each with the columns that hold scene pixels, its fixed-point maps and the mask of its
+    pixels that do not see the scene (None when all do)."""
+    W, H = int(model.width), int(model.height)
+    u, v = np.meshgrid(np.arange(W) + 0.5, np.arange(H) + 0.5)
+    d, valid = model.rays(u, v)
+    lens, _rho = model.lens_of(u, v)
+    inside = lens >= 0
+    phi = np.arctan2(d[..., 1], d[..., 0])
+    el = np.arcsin(np.clip(d[..., 2], -1.0, 1.0))
+    # the panorama pixel of each ray (PanoramaRenderer: integer column u at bearing (W/2 - u) 2 pi / W)
+    mu = np.mod(pw / 2.0 - phi * pw / TWO_PI, pw)
+    mv = np.clip(ph / 2.0 - el * ph / np.pi, 0.0, ph - 1.0)  # no wrap over the poles
+    mu = np.where(valid, mu, 0.0).astype(np.float32)
+    mv = np.where(valid, mv, 0.0).astype(np.float32)
+    m1, m2 = cv2.convertMaps(mu, mv, cv2.CV_16SC2)
+    bands = []
+    rows = np.flatnonzero(valid.any(axis=1))
+    for b0 in range(int(rows[0]), int(rows[-1]) + 1, 16) if len(rows) else ():
+        b1 = min(b0 + 16, int(rows[-1]) + 1)
+        cols = np.flatnonzero(valid[b0:b1].any(axis=0))
+        if not len(cols):
+            continue
+        x0, x1 = int(cols[0]), int(cols[-1]) + 1
+        fill = ~valid[b0:b1, x0:x1]
+        bands.append(
+            (
+                b0,
+                b1,
+                x0,
+                x1,
+                np.ascontiguousarray(m1[b0:b1, x0:x1]),
+                np.ascontiguousarray(m2[b0:b1, x0:x1]),
+                fill.astype(np.uint8) * np.uint8(255) if fill.any() else None,
+            )
+        )
+    occ_rows = np.flatnonzero((inside & ~valid).any(axis=1))
+    occ = (int(occ_rows[0]), int(occ_rows[-1]) + 1) if len(occ_rows) else (0, 0)
+    for a in (valid, inside):
+        a.setflags(write=False)
+    return valid, inside, tuple(bands), occ
 
 
 class LaserScanner:

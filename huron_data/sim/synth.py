@@ -27,7 +27,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, NoReturn
 
 import cv2
 import numpy as np
@@ -45,11 +45,14 @@ from huron_data.geometry import (
     yaw_to_quat,
 )
 from huron_data.runner import Executor, ProgressFn, Task, make_executor, run_tasks
-from huron_data.sim.render import Figure, FisheyeCamera, LaserScanner, PanoramaRenderer
+from huron_data.sim.render import BODY_BGR, DualFisheyeCamera, Figure, FisheyeCamera, LaserScanner, PanoramaRenderer
 from huron_data.sim.synth_bag import FORMATS, BagWriter
 from huron_data.sim.synth_sim import MODES, EpisodeSim, SynthParams, simulate_episode
 from huron_data.sim.world import World, cast_rays, default_world, line_of_sight
-from huron_data.stage import EpisodeResult, StageOptions, StageReport, how
+from huron_data.stage import EpisodeResult, OptionError, StageOptions, StageReport, how
+
+if TYPE_CHECKING:
+    from huron_data.cameras.models import CameraModel
 
 T0_NS = 1_700_000_000 * 1_000_000_000  # start of day 0 (2023-11-14T22:13:20Z)
 DAY_NS = 86_400 * 1_000_000_000
@@ -57,6 +60,10 @@ DAY_NS = 86_400 * 1_000_000_000
 # the roles of a synthetic recording, in the order their connections are written
 ROLES = ("spherical", "fisheye", "scan", "odometry", "bumper", "ar_detections", "cmd_vel", "tf_static")
 CAMERAS = ("spherical", "fisheye")
+# what the spherical camera renders, and its default image size (W, H): dual_fisheye is the RICOH THETA S raw
+# image of the huron profile (two lens circles side by side, the robot's body in the back lens),
+# equirectangular a stitched panorama (as synth rendered before the dual-fisheye camera)
+SPHERICAL_MODELS: dict[str, tuple[int, int]] = {"dual_fisheye": (1280, 640), "equirectangular": (960, 480)}
 
 
 @dataclass(frozen=True)
@@ -67,11 +74,14 @@ class SynthOptions(StageOptions):
     minutes: float = 1.0
     seed: int = 0
     fmt: str = "ros1"
+    spherical_model: str = "dual_fisheye"
     workers: int = how(1)
 
     def validate(self) -> None:
         if self.fmt not in FORMATS:
             self.fail("fmt", f"must be one of {', '.join(FORMATS)}, got {self.fmt!r}")
+        if self.spherical_model not in SPHERICAL_MODELS:
+            self.fail("spherical_model", f"must be one of {', '.join(SPHERICAL_MODELS)}, got {self.spherical_model!r}")
         if not _is_int(self.episodes) or self.episodes < 1:
             self.fail("episodes", f"must be a whole number of at least 1, got {self.episodes!r}")
         if isinstance(self.minutes, bool) or not isinstance(self.minutes, (int, float)) or not self.minutes > 0:
@@ -123,7 +133,7 @@ def run_synth(
         Task(
             _episode_name(i),
             _synth_task,
-            (str(out), i, options.minutes, options.seed, options.fmt),
+            (str(out), i, options.minutes, options.seed, options.fmt, options.spherical_model),
             weight=seconds,
             reports_progress=True,
         )
@@ -150,16 +160,24 @@ def run_synth(
         "minutes": options.minutes,
         "fmt": options.fmt,
         "seed": options.seed,
+        "spherical_model": options.spherical_model,
     }
     _plot_world(out, world)
     return report
 
 
 def _synth_task(
-    out_dir: str, episode: int, minutes: float, seed: int, fmt: str, progress: ProgressFn | None = None
+    out_dir: str,
+    episode: int,
+    minutes: float,
+    seed: int,
+    fmt: str,
+    spherical_model: str = "dual_fisheye",
+    progress: ProgressFn | None = None,
 ) -> dict[str, Any]:
     timings = Timings()
-    path = synthesize_episode(out_dir, episode, minutes, seed, fmt, progress=progress, timings=timings)
+    sensors = SensorConfig(spherical_model=spherical_model)
+    path = synthesize_episode(out_dir, episode, minutes, seed, fmt, sensors=sensors, progress=progress, timings=timings)
     return {
         "bag": str(path),
         "truth": str(Path(out_dir) / f"{_episode_name(episode)}.truth"),
@@ -175,11 +193,14 @@ def synthesize(
     fmt: str = "ros1",
     workers: int = 1,
     progress: bool = True,
+    spherical_model: str = "dual_fisheye",
 ) -> list[Path]:
     """:func:`run_synth` in one call: the bag paths in episode order (a failed episode raises)."""
     report = run_synth(
         out_dir,
-        SynthOptions(episodes=episodes, minutes=minutes, seed=seed, fmt=fmt, workers=workers),
+        SynthOptions(
+            episodes=episodes, minutes=minutes, seed=seed, fmt=fmt, spherical_model=spherical_model, workers=workers
+        ),
         progress=progress,
     )
     report.raise_for_failures()
@@ -188,7 +209,14 @@ def synthesize(
 
 @dataclass(frozen=True)
 class SensorConfig:
-    """Rates, stamp offsets (from the start of the episode) and camera/LiDAR models."""
+    """Rates, stamp offsets (from the start of the episode) and camera/LiDAR models.
+
+    ``spherical_model``: ``dual_fisheye`` (default: the RICOH THETA S raw image with the huron profile's
+    lenses, mask and robot-body occlusion, remapped from a ``spherical_pano_width`` x
+    ``spherical_pano_height`` panorama) or ``equirectangular`` (the panorama itself). Sizes left at 0 are
+    the model's defaults (:data:`SPHERICAL_MODELS`; the panorama of a dual fisheye: 2H x H of its image);
+    a constructed config holds the actual sizes. A bad value raises :class:`OptionError` naming the field.
+    """
 
     camera_fps: float = 3.0
     spherical_offset_s: float = 0.010
@@ -198,8 +226,13 @@ class SensorConfig:
     bumper_hz: float = 10.0
     bumper_offset_s: float = 0.005
     cmd_offset_s: float = 0.002  # cmd_vel is sent at the 10 Hz controller ticks
-    spherical_width: int = 960
-    spherical_height: int = 480
+    spherical_model: str = "dual_fisheye"
+    spherical_width: int = 0  # 0: the model's default (1280 x 640 dual fisheye, 960 x 480 equirectangular)
+    spherical_height: int = 0
+    spherical_pano_width: int = 0  # dual_fisheye: the panorama it is remapped from (0: 2 x its height)
+    spherical_pano_height: int = 0  # (0: the image height)
+    fisheye_pano_width: int = 960  # the panorama whose window the fisheye remaps
+    fisheye_pano_height: int = 480
     fisheye_width: int = 640
     fisheye_height: int = 480
     fisheye_f: float = 155.0
@@ -217,6 +250,26 @@ class SensorConfig:
     ar_max_view_angle_deg: float = 70.0
     ar_sigma_pos: tuple[float, float] = (0.008, 0.004)  # sigma = a + b * distance [m]
     ar_sigma_rot_deg: tuple[float, float] = (1.0, 0.3)  # sigma = a + b * distance [deg]
+
+    def __post_init__(self) -> None:
+        if self.spherical_model not in SPHERICAL_MODELS:
+            self._fail("spherical_model", f"must be one of {', '.join(SPHERICAL_MODELS)}, got {self.spherical_model!r}")
+        w0, h0 = SPHERICAL_MODELS[self.spherical_model]
+        sizes = {
+            "spherical_width": self.spherical_width or w0,
+            "spherical_height": self.spherical_height or h0,
+        }
+        sizes["spherical_pano_height"] = self.spherical_pano_height or sizes["spherical_height"]
+        sizes["spherical_pano_width"] = self.spherical_pano_width or 2 * sizes["spherical_pano_height"]
+        for name in (*sizes, "fisheye_pano_width", "fisheye_pano_height", "fisheye_width", "fisheye_height"):
+            value = sizes.get(name, getattr(self, name))
+            if not _is_int(value) or value < 1:
+                self._fail(name, f"must be a whole number of pixels of at least 1, got {value!r}")
+        for name, value in sizes.items():
+            object.__setattr__(self, name, int(value))
+
+    def _fail(self, option: str, problem: str) -> NoReturn:
+        raise OptionError(option, problem, type(self).__name__)
 
 
 def topics() -> dict[str, tuple[str, str]]:
@@ -459,7 +512,9 @@ def _synthesize_episode(
     duration_s = minutes * 60.0
     ext = extrinsics()
     role_topics, frames = topics(), _camera_frames()
-    spherical = PanoramaRenderer(world, sensors.spherical_width, sensors.spherical_height)
+    spherical = spherical_camera(world, sensors)
+    z_spherical = float(ext["T_base_link_theta_link"][2, 3])  # 0.35 m (the huron profile's extrinsics)
+    fe_x, _fe_y, fe_z = (float(v) for v in ext["T_base_link_fisheye_link"][:3, 3])  # 0.10 m ahead, 0.30 m up
     fisheye = FisheyeCamera(
         world,
         sensors.fisheye_width,
@@ -468,8 +523,8 @@ def _synthesize_episode(
         sensors.fisheye_cx,
         sensors.fisheye_cy,
         sensors.fisheye_fov_deg,
-        pano_width=sensors.spherical_width,
-        pano_height=sensors.spherical_height,
+        pano_width=sensors.fisheye_pano_width,
+        pano_height=sensors.fisheye_pano_height,
     )
     lidar = LaserScanner(
         world,
@@ -552,10 +607,10 @@ def _synthesize_episode(
                         ped_rows.append(
                             (stamp, pid, x, y, vx, vy, h, "standing" if st else "walking", a["kind"], a["height"])
                         )
-                    img = spherical.render(rp[0], rp[1], 0.35, rp[2], figs, floor_marks, gain)
+                    img = spherical.render(rp[0], rp[1], z_spherical, rp[2], figs, floor_marks, gain)
                 else:
                     c, s = np.cos(rp[2]), np.sin(rp[2])
-                    img = fisheye.render(rp[0] + 0.10 * c, rp[1] + 0.10 * s, 0.30, rp[2], figs, floor_marks, gain)
+                    img = fisheye.render(rp[0] + fe_x * c, rp[1] + fe_x * s, fe_z, rp[2], figs, floor_marks, gain)
                 t1 = clock()
                 timings.render += t1 - t0
                 ok, buf = cv2.imencode(".jpg", img, jpeg_args)
@@ -804,20 +859,82 @@ def _markers_msg(bag: BagWriter, topic: str, stamp: int, markers: list) -> Any:
     return M("ar_track_alvar_msgs/msg/AlvarMarkers")(header=bag.header(topic, stamp, frame), markers=items)
 
 
+@lru_cache(maxsize=1)
+def _profile_spherical() -> dict[str, Any]:
+    from huron_data.readers import load_profile
+
+    _profile_topics()  # checks the profile
+    cam = dict(load_profile("huron").cameras["spherical"])
+    if cam.get("model") != "dual_fisheye" or not cam.get("lenses"):
+        raise ProfileError(
+            "profile huron must declare the spherical camera as model dual_fisheye with its lenses "
+            "(the synthetic world renders that camera); restore schemas/profiles/huron.yaml"
+        )
+    return cam
+
+
+def spherical_geometry(sensors: SensorConfig | None = None) -> CameraModel:
+    """The pixel <-> ray model of the synthetic spherical camera at its image size: the huron profile's
+    dual fisheye (lenses, mask, robot-body occlusion), or an :class:`Equirectangular` panorama."""
+    from huron_data.cameras.models import Equirectangular, model_from_params
+
+    s = sensors or SensorConfig()
+    if s.spherical_model == "equirectangular":
+        return Equirectangular(s.spherical_width, s.spherical_height)
+    return model_from_params(_profile_spherical(), s.spherical_width, s.spherical_height)
+
+
+def spherical_camera(world: World, sensors: SensorConfig | None = None) -> PanoramaRenderer | DualFisheyeCamera:
+    """The renderer of the synthetic spherical camera (its ``render`` gives the image of the bag)."""
+    s = sensors or SensorConfig()
+    if s.spherical_model == "equirectangular":
+        return PanoramaRenderer(world, s.spherical_width, s.spherical_height)
+    return DualFisheyeCamera(world, spherical_geometry(s), s.spherical_pano_width, s.spherical_pano_height)
+
+
 def camera_models(sensors: SensorConfig | None = None) -> dict[str, dict[str, Any]]:
-    """The camera and LiDAR models of the synthetic robot, as ``truth.json`` records them."""
+    """The camera and LiDAR models of the synthetic robot, as ``truth.json`` records them.
+
+    The spherical camera's entry is a camera declaration (:func:`huron_data.cameras.model_from_params`
+    builds it): for ``dual_fisheye`` the huron profile's lenses and occlusions at the rendered size, the
+    same declaration ``huron-data convert`` applies to the recordings.
+    """
     s = sensors or SensorConfig()
     frames = _camera_frames()
-    return {
-        "spherical": {
+    mount = float(_profile_extrinsics()["T_base_link_theta_link"][2, 3])
+    spherical: dict[str, Any]
+    if s.spherical_model == "equirectangular":
+        spherical = {
             "model": "equirectangular",
             "width": s.spherical_width,
             "height": s.spherical_height,
             "frame_id": frames["spherical"],
+            "mount_height_m": mount,
             "bearing": f"phi = (W/2 - u) * 2*pi/W, CCW from +x of {frames['spherical']}, "
             "u the integer column index (pixel centre)",
             "elevation": "el = (H/2 - v) * pi/H, v the integer row index (pixel centre)",
-        },
+        }
+    else:
+        prof = _profile_spherical()
+        spherical = {
+            "model": "dual_fisheye",
+            "width": s.spherical_width,
+            "height": s.spherical_height,
+            "frame_id": frames["spherical"],
+            "mount_height_m": mount,
+            "lenses": [dict(x) for x in prof["lenses"]],
+            "occlusions": [dict(x) for x in prof.get("occlusions") or []],
+            "pixels": "continuous, pixel i spans [i, i + 1) (centre i + 0.5); rays in REP-103 axes of "
+            f"{frames['spherical']}; front lens along +x (left half), back lens along -x (right half), image up +z",
+            "rendered_from": {
+                "panorama": [s.spherical_pano_width, s.spherical_pano_height],
+                "interpolation": "bilinear",
+                "outside_lenses": [0, 0, 0],
+                "occlusion_bgr": [list(c) for c in BODY_BGR],
+            },
+        }
+    return {
+        "spherical": spherical,
         "fisheye": {
             "model": "equidistant",
             "width": s.fisheye_width,

@@ -92,7 +92,10 @@ def test_fused_uses_camera_and_lidar(synth_ds, synth_bags):
     assert ep["sources"] == ["spherical", "scan", "odometry"]
     assert ep["image_detector"] == "hog" and ep["detections"]["camera"] > 0
     cf = ep["camera_frames"]  # LiDAR gating (default 8 m): a frame is either looked at or gated out
-    assert cf["frames"] == cf["detected"] + cf["gated_out"] and cf["detected"] > 0 and cf["passes"] == cf["detected"]
+    assert cf["frames"] == cf["detected"] + cf["gated_out"] and cf["detected"] > 0
+    # the dual-fisheye camera is searched in one perspective view per group of LiDAR candidates (one pass each)
+    assert ds.camera_model(e, "spherical").model == "dual_fisheye"
+    assert cf["detected"] <= cf["passes"] <= 4 * cf["detected"]
     det = Dataset(synth_ds).table("detections", e).to_pydict()
     cam = [i for i, s in enumerate(det["sensor"]) if s == "spherical"]
     assert {det["range_source"][i] for i in cam} <= {"lidar_cluster", "lidar_beams", "ground", "none"}

@@ -86,7 +86,10 @@ def test_layout_and_topics_at_rates(synth_dir, episode0):
     import cv2
 
     img = cv2.imdecode(np.frombuffer(bytes(theta.data), np.uint8), cv2.IMREAD_COLOR)
-    assert img.shape == (480, 960, 3)
+    assert img.shape == (640, 1280, 3)  # the RICOH THETA S raw dual-fisheye image
+    assert img[:20, :20].max() < 20 and img[:20, 630:650].max() < 20  # black outside the lens circles
+    assert img[600:630, 900:1020].max() < 80  # the robot's body at the bottom of the back lens
+    assert img[300:340, 300:340].mean() > 40  # the scene ahead, in the front lens
     fe = msgs["/fisheye_image/compressed"][0][1]
     assert cv2.imdecode(np.frombuffer(bytes(fe.data), np.uint8), cv2.IMREAD_COLOR).shape == (480, 640, 3)
     scan = msgs["/scan"][0][1]
@@ -236,8 +239,23 @@ def test_truth_uses_profile_names_and_version(episode0):
     assert doc["topics"]["spherical"] == {"topic": "/theta/image/compressed", "type": "sensor_msgs/msg/CompressedImage"}
     assert doc["topics"]["ar_detections"]["topic"] == "/ar_pose_marker"
     assert {"spherical", "fisheye", "ar_detections"} <= set(doc["rates_hz"])
-    assert doc["parameters"]["sensors"]["spherical_width"] == 960
+    sensors = doc["parameters"]["sensors"]
+    assert (sensors["spherical_model"], sensors["spherical_width"], sensors["spherical_height"]) == (
+        "dual_fisheye",
+        1280,
+        640,
+    )
     assert not any("theta" in k for k in doc["parameters"]["sensors"])
+    # the truth's declaration of the spherical camera is the huron profile's dual fisheye at the rendered size
+    from huron_data.cameras.models import model_from_params
+    from huron_data.readers.profile import load_profile
+    from huron_data.sim.synth import spherical_geometry
+
+    sph = doc["camera_models"]["spherical"]
+    assert sph["model"] == "dual_fisheye" and sph["mount_height_m"] == pytest.approx(0.35)
+    profile = load_profile("huron").cameras["spherical"]
+    assert sph["lenses"] == profile["lenses"] and sph["occlusions"] == profile["occlusions"]
+    assert model_from_params(sph) == model_from_params(profile, 1280, 640) == spherical_geometry()
 
 
 def test_truth_of_another_version_is_refused(tmp_path):
@@ -257,6 +275,7 @@ def test_truth_of_another_version_is_refused(tmp_path):
         ({"minutes": 0}, "minutes"),
         ({"workers": 0}, "workers"),
         ({"seed": 1.5}, "seed"),
+        ({"spherical_model": "fisheye"}, "spherical_model"),
     ],
 )
 def test_options_errors_name_the_field(kwargs, option):
@@ -276,3 +295,54 @@ def test_cli_option_error_is_one_line_naming_the_flag(tmp_path, capsys):
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--minutes" in err and "Traceback" not in err, err
+
+
+@pytest.mark.parametrize(
+    "kwargs, option",
+    [
+        ({"spherical_model": "cubemap"}, "spherical_model"),
+        ({"spherical_width": -2}, "spherical_width"),
+        ({"spherical_pano_height": 1.5}, "spherical_pano_height"),
+    ],
+)
+def test_sensor_config_errors_name_the_field(kwargs, option):
+    from huron_data.sim.synth import SensorConfig
+
+    with pytest.raises(OptionError) as info:
+        SensorConfig(**kwargs)
+    assert info.value.option == option and "SensorConfig" in str(info.value)
+    if option == "spherical_model":
+        assert "dual_fisheye" in str(info.value) and "equirectangular" in str(info.value)
+
+
+def test_cli_spherical_model_equirectangular(tmp_path):
+    """``--spherical-model equirectangular`` records the 960 x 480 panorama synth rendered before dual fisheye."""
+    import cv2
+    from click.testing import CliRunner
+
+    from cli import cmd_synth
+    from cli.main import cli
+    from huron_data.sim.synth import SPHERICAL_MODELS
+
+    assert tuple(cmd_synth.SPHERICAL_MODELS) == tuple(SPHERICAL_MODELS)
+    out = tmp_path / "eq"
+    args = ["synth", "-o", str(out), "--episodes", "1", "--minutes", "0.05", "--spherical-model", "equirectangular"]
+    result = CliRunner().invoke(cli, [*args, "--no-progress"])
+    assert result.exit_code == 0, result.output
+    msgs = _read(out / "episode_000.bag")
+    img = cv2.imdecode(np.frombuffer(bytes(msgs["/theta/image/compressed"][0][1].data), np.uint8), cv2.IMREAD_COLOR)
+    assert img.shape == (480, 960, 3) and img[:, :40].min(axis=(0, 1)).max() > 0  # a panorama: no black border
+    doc = load_truth(out / "episode_000.truth")["truth"]
+    assert doc["camera_models"]["spherical"]["model"] == "equirectangular"
+    assert doc["parameters"]["sensors"]["spherical_model"] == "equirectangular"
+    bad = CliRunner().invoke(cli, ["synth", "-o", str(tmp_path / "x"), "--spherical-model", "cubemap"])
+    assert bad.exit_code == 2 and "--spherical-model" in bad.output
+    # the ground truth and every other sensor do not depend on what the spherical camera renders
+    synthesize_episode(tmp_path / "df", 0, 0.05, seed=0)
+    df = _read(tmp_path / "df" / "episode_000.bag")
+    truth_df = load_truth(tmp_path / "df" / "episode_000.truth")
+    for name in ("robot", "pedestrians", "tags"):
+        assert truth_df[name].equals(load_truth(out / "episode_000.truth")[name])
+    for topic in set(RATES) - {"/theta/image/compressed"}:
+        assert [t for t, _ in df[topic]] == [t for t, _ in msgs[topic]], topic
+    assert df["/theta/image/compressed"][0][1].data.shape != msgs["/theta/image/compressed"][0][1].data.shape

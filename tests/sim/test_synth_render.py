@@ -5,9 +5,26 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from huron_data.cameras.models import DualFisheye, model_from_params
 from huron_data.geometry import se3_inverse
-from huron_data.sim.render import Figure, FisheyeCamera, LaserScanner, PanoramaRenderer, figure_parts
-from huron_data.sim.synth import T_world_fisheye_optical, extrinsics, visible_tags
+from huron_data.readers.profile import load_profile
+from huron_data.sim.render import (
+    BODY_BGR,
+    DualFisheyeCamera,
+    Figure,
+    FisheyeCamera,
+    LaserScanner,
+    PanoramaRenderer,
+    figure_parts,
+)
+from huron_data.sim.synth import (
+    SensorConfig,
+    T_world_fisheye_optical,
+    extrinsics,
+    spherical_camera,
+    spherical_geometry,
+    visible_tags,
+)
 from huron_data.sim.world import default_world
 
 ROBOT = (1.5, 1.5, 0.0)  # south-west corner of the loop, heading east along the south corridor
@@ -208,3 +225,169 @@ def test_fisheye_bands_equal_one_remap(world):
     )
     assert np.array_equal(fe.render(*args), full)
     assert not fe.render(*args)[~fe.valid].any()
+
+
+# ----------------------------------------------------------------- the spherical camera as a THETA dual fisheye
+
+Z_THETA = 0.35  # base_link -> theta_link
+SHIRT = (0.1, 0.1, 0.9)  # B, G, R: a red shirt, nowhere else in the world
+
+
+@pytest.fixture(scope="module")
+def theta(world):
+    """The synthetic spherical camera as synth renders it by default (1280 x 640 dual fisheye)."""
+    cam = spherical_camera(world, SensorConfig())
+    assert isinstance(cam, DualFisheyeCamera)
+    return cam
+
+
+def test_default_spherical_camera_is_the_profiles_dual_fisheye(theta):
+    s = SensorConfig()
+    assert (s.spherical_model, s.spherical_width, s.spherical_height) == ("dual_fisheye", 1280, 640)
+    assert (s.spherical_pano_width, s.spherical_pano_height) == (1280, 640)
+    model = model_from_params(load_profile("huron").cameras["spherical"], 1280, 640)
+    assert isinstance(model, DualFisheye) and theta.model == model == spherical_geometry(s)
+    # the pixels that see the scene are the model's mask: two circles minus the robot's body in the back lens
+    assert np.array_equal(theta.valid, model.valid_mask())
+    assert theta.occluded.sum() > 10_000
+    rows, cols = np.nonzero(theta.occluded)
+    assert cols.min() >= 640 and rows.min() >= 0.68 * 640  # bottom of the back lens (the right half)
+
+
+def _redness(px):
+    b, g, r = (float(c) for c in px)
+    return r - max(b, g)
+
+
+def _chest_rays(fx, fy):
+    """Rays (theta_link, REP-103) from the camera at ROBOT to points on the figure's axis at chest height."""
+    return [np.array([fx - ROBOT[0], fy - ROBOT[1], z - Z_THETA]) for z in (1.05, 1.15, 1.25)]
+
+
+@pytest.mark.parametrize(
+    "bearing_deg,dist,lenses",
+    [
+        (0.0, 3.0, {"front"}),  # straight ahead: centre of the front lens (left half)
+        (20.0, 3.0, {"front"}),
+        (180.0, 1.6, {"back"}),  # straight behind: centre of the back lens (right half)
+        (-140.0, 1.8, {"back"}),
+        (90.0, 2.5, {"front", "back"}),  # across the seam: both 190 degree lenses see the person
+        (-90.0, 1.2, {"front", "back"}),
+    ],
+)
+def test_pedestrian_colour_where_the_dual_fisheye_model_projects_them(world, theta, bearing_deg, dist, lenses):
+    b = np.radians(bearing_deg)
+    fx, fy = ROBOT[0] + dist * np.cos(b), ROBOT[1] + dist * np.sin(b)
+    fig = Figure(fx, fy, np.pi, 0.0, 1.75, SHIRT, (0.2, 0.2, 0.2), (0.5, 0.6, 0.8), (0.05, 0.05, 0.05))
+    empty = theta.render(ROBOT[0], ROBOT[1], Z_THETA, ROBOT[2])
+    shown = theta.render(ROBOT[0], ROBOT[1], Z_THETA, ROBOT[2], [fig])
+    diff = np.any(empty != shown, axis=2)
+    assert diff.sum() > 300
+    assert not diff[~theta.valid].any()  # nothing is drawn outside the circles or over the robot's body
+    model = theta.model
+    seen_by = set()
+    for ray in _chest_rays(fx, fy):
+        # the lens the model picks (nearest its axis): one pixel, one bearing, red as the shirt
+        u, v, ok, lens = model.project_with_lens(ray)
+        assert ok
+        assert model.lenses[int(lens)].name in lenses
+        assert _redness(shown[int(v), int(u)]) > 100, (bearing_deg, u, v, shown[int(v), int(u)])
+        assert (u < 640) == (model.lenses[int(lens)].name == "front")
+        # every lens that sees the point shows the shirt there (both near the seam)
+        for i, ln in enumerate(model.lenses):
+            ui, vi, si = model.project_lens(ray, i)
+            if si and theta.valid[int(vi), int(ui)]:
+                seen_by.add(ln.name)
+                assert _redness(shown[int(vi), int(ui)]) > 100, (ln.name, ui, vi, shown[int(vi), int(ui)])
+    assert seen_by == lenses
+    # the bearing recovered from the pixel (the model's ray) is the person's bearing
+    u, v, _ok = model.project(_chest_rays(fx, fy)[1])
+    ray, _valid = model.rays(u, v)
+    assert np.degrees(abs((np.arctan2(ray[1], ray[0]) - b + np.pi) % (2 * np.pi) - np.pi)) < 0.2
+
+
+def test_dual_fisheye_black_outside_the_lenses_and_the_robot_body_in_its_polygon(world, theta):
+    gain = (0.9, 1.05, 1.2)
+    # a person right behind the robot, close enough for their feet to reach down towards the body
+    figs = [Figure(0.55, 1.5, 0.0, 0.0, 1.75, SHIRT, (0.2, 0.2, 0.2), (0.5, 0.6, 0.8), (0.05, 0.05, 0.05))]
+    img = theta.render(ROBOT[0], ROBOT[1], Z_THETA, ROBOT[2], figs, [(0.9, 1.6, 0.15)], gain)
+    assert img.shape == (640, 1280, 3)
+    assert not img[~theta.inside].any()  # black outside both circles
+    assert np.array_equal(img[theta.occluded], theta.background(gain)[theta.occluded])
+    body = img[theta.occluded].astype(float)
+    top, bottom = np.asarray(BODY_BGR[0]) * gain, np.asarray(BODY_BGR[1]) * gain
+    assert np.all(body <= np.ceil(np.maximum(top, bottom)) + 0.5) and np.all(body >= np.floor(np.minimum(top, bottom)))
+    assert body.max() < 70 and (body.max(axis=1) - body.min(axis=1)).max() < 20  # dark grey plastic
+    # the scene next to the body (floor) is far brighter, and the body is not black
+    seen_back = theta.valid & (np.arange(1280)[None, :] >= 640)
+    assert img[seen_back].mean() > 2 * body.mean() and body.mean() > 15
+
+
+def test_dual_fisheye_lens_centres_and_horizon(world, theta):
+    """The lens axes look along +x (front, left half) and -x (back, right half) of theta_link, image up = +z."""
+    model = theta.model
+    zenith_v = 320 * (1 - 90 / 95)  # equidistant, 190 degrees across the circle
+    for ray, (u0, v0) in (([1.0, 0, 0], (320, 320)), ([-1.0, 0, 0], (960, 320)), ([0, 0, 1.0], (320, zenith_v))):
+        u, v, ok = model.project(np.asarray(ray))
+        assert ok and abs(u - u0) < 1e-6 and abs(v - v0) < 1e-6
+    # the back lens is not mirrored: the robot's left (+y) is on the right of the back lens, the left of the front
+    u, _v, _ = model.project(np.array([-1.0, 1.0, 0.0]))
+    assert u > 960
+    u, _v, _ = model.project(np.array([1.0, 1.0, 0.0]))
+    assert u < 320
+    # in the rendered image the ceiling (light panels) is at the top of each circle, the floor at the bottom
+    img = theta.render(ROBOT[0], ROBOT[1], Z_THETA, ROBOT[2]).astype(float).mean(axis=2)
+    rows = np.arange(640)[:, None]
+    for uc in (320, 960):
+        lens = theta.valid & (np.abs(np.arange(1280) - uc) < 320)[None, :]
+        assert img[lens & (rows < 120)].mean() > img[lens & (rows > 520)].mean() + 10
+
+
+def test_dual_fisheye_remaps_the_panorama_and_sizes_are_configurable(world):
+    small = SensorConfig(spherical_width=960, spherical_height=480)
+    assert (small.spherical_pano_width, small.spherical_pano_height) == (960, 480)
+    cam = spherical_camera(world, small)
+    assert (cam.width, cam.height) == (960, 480)
+    x, y, yaw = 22.0, -2.0, 2.3
+    pano = cam.pano.render(x, y, Z_THETA, yaw)
+    img = cam.render(x, y, Z_THETA, yaw)
+    # a scene pixel is the panorama sampled (bilinear) along the pixel's ray; pixel centres at i + 0.5
+    rng = np.random.default_rng(0)
+    vs, us = np.nonzero(cam.valid)
+    pick = rng.choice(len(us), 300, replace=False)
+    ray, _ = cam.model.rays(us[pick] + 0.5, vs[pick] + 0.5)
+    phi = np.arctan2(ray[:, 1], ray[:, 0])
+    el = np.arcsin(ray[:, 2])
+    pu = np.rint((480 - phi * 960 / (2 * np.pi)) % 960).astype(int) % 960
+    pv = np.clip(np.rint(240 - el * 480 / np.pi), 0, 479).astype(int)
+    near = np.abs(img[vs[pick], us[pick]].astype(int) - pano[pv, pu].astype(int)).max(axis=1)
+    assert np.median(near) <= 2  # the nearest panorama pixel: equal but at edges
+    equi = SensorConfig(spherical_model="equirectangular")
+    assert (equi.spherical_width, equi.spherical_height) == (960, 480)
+    pr = spherical_camera(world, equi)
+    assert isinstance(pr, PanoramaRenderer) and (pr.width, pr.height) == (960, 480)
+    assert np.array_equal(pr.render(x, y, Z_THETA, yaw), PanoramaRenderer(world, 960, 480).render(x, y, Z_THETA, yaw))
+
+
+@pytest.mark.parametrize("facing_deg", [0.0, 90.0, 180.0])  # tag ahead (front lens), at the seam, behind (back lens)
+def test_tag_cells_where_the_dual_fisheye_model_projects_them(world, theta, facing_deg):
+    tag = world.tags[1]
+    n = tag.T_world_tag[:2, 2]  # out of the wall, towards the route
+    cx, cy = tag.position[:2] + 1.0 * n
+    yaw = np.arctan2(-n[1], -n[0]) - np.radians(facing_deg)  # the tag at bearing facing_deg
+    img = theta.render(cx, cy, Z_THETA, yaw)
+    c, s = np.cos(yaw), np.sin(yaw)
+    R_wc = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    pat = tag.pattern()
+    half, cell = tag.size / 2, tag.size / 6
+    checked = 0
+    for i in range(6):
+        for j in range(6):
+            p = tag.T_world_tag @ np.array([-half + (j + 0.5) * cell, half - (i + 0.5) * cell, 0.0, 1.0])
+            ray = R_wc.T @ (p[:3] - np.array([cx, cy, Z_THETA]))
+            u, v, ok = theta.model.project(ray)
+            assert ok
+            grey = img[int(v), int(u)].astype(float).mean()
+            assert (grey > 200) if pat[i, j] else (grey < 40), (i, j, pat[i, j], grey)
+            checked += 1
+    assert checked == 36
