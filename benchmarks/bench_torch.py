@@ -16,7 +16,9 @@ with the default options unless named:
   and without (uint8 batches, to scale on the device);
 - GNM style: the very same samples (same context and goal frames) read the way GNM-style
   training code does: every frame exported once as its own JPEG file (the full-size recorded
-  image), then ``PIL.Image.open`` + ``resize`` to 256x128 per image per sample.
+  image), then ``PIL.Image.open`` + ``resize`` to 256x128 per image per sample (split as the
+  sacson layout splits the camera's model: a dual fisheye cut at W/2 and masked, an
+  equirectangular panorama centred on forward).
 
 All run in the same process, interleaved, ``--repeat`` rounds (medians), so machine load
 affects them alike; the load average is printed with each round.
@@ -67,7 +69,14 @@ class GnmStyleFiles(TorchMapDataset):
         imgs.append(self._load(ids[lab["goal_episode"]], lab["goal_row"]))
         x = torch.from_numpy(np.stack(imgs)).permute(0, 3, 1, 2).float()  # [n, 3, 128, 256] RGB
         if self.layout == "sacson":
-            x = torch.roll(x, shifts=-64, dims=3).reshape(len(imgs), 3, 128, 2, 128).permute(0, 3, 1, 2, 4)
+            # as the layout does: an equirectangular image centred on forward (rolled), a dual fisheye cut at W/2
+            # and masked to -1 outside the lenses and on the robot's body
+            split = self.tds.camera_prepared[lab["episode"]]
+            if split.model == "equirectangular":
+                x = torch.roll(x, shifts=-64, dims=3)
+            else:
+                x = x * torch.from_numpy(split.mask).float()
+            x = x.reshape(len(imgs), 3, 128, 2, 128).permute(0, 3, 1, 2, 4)
             image = (x.reshape(-1, 128, 128) - 127.5) / 127.5
         else:
             image = x / 255.0

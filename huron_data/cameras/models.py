@@ -27,6 +27,7 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from typing import Any, ClassVar
 
 import numpy as np
@@ -341,13 +342,20 @@ class DualFisheye(CameraModel):
         raise KeyError(name)
 
     def _occluded(self, u: np.ndarray, v: np.ndarray, lens: np.ndarray) -> np.ndarray:
+        """Whether pixels (u, v) of ``lens`` fall in one of its occlusion polygons (the test of the pixel's
+        centre, looked up in a raster made once per model and size)."""
         out = np.zeros(u.shape, dtype=bool)
-        for occ in self.occlusions:
-            k = self.lens_index(occ.lens)
+        rasters = _occlusion_rasters(self)
+        for k, raster in rasters.items():
             sel = lens == k
-            if sel.any():
-                poly = np.asarray(occ.polygon) * (self.width, self.height)
-                out[sel] |= _inside_polygon(u[sel], v[sel], poly)
+            if not sel.any():
+                continue
+            c = np.floor(u[sel]).astype(np.int64)
+            r = np.floor(v[sel]).astype(np.int64)
+            inside = (c >= 0) & (c < self.width) & (r >= 0) & (r < self.height)
+            hit = np.zeros(len(c), dtype=bool)
+            hit[inside] = raster[r[inside], c[inside]]
+            out[sel] = hit
         return out
 
     def lens_of(self, u: ArrayLike, v: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -406,17 +414,29 @@ class DualFisheye(CameraModel):
         d = np.asarray(rays, dtype=np.float64)
         d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
         shape = d.shape[:-1]
-        u, v = np.full(shape, np.nan), np.full(shape, np.nan)
-        ok = np.zeros(shape, dtype=bool)
-        best = np.full(shape, -1, dtype=np.int64)
-        best_cos = np.full(shape, -np.inf)
-        for i in range(len(self.lenses)):
-            ui, vi, si = self.project_lens(d, i)
-            cos_axis = d @ self._Rs[i][:, 0]
-            take = si & (cos_axis > best_cos)
-            u[take], v[take], best[take], best_cos[take] = ui[take], vi[take], i, cos_axis[take]
+        flat = d.reshape(-1, 3)
+        u, v = np.full(len(flat), np.nan), np.full(len(flat), np.nan)
+        best = np.full(len(flat), -1, dtype=np.int64)
+        axes = np.stack([R[:, 0] for R in self._Rs])  # [L, 3]
+        # lenses in order of how near their axis each ray is: project through the first that sees it
+        rank = lens_rank(flat @ axes.T)
+        todo = np.arange(len(flat))
+        for j in range(len(self.lenses)):
+            if not len(todo):
+                break
+            choice = rank[todo, j]
+            still = []
+            for i in range(len(self.lenses)):
+                sel = todo[choice == i]
+                if not len(sel):
+                    continue
+                ui, vi, si = self.project_lens(flat[sel], i)
+                hit = sel[si]
+                u[hit], v[hit], best[hit] = ui[si], vi[si], i
+                still.append(sel[~si])
+            todo = np.concatenate(still) if still else todo[:0]
         ok = best >= 0
-        return u, v, ok, best
+        return u.reshape(shape), v.reshape(shape), ok.reshape(shape), best.reshape(shape)
 
     def resized(self, width: int, height: int) -> DualFisheye:
         return replace(self, width=int(width), height=int(height))
@@ -426,6 +446,34 @@ class DualFisheye(CameraModel):
             "lenses": [lens.to_json() for lens in self.lenses],
             "occlusions": [o.to_json() for o in self.occlusions],
         }
+
+
+def lens_rank(cos_axis: np.ndarray) -> np.ndarray:
+    """Per ray, the lens indices from the nearest axis to the farthest (``cos_axis``: [..., L] cosines)."""
+    if cos_axis.shape[-1] == 2:  # the dual fisheye: one comparison, not a sort
+        first = (cos_axis[..., 1] > cos_axis[..., 0]).astype(np.int64)
+        return np.stack([first, 1 - first], axis=-1)
+    return np.argsort(-cos_axis, axis=-1)
+
+
+@lru_cache(maxsize=32)
+def _occlusion_rasters(model: DualFisheye) -> dict[int, np.ndarray]:
+    """Per lens with occlusions: bool [H, W], True where the pixel's centre lies in one of its polygons."""
+    out: dict[int, np.ndarray] = {}
+    for occ in model.occlusions:
+        k = model.lens_index(occ.lens)
+        raster = out.setdefault(k, np.zeros((model.height, model.width), dtype=bool))
+        poly = np.asarray(occ.polygon) * (model.width, model.height)
+        c0, r0 = (max(int(np.floor(x)) - 1, 0) for x in poly.min(axis=0))
+        c1 = min(int(np.ceil(poly[:, 0].max())) + 1, model.width)
+        r1 = min(int(np.ceil(poly[:, 1].max())) + 1, model.height)
+        if c1 <= c0 or r1 <= r0:
+            continue
+        uu, vv = np.meshgrid(np.arange(c0, c1) + 0.5, np.arange(r0, r1) + 0.5)
+        raster[r0:r1, c0:c1] |= _inside_polygon(uu, vv, poly)
+    for raster in out.values():
+        raster.setflags(write=False)
+    return out
 
 
 # --------------------------------------------------------------------------- factory

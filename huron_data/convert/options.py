@@ -35,7 +35,10 @@ class ConvertOptions(StageOptions):
     labels: Mapping[str, str] = field(default_factory=dict)  # labels of every episode (beside any sidecar's)
     image_sizes: Mapping[str, tuple[int, int]] = field(default_factory=dict)  # camera -> (W, H) training copies
     camera_models: Mapping[str, str] = field(default_factory=dict)  # camera -> model, overriding the profile
-    jpeg_quality: int = 90
+    jpeg_quality: int = 90  # raw Image messages stored as JPEG
+    # the training-size copies: at 256x128 the JPEG artefacts of quality 90 are half of what separates the sacson
+    # tensors from the released preprocessing of the real THETA frame (docs/TORCH.md), 95 costs ~30 % more bytes
+    copy_jpeg_quality: int = 95
     pose_tolerance_ns: int = 500_000_000  # no pose interpolation across odometry gaps longer than this
     scan_tolerance_ns: int = 150_000_000  # nearest scan must be this close to a frame
     recover: bool = False  # read ROS 1 bags with a non-standard index by scanning their chunks
@@ -108,8 +111,10 @@ class ConvertOptions(StageOptions):
                     f"the size of {cam!r} must be from {MIN_IMAGE_SIDE} to {MAX_IMAGE_SIDE} pixels a side "
                     f"(a training-size copy is usually smaller than the camera's images), got {size[0]}x{size[1]}",
                 )
-        if not (_positive_int(self.jpeg_quality) and self.jpeg_quality <= 100):
-            self.fail("jpeg_quality", f"must be a whole number from 1 to 100, got {self.jpeg_quality!r}")
+        for name in ("jpeg_quality", "copy_jpeg_quality"):
+            value = getattr(self, name)
+            if not (_positive_int(value) and value <= 100):
+                self.fail(name, f"must be a whole number from 1 to 100, got {value!r}")
         for name in ("pose_tolerance_ns", "scan_tolerance_ns"):
             value = getattr(self, name)
             if not (_positive_int(value) or value == 0):
@@ -123,6 +128,7 @@ class ConvertOptions(StageOptions):
             "image_sizes": {k: list(v) for k, v in sorted(self.image_sizes.items())},
             **({"camera_models": dict(sorted(self.camera_models.items()))} if self.camera_models else {}),
             "jpeg_quality": self.jpeg_quality,
+            "copy_jpeg_quality": self.copy_jpeg_quality,
             "pose_tolerance_ns": self.pose_tolerance_ns,
             "scan_tolerance_ns": self.scan_tolerance_ns,
             "recover": self.recover,

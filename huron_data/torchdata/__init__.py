@@ -2,7 +2,8 @@
 
 - :func:`TorchDataset`: the factory of the map-style datasets, one class per task on the
   :class:`TaskDataset` base: :class:`PredictorDataset` (pedestrian trajectories) and
-  :class:`PolicyDataset` (images and labels); layouts :class:`DefaultLayout` and :class:`SacsonLayout`;
+  :class:`PolicyDataset` (images and labels); layouts :class:`DefaultLayout` and :class:`SacsonLayout`
+  (:class:`SacsonSplit`: how it cuts a dual-fisheye or equirectangular camera's images);
 - :class:`MixedBatchSampler` / :class:`MixedDataset`: two sources at a fixed ratio in every batch;
 - :mod:`~huron_data.torchdata.objectives`: unicycle integration, J_cp, J_ps, J_int and the predictor metrics.
 
@@ -22,6 +23,7 @@ _LAZY = {
     "Layout": "huron_data.torchdata.layouts",
     "DefaultLayout": "huron_data.torchdata.layouts",
     "SacsonLayout": "huron_data.torchdata.layouts",
+    "SacsonSplit": "huron_data.torchdata.layouts",
     "TorchOptions": "huron_data.torchdata.options",
     "PredictorOptions": "huron_data.torchdata.options",
     "PolicyOptions": "huron_data.torchdata.options",

@@ -8,11 +8,17 @@
   - a trajectory is flattened as its n x_cam values then its n z_cam values; past trajectories
     run newest first (index 0 = now), future ones t+1 first;
   - a pose is a 4x4 in camera axes: ``C @ T_rep @ C.T`` with C mapping REP-103 to camera axes;
-  - a spherical image (equirectangular, the robot's forward direction at column W/2), its
-    stored 256x128 training-size copy, is split into the *front* half, columns [64, 192) (centred on forward),
-    and the *back* half, columns [192, 256) followed by [0, 64) (centred on backward, wrapped); each half
-    is 128x128 RGB, stacked front then back (6 channels: front R, G, B, back R, G, B), scaled to
-    [-1, 1] as (p - 127.5) / 127.5.
+  - a spherical image, its stored 256x128 training-size copy, becomes a *front* and a *back* half, each
+    128x128 RGB, stacked front then back (6 channels: front R, G, B, back R, G, B), scaled to [-1, 1] as
+    (p - 127.5) / 127.5. How it is cut depends on the camera's model (:class:`SacsonSplit`, made once per
+    camera by :meth:`SacsonLayout.prepare_camera`):
+
+    - ``dual_fisheye`` (the RICOH THETA S raw image HuRoN records, as the released code reads it): front =
+      columns [0, W/2) (the front lens), back = [W/2, W) (the back lens); pixels outside the camera model's
+      validity mask (outside the lens circles, or on the robot's body) are -1 (uint8 0);
+    - ``equirectangular`` (a stitched panorama, the robot's forward direction at column W/2): front = columns
+      [64, 192) (centred on forward), back = [192, 256) followed by [0, 64) (centred on backward, wrapped);
+      every pixel sees the scene.
 
 A new layout is one :class:`Layout` subclass and one entry in :data:`LAYOUTS`.
 """
@@ -20,11 +26,15 @@ A new layout is one :class:`Layout` subclass and one entry in :data:`LAYOUTS`.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import ClassVar
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any, ClassVar
 
 import cv2
 import numpy as np
 
+from huron_data.cameras.models import CameraModel, CameraModelError, DualFisheye
 from huron_data.errors import UsageError
 from huron_data.format.meta import CameraMeta
 from huron_data.geometry import se2_to_se3
@@ -53,22 +63,113 @@ def _planes_rgb(img_bgr: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return r, g, b
 
 
-def sacson_images(images_bgr: list[np.ndarray], dtype: str = "float32") -> np.ndarray:
+SACSON_MODELS = ("dual_fisheye", "equirectangular")  # the spherical camera models the sacson layout splits
+
+
+@dataclass(frozen=True, eq=False)
+class SacsonSplit:
+    """How :func:`sacson_images` cuts the 256x128 images of one camera into its front and back halves.
+
+    ``model``: ``"dual_fisheye"`` (front = columns [0, W/2), back = [W/2, W)) or ``"equirectangular"``
+    (front centred on column W/2, back wrapped); ``keep``: uint8 [2, 1, H, W/2], 1 where the front (0) / back (1)
+    half sees the scene and 0 where the layout writes pixel 0 (= -1.0), or None when every pixel sees it.
+    Made once per camera (:func:`sacson_split`), shared by the episodes with the same camera.
+    """
+
+    model: str
+    keep: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.model not in SACSON_MODELS:
+            raise ValueError(f"a SacsonSplit splits {' or '.join(SACSON_MODELS)} images, not {self.model!r}")
+        w, h = SACSON_SIZE
+        if self.keep is not None and (self.keep.shape != (2, 1, h, w // 2) or self.keep.dtype != np.uint8):
+            raise ValueError(
+                f"SacsonSplit.keep must be uint8 [2, 1, {h}, {w // 2}], got {self.keep.dtype} {self.keep.shape}"
+            )
+
+    @property
+    def mask(self) -> np.ndarray:
+        """Bool [H, W] of the 256x128 image: the pixels the layout keeps (all for ``keep=None``)."""
+        w, h = SACSON_SIZE
+        if self.keep is None:
+            return np.ones((h, w), dtype=bool)
+        return np.concatenate([self.keep[0, 0], self.keep[1, 0]], axis=1).astype(bool)
+
+    def __repr__(self) -> str:
+        kept = "all pixels" if self.keep is None else f"{self.mask.mean():.1%} of the pixels"
+        return f"SacsonSplit({self.model!r}, {kept})"
+
+
+EQUIRECTANGULAR_SPLIT = SacsonSplit("equirectangular")
+
+
+def dual_fisheye_split(mask: np.ndarray) -> SacsonSplit:
+    """The dual-fisheye split that keeps the pixels of ``mask`` (bool or 0/1 [128, 256], e.g. the released
+    ``utils/mask_360view.csv`` or ``DualFisheye.valid_mask()``) and writes 0 (= -1.0) elsewhere."""
+    w, h = SACSON_SIZE
+    m = np.asarray(mask)
+    if m.shape != (h, w):
+        raise ValueError(f"a sacson mask is {h} rows x {w} columns, got {m.shape}")
+    keep = np.ascontiguousarray((m > 0.5).astype(np.uint8).reshape(h, 2, w // 2).transpose(1, 0, 2)[:, None])
+    keep.setflags(write=False)
+    return SacsonSplit("dual_fisheye", keep)
+
+
+@lru_cache(maxsize=64)
+def _dual_fisheye_split(model: DualFisheye) -> SacsonSplit:
+    return dual_fisheye_split(model.valid_mask())
+
+
+def sacson_split(model: CameraModel) -> SacsonSplit:
+    """The :class:`SacsonSplit` of a camera model (any size: taken at 256x128); equal models share one split
+    (the mask is computed once per distinct camera, not per episode or sample)."""
+    if model.name == "equirectangular":
+        return EQUIRECTANGULAR_SPLIT
+    if isinstance(model, DualFisheye):
+        return _dual_fisheye_split(model.resized(*SACSON_SIZE))
+    raise ValueError(f"the sacson layout splits {' or '.join(SACSON_MODELS)} cameras, not {model.name!r}")
+
+
+def sacson_images(
+    images_bgr: list[np.ndarray], dtype: str = "float32", *, split: SacsonSplit | Sequence[SacsonSplit]
+) -> np.ndarray:
     """Decoded BGR images [H, W, 3] (256 x 128) as float32 [6 * len, 128, 128] in [-1, 1], front then back half each.
 
-    ``dtype="uint8"`` returns the same layout unscaled (0..255); ``scale_images`` scales it later.
+    ``split``: how to cut them (:class:`SacsonSplit`, one for all or one per image). ``dtype="uint8"`` returns the
+    same layout unscaled (0..255, masked pixels 0); ``scale_images`` / :func:`lut_scale` scale it later to the
+    very same values (pixel 0 is -1.0 exactly).
     """
     w, h = SACSON_SIZE
-    q = w // 4
-    u = np.empty((len(images_bgr), 2, 3, h, w // 2), dtype=np.uint8)
-    for i, img in enumerate(images_bgr):
+    q, half = w // 4, w // 2
+    n = len(images_bgr)
+    splits = [split] * n if isinstance(split, SacsonSplit) else list(split)
+    if len(splits) != n:
+        raise ValueError(f"sacson_images got {n} images and {len(splits)} splits")
+    u = np.empty((n, 2, 3, h, half), dtype=np.uint8)
+    for i, (img, sp) in enumerate(zip(images_bgr, splits)):
         if img.shape[:2] != (h, w):
             raise UsageError(f"the sacson layout splits {w}x{h} spherical images, got {img.shape[1]}x{img.shape[0]}")
-        for c, plane in enumerate(_planes_rgb(img)):
-            u[i, 0, c] = plane[:, q : 3 * q]  # front: columns [W/4, 3W/4), forward at W/2
-            u[i, 1, c, :, :q] = plane[:, 3 * q :]  # back: [3W/4, W) then [0, W/4)
-            u[i, 1, c, :, q:] = plane[:, :q]
-    flat = u.reshape(len(images_bgr) * 6, h, w // 2)
+        if sp.model == "dual_fisheye":
+            for c, plane in enumerate(_planes_rgb(img)):
+                u[i, 0, c] = plane[:, :half]  # front lens: columns [0, W/2)
+                u[i, 1, c] = plane[:, half:]  # back lens: [W/2, W)
+        else:
+            for c, plane in enumerate(_planes_rgb(img)):
+                u[i, 0, c] = plane[:, q : 3 * q]  # front: columns [W/4, 3W/4), forward at W/2
+                u[i, 1, c, :, :q] = plane[:, 3 * q :]  # back: [3W/4, W) then [0, W/4)
+                u[i, 1, c, :, q:] = plane[:, :q]
+    # the masks, one multiply (by 0/1, broadcast over colours) per run of images that share a split
+    i = 0
+    while i < n:
+        j = i + 1
+        while j < n and splits[j] is splits[i]:
+            j += 1
+        keep = splits[i].keep
+        if keep is not None:
+            np.multiply(u[i:j], keep, out=u[i:j])
+        i = j
+    flat = u.reshape(n * 6, h, half)
     if dtype == "uint8":
         return flat
     out = flat.astype(np.float32)
@@ -141,6 +242,13 @@ class Layout(ABC):
     def check_camera(self, camera: CameraMeta, episode: str, role: str) -> None:  # noqa: B027 (optional hook)
         """Raise :class:`UsageError` when this layout cannot use camera ``role`` of ``episode`` (default: any)."""
 
+    def prepare_camera(self, camera: CameraMeta, episode: str, role: str) -> Any:
+        """What :meth:`images` needs to know of camera ``role`` of ``episode``: made once per episode when the
+        dataset is built (never per sample), passed back with every image of that camera. Default:
+        :meth:`check_camera`, then None."""
+        self.check_camera(camera, episode, role)
+        return None
+
     @abstractmethod
     def past(self, points: np.ndarray) -> np.ndarray:
         """A past trajectory [n_past + 1, 2] (oldest first, float32) as this layout's array."""
@@ -150,8 +258,9 @@ class Layout(ABC):
         """A future trajectory [n_future, 2] (t+1 first, float32) as this layout's array."""
 
     @abstractmethod
-    def images(self, images_bgr: list[np.ndarray], dtype: str) -> dict[str, np.ndarray]:
-        """The decoded context images (t, t-1, ..., t-N_p) followed by the goal image, by output key."""
+    def images(self, images_bgr: list[np.ndarray], dtype: str, cameras: Sequence[Any]) -> dict[str, np.ndarray]:
+        """The decoded context images (t, t-1, ..., t-N_p) followed by the goal image, by output key;
+        ``cameras[i]``: what :meth:`prepare_camera` gave for the camera (episode) of image ``i``."""
 
     @abstractmethod
     def motion(self, goal_pose: np.ndarray, future_poses: np.ndarray, velocities: np.ndarray) -> dict[str, np.ndarray]:
@@ -176,7 +285,7 @@ class DefaultLayout(Layout):
     def future(self, points: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(points)
 
-    def images(self, images_bgr: list[np.ndarray], dtype: str) -> dict[str, np.ndarray]:
+    def images(self, images_bgr: list[np.ndarray], dtype: str, cameras: Sequence[Any] = ()) -> dict[str, np.ndarray]:
         imgs = default_images(images_bgr, dtype)
         return {"context": imgs[:-1], "goal_image": imgs[-1]}
 
@@ -195,11 +304,25 @@ class SacsonLayout(Layout):
     image_size = SACSON_SIZE
 
     def check_camera(self, camera: CameraMeta, episode: str, role: str) -> None:
-        if camera.model != "equirectangular":
+        if camera.model not in SACSON_MODELS:
             raise UsageError(
-                f"layout='sacson' needs an equirectangular (spherical) camera; camera {role!r} of "
-                f"episode {episode!r} is {camera.model!r}: pass camera='spherical' or layout='default'"
+                f"layout='sacson' splits a 360-degree camera (dual_fisheye, as HuRoN's RICOH THETA S records, or "
+                f"equirectangular); camera {role!r} of episode {episode!r} is {camera.model!r}: pass camera= the "
+                "spherical camera's role (camera='spherical'), or layout='default' for this camera, or re-convert "
+                f"with `huron-data convert --camera-model {role}=dual_fisheye` (or equirectangular) if the profile "
+                "declared the wrong model"
             )
+
+    def prepare_camera(self, camera: CameraMeta, episode: str, role: str) -> SacsonSplit:
+        """The :class:`SacsonSplit` of the camera (its mask at 256x128 for a dual fisheye, cached per camera)."""
+        self.check_camera(camera, episode, role)
+        try:
+            return sacson_split(camera.geometry(*SACSON_SIZE))
+        except CameraModelError as err:
+            raise UsageError(
+                f"layout='sacson': camera {role!r} of episode {episode!r} has no usable {camera.model} model ({err}); "
+                "fix its declaration in the profile and re-convert (docs/CAMERAS.md)"
+            ) from err
 
     def past(self, points: np.ndarray) -> np.ndarray:
         return flatten_xz(points[::-1])
@@ -207,8 +330,8 @@ class SacsonLayout(Layout):
     def future(self, points: np.ndarray) -> np.ndarray:
         return flatten_xz(points)
 
-    def images(self, images_bgr: list[np.ndarray], dtype: str) -> dict[str, np.ndarray]:
-        return {"image": sacson_images(images_bgr, dtype)}
+    def images(self, images_bgr: list[np.ndarray], dtype: str, cameras: Sequence[Any]) -> dict[str, np.ndarray]:
+        return {"image": sacson_images(images_bgr, dtype, split=cameras)}
 
     def motion(self, goal_pose: np.ndarray, future_poses: np.ndarray, velocities: np.ndarray) -> dict[str, np.ndarray]:
         return {

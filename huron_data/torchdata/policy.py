@@ -308,9 +308,11 @@ class PolicyDataset(TaskDataset):
     def _build(self) -> None:
         opts = self.options
         sizes = {}
+        # what the layout needs of each episode's camera (sacson: its split and mask), once per episode, by index
+        self.camera_prepared: list[Any] = []
         for eid in self.episode_ids:
             camera = self.ds.camera_model(eid, opts.camera)
-            self.layout.check_camera(camera, eid, opts.camera)
+            self.camera_prepared.append(self.layout.prepare_camera(camera, eid, opts.camera))
             # a training-size copy is required; this also warms the reader's frame index so workers inherit it
             self.ds.image_location(eid, opts.camera, 0, "small")
             sizes[eid] = tuple(camera.small_size or ())
@@ -350,9 +352,11 @@ class PolicyDataset(TaskDataset):
         ids = self.policy.episode_ids
         bgr = self._read_images(ids[lab["episode"]], lab["context_rows"])
         bgr += self._read_images(ids[lab["goal_episode"]], [lab["goal_row"]])
+        prep = self.camera_prepared
+        cameras = [prep[lab["episode"]]] * (len(bgr) - 1) + [prep[lab["goal_episode"]]]
         lay = self.layout
         arrays = {
-            **lay.images(bgr, self.sample_image_dtype),
+            **lay.images(bgr, self.sample_image_dtype, cameras),
             **lay.motion(lab["goal_pose"], lab["future_poses"], lab["velocities"]),
             "ped_past": lay.past(lab["ped_past"]),
             "robot_past": lay.past(lab["robot_past"]),

@@ -17,7 +17,16 @@ from torch.utils.data import default_collate
 from huron_data import TorchDataset
 from huron_data.errors import DatasetError
 from huron_data.torchdata import base as tbase
-from huron_data.torchdata.layouts import DEFAULT, SACSON, default_images, lut_scale, pixel_lut, sacson_images
+from huron_data.torchdata.layouts import (
+    DEFAULT,
+    EQUIRECTANGULAR_SPLIT,
+    SACSON,
+    default_images,
+    dual_fisheye_split,
+    lut_scale,
+    pixel_lut,
+    sacson_images,
+)
 from huron_data.torchdata.slots import BufferPool, InSlot, SlotRing, collate_with_slots, fields_of
 from tests.torchdata.helpers import assert_batches_equal
 
@@ -247,11 +256,20 @@ def test_buffer_pool_reuses_only_free_buffers():
     assert c.dtype == np.uint8 and len(pool.buffers) == 4
 
 
-@pytest.mark.parametrize("layout", [SACSON, DEFAULT])
-def test_lut_scale_equals_the_float_images_and_starts_no_thread(layout):
+_HALF_MASK = np.tile(np.arange(256) % 3 > 0, (128, 1))  # a mask with holes in both halves
+
+
+@pytest.mark.parametrize("layout, split", [(SACSON, "dual_fisheye"), (SACSON, "equirectangular"), (DEFAULT, None)])
+def test_lut_scale_equals_the_float_images_and_starts_no_thread(layout, split):
     rng = np.random.default_rng(0)
     bgr = [rng.integers(0, 256, (128, 256, 3), dtype=np.uint8) for _ in range(8)]
-    make = sacson_images if layout is SACSON else default_images
+    if layout is SACSON:
+        sp = dual_fisheye_split(_HALF_MASK) if split == "dual_fisheye" else EQUIRECTANGULAR_SPLIT
+
+        def make(images, dtype):
+            return sacson_images(images, dtype, split=sp)
+    else:
+        make = default_images
     u8, ref = make(bgr, "uint8"), make(bgr, "float32")
     threads = len(os.listdir("/proc/self/task"))
     out = np.empty(u8.shape, np.float32)

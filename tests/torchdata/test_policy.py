@@ -165,26 +165,48 @@ def test_no_chained_pairs_warns_once_and_uses_same_trajectory(bare_dataset):
     assert not batch["goal_chained"].any() and not batch["ped_mask"].any()
 
 
-def test_sacson_front_half_of_a_stored_frame(pol_sacson, synth_dataset):
+def _expected_halves(ds, eid, row):
+    """The sacson halves of a stored frame, made here from the episode's camera model (works for either model)."""
+    cam = ds.camera_model(eid, "spherical")
+    rgb = ds.image(eid, "spherical", row, size="small", decode=True).astype(np.float32)
+    scaled = ((rgb - 127.5) / 127.5).transpose(2, 0, 1)
+    if cam.model == "dual_fisheye":
+        keep = cam.geometry(256, 128).valid_mask()
+        scaled = np.where(keep, scaled, -1.0)
+        return scaled[:, :, :128], scaled[:, :, 128:]
+    assert cam.model == "equirectangular", cam.model
+    return scaled[:, :, 64:192], np.concatenate([scaled[:, :, 192:], scaled[:, :, :64]], axis=2)
+
+
+def test_sacson_halves_of_a_stored_frame(pol_sacson, synth_dataset):
     ds = Dataset(synth_dataset)
-    s = pol_sacson[10]
-    eid = ds.episode_ids[int(s["episode_idx"])]
-    rgb = ds.image(eid, "spherical", int(s["frame_index"]), size="small", decode=True).astype(np.float32)
-    scaled = (rgb - 127.5) / 127.5
-    front = scaled[:, 64:192].transpose(2, 0, 1)
-    back = np.concatenate([scaled[:, 192:], scaled[:, :64]], axis=1).transpose(2, 0, 1)
-    np.testing.assert_allclose(s["image"][:3].numpy(), front, atol=1e-6)
-    np.testing.assert_allclose(s["image"][3:6].numpy(), back, atol=1e-6)
-    goal = ds.image(
-        pol_sacson.episode_ids[int(s["goal_episode_idx"])],
-        "spherical",
-        int(s["goal_frame_index"]),
-        size="small",
-        decode=True,
-    ).astype(np.float32)
-    np.testing.assert_allclose(
-        s["image"][42:45].numpy(), ((goal - 127.5) / 127.5)[:, 64:192].transpose(2, 0, 1), atol=1e-6
-    )
+    for i in (10, len(pol_sacson) - 3):  # a same-trajectory and a chained sample
+        s = pol_sacson[i]
+        eid = ds.episode_ids[int(s["episode_idx"])]
+        front, back = _expected_halves(ds, eid, int(s["frame_index"]))
+        np.testing.assert_allclose(s["image"][:3].numpy(), front, atol=1e-6)
+        np.testing.assert_allclose(s["image"][3:6].numpy(), back, atol=1e-6)
+        goal_eid = pol_sacson.episode_ids[int(s["goal_episode_idx"])]
+        gfront, gback = _expected_halves(ds, goal_eid, int(s["goal_frame_index"]))
+        np.testing.assert_allclose(s["image"][42:45].numpy(), gfront, atol=1e-6)
+        np.testing.assert_allclose(s["image"][45:48].numpy(), gback, atol=1e-6)
+
+
+def test_sacson_masks_are_made_once_per_camera(synth_dataset, monkeypatch):
+    from huron_data.cameras.models import CameraModel
+    from huron_data.torchdata.layouts import _dual_fisheye_split
+
+    _dual_fisheye_split.cache_clear()
+    calls = []
+    real = CameraModel.valid_mask
+    monkeypatch.setattr(CameraModel, "valid_mask", lambda self: calls.append(1) or real(self))
+    d = TorchDataset(synth_dataset, task="policy", split="all", layout="sacson", chain_ratio=0.0)
+    made = len(calls)
+    assert made <= 1  # three episodes, one camera: one mask (none for an equirectangular camera)
+    assert all(p is d.camera_prepared[0] for p in d.camera_prepared)
+    for i in range(0, len(d), max(1, len(d) // 10)):
+        d[i]
+    assert len(calls) == made  # never per sample
 
 
 def test_uint8_images_with_collate_equal_float(synth_dataset, pol_sacson):
@@ -233,7 +255,7 @@ def test_repr(pol):
         ({"chain_ratio": -0.1}, r"chain_ratio must be in \[0, 1\]"),
         ({"sim_root": "x"}, r"option 'sim_root' applies to task='predictor' only"),
         ({"image_dtype": "float16"}, r"image_dtype must be one of 'float32', 'uint8'"),
-        ({"layout": "sacson", "camera": "fisheye"}, r"layout='sacson' needs an equirectangular"),
+        ({"layout": "sacson", "camera": "fisheye"}, r"layout='sacson' splits a 360-degree camera .*camera 'fisheye'"),
     ],
 )
 def test_invalid_policy_options(synth_dataset, kwargs, match):

@@ -45,7 +45,7 @@ class CameraWriter(RoleWriter):
             w, h = self.small_size
             self.stream.small_file = f"{IMAGES_DIR}/{cam}_{w}x{h}.mcap"
             self.small = ImageFileWriter(ctx.staging / self.stream.small_file, f"{topic}/{w}x{h}", self.frame_id)
-            self.copies = SmallCopies(self.small, self.small_size, ctx.options.jpeg_quality, ctx.threads())
+            self.copies = SmallCopies(self.small, self.small_size, ctx.options.copy_jpeg_quality, ctx.threads())
         self.first_size: tuple[int, int] | None = None
 
     def identity(self, msg: Message) -> int:

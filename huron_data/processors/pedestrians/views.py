@@ -137,7 +137,12 @@ def gated_views(
         nearest = int(idx[np.argmin(dist[idx])])
         fov, pitch = _person_fov(float(dist[nearest]), camera_height)
         fov = max(fov, hi - lo)
-        views.append(PerspectiveView.looking_at(0.5 * (lo + hi), pitch, math.degrees(fov), size, size))
+        # quantised (yaw and pitch to 1 degree, fov to 2): people move little between frames, so the
+        # reprojection maps of a view are found again in the cache (reproject.remap_maps)
+        yaw_q = math.radians(round(math.degrees(_wrap(0.5 * (lo + hi)))))
+        pitch_q = math.radians(round(math.degrees(pitch)))
+        fov_q = 2.0 * math.ceil(math.degrees(fov) / 2.0)
+        views.append(PerspectiveView.looking_at(yaw_q, pitch_q, fov_q, size, size))
 
     for k in range(len(order)):
         trial = group + [k]
