@@ -20,8 +20,7 @@ from __future__ import annotations
 import sys as _sys
 from pathlib import Path as _Path
 
-_ROOT = _Path(__file__).resolve().parent.parent
-_sys.path.insert(0, str(_ROOT))  # measure this checkout
+_sys.path.insert(0, str(_Path(__file__).resolve().parent.parent))  # measure this checkout
 
 import argparse
 import json
@@ -32,7 +31,7 @@ import time
 import cv2
 import numpy as np
 
-THETA = _ROOT / "tests" / "data" / "theta"
+THETA = _Path(__file__).resolve().parent.parent / "tests" / "data" / "theta"
 FRAMES = ["sample_cur.png"] + [f"sample_past{k}.png" for k in range(1, 7)]
 
 
@@ -75,7 +74,9 @@ def main(argv=None) -> None:
         raw = det.detect(big, panorama=False)
 
         def fmt(found):
-            return ", ".join(f"{math.degrees(math.atan2(c.centre[1], c.centre[0])):.1f} ({c.box.score:.2f})" for c in found)
+            return ", ".join(
+                f"{math.degrees(math.atan2(c.centre[1], c.centre[0])):.1f} ({c.box.score:.2f})" for c in found
+            )
 
         print(
             f"{name:<17} {math.degrees(truth):7.1f}  {fmt(views) or '-':<30} {fmt(gated) or '-':<17} {len(raw)} box(es)"

@@ -17,6 +17,7 @@ OPTION_FLAGS = {
     "end_s": "--end",
     "trail_s": "--trail",
     "images": "--small-images",
+    "hfov_deg": "--hfov",
 }
 
 
@@ -45,7 +46,27 @@ OPTION_FLAGS = {
     help="Sampling rate by time, Hz [default: the camera's frame rate, at most 4].",
 )
 @click.option(
-    "--image-size", default=None, metavar="WxH", help="Image size [default: 160x120 fisheye, 256x128 spherical]."
+    "--image-size",
+    default=None,
+    metavar="WxH",
+    help="gnm: image size [default: 160x120 fisheye and --view front, 256x128 raw spherical, 128x128 front_lens].",
+)
+@click.option(
+    "--view",
+    type=click.Choice(["auto", "raw", "front", "front_lens"]),
+    default="auto",
+    show_default=True,
+    help="gnm: what each image of a 360 camera is: front = an undistorted forward perspective view through the "
+    "camera model, raw = the stored frame, front_lens = the forward lens's circle; auto = front for a "
+    "dual-fisheye camera, raw otherwise.",
+)
+@click.option(
+    "--hfov",
+    "hfov_deg",
+    type=click.FloatRange(10.0, 160.0),
+    default=120.0,
+    show_default=True,
+    help="gnm: horizontal field of view of --view front, degrees.",
 )
 @click.option(
     "--split",
@@ -114,6 +135,8 @@ def command(
     name,
     quiet,
     executor,
+    view="auto",
+    hfov_deg=120.0,
     cameras=None,
     fps=None,
     codec="h264",
@@ -123,6 +146,7 @@ def command(
     end_s=None,
     small_images=False,
     trail_s=2.0,
+    panorama=False,
     compression="none",
 ):
     """Export a dataset to another training layout.
@@ -147,6 +171,7 @@ def command(
             end_s=end_s,
             images="small" if small_images else "full",
             trail_s=trail_s,
+            panorama=panorama,
             compression=compression,
             workers=workers,
         )
@@ -198,6 +223,8 @@ def command(
         "stop_speed": stop_speed,
         "tolerance_s": tolerance,
         "name": name,
+        "view": view,
+        "hfov_deg": hfov_deg,
     }
     options = options_class(**{k: v for k, v in fields.items() if v is not None})
     echo_report(run(dataset, options, executor=executor, progress=not quiet))
@@ -211,7 +238,7 @@ def echo_report(report: Any) -> None:
         click.echo(f"warning: {w}", err=True)
     w, h = report.image_size
     click.echo(
-        f"{report.out}: {report.n_segments} segments, {report.frames} images ({report.camera} {w}x{h}, "
+        f"{report.out}: {report.n_segments} segments, {report.frames} images ({report.camera} {report.view} {w}x{h}, "
         f"{report.rate_hz:g} Hz), train {len(report.train)} / test {len(report.test)} segments, "
         f"metric_waypoint_spacing {report.spacing_m:.4f} m, {report.seconds:.1f} s"
     )

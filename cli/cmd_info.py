@@ -15,11 +15,42 @@ def _fmt_counts(counts: dict[str, Any]) -> str:
     return " ".join(parts)
 
 
+def describe_camera(c: dict[str, Any]) -> str:
+    """One camera of ``info``: ``dual_fisheye 1280x640 (copies 256x128), frame theta_link; lens front: equidistant,
+    190 deg, centre (0.25, 0.5), radius (0.25, 0.5), yaw 0 deg; ...; occlusion: robot body (back)``."""
+    size = f"{c['width']}x{c['height']}"
+    if c.get("small_size"):
+        size += f" (copies {c['small_size'][0]}x{c['small_size'][1]})"
+    parts = [f"{c['model']} {size}, frame {c['frame_id'] or '?'}"]
+    for lens in c.get("lenses") or []:
+        look = ", ".join(
+            f"{k[:-4]} {float(lens[k]):g} deg" for k in ("yaw_deg", "pitch_deg", "roll_deg") if float(lens.get(k) or 0)
+        )
+        fov = float(lens.get("fov_deg", 190.0))
+        parts.append(
+            f"lens {lens.get('name', '?')}: {lens.get('projection', 'equidistant')}, {fov:g} deg, "
+            f"centre ({float(lens['cx']):g}, {float(lens['cy']):g}), radius ({float(lens['rx']):g}, "
+            f"{float(lens['ry']):g})" + (f", {look}" if look else "")
+        )
+    occ = c.get("occlusions") or []
+    if occ:
+        parts.append("occlusion: " + ", ".join(f"{o['what']} ({o['lens']})" for o in occ))
+    if c.get("fx") is not None:
+        intr = f"f {c['fx']:g}x{c.get('fy', c['fx']):g} px, centre ({c.get('cx', 0):g}, {c.get('cy', 0):g}) px"
+        if c.get("fov_deg") is not None:
+            intr = f"fov {c['fov_deg']:g} deg, " + intr
+        parts.append(intr)
+    if c.get("mount_height_m") is not None:
+        parts.append(f"mount height {c['mount_height_m']:g} m")
+    return "; ".join(parts)
+
+
 @click.command("info")
 @click.argument("dataset", type=click.Path())
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 def command(dataset: str, as_json: bool) -> None:
-    """Dataset figures (the paper's Table I: hours, km, episodes, interactions) and a per-episode table."""
+    """Dataset figures (the paper's Table I: hours, km, episodes, interactions), each camera's model (size, frame,
+    lenses with their projection and field of view, occlusions, intrinsics) and a per-episode table."""
     from huron_data.format.reader import Dataset
     from huron_data.format.summary import dataset_summary
 
@@ -32,6 +63,13 @@ def command(dataset: str, as_json: bool) -> None:
     click.echo(f"episodes  {s['episodes']}   hours {s['hours']:.3f}   km {s['km']:.3f}   interactions {inter}")
     if s["frames"]:
         click.echo("frames    " + "  ".join(f"{k} {v}" for k, v in s["frames"].items()))
+    head = "cameras   "
+    for name, variants in s["cameras"].items():
+        for v in variants:
+            n = len(v["episodes"])
+            where = f" [{n} of {s['episodes']} episodes]" if len(variants) > 1 else ""
+            click.echo(f"{head}{name}: {describe_camera(v['camera'])}{where}")
+            head = " " * 10
     if s.get("interaction_metrics"):
         m = s["interaction_metrics"]
         click.echo(

@@ -1,4 +1,4 @@
-"""huron-data view DATASET --episode E [--chain ID] [--start S --end S] (-o FILE.rrd | --web | --spawn)"""
+"""huron-data view DATASET --episode E [--chain ID] [--start S --end S] [--panorama] (-o FILE.rrd | --web | --spawn)"""
 
 from __future__ import annotations
 
@@ -71,10 +71,25 @@ def _interrupt(signum: int, frame: Any) -> None:
 )
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
 def command(
-    dataset, episodes, chain, start_s, end_s, out, web, spawn, port, web_port, small_images, trail_s, workers, quiet
+    dataset,
+    episodes,
+    chain,
+    start_s,
+    end_s,
+    out,
+    web,
+    spawn,
+    port,
+    web_port,
+    small_images,
+    trail_s,
+    panorama,
+    workers,
+    quiet,
 ):
     """Look at episodes in the Rerun viewer: cameras with pedestrian boxes, the robot, LiDAR, tracks, AR tags,
-    velocities.
+    velocities. Cameras are shown as recorded (the spherical camera: its raw dual-fisheye image); --panorama adds
+    an equirectangular panorama of each dual-fisheye camera.
 
     Needs the viewer extra: pip install 'huron-data[view]'. Rerun's viewer collects anonymous usage data unless
     told not to: run `rerun analytics disable` once.
@@ -90,6 +105,7 @@ def command(
         end_s=end_s,
         images="small" if small_images else "full",
         trail_s=trail_s,
+        panorama=panorama,
         sink=sink,
         out=out,
         port=port,

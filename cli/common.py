@@ -156,7 +156,8 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 def scene_window_options(applies: str = "") -> Callable[[F], F]:
     """The options that choose what of an episode a viewer shows: ``--chain``, ``--start``/``--end``,
-    ``--small-images`` and ``--trail`` (view and ``export --format foxglove``); ``applies`` prefixes the help."""
+    ``--small-images``, ``--trail`` and ``--panorama`` (view and ``export --format foxglove``); ``applies``
+    prefixes the help."""
 
     def h(text: str) -> str:
         return applies + text if applies else text[0].upper() + text[1:]
@@ -199,6 +200,14 @@ def scene_window_options(applies: str = "") -> Callable[[F], F]:
                     default=2.0,
                     show_default=True,
                     help=h("seconds of pedestrian trail to draw."),
+                ),
+                click.option(
+                    "--panorama",
+                    is_flag=True,
+                    help=h(
+                        "also show each dual-fisheye camera as a 2:1 equirectangular panorama, "
+                        "its boxes mapped through the lens model."
+                    ),
                 ),
             ]
         ):

@@ -13,8 +13,11 @@ Topics (message time = log time ``t_ns``; protobuf with the schemas of ``foxglov
 ==========================  ===========================  ==============================================
 topic                       schema                       what
 ==========================  ===========================  ==============================================
-/camera/<camera>/image      foxglove.CompressedImage     the stored JPEG bytes, copied, not re-encoded
+/camera/<camera>/image      foxglove.CompressedImage     the stored JPEG bytes, copied, not re-encoded (as recorded:
+                                                         a dual-fisheye camera's raw two-lens image)
 /camera/<camera>/boxes      foxglove.ImageAnnotations    per frame: the camera boxes of ``detections``, track ids
+/camera/<camera>/panorama/  foxglove.CompressedImage,    with ``panorama``, per dual-fisheye camera: the frame as a
+  image, boxes              foxglove.ImageAnnotations    2:1 equirectangular panorama, the boxes mapped into it
 /scan                       foxglove.LaserScan           the ranges as recorded, in the laser frame
 /tf                         foxglove.FrameTransforms     per odometry message: odom -> base_link
 /tf_static                  foxglove.FrameTransforms     once: the extrinsics (base_link -> sensors)
@@ -67,12 +70,14 @@ from huron_data.format.versions import EXPORT
 from huron_data.geometry import matrix_to_quat
 from huron_data.runner import Executor, Task, make_executor, run_tasks
 from huron_data.stage import EpisodeResult, StageOptions, StageReport, check_episodes, how
+from huron_data.viewers.panorama import PANORAMA_MODELS
 from huron_data.viewers.scene import (
     INTERACTION_COLOR,
     ODOM_FRAME,
     EpisodeScene,
     check_scene_window,
     is_whole,
+    panorama_warning,
     track_color,
 )
 
@@ -134,8 +139,9 @@ def import_foxglove() -> Any:
 class FoxgloveExportOptions(StageOptions):
     """Where (``out``: new, empty, or an earlier foxglove export) and what: ``episodes`` (default all), cut to
     ``[start_s, end_s)`` seconds from each start, ``images`` ``full`` or ``small``, pedestrian trails of ``trail_s``
-    seconds, the chained pair ``chain`` drawn in its two episodes, chunk ``compression`` (JPEGs do not shrink:
-    ``none`` is the fastest). ``workers`` episodes are written at once."""
+    seconds, the chained pair ``chain`` drawn in its two episodes, with ``panorama`` each dual-fisheye camera also
+    as a 2:1 equirectangular panorama (its boxes mapped through the model), chunk ``compression`` (JPEGs do not
+    shrink: ``none`` is the fastest). ``workers`` episodes are written at once."""
 
     out: Path
     episodes: tuple[str, ...] = ()
@@ -144,6 +150,7 @@ class FoxgloveExportOptions(StageOptions):
     end_s: float | None = None
     images: str = "full"
     trail_s: float = 2.0
+    panorama: bool = False
     compression: str = "none"
     workers: int = how(1)
 
@@ -292,6 +299,12 @@ class EpisodeWriter:
                 self.channels[f"/camera/{cam}/image"] = CompressedImageChannel(f"/camera/{cam}/image", context=ctx)
                 if boxes:
                     self.channels[f"/camera/{cam}/boxes"] = ImageAnnotationsChannel(f"/camera/{cam}/boxes", context=ctx)
+        for cam in scene.panorama_cameras:
+            topic = f"/camera/{cam}/panorama/image"
+            self.channels[topic] = CompressedImageChannel(topic, context=ctx)
+            if boxes:
+                topic = f"/camera/{cam}/panorama/boxes"
+                self.channels[topic] = ImageAnnotationsChannel(topic, context=ctx)
         protobuf = {
             "/scan": (LaserScanChannel, len(scene.scan)),
             "/tf": (FrameTransformsChannel, len(scene.odometry)),
@@ -668,6 +681,9 @@ class EpisodeWriter:
             frame_id = s.meta.cameras[cam].frame_id
             topic = f"/camera/{cam}/boxes"
             boxes = s.boxes(cam) if topic in self.channels else {}
+            pano = f"/camera/{cam}/panorama/image" in self.channels
+            pano_topic = f"/camera/{cam}/panorama/boxes"
+            pano_boxes = s.panorama_boxes(cam) if pano_topic in self.channels else {}
             for i in range(r.start, r.stop):
                 t = int(f.t_ns[i])
                 idx = int(f["frame_index"][i])
@@ -681,38 +697,50 @@ class EpisodeWriter:
                         fm.CompressedImage(timestamp=m.ts(t), frame_id=frame_id, data=data, format="jpeg"),
                     )
                 )
-                if topic not in self.channels:
-                    continue
-                bx = boxes.get(idx)
-                points, texts = [], []
-                if bx is not None:
-                    for (u0, v0, u1, v1), tid in zip(bx.xyxy, bx.track_ids):
-                        rgb = track_color(int(tid)) if tid >= 0 else (200, 200, 200)
-                        points.append(
-                            fm.PointsAnnotation(
-                                timestamp=m.ts(t),
-                                type=fm.PointsAnnotationType.LineLoop,
-                                thickness=2.0,
-                                outline_color=m.color(rgb),
-                                points=[
-                                    fm.Point2(x=float(u), y=float(v))
-                                    for u, v in ((u0, v0), (u1, v0), (u1, v1), (u0, v1))
-                                ],
-                            )
+                if topic in self.channels:
+                    out.append((t, 9, topic, self._annotations(t, boxes.get(idx))))
+                if pano:
+                    image = s.panorama_image(cam, idx)
+                    out.append(
+                        (
+                            t,
+                            10,
+                            f"/camera/{cam}/panorama/image",
+                            fm.CompressedImage(timestamp=m.ts(t), frame_id=frame_id, data=image, format="jpeg"),
                         )
-                        texts.append(
-                            fm.TextAnnotation(
-                                timestamp=m.ts(t),
-                                position=fm.Point2(x=float(u0), y=float(v0) - 2.0),
-                                text=str(int(tid)) if tid >= 0 else "-",
-                                font_size=14.0,
-                                text_color=m.color(rgb),
-                                background_color=m.color((0, 0, 0), 0.6),
-                            )
-                        )
-                out.append((t, 9, topic, fm.ImageAnnotations(timestamp=m.ts(t), points=points, texts=texts)))
+                    )
+                    if pano_topic in self.channels:
+                        out.append((t, 11, pano_topic, self._annotations(t, pano_boxes.get(idx))))
         self.image_bytes += n
         return n
+
+    def _annotations(self, t: int, bx: Any) -> Any:
+        """The ImageAnnotations of one frame's boxes (``bx``: :class:`~huron_data.viewers.scene.Boxes` or None)."""
+        m, fm = self.m, self.fm
+        points, texts = [], []
+        if bx is not None:
+            for (u0, v0, u1, v1), tid in zip(bx.xyxy, bx.track_ids):
+                rgb = track_color(int(tid)) if tid >= 0 else (200, 200, 200)
+                points.append(
+                    fm.PointsAnnotation(
+                        timestamp=m.ts(t),
+                        type=fm.PointsAnnotationType.LineLoop,
+                        thickness=2.0,
+                        outline_color=m.color(rgb),
+                        points=[fm.Point2(x=float(u), y=float(v)) for u, v in ((u0, v0), (u1, v0), (u1, v1), (u0, v1))],
+                    )
+                )
+                texts.append(
+                    fm.TextAnnotation(
+                        timestamp=m.ts(t),
+                        position=fm.Point2(x=float(u0), y=float(v0) - 2.0),
+                        text=str(int(tid)) if tid >= 0 else "-",
+                        font_size=14.0,
+                        text_color=m.color(rgb),
+                        background_color=m.color((0, 0, 0), 0.6),
+                    )
+                )
+        return fm.ImageAnnotations(timestamp=m.ts(t), points=points, texts=texts)
 
 
 def write_episode(
@@ -732,27 +760,39 @@ def write_episode(
 
 
 def foxglove_layout(
-    cameras: list[str], *, tracks: bool = True, bumper: bool = True, base_frame: str = "base_link"
+    cameras: list[str],
+    *,
+    tracks: bool = True,
+    bumper: bool = True,
+    base_frame: str = "base_link",
+    aspects: dict[str, float] | None = None,
+    panoramas: list[str] | tuple[str, ...] = (),
 ) -> str:
-    """The layout JSON: cameras with their boxes on top, the 3D scene (following the robot) and plots below."""
+    """The layout JSON: cameras with their boxes on top (each as wide as its image's ``aspects`` W / H, then the
+    ``panoramas`` of the dual-fisheye cameras, 2:1), the 3D scene (following the robot) and plots below."""
     import_foxglove()
     import foxglove.layouts as fl
 
-    images = [
-        fl.SplitItem(
+    def panel(title: str, prefix: str, proportion: float) -> Any:
+        return fl.SplitItem(
             content=fl.ImagePanel(
-                title=cam,
+                title=title,
                 config=fl.ImageConfig(
                     image_mode=fl.ImageModeConfig(
-                        image_topic=f"/camera/{cam}/image",
-                        annotations={f"/camera/{cam}/boxes": fl.ImageAnnotationSettings(visible=True)},
+                        image_topic=f"{prefix}/image",
+                        annotations={f"{prefix}/boxes": fl.ImageAnnotationSettings(visible=True)},
                     )
                 ),
             ),
-            proportion=2 if cam == "spherical" else 1,
+            proportion=proportion,
         )
+
+    shares = aspects or {}
+    images = [
+        panel(cam, f"/camera/{cam}", round(float(shares.get(cam, 2.0 if cam == "spherical" else 1.0)), 3))
         for cam in cameras
     ]
+    images += [panel(f"{cam} (panorama)", f"/camera/{cam}/panorama", 2.0) for cam in panoramas]
     topics: dict[str, Any] = {
         "/scan": fl.BaseRendererLaserScanTopicSettings(
             visible=True, point_size=3.0, color_mode="flat", flat_color="#00aaff"
@@ -880,6 +920,7 @@ def _export_episode(
         chain=options.chain if _in_chain(ds, options.chain, episode) else None,
         size=options.images,
         trail_s=options.trail_s,
+        panorama=options.panorama,
     )
     tmp, dst = Path(staging), Path(final)
     try:
@@ -915,6 +956,8 @@ def equivalent_command(root: Path, options: FoxgloveExportOptions) -> str:
             parts += [flag, f"{value:g}"]
     if options.images == "small":
         parts.append("--small-images")
+    if options.panorama:
+        parts.append("--panorama")
     parts += [
         "--trail",
         f"{options.trail_s:g}",
@@ -972,13 +1015,19 @@ def run_export_foxglove(
             chain=chain,
             size=options.images,
             trail_s=options.trail_s,
+            panorama=options.panorama,
         )
         for cam in scene.cameras:
             scene.image_wh(cam)
+        for cam in scene.panorama_cameras:
+            scene.camera_model(cam)  # a model that cannot be built is a usage error before anything is written
         if not scene.has("pedestrians"):
             report.warnings.append(
                 f"episode {eid!r} has no pedestrian tracks (run `huron-data pedestrians`); exported without them"
             )
+        missing = panorama_warning(scene)
+        if missing:
+            report.warnings.append(missing)
         weights[eid] = max(1, sum(int(scene.frames(c)["length"].sum()) for c in scene.cameras))
         keys[eid] = {"options_key": options.episode_key, "source_key": _source_key(ds, eid)}
     if options.chain is not None and not any(_in_chain(ds, options.chain, e) for e in episodes):
@@ -1072,11 +1121,17 @@ def _export_into(
     for eid in set(done_before) - set(episodes):
         (out / f"{eid}.mcap").unlink(missing_ok=True)
     meta0 = ds.episode_meta(episodes[0])
+    sizes = {
+        c: (m.small_size if options.images == "small" and m.small_size else (m.width, m.height))
+        for c, m in meta0.cameras.items()
+    }
     layout = foxglove_layout(
         [c for c in meta0.cameras],
         tracks=any(ds.has_table("pedestrians", e) for e in episodes),
         bumper=any(ds.episode_meta(e).counts.rows("bumper") for e in episodes),
         base_frame=meta0.extrinsics.base_frame,
+        aspects={c: w / h for c, (w, h) in sizes.items() if w and h},
+        panoramas=[c for c, m in meta0.cameras.items() if options.panorama and m.model in PANORAMA_MODELS],
     )
     _write_text(out / LAYOUT, layout)
     _write_text(out / "README.md", _readme(root, command, episodes))

@@ -16,7 +16,10 @@ Each episode is resampled onto a regular grid at ``fps`` (LeRobot frames are ``f
 a step takes, per camera, the frame nearest in time (the training-size copy when the dataset has one) and
 the pose, ``v`` and ``omega`` interpolated at the step's time. Features:
 
-``observation.images.<camera>``  video (H.264 or AV1, a keyframe every ``gop`` frames)
+``observation.images.<camera>``  video (H.264 or AV1, a keyframe every ``gop`` frames) of the frames as recorded:
+                                 a dual-fisheye camera (the HuRoN RICOH THETA S) gives its raw two-lens image, an
+                                 equirectangular one its panorama; the camera model is in the feature's ``info``
+                                 (``camera.model``, ``camera.lenses``, ...: :func:`camera_info`)
 ``observation.state``            [x, y, yaw, v, omega]: odometry pose in the odom frame and derived velocities
 ``action``                       [v, omega]: the velocities the SACSoN policy predicts, derived from odometry
                                  (central differences of the poses, as the frames table holds them)
@@ -155,6 +158,45 @@ class CameraPlan:
     size: str  # "small" | "full"
     width: int
     height: int
+    info: dict[str, Any] = field(default_factory=dict)  # camera.* keys of the feature's info (camera_info)
+
+
+def camera_info(cam: Any, width: int, height: int) -> dict[str, Any]:
+    """The ``camera.*`` keys of a video feature's ``info``: what the frames are and how pixels map to rays.
+
+    ``camera.model`` (``dual_fisheye``, ``equirectangular``, ``equidistant``, ``pinhole``, or ``unknown``),
+    ``camera.frame_id`` (REP-103 axes for dual fisheye and equirectangular, optical axes for the others),
+    ``camera.recorded_size`` [W, H]; for dual fisheye ``camera.lenses`` and ``camera.occlusions`` (fractions of
+    the image: they hold at the exported size as at the recorded one); for intrinsics cameras
+    ``camera.intrinsics`` {fx, fy, cx, cy} in pixels of the exported video, and ``camera.fov_deg``.
+    ``huron_data.cameras.model_from_params({"model": ..., "width": W, "height": H, **lenses or intrinsics})``
+    rebuilds the model.
+    """
+    out: dict[str, Any] = {
+        "camera.model": cam.model,
+        "camera.frame_id": cam.frame_id,
+        "camera.recorded_size": [int(cam.width), int(cam.height)],
+    }
+    if cam.lenses is not None:
+        out["camera.lenses"] = [dict(x) for x in cam.lenses]
+        out["camera.occlusions"] = [dict(x) for x in cam.occlusions or []]
+    if cam.fx is not None and cam.cx is not None and cam.cy is not None and cam.width and cam.height:
+        sx, sy = width / cam.width, height / cam.height
+        fy = cam.fy if cam.fy is not None else cam.fx
+        out["camera.intrinsics"] = {"fx": cam.fx * sx, "fy": fy * sy, "cx": cam.cx * sx, "cy": cam.cy * sy}
+    if cam.fov_deg is not None:
+        out["camera.fov_deg"] = cam.fov_deg
+    if cam.mount_height_m is not None:
+        out["camera.mount_height_m"] = cam.mount_height_m
+    return out
+
+
+def _declaration(cam: Any) -> dict[str, Any]:
+    """A camera's model declaration without where its files are (and its size where the model has none)."""
+    drop = {"topic", "file", "small_size"}
+    if cam.model in ("dual_fisheye", "equirectangular"):
+        drop |= {"width", "height"}
+    return {k: v for k, v in cam.to_json().items() if k not in drop}
 
 
 def _interp(t: np.ndarray, ts: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -563,12 +605,18 @@ def run_export_lerobot(
         meta = ds.episode_meta(raw_plans[0][0]).cameras[cam]
         if len(smalls) == 1 and () not in smalls:
             w, h = next(iter(smalls))
-            camera_plans.append(CameraPlan(cam, "small", int(w), int(h)))
+            cam_plan = CameraPlan(cam, "small", int(w), int(h))
         else:
             first = ds.image(raw_plans[0][0], cam, 0, decode=True)
-            camera_plans.append(
-                CameraPlan(cam, "full", int(first.shape[1] or meta.width), int(first.shape[0] or meta.height))
+            cam_plan = CameraPlan(cam, "full", int(first.shape[1] or meta.width), int(first.shape[0] or meta.height))
+        cam_plan.info = camera_info(meta, cam_plan.width, cam_plan.height)
+        declared = {json.dumps(_declaration(ds.episode_meta(e).cameras[cam]), sort_keys=True) for e, _ in raw_plans}
+        if len(declared) > 1:
+            report.warnings.append(
+                f"camera {cam!r} is declared differently across the episodes ({len(declared)} models); "
+                f"meta/info.json records the first episode's ({meta.model})"
             )
+        camera_plans.append(cam_plan)
     tasks = sorted({p["task"] or options.task for _, p in raw_plans})
     plans: list[EpisodePlan] = []
     start = 0
@@ -766,6 +814,7 @@ def _assemble(
                 "video.fps": fps,
                 "video.channels": 3,
                 "has_audio": False,
+                **cam.info,
             },
         }
         stats[key] = merged[key].stats((3, 1, 1))
@@ -816,7 +865,37 @@ def _assemble(
         (build / name).rename(target)
 
 
+CAMERA_TEXT = {
+    "dual_fisheye": "the raw dual-fisheye frame as recorded (a RICOH THETA: two lens circles side by side, "
+    "the front lens left, the back lens right; pixels outside the circles are not the scene), not a panorama",
+    "equirectangular": "an equirectangular panorama (bearing 0, the camera's +x, at the centre column)",
+    "equidistant": "a fisheye image (r = f * theta)",
+    "pinhole": "a perspective image",
+}
+
+
+def _camera_lines(info: dict[str, Any]) -> str:
+    lines = []
+    for key, feature in info["features"].items():
+        cam = feature.get("info") or {}
+        model = cam.get("camera.model")
+        if feature.get("dtype") != "video" or model is None:
+            continue
+        w, h = cam.get("video.width"), cam.get("video.height")
+        what = CAMERA_TEXT.get(model, f"a {model} camera")
+        lines.append(f"- `{key}`: {w}x{h}, {what}.")
+    if lines:
+        lines.append(
+            "  Each camera's model is in `meta/info.json`, `features.<key>.info.camera.*` (lenses and occlusions in "
+            "fractions of the image, intrinsics in pixels of the video); "
+            "`huron_data.cameras.model_from_params` rebuilds it and `huron_data.cameras.to_equirectangular` "
+            "turns a dual-fisheye frame into a panorama."
+        )
+    return "\n".join(lines)
+
+
 def _card(info: dict[str, Any], report: LeRobotExportReport, options: LeRobotExportOptions) -> str:
+    cameras = _camera_lines(info)
     features = "\n".join(
         f"| `{k}` | {v['dtype']} | {v['shape']} | {', '.join(v['names']) if isinstance(v.get('names'), list) else ''} |"
         for k, v in info["features"].items()
@@ -839,6 +918,8 @@ odometry pose interpolated at the step's time (odom frame, REP-103: x forward, y
 `observation.state` is [x, y, yaw, v, omega]; `action` is [v, omega], the linear and angular velocity the
 SACSoN policy predicts, derived from the odometry poses (central differences), as in the huron-data frames
 table. `observation.scan` (when present) holds the nearest LiDAR scan; beams outside the scanner's range are 0.
+
+{cameras}
 
 | feature | dtype | shape | names |
 |---|---|---|---|

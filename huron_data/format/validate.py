@@ -17,6 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, BinaryIO
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -24,7 +25,7 @@ from huron_data.errors import DatasetError, HuronError
 from huron_data.format.images import file_checksum, message_data_offsets
 from huron_data.format.layout import DERIVED_DIR, EPISODE_META, EPISODES_TABLE, MANIFEST, episode_dir
 from huron_data.format.manifest import episodes_table
-from huron_data.format.meta import CHECKSUM_NAME, EpisodeMeta, Manifest
+from huron_data.format.meta import CHECKSUM_NAME, CameraMeta, EpisodeMeta, Manifest
 from huron_data.format.outputs import OUTPUTS, OutputInventory
 from huron_data.format.schema import schema_problems, table_spec
 
@@ -185,6 +186,7 @@ def _check_episode(root: Path, entry: EpisodeMeta, manifest: Manifest, checksums
     if not edir.is_dir():
         return [f"{where}: listed complete but {edir} is missing; re-run `huron-data convert`"]
     problems: list[str] = []
+    meta: EpisodeMeta | None = None
     try:
         meta = EpisodeMeta.load(edir / EPISODE_META)
     except DatasetError as err:
@@ -238,7 +240,166 @@ def _check_episode(root: Path, entry: EpisodeMeta, manifest: Manifest, checksums
             )
     if "frames.parquet" in entry.files and "frames.parquet" not in files.missing:
         problems.extend(_check_frames(edir, entry, where, files.broken, reconvert))
+    problems.extend(_check_cameras(edir, entry, meta, where, files))
     return problems
+
+
+# --------------------------------------------------------------------------- camera models
+
+# models declared in fractions of the image or per column: convert stores the recorded images' size
+SCALE_FREE_MODELS = ("dual_fisheye", "equirectangular")
+UNKNOWN_MODEL = "unknown"  # a camera the profile declares no model for (convert's placeholder)
+LENS_OVERFLOW = 0.05  # a lens circle may run past the image edge by this share of its radius (it is clipped)
+MASK_WIDTH = 320  # the validity mask is checked at this width (the model is the same at any size)
+_FIX_PROFILE = (
+    "correct cameras.{cam} in the profile (docs/CAMERAS.md) and re-convert: delete {edir} and re-run "
+    "`huron-data convert --profile FILE` on its sources"
+)
+
+
+def _check_cameras(edir: Path, entry: EpisodeMeta, meta: EpisodeMeta | None, where: str, files: _Files) -> list[str]:
+    """Every camera's model, in the manifest's entry (the authority) and, where it differs, in ``episode.json``:
+    it builds, its lens circles lie in the image, its validity mask is not empty, its frame is in the extrinsics,
+    and its stored size is the first frame's."""
+    firsts = _first_frames(edir, files)
+    problems: list[str] = []
+    for cam, cm in entry.cameras.items():
+        problems.extend(_camera_problems(edir, cam, cm, entry, f"{where}: camera {cam}", firsts.get(cam)))
+    if meta is not None:
+        for cam, cm in meta.cameras.items():
+            if cam in entry.cameras and cm.to_json() != entry.cameras[cam].to_json():
+                problems.extend(_camera_problems(edir, cam, cm, meta, f"{where}: camera {cam} ({EPISODE_META})", None))
+    return problems
+
+
+def _camera_problems(
+    edir: Path,
+    cam: str,
+    cm: CameraMeta,
+    meta: EpisodeMeta,
+    where: str,
+    first: dict[str, tuple[str, int, int]] | None,
+) -> list[str]:
+    from huron_data.cameras.models import CameraModelError, DualFisheye
+    from huron_data.format.extrinsics import TransformTree
+
+    fix = _FIX_PROFILE.format(cam=cam, edir=edir)
+    out: list[str] = []
+    if cm.model != UNKNOWN_MODEL:
+        try:
+            model = cm.geometry()
+        except CameraModelError as err:
+            return [f"{where}: model {cm.model!r} cannot be built: {one_line(err)} (cameras.{cam}); {fix}"]
+        if isinstance(model, DualFisheye):
+            for i, lens in enumerate(model.lenses):
+                key = f"cameras.{cam}.lenses[{i}]"
+                slack_x, slack_y = LENS_OVERFLOW * lens.rx, LENS_OVERFLOW * lens.ry
+                if not (
+                    lens.cx - lens.rx >= -slack_x
+                    and lens.cx + lens.rx <= 1 + slack_x
+                    and lens.cy - lens.ry >= -slack_y
+                    and lens.cy + lens.ry <= 1 + slack_y
+                ):
+                    out.append(
+                        f"{where}: lens {lens.name!r} ({key}: cx {lens.cx:g}, cy {lens.cy:g}, rx {lens.rx:g}, "
+                        f"ry {lens.ry:g}, fractions of the image) runs outside the image; {fix}"
+                    )
+        w = min(MASK_WIDTH, cm.width)
+        small = model.resized(w, max(1, round(cm.height * w / cm.width)))
+        mask = small.valid_mask()
+        if not mask.any():
+            out.append(f"{where}: the validity mask is empty (no pixel sees the scene; cameras.{cam}); {fix}")
+        elif isinstance(small, DualFisheye):
+            u, v = np.meshgrid(np.arange(small.width) + 0.5, np.arange(small.height) + 0.5)
+            lens_of, _ = small.lens_of(u, v)
+            for i, lens in enumerate(small.lenses):
+                if not (mask & (lens_of == i)).any():
+                    out.append(
+                        f"{where}: lens {lens.name!r} sees nothing (its circle lies outside the image or under "
+                        f"occlusions; cameras.{cam}.lenses[{i}]); {fix}"
+                    )
+        ext = meta.extrinsics
+        if TransformTree(ext.edges).lookup(ext.base_frame, cm.frame_id) is None:
+            out.append(
+                f"{where}: its frame {cm.frame_id!r} (cameras.{cam}.frame_id) is not connected to "
+                f"{ext.base_frame!r} by the episode's extrinsics ({ext.source}); add the transform to the profile's "
+                f"extrinsics, or set frame_id, and re-convert: delete {edir} and re-run `huron-data convert`"
+            )
+    if first is not None:
+        out.extend(_size_problems(edir, cam, cm, where, first, fix))
+    return out
+
+
+def _size_problems(
+    edir: Path, cam: str, cm: CameraMeta, where: str, first: dict[str, tuple[str, int, int]], fix: str
+) -> list[str]:
+    """The stored size against the first frame (decoded: one per camera), and the copies' size against theirs."""
+    import cv2
+
+    out: list[str] = []
+    for kind, size in (("image", (cm.width, cm.height)), ("small", cm.small_size)):
+        loc = first.get(kind)
+        if loc is None or size is None:
+            continue
+        w0, h0 = size
+        rel, offset, length = loc
+        try:
+            with open(edir / rel, "rb") as f:
+                f.seek(offset)
+                data = f.read(length)
+        except OSError:
+            continue  # the image file's own check says what is wrong with it
+        img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED) if len(data) == length else None
+        if img is None:
+            out.append(
+                f"{where}: its first {'frame' if kind == 'image' else 'training-size copy'} in {rel} "
+                f"cannot be decoded; delete {edir} and re-run `huron-data convert` on its sources"
+            )
+            continue
+        h, w = int(img.shape[0]), int(img.shape[1])
+        if kind == "small":
+            if (w, h) != (w0, h0):
+                out.append(
+                    f"{where}: small_size says {w0}x{h0}, the first training-size copy is {w}x{h}; "
+                    f"delete {edir} and re-run `huron-data convert` on its sources"
+                )
+        elif cm.model in SCALE_FREE_MODELS or cm.model == UNKNOWN_MODEL:
+            if (w, h) != (w0, h0):
+                out.append(
+                    f"{where}: stored size {w0}x{h0} (cameras.{cam}.width/height) is not the first frame's "
+                    f"{w}x{h}; delete {edir} and re-run `huron-data convert` on its sources"
+                )
+        elif abs(w / h - w0 / h0) > 0.01 * (w0 / h0):
+            # intrinsics in pixels are declared at a calibration size and scaled to the frames: same aspect only
+            out.append(
+                f"{where}: declared at {w0}x{h0} (cameras.{cam}.width/height, the intrinsics' size) but the first "
+                f"frame is {w}x{h}, another aspect ratio: the intrinsics do not scale to it; {fix}"
+            )
+    return out
+
+
+def _first_frames(edir: Path, files: _Files) -> dict[str, dict[str, tuple[str, int, int]]]:
+    """Per camera, where its first frame's bytes are (``image``, and ``small`` for the training copy), leaving out
+    files found broken (reported already)."""
+    if "frames.parquet" in files.broken or "frames.parquet" in files.missing:
+        return {}
+    cols = ["camera", "frame_index", "image_file", "image_offset", "image_length"]
+    cols += ["small_file", "small_offset", "small_length"]
+    try:
+        t = pq.read_table(edir / "frames.parquet", columns=cols)
+    except (OSError, ValueError, pa.ArrowException):
+        return {}  # reported by the table check
+    out: dict[str, dict[str, tuple[str, int, int]]] = {}
+    for row in sorted(t.to_pylist(), key=lambda r: (r["camera"], r["frame_index"])):
+        if row["camera"] in out:
+            continue
+        found: dict[str, tuple[str, int, int]] = {}
+        for kind in ("image", "small"):
+            rel = row[f"{kind}_file"]
+            if rel is not None and rel not in files.broken and rel not in files.missing:
+                found[kind] = (rel, int(row[f"{kind}_offset"]), int(row[f"{kind}_length"]))
+        out[row["camera"]] = found
+    return out
 
 
 def _check_inventoried(

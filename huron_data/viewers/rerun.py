@@ -15,8 +15,13 @@ timeline, ``t_ns``: the episode's log time, as a timestamp. What is logged where
       anchors                        the chain stage's AR anchors of the episode (static)
       graph/nodes, graph/edges       the topological graph (static)
       chain/...                      with ``chain``: both trajectories, the current frame, the subgoal (T_gt), the tag
-    cameras/<camera>                 EncodedImage: the stored JPEG bytes (no decode, no re-encode)
-      detections                     Boxes2D per frame: the camera boxes of ``detections``, labelled with the track id
+    cameras/<camera>                 EncodedImage: the stored JPEG bytes (no decode, no re-encode), as recorded
+                                     (a dual-fisheye camera: the raw two-lens image)
+      detections                     Boxes2D per frame: the camera boxes of ``detections`` in those pixels, labelled
+                                     with the track id
+    panoramas/<camera>               with ``panorama``, per dual-fisheye camera: each frame as a 2:1 equirectangular
+                                     panorama (EncodedImage, JPEG; bearing 0 at the centre column)
+      detections                     Boxes2D: the camera's boxes mapped through its model (split at the seam)
     plots/robot/v, plots/robot/omega, plots/pedestrians/nearest_m, plots/bumper/left, plots/bumper/right
 
 Data go out in windows of :data:`WINDOW_S` seconds, every stream at once, so a viewer fills up in time order while
@@ -58,6 +63,7 @@ from huron_data.viewers.scene import (
     chain_pair,
     check_scene_window,
     is_whole,
+    panorama_warning,
     track_color,
 )
 
@@ -87,7 +93,8 @@ def import_rerun() -> Any:
 class ViewOptions(StageOptions):
     """What to show: ``episodes`` (default: the current episode of ``chain``), cut to ``[start_s, end_s)`` seconds
     from each episode's start, ``images`` ``full`` or ``small`` (the training-size copies), pedestrian trails of
-    ``trail_s`` seconds, and the chained pair ``chain``.
+    ``trail_s`` seconds, the chained pair ``chain``, and with ``panorama`` each dual-fisheye camera also as a 2:1
+    equirectangular panorama with its boxes mapped into it.
 
     How: ``sink`` ``spawn`` (a desktop viewer on ``port``), ``save`` (``out``: a ``.rrd`` file for one episode,
     a directory of ``<episode>.rrd`` for several) or ``web`` (the web viewer on ``web_port``, data on ``port``,
@@ -99,6 +106,7 @@ class ViewOptions(StageOptions):
     end_s: float | None = None
     images: str = "full"
     trail_s: float = 2.0
+    panorama: bool = False
     sink: str = how("save")
     out: Path | None = how(None)
     port: int = how(9876)
@@ -327,7 +335,12 @@ def episode_blueprint(scene: EpisodeScene) -> Any:
     bottom = rrb.Horizontal(scene3d, rrb.Vertical(*plots), column_shares=[2, 1])
     if not cams:
         return rrb.Blueprint(bottom, rrb.TimePanel(timeline=TIMELINE, state="collapsed"), collapse_panels=True)
-    top = rrb.Horizontal(*[rrb.Spatial2DView(origin=f"cameras/{c}", name=c) for c in cams], column_shares=widths)
+    views = [rrb.Spatial2DView(origin=f"cameras/{c}", name=c) for c in cams]
+    for c in scene.panorama_cameras:
+        w, h = scene.panorama_wh(c)
+        views.append(rrb.Spatial2DView(origin=f"panoramas/{c}", name=f"{c} (panorama)"))
+        widths.append(w / h)
+    top = rrb.Horizontal(*views, column_shares=widths)
     return rrb.Blueprint(
         rrb.Vertical(top, bottom, row_shares=[2, 3]),
         rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
@@ -601,27 +614,39 @@ class EpisodeLogger:
                 f"cameras/{cam}", f.t_ns[r], rr.EncodedImage.columns(blob=blobs, media_type=["image/jpeg"] * len(blobs))
             )
             n += len(blobs)
-            boxes = s.boxes(cam)
-            if not boxes:
-                continue
-            per = [boxes.get(int(i)) for i in fidx]
-            lengths = [0 if b is None else len(b.xyxy) for b in per]
-            got = [b for b in per if b is not None]
-            xyxy = np.concatenate([b.xyxy for b in got]) if got else np.zeros((0, 4))
-            tids = np.concatenate([b.track_ids for b in got]) if got else np.zeros(0, np.int64)
-            colors = np.array([track_color(int(t)) if t >= 0 else (200, 200, 200) for t in tids], np.uint8)
-            colors = colors.reshape(-1, 3)
-            self._send(
-                f"cameras/{cam}/detections",
-                f.t_ns[r],
-                rr.Boxes2D.columns(
-                    centers=(xyxy[:, :2] + xyxy[:, 2:]) / 2,
-                    half_sizes=(xyxy[:, 2:] - xyxy[:, :2]) / 2,
-                    colors=colors,
-                    labels=[str(t) if t >= 0 else "-" for t in tids],
-                ).partition(lengths),
-            )
+            has_boxes = bool(s.boxes(cam))
+            if has_boxes:
+                self._boxes(f"cameras/{cam}/detections", f.t_ns[r], fidx, s.boxes(cam))
+            if cam in s.panorama_cameras:
+                panos = [s.panorama_image(cam, int(i)) for i in fidx]
+                self._send(
+                    f"panoramas/{cam}",
+                    f.t_ns[r],
+                    rr.EncodedImage.columns(blob=panos, media_type=["image/jpeg"] * len(panos)),
+                )
+                if has_boxes:
+                    self._boxes(f"panoramas/{cam}/detections", f.t_ns[r], fidx, s.panorama_boxes(cam))
         return n
+
+    def _boxes(self, path: str, t_ns: np.ndarray, fidx: np.ndarray, boxes: dict[int, Any]) -> None:
+        """Per frame ``fidx`` (at ``t_ns``): its boxes (none where it has none), coloured and labelled by track."""
+        per = [boxes.get(int(i)) for i in fidx]
+        lengths = [0 if b is None else len(b.xyxy) for b in per]
+        got = [b for b in per if b is not None]
+        xyxy = np.concatenate([b.xyxy for b in got]) if got else np.zeros((0, 4))
+        tids = np.concatenate([b.track_ids for b in got]) if got else np.zeros(0, np.int64)
+        colors = np.array([track_color(int(t)) if t >= 0 else (200, 200, 200) for t in tids], np.uint8)
+        colors = colors.reshape(-1, 3)
+        self._send(
+            path,
+            t_ns,
+            self.rr.Boxes2D.columns(
+                centers=(xyxy[:, :2] + xyxy[:, 2:]) / 2,
+                half_sizes=(xyxy[:, 2:] - xyxy[:, :2]) / 2,
+                colors=colors,
+                labels=[str(t) if t >= 0 else "-" for t in tids],
+            ).partition(lengths),
+        )
 
 
 def log_episode(rec: Any, scene: EpisodeScene, *, progress: Callable[[float], None] | None = None) -> dict[str, int]:
@@ -655,6 +680,7 @@ def _view_episode(
         chain=options.chain,
         size=options.images,
         trail_s=options.trail_s,
+        panorama=options.panorama,
     )
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id(ds, episode), send_properties=True)
     rec.set_log_time_enabled(False)
@@ -757,13 +783,19 @@ def run_view(
             chain=options.chain,
             size=options.images,
             trail_s=options.trail_s,
+            panorama=options.panorama,
         )
         for cam in scene.cameras:
             scene.image_wh(cam)
+        for cam in scene.panorama_cameras:
+            scene.camera_model(cam)  # a model that cannot be built is a usage error before anything is logged
         if not scene.has("pedestrians"):
             report.warnings.append(
                 f"episode {eid!r} has no pedestrian tracks (run `huron-data pedestrians`); shown without them"
             )
+        missing = panorama_warning(scene)
+        if missing:
+            report.warnings.append(missing)
         weights[eid] = max(1, sum(len(scene.frames(c)) for c in scene.cameras))
         image_bytes += sum(int(scene.frames(c)["length"].sum()) for c in scene.cameras)
     server = None

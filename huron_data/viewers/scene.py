@@ -30,6 +30,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from huron_data.cameras.models import CameraModel, CameraModelError
 from huron_data.errors import DatasetError, UsageError
 from huron_data.format.reader import Dataset
 from huron_data.geometry import (
@@ -39,6 +40,13 @@ from huron_data.geometry import (
     unflatten_se3,
     velocities_from_poses,
     yaw_to_quat,
+)
+from huron_data.viewers.panorama import (
+    PANORAMA_MODELS,
+    boxes_to_panorama,
+    panorama_size,
+    render_panorama,
+    split_at_seam,
 )
 
 ODOM_FRAME = "odom"
@@ -178,7 +186,8 @@ class EpisodeScene:
 
     ``chain`` is a ``pair_id`` of ``derived/chain_pairs`` whose two trajectories and subgoal are drawn too
     (the viewed episode must be one of the pair's). ``size`` is ``full`` or ``small`` (the training-size
-    copies); camera boxes are scaled to it.
+    copies); camera boxes are scaled to it. ``panorama``: each dual-fisheye camera is also given as a 2:1
+    panorama (:meth:`panorama_image`, :meth:`panorama_boxes`; :mod:`huron_data.viewers.panorama`).
     """
 
     def __init__(
@@ -191,11 +200,13 @@ class EpisodeScene:
         chain: int | None = None,
         size: str = "full",
         trail_s: float = 2.0,
+        panorama: bool = False,
     ):
         self.ds = ds
         self.episode = episode
         self.meta = ds.episode_meta(episode)
         self.size = size
+        self.panorama = bool(panorama)
         self.trail_ns = int(round(trail_s * 1e9))
         duration = self.meta.duration_s
         if start_s is not None and start_s >= duration:
@@ -356,7 +367,9 @@ class EpisodeScene:
 
     def boxes(self, camera: str) -> dict[int, Boxes]:
         """Camera boxes per frame index: the ``detections`` rows of this camera (the pedestrians' boxes when the
-        episode has no detections table), scaled to the logged image size."""
+        episode has no detections table), scaled to the logged image size. Boxes are in the pixels of the stored
+        image, whatever the model (a dual-fisheye camera's: the raw two-lens image); only an equirectangular
+        camera's boxes that run past its seam are cut there into two pieces (:func:`split_at_seam`)."""
         cache = self.__dict__.setdefault("_boxes", {})
         if camera in cache:
             return cache[camera]
@@ -379,6 +392,9 @@ class EpisodeScene:
             xyxy *= np.array([w / cam.width, h / cam.height, w / cam.width, h / cam.height])
             tid = t["track_id"].fill_null(-1).to_numpy(zero_copy_only=False).astype(np.int64)
             score = _numpy(t, "score", np.float64)
+            if cam.model == "equirectangular":  # boxes across the seam (u0 < 0 or u1 > W): two pieces in the image
+                xyxy, piece_of = split_at_seam(xyxy, w)
+                fidx, tid, score = fidx[piece_of], tid[piece_of], score[piece_of]
             order = np.argsort(fidx, kind="stable")
             fidx, xyxy, tid, score = fidx[order], xyxy[order], tid[order], score[order]
             starts = np.flatnonzero(np.r_[True, fidx[1:] != fidx[:-1]])
@@ -386,6 +402,55 @@ class EpisodeScene:
                 out[int(fidx[a])] = Boxes(xyxy[a:b], tid[a:b], score[a:b])
         cache[camera] = out
         return out
+
+    def camera_model(self, camera: str) -> CameraModel:
+        """The pixel <-> ray model of ``camera`` at the logged image size (full or the training-size copy)."""
+        cache = self.__dict__.setdefault("_models", {})
+        if camera not in cache:
+            try:
+                cache[camera] = self.meta.cameras[camera].geometry(*self.image_wh(camera))
+            except CameraModelError as err:
+                raise UsageError(
+                    f"episode {self.episode!r} camera {camera!r}: its model cannot be built ({err}); "
+                    "run `huron-data validate` and re-convert with a fixed profile"
+                ) from err
+        return cache[camera]
+
+    @property
+    def panorama_cameras(self) -> list[str]:
+        """The cameras given as a panorama too: with ``panorama``, each dual-fisheye camera with frames."""
+        if not self.panorama:
+            return []
+        return [c for c in self.cameras if self.meta.cameras[c].model in PANORAMA_MODELS and len(self.frames(c))]
+
+    def panorama_wh(self, camera: str) -> tuple[int, int]:
+        """(W, H) of the panorama of ``camera``: 2 H x H, H the logged image height."""
+        return panorama_size(self.camera_model(camera))
+
+    def panorama_image(self, camera: str, frame_index: int) -> bytes:
+        """One frame of ``camera`` reprojected to a 2:1 equirectangular panorama (JPEG bytes)."""
+        data = self.image(camera, frame_index)
+        try:
+            return render_panorama(data, self.camera_model(camera))
+        except ValueError as err:
+            raise DatasetError(
+                f"episode {self.episode!r} camera {camera!r} frame {frame_index}: no panorama ({err}); "
+                "run `huron-data validate` on the dataset"
+            ) from err
+
+    def panorama_boxes(self, camera: str) -> dict[int, Boxes]:
+        """:meth:`boxes` of ``camera`` mapped through its model into its panorama (a box across the panorama's
+        seam is two pieces with the same track id)."""
+        cache = self.__dict__.setdefault("_pano_boxes", {})
+        if camera not in cache:
+            model = self.camera_model(camera)
+            out: dict[int, Boxes] = {}
+            for idx, b in self.boxes(camera).items():
+                pieces, src = boxes_to_panorama(b.xyxy, model)
+                if len(src):
+                    out[idx] = Boxes(pieces, b.track_ids[src], b.scores[src])
+            cache[camera] = out
+        return cache[camera]
 
     def _detection_camera(self) -> str | None:
         entry = self.ds.manifest.derived.get("pedestrians")
@@ -601,6 +666,8 @@ __all__ = [
     "Track",
     "chain_pair",
     "chain_view",
+    "check_scene_window",
+    "panorama_warning",
     "track_color",
 ]
 
@@ -617,10 +684,11 @@ def _number(value: Any) -> bool:
 
 
 def check_scene_window(options: Any) -> None:
-    """The checks both viewers' options share: the chained pair, the time window, the image size and the trail.
+    """The checks both viewers' options share: the chained pair, the time window, the image size, the trail and
+    the panorama switch.
 
-    ``options`` is a :class:`~huron_data.stage.StageOptions` with ``chain``, ``start_s``, ``end_s``, ``images``
-    and ``trail_s`` fields; a bad value raises its ``OptionError``.
+    ``options`` is a :class:`~huron_data.stage.StageOptions` with ``chain``, ``start_s``, ``end_s``, ``images``,
+    ``trail_s`` and ``panorama`` fields; a bad value raises its ``OptionError``.
     """
     o = options
     if o.chain is not None and (not is_whole(o.chain) or o.chain < 0):
@@ -633,3 +701,13 @@ def check_scene_window(options: Any) -> None:
         o.fail("images", f"must be one of {', '.join(IMAGE_SIZES)}, not {o.images!r}")
     if not _number(o.trail_s) or not o.trail_s >= 0:
         o.fail("trail_s", f"must be >= 0 s, not {o.trail_s!r}")
+    if not isinstance(o.panorama, bool):
+        o.fail("panorama", f"must be True or False, not {o.panorama!r}")
+
+
+def panorama_warning(scene: EpisodeScene) -> str | None:
+    """With ``panorama``, the warning for an episode that has no dual-fisheye camera to reproject."""
+    if not scene.panorama or scene.panorama_cameras:
+        return None
+    models = ", ".join(f"{c}: {scene.meta.cameras[c].model}" for c in scene.cameras) or "no camera"
+    return f"episode {scene.episode!r} has no dual-fisheye camera with frames ({models}); no panorama added"

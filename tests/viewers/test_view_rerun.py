@@ -236,6 +236,38 @@ def test_camera_boxes_carry_the_track_ids(recording):
     assert sorted(labels) == sorted(want)
 
 
+def test_camera_boxes_are_the_stored_boxes_in_the_pixels_of_the_stored_image(recording):
+    """Whatever the camera's model (read from the dataset): the boxes are drawn where the detections table has them,
+    in the stored image's pixels (a dual-fisheye camera's raw two-lens image: no panorama wrap); only an
+    equirectangular camera's boxes that run past its seam are cut there."""
+    from huron_data.viewers.panorama import split_at_seam
+
+    ds, store = recording["ds"], recording["store"]
+    cam = ds.episode_meta(EP).cameras["spherical"]
+    det = ds.table("detections", EP)
+    det = det.filter(pc.and_(pc.equal(det["sensor"], "spherical"), pc.is_valid(det["box_u0"])))
+    frames = ds.frames(EP, "spherical")
+    time_of = dict(zip(frames["frame_index"].to_pylist(), frames["t_ns"].to_pylist()))
+    centers = rows(store, "/cameras/spherical/detections", "Boxes2D:centers")
+    halves = rows(store, "/cameras/spherical/detections", "Boxes2D:half_sizes")
+    at = {t: i for i, t in enumerate(centers["t_ns"].to_pylist())}
+    checked = 0
+    for f in sorted(set(det["frame_index"].to_pylist()))[:10]:
+        mine = det.filter(pc.equal(det["frame_index"], f))
+        want = np.stack([mine[c].to_numpy() for c in ("box_u0", "box_v0", "box_u1", "box_v1")], axis=1)
+        if cam.model == "equirectangular":
+            want, _ = split_at_seam(want, cam.width)
+        i = at[time_of[f]]
+        c, h = np.asarray(centers["value"][i].as_py()), np.asarray(halves["value"][i].as_py())
+        got = np.c_[c - h, c + h]
+        np.testing.assert_allclose(np.sort(got, axis=0), np.sort(want, axis=0), atol=1e-2)
+        if cam.model == "equirectangular":  # cut at the seam: every piece in the image
+            assert got[:, 0].min() >= -1e-2 and got[:, 2].max() <= cam.width + 1e-2
+        checked += 1
+    assert checked > 0
+    assert "/panoramas/spherical" not in entities(store)  # no panorama unless asked for
+
+
 def test_chain_subgoal_is_current_pose_times_T_gt(recording):
     ds, store = recording["ds"], recording["store"]
     pair = ds.derived_table("chain_pairs").to_pylist()[0]

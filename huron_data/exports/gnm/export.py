@@ -28,6 +28,7 @@ from huron_data.exports.gnm.plan import (
     split_episodes,
     waypoint_spacing,
 )
+from huron_data.exports.gnm.view import DEFAULT_HFOV_DEG, DEFAULT_VIEW_SIZES, VIEWS, episode_view, resolve_view
 from huron_data.exports.gnm.write import (
     JPEG_QUALITY,
     MARKER,
@@ -48,8 +49,9 @@ from huron_data.format.versions import EXPORT
 from huron_data.runner import Executor, Task, make_executor, run_tasks
 from huron_data.stage import EpisodeResult, StageOptions, StageReport, how
 
-# their process_data_utils IMAGE_SIZE (160, 120), 4:3 like the fisheye; the spherical
-# camera keeps its 2:1 aspect at the paper's policy size (their loader centre-crops to 4:3)
+# their process_data_utils IMAGE_SIZE (160, 120), 4:3 like the fisheye; a raw spherical frame keeps its 2:1
+# aspect at the paper's policy size (their loader centre-crops to 4:3); the views of a 360 camera have their own
+# (view.DEFAULT_VIEW_SIZES: front 160x120, front_lens 128x128)
 DEFAULT_IMAGE_SIZES = {"fisheye": (160, 120), "spherical": (256, 128)}
 # 15 samples give one training sample in every released config: ViNT/GNM need
 # context 5 + horizon 5 + end_slack 3 + 1, NoMaD context 3 + horizon 8 + end_slack 3 + 1
@@ -61,8 +63,11 @@ DEFAULT_MAX_RATE = 4.0
 @dataclass(frozen=True)
 class GnmExportOptions(StageOptions):
     """What to export and where: ``out`` (new, empty, or an earlier gnm export), the ``camera`` role sampled at
-    ``rate`` Hz (default: the camera's frame rate in the dataset, at most 4 Hz), resized to ``image_size``
-    (W, H) or "WxH" (default 160x120 fisheye, 256x128 spherical).
+    ``rate`` Hz (default: the camera's frame rate in the dataset, at most 4 Hz), as ``view`` (what of a 360
+    degree camera each image is, :mod:`~huron_data.exports.gnm.view`: ``auto`` = ``front`` for a dual-fisheye
+    camera, a perspective view ``hfov_deg`` wide looking forward; ``raw`` = the stored frame, the default for every
+    other camera; ``front_lens`` = the forward lens's circle), at ``image_size`` (W, H) or "WxH" (default 160x120
+    fisheye and front view, 256x128 raw spherical, 128x128 front lens).
 
     ``split`` is the training share of episodes (shuffled with ``seed``); segments shorter than ``min_length``
     samples are dropped; a step slower than ``stop_speed`` m/s cuts a segment; ``tolerance_s`` is the largest gap
@@ -81,6 +86,8 @@ class GnmExportOptions(StageOptions):
     tolerance_s: float | None = None
     name: str = "sacson"
     quality: int = JPEG_QUALITY
+    view: str = "auto"
+    hfov_deg: float = DEFAULT_HFOV_DEG
     workers: int = how(1)
 
     def __post_init__(self) -> None:
@@ -120,6 +127,10 @@ class GnmExportOptions(StageOptions):
             self.fail("name", f"{self.name!r} must be a plain dataset name such as sacson")
         if not _whole(self.quality) or not 1 <= self.quality <= 100:
             self.fail("quality", f"must be a JPEG quality in 1..100, not {self.quality!r}")
+        if self.view not in VIEWS:
+            self.fail("view", f"must be one of {', '.join(VIEWS)}, not {self.view!r}")
+        if not _number(self.hfov_deg) or not 10.0 <= self.hfov_deg <= 160.0:
+            self.fail("hfov_deg", f"must lie in [10, 160] degrees (a perspective view), not {self.hfov_deg!r}")
         if not _whole(self.workers) or self.workers < 1:
             self.fail("workers", f"must be a whole number of at least 1, not {self.workers!r}")
 
@@ -128,6 +139,8 @@ class GnmExportOptions(StageOptions):
         """The export image size (W, H): ``image_size`` or the camera's default."""
         if self.image_size is not None:
             return (int(self.image_size[0]), int(self.image_size[1]))
+        if self.view in DEFAULT_VIEW_SIZES:
+            return DEFAULT_VIEW_SIZES[self.view]
         return DEFAULT_IMAGE_SIZES.get(self.camera, (160, 120))
 
     @property
@@ -174,6 +187,8 @@ class GnmExportReport(StageReport):
     out: Path = field(default_factory=Path)
     name: str = ""
     camera: str = ""
+    view: str = "raw"
+    views: dict[str, dict[str, Any]] = field(default_factory=dict)  # per episode: its ImageView (to_json)
     rate_hz: float = 0.0
     image_size: tuple[int, int] = (0, 0)
     segments: list[SegmentInfo] = field(default_factory=list)
@@ -232,7 +247,11 @@ def equivalent_command(dataset_root: str | Path, options: GnmExportOptions) -> s
         f"{options.stop_speed:g}",
         "--name",
         options.name,
+        "--view",
+        options.view,
     ]
+    if options.view == "front":
+        parts += ["--hfov", f"{options.hfov_deg:g}"]
     if options.tolerance_s is not None:
         parts += ["--tolerance", f"{options.tolerance_s:g}"]
     return " ".join(shlex.quote(p) for p in parts)
@@ -271,7 +290,6 @@ def run_export_gnm(
     root = Path(ds.root)
     out = options.out
     camera = options.camera
-    size = options.size
     if not ds.episode_ids:
         raise UsageError(f"dataset {root} has no complete episode; run `huron-data convert` first")
     cams = ds.cameras()
@@ -284,11 +302,23 @@ def run_export_gnm(
         raise UsageError(f"output {out} lies inside the dataset {root}; choose a directory outside it")
     if options.rate is None:
         options = replace(options, rate=camera_rate(ds, camera))
+    view = resolve_view(ds, camera, options.view)
+    options = replace(options, view=view)
+    size = options.size
 
     # plan everything before touching the output: errors come before any write
     report = GnmExportReport(
-        dataset=root, out=out, name=options.name, camera=camera, rate_hz=options.rate_hz, image_size=size
+        dataset=root, out=out, name=options.name, camera=camera, view=view, rate_hz=options.rate_hz, image_size=size
     )
+    if view == "raw" and any(
+        ds.episode_meta(e).cameras[camera].model == "dual_fisheye"
+        for e in ds.episode_ids
+        if camera in ds.episode_meta(e).cameras
+    ):
+        report.warnings.append(
+            f"camera {camera!r} is dual fisheye and exported raw: the training loader's centre crop to 4:3 cuts "
+            "across both lenses; view front (the default) gives one forward image"
+        )
     plans: list[SegmentPlan] = []
     for eid in ds.episode_ids:
         meta_cams = ds.episode_meta(eid).cameras
@@ -302,10 +332,14 @@ def run_export_gnm(
             frames, options.rate_hz, options.tolerance_ns, options.stop_speed, options.min_length
         )
         small_size = meta_cams[camera].small_size
-        use_small = small_size is not None and tuple(small_size) == tuple(size)
+        use_small = view == "raw" and small_size is not None and tuple(small_size) == tuple(size)
         if use_small and frames.num_rows and frames["small_file"].null_count:
             use_small = False
-        plans += plan_segments(eid, kept, arrays, use_small)
+        image_view, warning = episode_view(ds, eid, camera, view, options.hfov_deg)
+        if warning and kept:
+            report.warnings.append(warning)
+        report.views[eid] = image_view.to_json()
+        plans += plan_segments(eid, kept, arrays, use_small, image_view)
         report.results.append(EpisodeResult(eid, "done", value=asdict(counts)))
         if counts.frames and not counts.segments:
             report.warnings.append(
@@ -369,6 +403,8 @@ def _write_export(
         "tolerance_s": options.tolerance_ns / 1e9,
         "name": options.name,
         "jpeg_quality": options.quality,
+        "view": options.view,
+        **({"hfov_deg": options.hfov_deg} if options.view == "front" else {}),
     }
     marker: dict[str, Any] = {
         **EXPORT.stamp(),
@@ -440,11 +476,32 @@ def _write_export(
         segments=sorted(new_names),
         splits={"train": report.train, "test": report.test, "train_episodes": train_eps, "test_episodes": test_eps},
         counts={**report.summary, "per_episode": {e: asdict(c) for e, c in report.per_episode.items()}},
+        images=image_description(ds, camera, options, report),
         skipped_episodes=report.skipped_episodes,
         warnings=report.warnings,
     )
     write_json_atomic(out / MARKER, marker)
     remove_tree(out / STAGING_DIR)
+
+
+def image_description(ds: Any, camera: str, options: GnmExportOptions, report: GnmExportReport) -> dict[str, Any]:
+    """What the exported images are, for the marker: the camera, its model, the view (per episode) and size."""
+    models = sorted(
+        {ds.episode_meta(e).cameras[camera].model for e in ds.episode_ids if camera in ds.episode_meta(e).cameras}
+    )
+    w, h = options.size
+    out: dict[str, Any] = {
+        "camera": camera,
+        "camera_models": models,
+        "view": options.view,
+        "width": w,
+        "height": h,
+        "per_episode": report.views,
+    }
+    if options.view == "front":
+        f = (w / 2.0) / math.tan(math.radians(options.hfov_deg) / 2.0)
+        out["pinhole"] = {"fx": f, "fy": f, "cx": w / 2.0, "cy": h / 2.0, "hfov_deg": options.hfov_deg}
+    return out
 
 
 __all__ = [

@@ -18,6 +18,8 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import ArrayLike
 
+from huron_data.exports.gnm.view import ImageView
+
 
 @dataclass
 class EpisodeCounts:
@@ -45,6 +47,7 @@ class SegmentPlan:
     position: np.ndarray  # float64 [T, 2]
     yaw: np.ndarray  # float64 [T]
     use_small: bool  # copy the dataset's training-size JPEGs (they have the export size)
+    view: ImageView = ImageView("raw")  # what of the frame each image is (a 360 camera's forward view)
 
     @property
     def distance_m(self) -> float:
@@ -148,7 +151,9 @@ def plan_episode(
     return kept, counts, (t, fidx, x, y, yaw)
 
 
-def plan_segments(eid: str, kept: list[np.ndarray], arrays: SortedFrames, use_small: bool) -> list[SegmentPlan]:
+def plan_segments(
+    eid: str, kept: list[np.ndarray], arrays: SortedFrames, use_small: bool, view: ImageView | None = None
+) -> list[SegmentPlan]:
     """The :class:`SegmentPlan` of each kept segment of episode ``eid`` (named ``<eid>_<k>``)."""
     t, fidx, x, y, yaw = arrays
     return [
@@ -160,6 +165,7 @@ def plan_segments(eid: str, kept: list[np.ndarray], arrays: SortedFrames, use_sm
             position=np.stack([x[rows], y[rows]], axis=1),
             yaw=yaw[rows],
             use_small=use_small,
+            view=view or ImageView("raw"),
         )
         for k, rows in enumerate(kept)
     ]

@@ -21,6 +21,7 @@ import pyarrow as pa
 from huron_data import __version__
 from huron_data.errors import DatasetError, HuronError, ProcessingError, UsageError
 from huron_data.exports.gnm.plan import SegmentPlan
+from huron_data.exports.gnm.view import ImageView, render
 from huron_data.format.io import (
     disk_full_as_error,
     disk_full_error,
@@ -100,6 +101,34 @@ def export_image(
     return enc.tobytes(), False
 
 
+def view_image(
+    data: bytes, model: Any, view: ImageView, size: tuple[int, int], quality: int = JPEG_QUALITY, where: str = ""
+) -> bytes:
+    """JPEG bytes of one frame as ``view`` (``front``: a perspective view, ``front_lens``: the forward lens's
+    circle) at ``size`` (W, H), drawn through the camera ``model``."""
+    import cv2
+
+    img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
+    if img is None:
+        raise ProcessingError(f"image {where} could not be decoded; run `huron-data validate` on the dataset")
+    out = render(img, model, view, size)
+    ok, enc = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, quality])
+    if not ok:
+        raise ProcessingError(f"image {where}: JPEG encoding failed")
+    return enc.tobytes()
+
+
+_MODELS: dict[tuple[str, str, str], Any] = {}
+
+
+def _camera_model(ds: Dataset, root: str, episode: str, camera: str) -> Any:
+    """The camera's model in one episode (built once per process)."""
+    key = (root, episode, camera)
+    if key not in _MODELS:
+        _MODELS[key] = ds.episode_meta(episode).cameras[camera].geometry()
+    return _MODELS[key]
+
+
 def _write_file(path: Path, data: bytes, durable: bool = True) -> None:
     with open(path, "wb") as f:
         f.write(data)
@@ -134,6 +163,7 @@ def write_segment(
     staging = root / STAGING_DIR / staged_name(name, str(os.getpid()))
     ds = _dataset(dataset)
     size = "small" if plan.use_small else "full"
+    view = plan.view if plan.view.kind != "raw" else None
     copied = 0
     nbytes = 0
     written = 0
@@ -142,7 +172,10 @@ def write_segment(
         for i, frame in enumerate(plan.frame_index):
             where = f"{plan.episode_id}/{camera}/{frame}"
             src = ds.image(plan.episode_id, camera, int(frame), size=size)
-            if plan.use_small:
+            if view is not None:
+                model = _camera_model(ds, dataset, plan.episode_id, camera)
+                data, was_copied = view_image(src, model, view, image_size, quality, where=where), False
+            elif plan.use_small:
                 data, was_copied = bytes(src), True
             else:
                 data, was_copied = export_image(src, image_size, quality, where=where)
@@ -269,7 +302,8 @@ def data_config_text(name: str, spacing: float) -> str:
     return (
         "# Entry for visualnav-transformer train/vint_train/data/data_config.yaml (add or replace the key).\n"
         "# metric_waypoint_spacing: mean distance [m] between consecutive samples over all exported segments.\n"
-        "# camera_metrics (visualisation only) is left out: the fisheye is not an OpenCV pinhole camera.\n"
+        "# camera_metrics (visualisation only) is left out: the fisheye is not an OpenCV pinhole camera\n"
+        "# (a front view of a 360 camera is: huron_export.json -> images.pinhole).\n"
         f"{name}:\n"
         f"  metric_waypoint_spacing: {spacing:.4f}\n"
     )
@@ -290,6 +324,14 @@ def datasets_text(name: str, out: Path) -> str:
     )
 
 
+VIEW_TEXT = {
+    "raw": "each image the stored frame, resized",
+    "front": "each image an undistorted perspective view looking forward, drawn through the camera's model "
+    "(`huron_export.json` -> `images.pinhole` has its intrinsics)",
+    "front_lens": "each image the raw circle of the lens that looks forward, cropped square",
+}
+
+
 def readme_text(report: GnmExportReport, root: Path, command: str, n_episodes: int) -> str:
     """``README.md`` of an export: how it was made and how to train on it."""
     o = report.out.resolve()
@@ -305,7 +347,8 @@ def readme_text(report: GnmExportReport, root: Path, command: str, n_episodes: i
         command,
         "```",
         "",
-        f"- camera `{report.camera}`, {w}x{h} JPEG; sampled by time at {report.rate_hz:g} Hz from the frames table",
+        f"- camera `{report.camera}`, {w}x{h} JPEG, {VIEW_TEXT.get(report.view, report.view)}; sampled by time at "
+        f"{report.rate_hz:g} Hz from the frames table",
         f"- {report.n_segments} trajectory segments, {report.frames} images, "
         f"metric_waypoint_spacing {report.spacing_m:.4f} m (measured)",
         f"- split by episode: train {len(report.train)} segments from {n_train_eps} episodes, "
