@@ -86,6 +86,13 @@ def fit_lens_circles(max_image: np.ndarray, lenses: int = 2, dark: float = 12.0)
     """
     h, w = max_image.shape[:2]
     bright = max_image > dark
+    k = max(2, min(h, w) // 50)
+    corners = [bright[:k, :k], bright[:k, -k:], bright[-k:, :k], bright[-k:, -k:]]
+    if any(c.mean() > 0.5 for c in corners):
+        raise ValueError(
+            "the image corners are not dark in any frame: these are not dual-fisheye images (a lens circle "
+            "leaves the corners of its half black)"
+        )
     out = []
     part = w // lenses
     for k in range(lenses):
@@ -105,6 +112,8 @@ def fit_lens_circles(max_image: np.ndarray, lenses: int = 2, dark: float = 12.0)
             us.append(k * part + c + 0.5)
             vs.append(float(r0))
         cu, cv, ru, rv, rms = _fit_ellipse(np.asarray(us), np.asarray(vs))
+        if rms > 0.02 * min(ru, rv):
+            raise ValueError(f"lens {k}: the bright region is not a circle (fit residual {rms:.1f} px)")
         out.append(LensFit(cu / w, cv / h, ru / w, rv / h, rms, len(us)))
     return out
 
