@@ -128,9 +128,9 @@ def command(
     if sink == "web" and server is not None:
         for sig in (signal.SIGINT, signal.SIGTERM):  # also when started with SIGINT ignored (a background job)
             signal.signal(sig, _interrupt)
-        click.echo(f"web viewer: {server.web_url}")
-        click.echo("serving on 127.0.0.1 only; press Ctrl-C to stop")
-        try:
+        try:  # a Ctrl-C that comes while the lines below are printed stops the viewer the same way
+            click.echo(f"web viewer: {server.web_url}")
+            click.echo("serving on 127.0.0.1 only; press Ctrl-C to stop")
             server.wait()
         except KeyboardInterrupt:
             click.echo("stopped the web viewer", err=True)

@@ -6,7 +6,7 @@ roles:
   type: "mapping role name -> role"
   required: true
   role:
-    kind: {type: string, required: true, one_of: [camera, scan, odometry, bumper, ar_detections, twist, tf, other],
+    kind: {type: string, required: true, one_of: [camera, camera_info, scan, odometry, bumper, ar_detections, twist, tf, other],
           doc: "other: a role only an extension's role writer knows"}
     topics: {type: "list of topic names (start with /)", required: true, doc: "candidate names, preferred first"}
     types: {type: "non-empty list of pkg/msg/Type (or pkg/Type)", required: true}

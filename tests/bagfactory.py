@@ -69,6 +69,9 @@ class BagSpec:
     # BGR images for the spherical camera (frame i shows spherical_images[i % n], JPEG quality 95) instead of
     # the numbered grey frames; their size replaces image_size
     spherical_images: tuple = ()
+    # sensor_msgs/CameraInfo of the fisheye camera, one per frame on /fisheye_image/camera_info:
+    # {"width", "height", "distortion_model", "K" (9), "D"}; None: no CameraInfo topic
+    fisheye_info: dict | None = None
 
 
 TOPICS = {
@@ -164,6 +167,22 @@ def _messages(ts, spec: BagSpec, ros1: bool):
                 data=jpg.reshape(-1),
             )
             out.append((topics[role], "sensor_msgs/msg/CompressedImage", t_ns, msg))
+        if spec.fisheye_info is not None:
+            fi = spec.fisheye_info
+            info = T["sensor_msgs/msg/CameraInfo"](
+                header=_header(ts, t_ns - 1_000_000, "fisheye_optical", ros1),
+                height=fi["height"],
+                width=fi["width"],
+                distortion_model=fi["distortion_model"],
+                **{("D" if ros1 else "d"): np.asarray(fi["D"], dtype=np.float64)},
+                **{("K" if ros1 else "k"): np.asarray(fi["K"], dtype=np.float64)},
+                **{("R" if ros1 else "r"): np.eye(3).reshape(-1)},
+                **{("P" if ros1 else "p"): np.zeros(12)},
+                binning_x=0,
+                binning_y=0,
+                roi=T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False),
+            )
+            out.append(("/fisheye_image/camera_info", "sensor_msgs/msg/CameraInfo", t_ns, info))
         if "ar_detections" in spec.roles:
             Marker, Markers = T["ar_track_alvar_msgs/msg/AlvarMarker"], T["ar_track_alvar_msgs/msg/AlvarMarkers"]
             ps = T["geometry_msgs/msg/PoseStamped"](

@@ -21,7 +21,7 @@ from huron_data.readers.ros1scan import normalize_msgtype
 from huron_data.resources import profile_path
 
 # ``other``: a role that only an extension's role writer knows (see huron_data.convert.roles)
-ROLE_KINDS = ("camera", "scan", "odometry", "bumper", "ar_detections", "twist", "tf", "other")
+ROLE_KINDS = ("camera", "camera_info", "scan", "odometry", "bumper", "ar_detections", "twist", "tf", "other")
 CAMERA_MODELS = ("dual_fisheye", "equirectangular", "equidistant", "pinhole")  # huron_data.cameras.models.MODELS
 _TOP_KEYS = {"name", "description", "require_any", "roles", "cameras", "extrinsics", "ar_detections", "steps"}
 _ROLE_KEYS = {"kind", "topics", "types", "required", "by_type", "description"}
@@ -193,6 +193,13 @@ def _load_profile(path: Path, _mtime_ns: int, _size: int) -> Profile:
     for role in require_any:
         if roles and role not in roles:
             problems.append(f"require_any names {role!r}, which is not a role (roles: {', '.join(roles)})")
+    for role, spec in roles.items():
+        if spec.kind == "camera_info" and (
+            not role.endswith("_info")
+            or role[: -len("_info")] not in roles
+            or roles[role[: -len("_info")]].kind != "camera"
+        ):
+            problems.append(f"roles.{role}: a camera_info role is named <camera role>_info (e.g. fisheye_info)")
     cameras = doc.get("cameras") or {}
     if not isinstance(cameras, dict):
         problems.append("cameras must be a mapping of camera role -> intrinsics")

@@ -20,6 +20,18 @@ roles:
     types: [sensor_msgs/msg/CompressedImage, sensor_msgs/msg/Image]
     required: false
     by_type: true
+  spherical_info:
+    kind: camera_info           # intrinsics of the camera <role>_info names; bound by name only
+    topics: [/theta/camera_info, /spherical/camera_info, /camera/spherical/camera_info]
+    types: [sensor_msgs/msg/CameraInfo]
+    required: false
+    by_type: false
+  fisheye_info:
+    kind: camera_info
+    topics: [/fisheye_image/camera_info, /fisheye/camera_info, /camera/fisheye/camera_info]
+    types: [sensor_msgs/msg/CameraInfo]
+    required: false
+    by_type: false
   scan:
     kind: scan
     topics: [/scan, /base_scan, /laser/scan]

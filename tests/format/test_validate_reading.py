@@ -184,10 +184,12 @@ def test_a_dataset_opened_before_a_reconvert_notices_in_this_process_and_in_work
     ds.frames(EPISODE, "spherical")  # metadata and frame locations are cached
     pickled = tmp_path / "ds.pickle"
     pickled.write_bytes(pickle.dumps(ds))  # what a data-loader worker gets
-    _reconvert(ds_root, jpeg_quality=70)
+    _reconvert(ds_root, copy_jpeg_quality=70)
     expected = rf"episode '{EPISODE}' of {ds_root} was re-converted after this Dataset was opened"
     with pytest.raises(DatasetError, match=expected):
-        ds.image(EPISODE, "spherical", 0)
+        # the training copies are re-encoded (at the new quality): their file is another; the full-size frames
+        # are the recorded JPEG bytes, copied, so that file may come out the same
+        ds.image(EPISODE, "spherical", 0, size="small")
     code = (
         f"import pickle; ds = pickle.loads(open({str(pickled)!r}, 'rb').read()); ds.image({EPISODE!r}, 'spherical', 0)"
     )
@@ -221,7 +223,7 @@ def test_a_torch_dataset_built_before_a_reconvert_notices(ds_root):
 
     tds = TorchDataset(ds_root, task="policy", split="all")
     assert "goal_chained" in tds[0]
-    _reconvert(ds_root, jpeg_quality=70)
+    _reconvert(ds_root, copy_jpeg_quality=70)
     for workers in (0, 1):
         fresh = pickle.loads(pickle.dumps(tds))  # as DataLoader workers receive it
         loader = DataLoader(fresh, batch_sampler=fresh.batch_sampler(batch_size=2, num_batches=1), num_workers=workers)

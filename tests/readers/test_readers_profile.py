@@ -19,6 +19,8 @@ def test_huron_profile_contents():
     assert set(p.roles) == {
         "spherical",
         "fisheye",
+        "spherical_info",
+        "fisheye_info",
         "scan",
         "odometry",
         "bumper",
@@ -31,7 +33,10 @@ def test_huron_profile_contents():
     assert not any(r.required for r in p.roles.values())
     assert not p.roles["tf"].by_type and not p.roles["tf_static"].by_type
     assert p.roles["odometry"].topics[0] == "/odometry" and "/encoder" in p.roles["odometry"].topics
-    assert p.cameras["spherical"]["model"] == "equirectangular" and p.cameras["spherical"]["width"] == 960
+    sph = p.cameras["spherical"]  # the RICOH THETA S raw image (docs/CAMERAS.md)
+    assert sph["model"] == "dual_fisheye" and [lens["yaw_deg"] for lens in sph["lenses"]] == [0.0, 180.0]
+    assert sph["occlusions"][0]["lens"] == "back" and sph["mount_height_m"] == 0.35
+    assert p.roles["fisheye_info"].kind == "camera_info" and not p.roles["fisheye_info"].by_type
     assert p.cameras["fisheye"]["fx"] == 155.0 and p.cameras["fisheye"]["frame_id"] == "fisheye_optical"
     optical = next(e for e in p.extrinsics if e["child"] == "fisheye_optical")
     assert optical["rpy"] == pytest.approx([-math.pi / 2, 0.0, -math.pi / 2])
@@ -103,7 +108,9 @@ def test_override_errors(tmp_path):
     bag = write_ros1(tmp_path / "a.bag", {"/odom": ODOM, "/bumper": "ca_msgs/msg/Bumper"}, 2)
     profile = load_profile("huron")
     with open_recording(bag) as rec:
-        with pytest.raises(ProfileError, match=r"no role 'lidar'; roles are spherical, fisheye, scan"):
+        with pytest.raises(
+            ProfileError, match=r"no role 'lidar'; roles are spherical, fisheye, spherical_info, fisheye_info, scan"
+        ):
             resolve_roles(rec, profile, {"lidar": "/odom"})
         with pytest.raises(
             ProfileError, match=r"has no topic /nope; it has /bumper \(ca_msgs/msg/Bumper, 2 msgs\), /odom"

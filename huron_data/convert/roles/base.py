@@ -77,6 +77,7 @@ class EpisodeParts:
     transforms: TransformTree  # the episode's extrinsics, settled before any writer finishes
     counts: Counts = field(default_factory=Counts)
     cameras: dict[str, CameraMeta] = field(default_factory=dict)
+    camera_info: dict[str, dict[str, Any]] = field(default_factory=dict)  # camera -> its recorded CameraInfo
     frames: dict[str, FrameStream] = field(default_factory=dict)
     checksums: dict[str, str] = field(default_factory=dict)  # relative path -> xxh3-128 of files written here
     warnings: list[str] = field(default_factory=list)

@@ -14,6 +14,7 @@ import numpy as np
 from huron_data.convert.frames import FrameStream
 from huron_data.convert.images import SmallCopies, image_format, jpeg_size, raw_image_to_bgr
 from huron_data.convert.roles.base import EpisodeContext, EpisodeParts, RoleWriter, stamp_ns
+from huron_data.convert.roles.camera_info import apply_camera_info
 from huron_data.errors import ConvertError
 from huron_data.format.images import ImageFileWriter
 from huron_data.format.layout import IMAGES_DIR
@@ -47,6 +48,7 @@ class CameraWriter(RoleWriter):
             self.small = ImageFileWriter(ctx.staging / self.stream.small_file, f"{topic}/{w}x{h}", self.frame_id)
             self.copies = SmallCopies(self.small, self.small_size, ctx.options.copy_jpeg_quality, ctx.threads())
         self.first_size: tuple[int, int] | None = None
+        self.size_warning: str | None = None
 
     def identity(self, msg: Message) -> int:
         return len(msg.rawdata)  # hashing every image would cost more than it finds
@@ -91,9 +93,16 @@ class CameraWriter(RoleWriter):
         cam = self.role
         parts.frames[cam] = self.stream
         parts.counts.frames[cam] = len(self.stream)
+        model = self._model()
+        if self.size_warning:
+            parts.warnings.append(self.size_warning)
+        info = parts.camera_info.get(cam)
+        if info is not None:
+            model = dict(model)
+            parts.warnings += apply_camera_info(model, info, self.first_size)
         parts.cameras[cam] = CameraMeta.from_json(
             {
-                **self._model(),
+                **model,
                 "topic": self.binding.topic,
                 "file": self.stream.file,
                 "small_size": list(self.small_size) if self.small_size else None,
@@ -109,13 +118,38 @@ class CameraWriter(RoleWriter):
 
     def _model(self) -> dict[str, object]:
         if "model" in self.model:
-            if self.model["model"] in SCALE_FREE_MODELS and self.first_size is not None:
+            if self.first_size is None or self.first_size == (self.model.get("width"), self.model.get("height")):
+                return self.model
+            width, height = self.first_size
+            if self.model["model"] in SCALE_FREE_MODELS:
                 # lens geometry in fractions / bearings per column: the recorded size is the camera's size
-                width, height = self.first_size
                 return {**self.model, "width": width, "height": height}
-            return self.model
+            return self._scaled_intrinsics(width, height)
         width, height = self.first_size or (0, 0)
         return {"model": UNKNOWN_MODEL, "width": width, "height": height, "frame_id": self.frame_id, **self.model}
+
+    def _scaled_intrinsics(self, width: int, height: int) -> dict[str, object]:
+        """The profile's pixel intrinsics for images recorded at another size: scaled when the aspect ratio
+        is the same (a downscaled stream), kept otherwise; either way the episode says so."""
+        m = dict(self.model)
+        w0, h0 = int(m["width"]), int(m["height"])
+        topic = self.binding.topic
+        if abs(width / w0 - height / h0) > 1e-3 * max(width / w0, height / h0):
+            self.size_warning = (
+                f"{topic}: images are {width}x{height}, the profile's {m['model']} intrinsics are for {w0}x{h0} "
+                "(another aspect ratio): kept unscaled; declare this camera's intrinsics (docs/CAMERAS.md)"
+            )
+            return m
+        s = width / w0
+        for k in ("fx", "fy", "cx", "cy", "f"):
+            if m.get(k) is not None:
+                m[k] = float(m[k]) * s
+        m.update(width=width, height=height)
+        self.size_warning = (
+            f"{topic}: images are {width}x{height}, the profile's {m['model']} intrinsics are for {w0}x{h0}: "
+            f"scaled by {s:g}"
+        )
+        return m
 
     def abort(self) -> None:
         self.images.abort()

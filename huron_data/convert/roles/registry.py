@@ -14,6 +14,7 @@ from huron_data.convert.roles.actions import ActionsWriter
 from huron_data.convert.roles.ar_detections import ArDetectionsWriter
 from huron_data.convert.roles.base import RoleWriter
 from huron_data.convert.roles.bumper import BumperWriter
+from huron_data.convert.roles.camera_info import CameraInfoWriter
 from huron_data.convert.roles.cameras import CameraWriter
 from huron_data.convert.roles.cmd_vel import CmdVelWriter
 from huron_data.convert.roles.odometry import OdometryWriter
@@ -29,6 +30,8 @@ ROLE_WRITERS: dict[str, type[RoleWriter]] = {
     "bumper": BumperWriter,
     "ar_detections": ArDetectionsWriter,
     "cmd_vel": CmdVelWriter,
+    "spherical_info": CameraInfoWriter,  # before the cameras: they take the intrinsics when they finish
+    "fisheye_info": CameraInfoWriter,
     "spherical": CameraWriter,
     "fisheye": CameraWriter,
     "tf_static": TfStaticWriter,
