@@ -194,11 +194,8 @@ def _load_profile(path: Path, _mtime_ns: int, _size: int) -> Profile:
         if roles and role not in roles:
             problems.append(f"require_any names {role!r}, which is not a role (roles: {', '.join(roles)})")
     for role, spec in roles.items():
-        if spec.kind == "camera_info" and (
-            not role.endswith("_info")
-            or role[: -len("_info")] not in roles
-            or roles[role[: -len("_info")]].kind != "camera"
-        ):
+        camera = role[: -len("_info")] if role.endswith("_info") else None
+        if spec.kind == "camera_info" and (not camera or (camera in roles and roles[camera].kind != "camera")):
             problems.append(f"roles.{role}: a camera_info role is named <camera role>_info (e.g. fisheye_info)")
     cameras = doc.get("cameras") or {}
     if not isinstance(cameras, dict):

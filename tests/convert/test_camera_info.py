@@ -48,8 +48,10 @@ def test_camera_info_of_another_size_is_named(tmp_path):
 
 def test_a_camera_info_role_must_name_its_camera(tmp_path):
     doc = yaml.safe_load((Path(__file__).resolve().parents[2] / "schemas" / "profiles" / "huron.yaml").read_text())
-    doc["roles"]["thermal_info"] = doc["roles"].pop("fisheye_info")
+    doc["roles"]["fisheye_intrinsics"] = doc["roles"].pop("fisheye_info")
     path = tmp_path / "p.yaml"
     path.write_text(yaml.safe_dump(doc))
-    with pytest.raises(ProfileError, match=r"roles\.thermal_info: a camera_info role is named <camera role>_info"):
+    with pytest.raises(
+        ProfileError, match=r"roles\.fisheye_intrinsics: a camera_info role is named <camera role>_info"
+    ):
         load_profile(path)
