@@ -41,7 +41,11 @@ def run_timing(minutes: float, fmt: str, out: Path, clock: str = "cpu") -> None:
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     load1 = os.getloadavg()[0]
     d = tm.as_dict()
-    print(f"episode: {minutes:g} min, format {fmt}, cameras 3 fps (960x480 + 640x480), bag {_size(bag) / 1e6:.1f} MB")
+    s = SensorConfig()
+    cams = (
+        f"{s.spherical_model} {s.spherical_width}x{s.spherical_height} + fisheye {s.fisheye_width}x{s.fisheye_height}"
+    )
+    print(f"episode: {minutes:g} min, format {fmt}, cameras 3 fps ({cams}), bag {_size(bag) / 1e6:.1f} MB")
     print(f"{'stage (' + clock + ')':<14}{'seconds':>10}{'s / rec. min':>14}")
     for k in ("sim", "render", "jpeg", "scan", "bag", "other"):
         print(f"{k:<14}{d[k]:>10.2f}{d[k] / minutes:>14.2f}")

@@ -45,7 +45,7 @@ def main(argv=None) -> None:
     from huron_data.cameras.calibrate import fit_dual_fisheye, mask_iou
     from huron_data.cameras.models import model_from_params
     from huron_data.processors.pedestrians.detectors import make_detector
-    from huron_data.processors.pedestrians.views import detect_in_views, gated_views, sphere_views
+    from huron_data.processors.pedestrians.views import detect_in_views, gated_views, min_view_fov_deg, sphere_views
     from huron_data.readers.profile import load_profile
     from tests.processors.test_pedestrians_theta import lens_recall
 
@@ -70,7 +70,9 @@ def main(argv=None) -> None:
         big = np.ascontiguousarray(cv2.resize(img, (1280, 640), interpolation=cv2.INTER_CUBIC))
         truth = math.atan2(-px[k], pz[k])
         views = detect_in_views(det, big, model, sphere_views())
-        gated = detect_in_views(det, big, model, gated_views(np.array([[pz[k], -px[k]]]), 0.35))
+        gated = detect_in_views(
+            det, big, model, gated_views(np.array([[pz[k], -px[k]]]), 0.35, min_fov_deg=min_view_fov_deg(model))
+        )
         raw = det.detect(big, panorama=False)
 
         def fmt(found):
@@ -113,7 +115,9 @@ def main(argv=None) -> None:
     )
     plans = {
         "12 horizon views (camera-only)": sphere_views(),
-        "1 gated view (fused, one person)": gated_views(np.array([[-1.44, -0.06]]), 0.35),
+        "1 gated view (fused, one person)": gated_views(
+            np.array([[-1.44, -0.06]]), 0.35, min_fov_deg=min_view_fov_deg(model)
+        ),
     }
     raw_t = []
     for _ in range(a.repeat):

@@ -20,7 +20,13 @@ from huron_data.convert import ConvertOptions, run_convert
 from huron_data.format.reader import Dataset
 from huron_data.processors.pedestrians import PedestriansOptions, run_pedestrians
 from huron_data.processors.pedestrians.detectors import make_detector
-from huron_data.processors.pedestrians.views import detect_in_views, gated_views, merge_view_boxes, sphere_views
+from huron_data.processors.pedestrians.views import (
+    detect_in_views,
+    gated_views,
+    merge_view_boxes,
+    min_view_fov_deg,
+    sphere_views,
+)
 from huron_data.readers.profile import load_profile
 from tests.bagfactory import BagSpec, write_ros1_bag
 
@@ -79,7 +85,7 @@ def test_lidar_gated_view_finds_the_real_person():
     img = cv2.resize(img, (1280, 640), interpolation=cv2.INTER_CUBIC)
     model = _theta_model(1280, 640)
     b = _truth_bearing()
-    plan = gated_views(np.array([[1.44 * math.cos(b), 1.44 * math.sin(b)]]), 0.35)
+    plan = gated_views(np.array([[1.44 * math.cos(b), 1.44 * math.sin(b)]]), 0.35, min_fov_deg=min_view_fov_deg(model))
     assert len(plan) == 1
     found = detect_in_views(make_detector("ssdlite"), img, model, plan)
     assert len(found) == 1

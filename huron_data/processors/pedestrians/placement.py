@@ -25,7 +25,7 @@ from huron_data.errors import ProcessingError
 from huron_data.format.reader import Dataset
 from huron_data.geometry import wrap_angle
 from huron_data.processors.pedestrians.detectors import Box
-from huron_data.processors.pedestrians.views import CameraBox, ViewPlan, gated_views
+from huron_data.processors.pedestrians.views import CameraBox, ViewPlan, gated_views, min_view_fov_deg
 
 
 @dataclass
@@ -221,4 +221,4 @@ def gate_views(geom: CameraGeometry, lidar_xy: np.ndarray | None, max_range: flo
     near = d <= max_range
     if not near.any():
         return ViewPlan((), ())
-    return gated_views(geom.to_camera_xy(pts[near]), geom.height_above_floor)
+    return gated_views(geom.to_camera_xy(pts[near]), geom.height_above_floor, min_fov_deg=min_view_fov_deg(geom.model))

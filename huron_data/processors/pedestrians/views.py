@@ -85,13 +85,33 @@ def sphere_views(hfov_deg: float = 80.0, n: int = 12, pitch_deg: float = 4.0, si
     return ViewPlan(views, (0.0,) * n)
 
 
-def _person_fov(distance: float, camera_height: float, margin: float = 1.5) -> tuple[float, float]:
+# a view never enlarges the source image more than this (beyond, it only blurs). Measured on the crowded synthetic
+# world (sharp 1280x640 frames): 1.5 (views at least 59 degrees) found 102 camera boxes and a fused recall of 0.923,
+# 2.5 (at least 36: the fov floor) 243 boxes and 0.999; on the authors' sample, upsampled from 128 pixels a lens,
+# 1.5 finds the far person in 6 of 7 frames, 2.5 in 4 (its pixels are a fifth of the frame's): sharp frames win
+MAX_MAGNIFICATION = 2.5
+
+
+def min_view_fov_deg(model: CameraModel, size: int = VIEW_SIZE) -> float:
+    """The narrowest view of ``size`` pixels that magnifies ``model``'s lens centre at most
+    :data:`MAX_MAGNIFICATION` times (36 degrees for a 1280x640 THETA frame, 71 for a 640x320 stream), and at
+    least :data:`MIN_VIEW_FOV_DEG`."""
+    if isinstance(model, DualFisheye):
+        lens = model.lenses[0]
+        deg_per_px = lens.fov_deg / (2.0 * lens.rx * model.width)
+        return min(max(size * deg_per_px / MAX_MAGNIFICATION, MIN_VIEW_FOV_DEG), MAX_VIEW_FOV_DEG)
+    return MIN_VIEW_FOV_DEG
+
+
+def _person_fov(
+    distance: float, camera_height: float, margin: float = 1.5, min_fov_deg: float = MIN_VIEW_FOV_DEG
+) -> tuple[float, float]:
     """(fov, pitch) in radians of a square view holding a person standing ``distance`` m away: ``margin``
     times their angular height, clamped to the fov limits, centred on them (feet kept in view)."""
     d = max(float(distance), 0.3)
     e_feet = -math.atan2(camera_height, d)
     e_head = math.atan2(PERSON_HEIGHT_M - camera_height, d)
-    fov = math.radians(min(max(math.degrees(e_head - e_feet) * margin, MIN_VIEW_FOV_DEG), MAX_VIEW_FOV_DEG))
+    fov = math.radians(min(max(math.degrees(e_head - e_feet) * margin, min_fov_deg), MAX_VIEW_FOV_DEG))
     pitch = min(0.5 * (e_feet + e_head), e_feet + 0.45 * fov)
     return fov, pitch
 
@@ -106,13 +126,19 @@ def view_for_person(
 
 
 def gated_views(
-    candidates_cam: np.ndarray, camera_height: float, size: int = VIEW_SIZE, max_fov_deg: float = 90.0
+    candidates_cam: np.ndarray,
+    camera_height: float,
+    size: int = VIEW_SIZE,
+    max_fov_deg: float = 90.0,
+    min_fov_deg: float = MIN_VIEW_FOV_DEG,
 ) -> ViewPlan:
     """The fewest views holding every LiDAR person candidate ([N, 2] x, y in the camera frame) whole.
 
     Candidates are taken in bearing order from the widest gap between them; consecutive ones share a
     view while their bearing span (plus each one's half-width, 0.4 m and 3 degrees) fits in the view the
-    nearest of them needs, widened up to ``max_fov_deg``. A view's elevation is that of its nearest person.
+    nearest of them needs, widened up to ``max_fov_deg``. A view's elevation is that of its nearest person;
+    no view is narrower than ``min_fov_deg`` (:func:`min_view_fov_deg` of the camera: a far person is not
+    magnified beyond the pixels the lens has for them).
     """
     if candidates_cam is None or not len(candidates_cam):
         return ViewPlan((), ())
@@ -135,7 +161,7 @@ def gated_views(
         lo = float(np.min(unwrapped[members] - half[idx]))
         hi = float(np.max(unwrapped[members] + half[idx]))
         nearest = int(idx[np.argmin(dist[idx])])
-        fov, pitch = _person_fov(float(dist[nearest]), camera_height)
+        fov, pitch = _person_fov(float(dist[nearest]), camera_height, min_fov_deg=min_fov_deg)
         fov = max(fov, hi - lo)
         # quantised (yaw and pitch to 1 degree, fov to 2): people move little between frames, so the
         # reprojection maps of a view are found again in the cache (reproject.remap_maps)
@@ -148,7 +174,7 @@ def gated_views(
         trial = group + [k]
         idx = order[trial]
         span = float(np.max(unwrapped[trial] + half[idx]) - np.min(unwrapped[trial] - half[idx]))
-        need, _ = _person_fov(float(np.min(dist[idx])), camera_height)
+        need, _ = _person_fov(float(np.min(dist[idx])), camera_height, min_fov_deg=min_fov_deg)
         if group and span > max(need, min(max_fov, need * 1.6)):
             close(group)
             group = [k]
