@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 import struct
 import subprocess
 import sys
@@ -43,16 +42,7 @@ def build_dataset(base: Path) -> Path:
     return root
 
 
-@pytest.fixture(scope="session")
-def sound_dataset(tmp_path_factory) -> Path:
-    return build_dataset(tmp_path_factory.mktemp("validate_src"))
-
-
-@pytest.fixture
-def ds_root(sound_dataset, tmp_path) -> Path:
-    root = tmp_path / "ds"
-    shutil.copytree(sound_dataset, root)
-    return root
+# the fixtures sound_dataset and ds_root (a fresh copy of build_dataset's dataset) are in tests/format/conftest.py
 
 
 def edir(root: Path) -> Path:

@@ -17,21 +17,13 @@ import pytest
 
 from huron_data.format.reader import Dataset
 from huron_data.format.validate import validate_dataset
-from tests.format.test_validate import EPISODE, build_dataset, edir
-
-
-@pytest.fixture(scope="session")
-def camera_dataset(tmp_path_factory) -> Path:
-    return build_dataset(tmp_path_factory.mktemp("validate_cameras_src"))
+from tests.format.test_validate import EPISODE, edir
 
 
 @pytest.fixture
-def root(camera_dataset, tmp_path) -> Path:
-    import shutil
-
-    out = tmp_path / "ds"
-    shutil.copytree(camera_dataset, out)
-    return out
+def root(ds_root) -> Path:
+    """A fresh copy of test_validate's sound dataset."""
+    return ds_root
 
 
 def edit_episode_json(root: Path, change) -> None:

@@ -20,14 +20,8 @@ from huron_data.convert import convert
 from huron_data.errors import DatasetError
 from huron_data.format.reader import Dataset
 from tests.format.test_validate import EPISODE, MCAP, edir, edit_episode_json, flip, truncate
-from tests.format.test_validate import sound_dataset as sound_dataset  # noqa: F401  (the shared fixture)
 
-
-@pytest.fixture
-def ds_root(sound_dataset, tmp_path):  # noqa: F811
-    root = tmp_path / "ds"
-    shutil.copytree(sound_dataset, root)
-    return root
+# the fixtures sound_dataset and ds_root are in tests/format/conftest.py
 
 
 def _payload_offset(root, frame: int = 1, size: str = "full") -> tuple[str, int, int]:
