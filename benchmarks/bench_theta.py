@@ -39,6 +39,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1280, 1920], help="dual-fisheye widths for the recall")
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--png", type=_Path, default=None, help="also draw the real frame, its panorama and views")
     a = ap.parse_args(argv)
 
     cv2.setNumThreads(1)
@@ -85,6 +86,9 @@ def main(argv=None) -> None:
         )
         if k == 0 and gated:
             feet_head = gated[0]
+    if a.png is not None:
+        draw_figure(a.png, det, model)
+        print(f"wrote {a.png}")
     print("\n## 3. mount height from the real frame")
     if feet_head is not None:
         e_feet = -math.asin(float(feet_head.foot[2]))
@@ -133,6 +137,65 @@ def main(argv=None) -> None:
             ts.append(time.perf_counter() - t)
         ms = 1000 * statistics.median(ts)
         print(f"{name}: {ms:.1f} ms ({len(plan)} passes), x{ms / raw_ms:.2f} of the raw image's {raw_ms:.1f} ms")
+
+
+def draw_figure(path: _Path, det, model) -> None:
+    """The real frame (1280x640) with the lens model's mask outline and the person's box, its equirectangular
+    panorama, and the twelve horizon views the detector sees (the person's box drawn where it was found)."""
+    from huron_data.cameras.reproject import reproject, to_equirectangular
+    from huron_data.processors.pedestrians.views import detect_in_views, sphere_views
+
+    rgb = cv2.cvtColor(cv2.imread(str(THETA / FRAMES[0])), cv2.COLOR_BGR2RGB)
+    big = np.ascontiguousarray(cv2.resize(rgb, (1280, 640), interpolation=cv2.INTER_CUBIC))
+    plan = sphere_views()
+    found = detect_in_views(det, big, model, plan)
+    frame = big.copy()
+    contours, _ = cv2.findContours(model.valid_mask().astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    cv2.drawContours(frame, contours, -1, (255, 220, 0), 2)
+    for c in found:
+        b = c.box
+        cv2.rectangle(frame, (int(b.u0), int(b.v0)), (int(b.u1), int(b.v1)), (255, 40, 40), 3)
+        bearing = math.degrees(math.atan2(c.centre[1], c.centre[0]))
+        cv2.putText(
+            frame,
+            f"person {b.score:.2f}, bearing {bearing:.0f} deg",
+            (int(b.u0) - 60, int(b.v0) - 10),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.8,
+            (255, 40, 40),
+            2,
+        )
+    pano = to_equirectangular(big, model, 1280, 640)
+    tiles = []
+    for i, (view, crop) in enumerate(zip(plan.views, (reproject(big, model, v, fill=114) for v in plan.views))):
+        crop = np.ascontiguousarray(crop)
+        for c in found:
+            if c.view == i:
+                u, v, ok = view.project(np.stack([c.left, c.right, c.foot]))
+                if ok.all():
+                    cv2.line(crop, (int(u[0]), int(v[2])), (int(u[1]), int(v[2])), (255, 40, 40), 3)
+        cv2.putText(crop, f"{math.degrees(view.yaw):.0f} deg", (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 0), 2)
+        tiles.append(cv2.resize(crop, (213, 213), interpolation=cv2.INTER_AREA))
+    rows = [np.concatenate(tiles[k : k + 6], axis=1) for k in (0, 6)]
+    views = np.concatenate(rows, axis=0)
+    views = cv2.resize(views, (1280, round(views.shape[0] * 1280 / views.shape[1])))
+
+    def label(img, text):
+        bar = np.full((44, img.shape[1], 3), 32, np.uint8)
+        cv2.putText(bar, text, (12, 31), cv2.FONT_HERSHEY_SIMPLEX, 0.85, (255, 255, 255), 2)
+        return np.concatenate([bar, img], axis=0)
+
+    sheet = np.concatenate(
+        [
+            label(
+                frame, "RICOH THETA S raw dual fisheye (the authors' sample, 5x upsampled): lens model mask, detection"
+            ),
+            label(pano, "huron_data.cameras.to_equirectangular: forward at the centre, behind at both edges"),
+            label(views, "the 12 perspective views SSDLite sees in camera-only mode (yaw; red: the person's feet)"),
+        ],
+        axis=0,
+    )
+    cv2.imwrite(str(path), cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
 
 
 if __name__ == "__main__":
