@@ -3,8 +3,8 @@
 Their loader centre-crops every image to 4:3 and resizes it. That is right for a forward camera (the HuRoN
 fisheye, the camera the GNM authors took for ``sacson``) and for an equirectangular panorama (bearing 0 at the
 centre column: the crop keeps the front 240 degrees), but the centre 4:3 of a RICOH THETA's raw dual-fisheye frame
-cuts across both lenses: the right part of the front lens beside the left part of the back lens, each upside down
-relative to the other's edge. So the export draws a forward image from the camera model (``view``):
+cuts across both lenses: the right part of the front lens beside the left part of the back lens, black corners
+between them, the seam in the middle. So the export draws a forward image from the camera model (``view``):
 
 - ``raw``: the stored frame, resized (any camera; the default for everything but dual fisheye);
 - ``front``: an undistorted, upright perspective view (a pinhole, square pixels, ``hfov_deg`` wide, 4:3 by default)
