@@ -251,7 +251,8 @@ def _listing(rec: Recording) -> str:
 def resolve_roles(rec: Recording, profile: Profile, overrides: dict[str, str] | None = None) -> dict[str, RoleBinding]:
     """Bind each role of the profile to a topic of the recording; unbound optional roles are left out.
 
-    ``overrides`` (role -> topic) are what convert's ``topics`` option holds; messages name that option.
+    ``overrides`` (role -> topic) are what convert's ``topics`` option holds; messages name that option. A
+    recording needs one of the profile's ``require_any`` roles unless ``overrides`` bind roles explicitly.
     """
     file = _recording_name(rec)
     bindings: dict[str, RoleBinding] = {}
@@ -318,7 +319,8 @@ def resolve_roles(rec: Recording, profile: Profile, overrides: dict[str, str] | 
                 f"required role {role} ({', '.join(spec.types)}; names tried: {names}) is not in {file}; "
                 f"it has {_listing(rec)}; pass {topics_hint(role, '/name')} or profile=FILE"
             )
-    if profile.require_any and not any(r in bindings for r in profile.require_any):
+    # roles bound on request (``topics``) count: the user said what the recording is for
+    if profile.require_any and not overrides and not any(r in bindings for r in profile.require_any):
         raise ProfileError(
             f"{file} has none of the roles {', '.join(profile.require_any)} of profile {profile.name}; "
             f"it has {_listing(rec)}; pass {topics_hint('ROLE', '/name')} or profile=FILE"

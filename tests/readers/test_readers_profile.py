@@ -104,6 +104,14 @@ def test_require_any_failure(tmp_path):
             resolve_roles(rec, load_profile("huron"))
 
 
+def test_explicit_roles_count_for_require_any(tmp_path):
+    """A recording with none of require_any's roles converts when the user binds its roles (issue 21, item 5)."""
+    bag = write_ros1(tmp_path / "a.bag", {"/bumper": "ca_msgs/msg/Bumper"}, 2)
+    with open_recording(bag) as rec:
+        bindings = resolve_roles(rec, load_profile("huron"), {"bumper": "/bumper"})
+    assert list(bindings) == ["bumper"] and bindings["bumper"].how == "override"
+
+
 def test_override_errors(tmp_path):
     bag = write_ros1(tmp_path / "a.bag", {"/odom": ODOM, "/bumper": "ca_msgs/msg/Bumper"}, 2)
     profile = load_profile("huron")
