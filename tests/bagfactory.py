@@ -346,9 +346,62 @@ def make_odom(ts, i: int, ros1: bool):
     return t["nav_msgs/msg/Odometry"](header, child_frame_id="base_link", pose=pose, twist=twist)
 
 
+def make_fiducials(ts, i: int, ros1: bool):
+    """aruco_detect's FiducialTransformArray: two tags, the second 1 m to the right of the first."""
+    t = ts.types
+    kw = {"seq": i} if ros1 else {}
+    header = t["std_msgs/msg/Header"](
+        stamp=t["builtin_interfaces/msg/Time"](sec=i, nanosec=0), frame_id="fisheye_optical", **kw
+    )
+    tfs = [
+        t["fiducial_msgs/msg/FiducialTransform"](
+            fiducial_id=20 + k,
+            transform=t["geometry_msgs/msg/Transform"](
+                translation=t["geometry_msgs/msg/Vector3"](x=0.5 + k, y=-0.1, z=2.0 + 0.1 * i),
+                rotation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+            ),
+            image_error=0.3,
+            object_error=0.01,
+            fiducial_area=900.0,
+        )
+        for k in range(2)
+    ]
+    return t["fiducial_msgs/msg/FiducialTransformArray"](header, image_seq=i, transforms=tfs)
+
+
+def make_apriltags(ts, i: int, ros1: bool):
+    """apriltag_ros's AprilTagDetectionArray: one standalone tag and one bundle of two."""
+    t = ts.types
+    kw = {"seq": i} if ros1 else {}
+    header = t["std_msgs/msg/Header"](
+        stamp=t["builtin_interfaces/msg/Time"](sec=i, nanosec=0), frame_id="fisheye_optical", **kw
+    )
+
+    def det(ids, sizes, x):
+        pose = t["geometry_msgs/msg/PoseWithCovarianceStamped"](
+            header,
+            t["geometry_msgs/msg/PoseWithCovariance"](
+                t["geometry_msgs/msg/Pose"](
+                    t["geometry_msgs/msg/Point"](x=x, y=0.2, z=3.0),
+                    t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+                ),
+                np.zeros(36),
+            ),
+        )
+        return t["apriltag_ros/msg/AprilTagDetection"](
+            id=np.asarray(ids, dtype=np.int32), size=np.asarray(sizes, dtype=np.float64), pose=pose
+        )
+
+    return t["apriltag_ros/msg/AprilTagDetectionArray"](
+        header, detections=[det([5], [0.16], 0.0), det([8, 9], [0.1, 0.1], 1.0)]
+    )
+
+
 MAKERS = {
     "ca_msgs/msg/Bumper": make_bumper,
     "ar_track_alvar_msgs/msg/AlvarMarkers": make_markers,
+    "fiducial_msgs/msg/FiducialTransformArray": make_fiducials,
+    "apriltag_ros/msg/AprilTagDetectionArray": make_apriltags,
     "nav_msgs/msg/Odometry": make_odom,
 }
 

@@ -1,4 +1,12 @@
-"""``ar_detections``: ar_track_alvar AlvarMarkers into the ``ar_detections`` table, one row per marker.
+"""``ar_detections``: tag detections into the ``ar_detections`` table, one row per tag.
+
+Three published inputs, each with its definition shipped in ``schemas/msg`` (no ROS install needed):
+
+* ``ar_track_alvar_msgs/AlvarMarkers`` (HuRoN): a pose and a confidence per marker;
+* ``fiducial_msgs/FiducialTransformArray`` (aruco_detect): a transform per fiducial; ``confidence`` is 0
+  (aruco_detect publishes errors, not a confidence);
+* ``apriltag_ros/AprilTagDetectionArray`` (ROS 1 apriltag_ros): a pose per standalone tag or bundle; a bundle
+  is one row under the first id of the bundle (its pose is the bundle's), ``confidence`` 0.
 
 Each marker keeps its pose in the frame it was published in (``s*``) and gets its
 pose in ``base_link`` (``b*``) through the episode's extrinsics, which are only
@@ -24,6 +32,23 @@ class ArDetectionsWriter(RoleWriter):
     def add(self, msg: Message) -> int | None:
         decoded = self.decode(msg)
         stamp = stamp_ns(decoded.header)
+        if msg.msgtype.endswith("FiducialTransformArray"):
+            for f in decoded.transforms:
+                p, q = f.transform.translation, f.transform.rotation
+                self.markers.append(
+                    (msg.t_ns, stamp, decoded.header.frame_id, int(f.fiducial_id), 0, p.x, p.y, p.z, q.x, q.y, q.z, q.w)
+                )
+            return stamp
+        if msg.msgtype.endswith("AprilTagDetectionArray"):
+            for d in decoded.detections:
+                ids = [int(i) for i in d.id]
+                if not ids:
+                    continue
+                frame = d.pose.header.frame_id or decoded.header.frame_id
+                p, q = d.pose.pose.pose.position, d.pose.pose.pose.orientation
+                d_stamp = stamp_ns(d.pose.header) or stamp
+                self.markers.append((msg.t_ns, d_stamp, frame, ids[0], 0, p.x, p.y, p.z, q.x, q.y, q.z, q.w))
+            return stamp
         for m in decoded.markers:
             frame = m.pose.header.frame_id or m.header.frame_id or decoded.header.frame_id
             m_stamp = stamp_ns(m.pose.header) or stamp_ns(m.header) or stamp
