@@ -11,7 +11,7 @@ roles:
     topics: {type: "list of topic names (start with /)", required: true, doc: "candidate names, preferred first"}
     types: {type: "non-empty list of pkg/msg/Type (or pkg/Type)", required: true}
     required: {type: bool, default: false}
-    by_type: {type: bool, default: true, doc: "allow binding a topic of an accepted type under another name"}
+    by_type: {type: "bool or list of types", default: true, doc: "allow binding a topic of an accepted type (or of the listed ones) under another name"}
     description: {type: string, required: false}
 cameras:
   type: "mapping camera role -> intrinsics"
@@ -36,3 +36,4 @@ extrinsics:
   type: "list of transforms T_parent_child, used when a recording has no /tf_static"
   item: {parent: string, child: string, xyz: "3 numbers, m", rpy: "3 numbers, rad (or) quat: 4 numbers x y z w"}
 ar_detections: {type: mapping, doc: "frame_id: frame of AlvarMarkers poses unless the message header names one"}
+odometry: {type: mapping, required: false, doc: "tf_frames: [parent, child] of the transforms that are the odometry when it is bound to /tf (default [odom, base_link])"}

@@ -23,7 +23,17 @@ from huron_data.resources import profile_path
 # ``other``: a role that only an extension's role writer knows (see huron_data.convert.roles)
 ROLE_KINDS = ("camera", "camera_info", "scan", "odometry", "bumper", "ar_detections", "twist", "tf", "other")
 CAMERA_MODELS = ("dual_fisheye", "equirectangular", "equidistant", "pinhole")  # huron_data.cameras.models.MODELS
-_TOP_KEYS = {"name", "description", "require_any", "roles", "cameras", "extrinsics", "ar_detections", "steps"}
+_TOP_KEYS = {
+    "name",
+    "description",
+    "require_any",
+    "roles",
+    "cameras",
+    "extrinsics",
+    "ar_detections",
+    "odometry",
+    "steps",
+}
 _ROLE_KEYS = {"kind", "topics", "types", "required", "by_type", "description"}
 _ROLE_REQUIRED = ("kind", "topics", "types")
 _EXTRINSIC_KEYS = {"parent", "child", "xyz", "rpy", "quat"}
@@ -39,6 +49,8 @@ class RoleSpec:
     types: tuple[str, ...]
     required: bool = False
     by_type: bool = True
+    # when not empty, only these of ``types`` are bound by type (a PoseStamped is as often a goal as a pose)
+    by_type_types: tuple[str, ...] = ()
 
 
 @dataclass(slots=True, frozen=True)
@@ -64,6 +76,8 @@ class Profile:
     description: str = ""
     path: Path | None = None
     steps: StepsSpec | None = None  # episode datasets (RLDS, LeRobot): what each feature becomes, the step rate
+    # odometry from TF (``--topic odometry=/tf``): {"tf_frames": [parent, child]} (default odom -> base_link)
+    odometry: dict[str, Any] = field(default_factory=dict)
 
 
 def _numbers(value: Any, n: int) -> bool:
@@ -110,8 +124,15 @@ def _check_roles(raw: Any, problems: list[str]) -> dict[str, RoleSpec]:
             problems.append(f"{where}.types must be a non-empty list of message types like sensor_msgs/msg/LaserScan")
             continue
         flags = {}
+        accepted = tuple(normalize_msgtype(t) for t in types)
+        by_type_types: tuple[str, ...] = ()
         for key, default in (("required", False), ("by_type", True)):
             value = spec.get(key, default)
+            if key == "by_type" and isinstance(value, list):  # only these accepted types are bound by type
+                listed = tuple(normalize_msgtype(t) for t in value if isinstance(t, str))
+                if not value or len(listed) != len(value) or not set(listed) <= set(accepted):
+                    problems.append(f"{where}.by_type must be true, false or a list of some of its types")
+                by_type_types, value = listed, True
             if not isinstance(value, bool):
                 problems.append(f"{where}.{key} must be true or false, got {value!r}")
             flags[key] = bool(value)
@@ -119,9 +140,10 @@ def _check_roles(raw: Any, problems: list[str]) -> dict[str, RoleSpec]:
             name,
             spec["kind"],
             tuple(topics),
-            tuple(normalize_msgtype(t) for t in types),
+            accepted,
             flags["required"],
             flags["by_type"],
+            by_type_types,
         )
     return roles
 
@@ -220,6 +242,13 @@ def _load_profile(path: Path, _mtime_ns: int, _size: int) -> Profile:
     if not isinstance(ar_detections, dict):
         problems.append("ar_detections must be a mapping such as {frame_id: fisheye_optical}")
         ar_detections = {}
+    odometry = doc.get("odometry") or {}
+    frames = odometry.get("tf_frames", ["odom", "base_link"]) if isinstance(odometry, dict) else None
+    if not isinstance(odometry, dict) or set(odometry) - {"tf_frames"}:
+        problems.append("odometry must be a mapping such as {tf_frames: [odom, base_link]}")
+        odometry = {}
+    elif not (isinstance(frames, list) and len(frames) == 2 and all(isinstance(f, str) and f for f in frames)):
+        problems.append("odometry.tf_frames must be [parent, child], e.g. [odom, base_link]")
     name = doc.get("name", path.stem)
     if not isinstance(name, str):
         problems.append("name must be a string")
@@ -235,6 +264,7 @@ def _load_profile(path: Path, _mtime_ns: int, _size: int) -> Profile:
         str(doc.get("description", "")),
         path,
         steps,
+        odometry=dict(odometry),
     )
 
 
@@ -292,7 +322,8 @@ def resolve_roles(rec: Recording, profile: Profile, overrides: dict[str, str] | 
     for role, spec in profile.roles.items():
         if role in bindings or not spec.by_type:
             continue
-        found = [t.name for t in rec.topics.values() if t.msgtype in spec.types and t.name not in taken]
+        eligible = spec.by_type_types or spec.types
+        found = [t.name for t in rec.topics.values() if t.msgtype in eligible and t.name not in taken]
         if len(found) > 1:
             listed = ", ".join(f"{n} ({rec.topics[n].msgtype}, {rec.topics[n].count} msgs)" for n in found)
             raise ProfileError(

@@ -40,10 +40,14 @@ roles:
     by_type: true
   odometry:
     kind: odometry
-    topics: [/odometry, /odom, /wheel_odom, /encoder]
-    types: [nav_msgs/msg/Odometry]
+    # nav_msgs/Odometry first; poses (ground truth, motion capture, a localiser) by name only, since a
+    # PoseStamped is as often a goal; TF with --topic odometry=/tf (frames: odometry.tf_frames below)
+    topics: [/odometry, /odom, /wheel_odom, /encoder, /ground_truth/pose, /ground_truth, /pose, /robot_pose,
+             /amcl_pose, /mocap/pose]
+    types: [nav_msgs/msg/Odometry, geometry_msgs/msg/PoseStamped, geometry_msgs/msg/PoseWithCovarianceStamped,
+            tf2_msgs/msg/TFMessage, tf/msg/tfMessage]
     required: false
-    by_type: true
+    by_type: [nav_msgs/msg/Odometry]
   bumper:
     kind: bumper
     topics: [/bumper]
@@ -116,4 +120,7 @@ extrinsics:
   - {parent: fisheye_link, child: fisheye_optical, xyz: [0.0, 0.0, 0.0], rpy: [-1.5707963267948966, 0.0, -1.5707963267948966]}
   - {parent: base_link, child: laser, xyz: [0.0, 0.0, 0.20], rpy: [0.0, 0.0, 0.0]}
 ar_detections:
-  frame_id: fisheye_optical     # frame of AlvarMarkers poses unless the message header names one
+  frame_id: fisheye_optical
+# odometry from TF (--topic odometry=/tf): the transforms parent -> child
+odometry:
+  tf_frames: [odom, base_link]     # frame of AlvarMarkers poses unless the message header names one

@@ -17,7 +17,7 @@ from cli.main import main
 from huron_data import Dataset
 from huron_data.convert import convert
 from huron_data.format.validate import validate_dataset
-from tests.bagfactory import BagSpec, write_ros1_bag
+from tests.bagfactory import BagSpec, write_ros1, write_ros1_bag
 
 
 def run_cli(args, capsys):
@@ -170,10 +170,23 @@ def test_truncated_bag_is_recovered_with_a_warning(tmp_path, capsys):
     assert validate_dataset(ds.root) == []
 
 
-def test_bag_without_any_required_role(tmp_path, capsys, realbags):
-    code, _, err = run_cli(["convert", realbags / "rosbag2_sqlite_imu", "-o", tmp_path / "ds", "-q"], capsys)
+def test_bag_without_any_required_role(tmp_path, capsys):
+    bag = write_ros1(tmp_path / "bumper.bag", {"/bumper": "ca_msgs/msg/Bumper"}, 3)
+    code, _, err = run_cli(["convert", bag, "-o", tmp_path / "ds", "-q"], capsys)
     assert code == 1 or code == 2
-    assert_one_line_error(err, "rosbag2_test_0.db3", "none of the roles", "/imu (sensor_msgs/msg/Imu", "--topic")
+    assert_one_line_error(err, "bumper.bag", "none of the roles", "/bumper (ca_msgs/msg/Bumper", "--topic")
+
+
+def test_real_bag_with_a_pose_topic_converts_its_poses_as_odometry(tmp_path, capsys, realbags):
+    """PlotJuggler's ROS 2 sample has no nav_msgs/Odometry but a /pose PoseStamped (issue 21, item 4)."""
+    code, _, err = run_cli(["convert", realbags / "rosbag2_sqlite_imu", "-o", tmp_path / "ds", "-q"], capsys)
+    assert code == 0, err
+    ds = Dataset(tmp_path / "ds")
+    ep = ds.episode_ids[0]
+    role = ds.episode_meta(ep).roles["odometry"]
+    assert (role.topic, role.msgtype, role.how) == ("/pose", "geometry_msgs/msg/PoseStamped", "name")
+    odo = ds.table("odometry", ep)
+    assert odo.num_rows == 1565 and np.isfinite(odo["x"].to_numpy()).all()
 
 
 def test_topic_with_unexpected_type(tmp_path, capsys):
