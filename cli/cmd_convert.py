@@ -132,6 +132,8 @@ def command(
     except HuronError as err:
         err.args = (with_flags(str(err), command, OPTION_FLAGS),)
         raise
+    for w in report.warnings:
+        click.echo(f"note: {with_flags(w, command, OPTION_FLAGS)}", err=True)
     for r in report.results:
         if r.status == "failed":
             click.echo(f"FAILED  {r.episode_id}: {with_flags(r.reason, command, OPTION_FLAGS)}", err=True)

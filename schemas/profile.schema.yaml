@@ -37,3 +37,4 @@ extrinsics:
   item: {parent: string, child: string, xyz: "3 numbers, m", rpy: "3 numbers, rad (or) quat: 4 numbers x y z w"}
 ar_detections: {type: mapping, doc: "frame_id: frame of AlvarMarkers poses unless the message header names one"}
 odometry: {type: mapping, required: false, doc: "tf_frames: [parent, child] of the transforms that are the odometry when it is bound to /tf (default [odom, base_link])"}
+datasets: {type: mapping, required: false, doc: "format: rlds | lerobot, names: [dataset names]: episode datasets convert reads with this profile without --profile"}

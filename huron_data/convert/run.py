@@ -11,6 +11,7 @@ nothing that finished.
 from __future__ import annotations
 
 import hashlib
+import json
 import time
 from contextlib import closing
 from dataclasses import dataclass, replace
@@ -82,9 +83,49 @@ def run_convert(
     """
     root = dataset.root if isinstance(dataset, Dataset) else Path(dataset)
     recordings = find_recordings(options.inputs, group_splits=options.group_splits)
+    options, note = profile_for_inputs(options, recordings)
     check_output(root)
     with writer_lock(root, "convert") as writer:
-        return _convert(root, recordings, options, writer.token, executor, progress)
+        report = _convert(root, recordings, options, writer.token, executor, progress)
+    if note:
+        report.warnings.insert(0, note)
+    return report
+
+
+def profile_for_inputs(options: ConvertOptions, recordings: list[list[Path]]) -> tuple[ConvertOptions, str | None]:
+    """``options`` with the built-in profile the inputs' own metadata names, when the profile asked for cannot
+    read them (it has no steps section) and every input is an episode of one known RLDS or LeRobot dataset
+    (``berkeley_gnm_sac_son``: ``oxe_sac_son`` / ``lerobot_sac_son``); and the note that says so. A profile with
+    a steps section (``--profile``) is always kept."""
+    from huron_data.readers.episodic import parse_address
+    from huron_data.readers.profile import load_profile, profile_for_dataset
+
+    if not recordings or load_profile(options.profile).steps is not None:
+        return options, None
+    addresses = [parse_address(r[0]) if len(r) == 1 else None for r in recordings]
+    if any(a is None for a in addresses):
+        return options, None
+    datasets = {(a.kind, a.directory) for a in addresses if a is not None}
+    picks = {profile_for_dataset(kind, _dataset_name(kind, directory)) for kind, directory in datasets}
+    if len(picks) != 1 or None in picks:
+        return options, None
+    (pick,) = picks
+    names = ", ".join(sorted({_dataset_name(k, d) for k, d in datasets}))
+    note = f"profile {pick!r} picked by the inputs' own metadata ({names}); --profile overrides it"
+    return replace(options, profile=str(pick)), note
+
+
+def _dataset_name(kind: str, directory: Path) -> str:
+    """An episode dataset's own name: dataset_info.json's for RLDS, the directory's (the hub repository's) for
+    LeRobot, or the repo_id its info.json may carry."""
+    meta = Path(directory) / ("dataset_info.json" if kind == "rlds" else "meta/info.json")
+    try:
+        info = json.loads(meta.read_text())
+    except (OSError, ValueError):
+        info = {}
+    if kind == "rlds":
+        return str(info.get("name") or Path(directory).parent.name)
+    return str(info.get("repo_id", "")).rsplit("/", 1)[-1] or Path(directory).name
 
 
 def _convert(

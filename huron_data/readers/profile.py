@@ -33,6 +33,7 @@ _TOP_KEYS = {
     "ar_detections",
     "odometry",
     "steps",
+    "datasets",
 }
 _ROLE_KEYS = {"kind", "topics", "types", "required", "by_type", "description"}
 _ROLE_REQUIRED = ("kind", "topics", "types")
@@ -78,6 +79,8 @@ class Profile:
     steps: StepsSpec | None = None  # episode datasets (RLDS, LeRobot): what each feature becomes, the step rate
     # odometry from TF (``--topic odometry=/tf``): {"tf_frames": [parent, child]} (default odom -> base_link)
     odometry: dict[str, Any] = field(default_factory=dict)
+    # the episode datasets this profile reads by itself: {"format": "rlds" | "lerobot", "names": [...]}
+    datasets: dict[str, Any] = field(default_factory=dict)
 
 
 def _numbers(value: Any, n: int) -> bool:
@@ -249,6 +252,16 @@ def _load_profile(path: Path, _mtime_ns: int, _size: int) -> Profile:
         odometry = {}
     elif not (isinstance(frames, list) and len(frames) == 2 and all(isinstance(f, str) and f for f in frames)):
         problems.append("odometry.tf_frames must be [parent, child], e.g. [odom, base_link]")
+    datasets = doc.get("datasets") or {}
+    if not (
+        isinstance(datasets, dict)
+        and set(datasets) <= {"format", "names"}
+        and datasets.get("format", "rlds") in ("rlds", "lerobot")
+        and isinstance(datasets.get("names", []), list)
+        and all(isinstance(n, str) for n in datasets.get("names", []))
+    ):
+        problems.append("datasets must be {format: rlds | lerobot, names: [dataset names]}")
+        datasets = {}
     name = doc.get("name", path.stem)
     if not isinstance(name, str):
         problems.append("name must be a string")
@@ -265,6 +278,7 @@ def _load_profile(path: Path, _mtime_ns: int, _size: int) -> Profile:
         path,
         steps,
         odometry=dict(odometry),
+        datasets=dict(datasets),
     )
 
 
@@ -382,3 +396,20 @@ def with_camera_model(cam: dict[str, Any], model: str) -> dict[str, Any]:
         theta = load_profile("huron").cameras["spherical"]
         out.update({k: theta[k] for k in ("lenses", "occlusions") if k in theta})
     return out
+
+
+def builtin_profile_names() -> list[str]:
+    """The names of the profiles shipped in ``schemas/profiles``."""
+    from huron_data.resources import schemas_root
+
+    return sorted(p.stem for p in (schemas_root() / "profiles").glob("*.yaml"))
+
+
+def profile_for_dataset(kind: str, name: str) -> str | None:
+    """The built-in profile whose ``datasets`` names the episode dataset ``name`` of format ``kind``, if one."""
+    found = [
+        p
+        for p in builtin_profile_names()
+        if (d := load_profile(p).datasets) and d.get("format") == kind and name in d.get("names", [])
+    ]
+    return found[0] if len(found) == 1 else None

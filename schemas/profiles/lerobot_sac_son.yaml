@@ -8,6 +8,9 @@ description: >
   LeRobot copies of HuRoN: a camera video (observation.images.image, or .fisheye / .spherical in a
   huron-data export), observation.state [x, y, yaw, ...], action.
 require_any: [odometry, fisheye, spherical]
+# convert picks this profile by itself for these datasets (their own metadata: dataset_info.json's name for
+# RLDS, the directory = the hub repository's name for LeRobot); --profile still overrides it
+datasets: {format: lerobot, names: [berkeley_gnm_sac_son]}
 steps:
   features:
     # video frames, decoded, become sensor_msgs/Image; convert stores them as JPEG (jpeg_quality)

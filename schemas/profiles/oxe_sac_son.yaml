@@ -7,6 +7,9 @@ description: >
   OXE berkeley_gnm_sac_son (RLDS / TFDS): per step a 120x160 JPEG observation/image, observation/state
   [x, y, yaw] in the odometry frame, action (2) and action_angle (3), language_instruction.
 require_any: [odometry, fisheye]
+# convert picks this profile by itself for these datasets (their own metadata: dataset_info.json's name for
+# RLDS, the directory = the hub repository's name for LeRobot); --profile still overrides it
+datasets: {format: rlds, names: [berkeley_gnm_sac_son]}
 steps:
   # the control frequency the OXE dataset sheet gives for berkeley_gnm_sac_son (as the Octo / OpenVLA
   # data configs use it); change it here if your copy was made at another rate

@@ -191,3 +191,35 @@ def test_malformed_profile(tmp_path, text, match):
     path.write_text(text)
     with pytest.raises(ProfileError, match=rf"profile .*bad\.yaml .*{match}"):
         load_profile(path)
+
+
+def test_episode_datasets_pick_their_profile(tmp_path, capsys):
+    """RLDS and LeRobot copies of HuRoN convert without --profile: their own metadata names the dataset (issue 21,
+    item 6); an explicit profile with a steps section is kept, and bags keep the huron profile."""
+    from pathlib import Path
+
+    from cli.main import main
+    from huron_data.convert import ConvertOptions, run_convert
+    from huron_data.format.reader import Dataset
+
+    data = Path(__file__).resolve().parents[1] / "data"
+    for src, picked in (
+        (data / "rlds", "oxe_sac_son"),
+        (data / "lerobot_v30" / "berkeley_gnm_sac_son", "lerobot_sac_son"),
+        (data / "lerobot_v21" / "berkeley_gnm_sac_son", "lerobot_sac_son"),
+    ):
+        out = tmp_path / f"{src.parent.name}_{src.name}"
+        report = run_convert(out, ConvertOptions(inputs=(str(src),)), progress=False)
+        assert report.ok and len(report.done) == 3
+        assert (
+            report.warnings[0] == f"profile {picked!r} picked by the inputs' own metadata (berkeley_gnm_sac_son); "
+            "--profile overrides it"
+        )
+        assert Dataset(out).manifest.profile == picked
+    with pytest.raises(SystemExit) as done:
+        main(["convert", str(data / "rlds"), "-o", str(tmp_path / "cli"), "-q"])
+    assert done.value.code in (0, None)
+    assert "note: profile 'oxe_sac_son' picked by the inputs' own metadata" in capsys.readouterr().err
+    bag = write_ros1(tmp_path / "a.bag", {"/odom": ODOM}, 3)
+    report = run_convert(tmp_path / "bag", ConvertOptions(inputs=(str(bag),)), progress=False)
+    assert report.ok and not report.warnings and Dataset(tmp_path / "bag").manifest.profile == "huron"
