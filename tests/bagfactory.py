@@ -72,6 +72,7 @@ class BagSpec:
     # sensor_msgs/CameraInfo of the fisheye camera, one per frame on /fisheye_image/camera_info:
     # {"width", "height", "distortion_model", "K" (9), "D"}; None: no CameraInfo topic
     fisheye_info: dict | None = None
+    fisheye_info_topic: str = "/fisheye_image/camera_info"
 
 
 TOPICS = {
@@ -182,7 +183,7 @@ def _messages(ts, spec: BagSpec, ros1: bool):
                 binning_y=0,
                 roi=T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False),
             )
-            out.append(("/fisheye_image/camera_info", "sensor_msgs/msg/CameraInfo", t_ns, info))
+            out.append((spec.fisheye_info_topic, "sensor_msgs/msg/CameraInfo", t_ns, info))
         if "ar_detections" in spec.roles:
             Marker, Markers = T["ar_track_alvar_msgs/msg/AlvarMarker"], T["ar_track_alvar_msgs/msg/AlvarMarkers"]
             ps = T["geometry_msgs/msg/PoseStamped"](

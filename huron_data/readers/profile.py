@@ -56,7 +56,8 @@ class RoleSpec:
 
 @dataclass(slots=True, frozen=True)
 class RoleBinding:
-    """A role bound to a topic; ``how`` is name | type | override."""
+    """A role bound to a topic; ``how`` is name | type | override | beside (a camera's CameraInfo found next to
+    its image topic)."""
 
     role: str
     topic: str
@@ -331,6 +332,17 @@ def resolve_roles(rec: Recording, profile: Profile, overrides: dict[str, str] | 
             bindings[role] = RoleBinding(role, topic, info.msgtype, "name")
             break
 
+    # a camera's CameraInfo beside its image topic (/cam/image_raw/compressed -> /cam/camera_info)
+    for role, spec in profile.roles.items():
+        camera = bindings.get(role[: -len("_info")]) if spec.kind == "camera_info" and role.endswith("_info") else None
+        if role in bindings or camera is None:
+            continue
+        for topic in camera_info_candidates(camera.topic):
+            info = rec.topics.get(topic)
+            if info is not None and info.msgtype in spec.types:
+                bindings[role] = RoleBinding(role, topic, info.msgtype, "beside")
+                break
+
     taken = {b.topic for b in bindings.values()}
     by_type: dict[str, list[str]] = {}
     for role, spec in profile.roles.items():
@@ -413,3 +425,17 @@ def profile_for_dataset(kind: str, name: str) -> str | None:
         if (d := load_profile(p).datasets) and d.get("format") == kind and name in d.get("names", [])
     ]
     return found[0] if len(found) == 1 else None
+
+
+def camera_info_candidates(image_topic: str) -> list[str]:
+    """Where a camera's CameraInfo is published beside its image topic, nearest first: ``/cam/camera_info`` for
+    ``/cam/image_raw``, ``/cam/image_raw/compressed`` or ``/cam/image/compressed``; the image topic's own
+    ``.../camera_info`` too. Never the bare ``/camera_info``, which two cameras would share."""
+    parts = [p for p in image_topic.split("/") if p]
+    if parts and parts[-1] in ("compressed", "theora", "compressedDepth"):
+        parts = parts[:-1]
+    out = ["/" + "/".join([*parts, "camera_info"])] if parts else []
+    while len(parts) > 1:
+        parts = parts[:-1]
+        out.append("/" + "/".join([*parts, "camera_info"]))
+    return out

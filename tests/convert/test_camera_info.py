@@ -55,3 +55,26 @@ def test_a_camera_info_role_must_name_its_camera(tmp_path):
         ProfileError, match=r"roles\.fisheye_intrinsics: a camera_info role is named <camera role>_info"
     ):
         load_profile(path)
+
+
+def test_camera_info_beside_the_image_topic_is_found(tmp_path):
+    """/robot/fisheye/image_raw/compressed has its CameraInfo at /robot/fisheye/camera_info: bound "beside"."""
+    spec = BagSpec(
+        duration_s=2.0,
+        topics={"fisheye": "/robot/fisheye/image_raw/compressed"},
+        fisheye_info={**INFO, "D": []},
+        fisheye_info_topic="/robot/fisheye/camera_info",
+    )
+    bag = write_ros1_bag(tmp_path / "r.bag", spec)
+    run_convert(
+        tmp_path / "ds",
+        ConvertOptions(inputs=(str(bag),), topics={"fisheye": "/robot/fisheye/image_raw/compressed"}),
+        progress=False,
+    )
+    ds = Dataset(tmp_path / "ds")
+    meta = ds.episode_meta(ds.episode_ids[0])
+    assert (meta.roles["fisheye_info"].topic, meta.roles["fisheye_info"].how) == (
+        "/robot/fisheye/camera_info",
+        "beside",
+    )
+    assert ds.camera_model(ds.episode_ids[0], "fisheye").fx == 61.0
