@@ -95,8 +95,18 @@ def test_corrupt_shards_name_the_shard_and_spare_the_others(tmp_path):
 
 
 def test_rlds_needs_a_steps_profile_and_other_directories_are_refused(tmp_path):
-    report = convert([RLDS], tmp_path / "ds", progress=False, keep_going=True)
-    assert all(r.status == "failed" for r in report.results)
+    # the OXE copy names itself (dataset_info.json: berkeley_gnm_sac_son): its profile is picked by itself
+    report = convert([RLDS], tmp_path / "known", progress=False, keep_going=True)
+    assert report.ok and len(report.done) == 3 and "profile 'oxe_sac_son' picked" in report.warnings[0]
+    # another RLDS dataset needs a profile with a steps section, and is told which built-in to start from
+    other = tmp_path / "other_dataset" / "0.1.0"
+    shutil.copytree(RLDS, other)
+    info = json.loads((other / "dataset_info.json").read_text())
+    (other / "dataset_info.json").write_text(json.dumps({**info, "name": "other_dataset"}))
+    for shard in other.glob("berkeley_gnm_sac_son-*"):  # TFDS names the shards after the dataset
+        shard.rename(other / shard.name.replace("berkeley_gnm_sac_son", "other_dataset"))
+    report = convert([other], tmp_path / "ds", progress=False, keep_going=True)
+    assert all(r.status == "failed" for r in report.results) and not report.warnings
     assert "oxe_sac_son" in report.results[0].reason and "profile=FILE" in report.results[0].reason
     (tmp_path / "empty").mkdir()
     (tmp_path / "empty" / "notes.txt").write_text("x")
