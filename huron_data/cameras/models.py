@@ -247,18 +247,7 @@ class Lens:
         return 2.0 * np.arctan(rho * math.tan(m / 2.0))
 
     def to_json(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "cx": self.cx,
-            "cy": self.cy,
-            "rx": self.rx,
-            "ry": self.ry,
-            "fov_deg": self.fov_deg,
-            "projection": self.projection,
-            "yaw_deg": self.yaw_deg,
-            "pitch_deg": self.pitch_deg,
-            "roll_deg": self.roll_deg,
-        }
+        return {k: getattr(self, k) for k in LENS_KEYS}
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> Lens:

@@ -62,8 +62,7 @@ def theta(tmp_path_factory):
     root = base / "ds"
     assert convert(bags, root, image_sizes={"spherical": (256, 128)}, progress=False).ok
     ds = Dataset(root)
-    if ds.episode_meta(ds.episode_ids[0]).cameras["spherical"].model != "dual_fisheye":
-        pytest.skip("the huron profile's spherical camera is not dual fisheye")
+    assert ds.episode_meta(ds.episode_ids[0]).cameras["spherical"].model == "dual_fisheye"  # the huron profile
     return root
 
 

@@ -55,8 +55,7 @@ def spherical(doc) -> dict:
 
 @pytest.fixture
 def dual(root) -> Path:
-    if Dataset(root).episode_meta(EPISODE).cameras["spherical"].model != "dual_fisheye":
-        pytest.skip("the profile's spherical camera is not dual fisheye")
+    assert Dataset(root).episode_meta(EPISODE).cameras["spherical"].model == "dual_fisheye"  # the huron profile
     return root
 
 

@@ -25,7 +25,13 @@ from huron_data.errors import ProcessingError
 from huron_data.format.reader import Dataset
 from huron_data.geometry import wrap_angle
 from huron_data.processors.pedestrians.detectors import Box
-from huron_data.processors.pedestrians.views import CameraBox, ViewPlan, gated_views, min_view_fov_deg
+from huron_data.processors.pedestrians.views import (
+    PERSON_HALF_WIDTH_M,
+    CameraBox,
+    ViewPlan,
+    gated_views,
+    min_view_fov_deg,
+)
 
 
 @dataclass
@@ -169,9 +175,6 @@ def place_box(
         return None, "none", bc, None, -1
     rng = float(np.hypot(*(foot - o)))
     return o + rng * np.array([np.cos(bc), np.sin(bc)]), "ground", bc, rng, -1
-
-
-PERSON_HALF_WIDTH_M = 0.4  # half the width of a walking person (arms, stride), with room for 50 ms of motion
 
 
 def gate_regions(

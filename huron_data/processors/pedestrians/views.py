@@ -33,6 +33,7 @@ from huron_data.processors.pedestrians.detectors import Box, Detector
 VIEW_SIZE = 300  # SSDLite's input: a view is one network pass with no resize
 PERSON_HEIGHT_M = 1.8  # what a view must hold above the floor (with the margin below)
 MIN_VIEW_FOV_DEG = 36.0  # a far person still gets some context
+PERSON_HALF_WIDTH_M = 0.4  # half the width of a walking person (arms, stride), with room for 50 ms of motion
 MAX_VIEW_FOV_DEG = 110.0  # a rectilinear view wider than this stretches its corners too much
 
 
@@ -73,10 +74,11 @@ def sphere_views(hfov_deg: float = 80.0, n: int = 12, pitch_deg: float = 4.0, si
     ``hfov_deg`` wide every 360/n degrees (yaw 0 = forward), tilted up ``pitch_deg``.
 
     The defaults were chosen by recall on real photographs rendered through the THETA lens model
-    (benchmarks/bench_theta.py): ten 80 degree views (every bearing in two views: a person cut by one
-    view's edge is whole in the next) found 79-81 % of the people SSDLite finds on the undistorted
-    photographs at 1280x640 and 1920x960, with no false detection; six 80 degree, eight 90 degree or
-    eight 105 degree views found 69-77 %, and views with SSD's 4:3 squeeze did no better.
+    (benchmarks/bench_theta.py): twelve 80 degree views (every bearing in two or three views: a person cut by
+    one view's edge is whole in the next) found 82.1 % (1920x960) and 79.8 % (1280x640) of the people SSDLite
+    finds on the undistorted photographs, with no false detection; ten of them 79-81 %, sixteen of 70-90 degrees
+    76-83 % (no better, more passes), six 80 degree, eight 90 degree or eight 105 degree views 69-77 %; views
+    with SSD's 4:3 squeeze did no better.
     """
     views = tuple(
         PerspectiveView.looking_at(2.0 * math.pi * k / n, math.radians(pitch_deg), hfov_deg, size, size)
@@ -114,15 +116,6 @@ def _person_fov(
     fov = math.radians(min(max(math.degrees(e_head - e_feet) * margin, min_fov_deg), MAX_VIEW_FOV_DEG))
     pitch = min(0.5 * (e_feet + e_head), e_feet + 0.45 * fov)
     return fov, pitch
-
-
-def view_for_person(
-    yaw: float, distance: float, camera_height: float, size: int = VIEW_SIZE, margin: float = 1.5
-) -> PerspectiveView:
-    """A square view centred (in elevation) on a person standing ``distance`` m away at bearing ``yaw``
-    (camera frame), ``margin`` times as tall as the person's angular height (clamped to the fov limits)."""
-    fov, pitch = _person_fov(distance, camera_height, margin)
-    return PerspectiveView.looking_at(yaw, pitch, math.degrees(fov), size, size)
 
 
 def gated_views(
@@ -182,9 +175,6 @@ def gated_views(
             group = trial
     close(group)
     return ViewPlan(tuple(views), (0.0,) * len(views))
-
-
-PERSON_HALF_WIDTH_M = 0.4
 
 
 def _wrap(a: float) -> float:
