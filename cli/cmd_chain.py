@@ -6,7 +6,7 @@ import time
 
 import click
 
-from cli.common import executor_options, workers_option
+from cli.common import detections_option, executor_options, workers_option
 from huron_data.runner import Executor
 
 # options fields whose flag is not the field name (cli.main maps option errors to these)
@@ -61,6 +61,7 @@ OPTION_FLAGS = {"average": "--no-average"}
 @click.option(
     "--no-average", is_flag=True, help="Anchor on the best detection instead of the mean of the consistent ones."
 )
+@detections_option
 @workers_option
 @executor_options
 @click.option("--no-progress", is_flag=True, help="Do not show a progress bar.")
@@ -75,6 +76,7 @@ def command(
     max_tilt_deg: float,
     max_range_m: float,
     no_average: bool,
+    detections: str,
     workers: int,
     no_progress: bool,
     executor: Executor | None,
@@ -87,6 +89,7 @@ def command(
     from huron_data.processors.chain import ChainOptions, run_chain
 
     options = ChainOptions(
+        detections=detections,
         nm=nm,
         rate=rate,
         camera=camera,

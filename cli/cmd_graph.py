@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from cli.common import executor_options, workers_option
+from cli.common import detections_option, executor_options, workers_option
 from huron_data.runner import Executor
 
 # options fields whose flag is not the field name (cli.main maps option errors to these)
@@ -29,6 +29,7 @@ OPTION_FLAGS = {"export_dir": "--export-images", "episodes": "--episode"}
     default=None,
     help="Also write DIR/<episode>/<node>.jpg and DIR/<episode>/graph.json for deployment tools.",
 )
+@detections_option
 @workers_option
 @executor_options
 @click.option("--force", is_flag=True, help="Rebuild episodes already built with the same options.")
@@ -39,6 +40,7 @@ def command(
     fps: float,
     camera: str,
     export_dir: str | None,
+    detections: str,
     workers: int,
     force: bool,
     no_progress: bool,
@@ -48,7 +50,13 @@ def command(
     from huron_data.processors.graph import GraphOptions, run_graph
 
     options = GraphOptions(
-        fps=fps, camera=camera, episodes=tuple(episodes), export_dir=export_dir, force=force, workers=workers
+        detections=detections,
+        fps=fps,
+        camera=camera,
+        episodes=tuple(episodes),
+        export_dir=export_dir,
+        force=force,
+        workers=workers,
     )
     report = run_graph(dataset, options, executor=executor, progress=not no_progress)
     for warning in report.warnings:

@@ -40,6 +40,9 @@ def describe_camera(c: dict[str, Any]) -> str:
         if c.get("fov_deg") is not None:
             intr = f"fov {c['fov_deg']:g} deg, " + intr
         parts.append(intr)
+    if c.get("distortion"):
+        d = c["distortion"]
+        parts.append(f"distortion {d['model']} " + " ".join(f"{x:.4g}" for x in d["D"]))
     if c.get("mount_height_m") is not None:
         parts.append(f"mount height {c['mount_height_m']:g} m")
     return "; ".join(parts)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from cli.common import executor_options, workers_option
+from cli.common import echo_stage_notes, executor_options, workers_option
 from huron_data.runner import Executor
 
 # options fields whose flag is not the field name (cli.main maps option errors to these)
@@ -99,15 +99,7 @@ def command(
         workers=workers,
     )
     report = run_pedestrians(dataset, options, executor=executor, progress=not no_progress)
-    for warning in report.warnings:
-        click.echo(f"huron-data: {warning}", err=True)
-    already = [r for r in report.skipped if r.value]
-    if already:
-        click.echo(
-            f"huron-data: {len(already)} episode(s) already processed with these options (use --force to redo)",
-            err=True,
-        )
-    report.raise_for_failures()
+    echo_stage_notes(report)
     s = report.summary
     m = s.get("metrics", {})
 

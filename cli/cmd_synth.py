@@ -62,19 +62,34 @@ OPTION_FLAGS = {"fmt": "--format"}
     "circles, the robot's body in the back lens; the huron profile's model); equirectangular = a stitched "
     "960x480 panorama (convert it with --camera-model spherical=equirectangular).",
 )
+@click.option(
+    "--tag-family",
+    "tag_family",
+    metavar="NAME",
+    default="apriltag_36h11",
+    show_default=True,
+    help="Family of the 12 fiducial tags on the walls (ids 0..11), as the cameras see them: e.g. apriltag_36h11, "
+    "apriltag_25h9, aruco_4x4_50, aruco_5x5_1000, aruco_original (any cv2.aruco dictionary; see docs/SYNTH.md).",
+)
 @workers_option
 @executor_options
 @click.option("--no-progress", is_flag=True, help="Hide the progress bar.")
-def command(out_dir, episodes, minutes, seed, fmt, spherical_model, workers, no_progress, executor):
+def command(out_dir, episodes, minutes, seed, fmt, spherical_model, tag_family, workers, no_progress, executor):
     """Synthesize EPISODES recordings of a HuRoN-like world (cameras, LiDAR, odometry, bumper, AR tags).
 
-    Ground truth (robot and pedestrian poses, tag poses, T_world_odom) lies beside each
+    Ground truth (robot and pedestrian poses, tag poses and family, T_world_odom) lies beside each
     bag in OUT/episode_XXX.truth/; see docs/SYNTH.md.
     """
     from huron_data.sim.synth import SynthOptions, run_synth
 
     options = SynthOptions(
-        episodes=episodes, minutes=minutes, seed=seed, fmt=fmt, spherical_model=spherical_model, workers=workers
+        episodes=episodes,
+        minutes=minutes,
+        seed=seed,
+        fmt=fmt,
+        spherical_model=spherical_model,
+        tag_family=tag_family,
+        workers=workers,
     )
     echo_report(run_synth(out_dir, options, executor=executor, progress=not no_progress))
 

@@ -37,6 +37,15 @@ workers_option = click.option(
     help="Parallel worker processes of the local executor.",
 )
 
+detections_option = click.option(
+    "--detections",
+    type=click.Choice(["auto", "recorded", "image", "both"]),
+    default="auto",
+    show_default=True,
+    help="Tag detections to use: recorded (the ar_detections topic), image (found by `huron-data tags`), both, "
+    "or auto (image where `tags` processed the episode, else recorded).",
+)
+
 _EXECUTOR_PARAMS = ("executor", "ray_address", "task_cpus", "task_gpus", "max_retries")
 _EXECUTOR_OPTIONS = (
     click.option(
@@ -215,3 +224,17 @@ def scene_window_options(applies: str = "") -> Callable[[F], F]:
         return f
 
     return decorate
+
+
+def echo_stage_notes(report: Any) -> None:
+    """A per-episode stage's warnings and how many episodes it skipped as already done (stderr); then one
+    error naming the first failed episode, if any."""
+    for warning in report.warnings:
+        click.echo(f"huron-data: {warning}", err=True)
+    already = [r for r in report.skipped if r.value]
+    if already:
+        click.echo(
+            f"huron-data: {len(already)} episode(s) already processed with these options (use --force to redo)",
+            err=True,
+        )
+    report.raise_for_failures()

@@ -27,6 +27,7 @@ COMMANDS = {
     "simulate": "cli.cmd_simulate",
     "synth": "cli.cmd_synth",
     "pedestrians": "cli.cmd_pedestrians",
+    "tags": "cli.cmd_tags",
     "chain": "cli.cmd_chain",
     "graph": "cli.cmd_graph",
     "plot": "cli.cmd_plot",

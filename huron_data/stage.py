@@ -299,6 +299,37 @@ def _run_episode_stage(
     return report
 
 
+def run_options_stage(
+    stage: EpisodeStage,
+    dataset: Any,
+    options: StageOptions,
+    report: StageReport,
+    *,
+    executor: Executor | None = None,
+    progress: bool = True,
+) -> StageReport:
+    """:func:`run_episode_stage` with the how-fields a per-episode stage's options carry: ``episodes``,
+    ``force`` and ``workers`` (when the options have them)."""
+    return run_episode_stage(
+        stage,
+        dataset,
+        options,
+        report,
+        episodes=getattr(options, "episodes", ()) or None,
+        force=bool(getattr(options, "force", False)),
+        executor=executor,
+        workers=int(getattr(options, "workers", 1)),
+        progress=progress,
+    )
+
+
+def threads_per_worker(executor: Executor) -> int:
+    """The CPUs of this machine shared out over the executor's parallel workers (at least one each)."""
+    import os
+
+    return max(1, (os.cpu_count() or 1) // max(1, executor.parallelism))
+
+
 def guarded_work(token: str, work: Callable[..., dict[str, Any]], root: str, *args: Any) -> dict[str, Any]:
     """``work(root, *args)`` on behalf of the writer holding the lock with ``token``: refused, and every commit
     of the work refused, once that writer is gone (a worker a killed writer left running)."""
@@ -320,4 +351,6 @@ __all__ = [
     "guarded_work",
     "how",
     "run_episode_stage",
+    "run_options_stage",
+    "threads_per_worker",
 ]

@@ -398,8 +398,56 @@ def make_apriltags(ts, i: int, ros1: bool):
     )
 
 
+def make_apriltag_msgs(ts, i: int, ros1: bool):
+    """ROS 2 apriltag_ros's apriltag_msgs/AprilTagDetectionArray: tags 5 and 7, ids and corners, no pose."""
+    t = ts.types
+    header = t["std_msgs/msg/Header"](
+        stamp=t["builtin_interfaces/msg/Time"](sec=i, nanosec=0), frame_id="fisheye_optical"
+    )
+
+    def det(tag_id, u):
+        corners = np.array([u, 100, u + 40, 100, u + 40, 140, u, 140], dtype=np.float64)
+        return t["apriltag_msgs/msg/AprilTagDetection"](
+            family="36h11",
+            id=tag_id,
+            hamming=0,
+            goodness=0.0,
+            decision_margin=55.4,
+            centre=np.array([u + 20.0, 120.0]),
+            corners=corners,
+            homography=np.eye(3).reshape(-1),
+        )
+
+    return t["apriltag_msgs/msg/AprilTagDetectionArray"](header, detections=[det(5, 100.0), det(7, 300.0)])
+
+
+def make_tag_tf(ts, i: int, ros1: bool):
+    """/tf as ROS 2 apriltag_ros publishes it: fisheye_optical -> 36h11:5 always, -> 36h11:7 but for i = 2."""
+    t = ts.types
+    out = []
+    for tag_id, x in ((5, -0.4), (7, 0.6)):
+        if tag_id == 7 and i == 2:
+            continue
+        header = t["std_msgs/msg/Header"](
+            stamp=t["builtin_interfaces/msg/Time"](sec=i, nanosec=0), frame_id="fisheye_optical"
+        )
+        out.append(
+            t["geometry_msgs/msg/TransformStamped"](
+                header,
+                child_frame_id=f"36h11:{tag_id}",
+                transform=t["geometry_msgs/msg/Transform"](
+                    translation=t["geometry_msgs/msg/Vector3"](x=x, y=0.1, z=2.0 + 0.1 * i),
+                    rotation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+                ),
+            )
+        )
+    return t["tf2_msgs/msg/TFMessage"](transforms=out)
+
+
 MAKERS = {
     "ca_msgs/msg/Bumper": make_bumper,
+    "apriltag_msgs/msg/AprilTagDetectionArray": make_apriltag_msgs,
+    "tf2_msgs/msg/TFMessage": make_tag_tf,
     "ar_track_alvar_msgs/msg/AlvarMarkers": make_markers,
     "fiducial_msgs/msg/FiducialTransformArray": make_fiducials,
     "apriltag_ros/msg/AprilTagDetectionArray": make_apriltags,

@@ -112,7 +112,14 @@ class Equirectangular(CameraModel):
 
 @dataclass(frozen=True)
 class _Intrinsic(CameraModel):
-    """Shared fields of the models with intrinsics in pixels (scaled with the image)."""
+    """Shared fields of the models with intrinsics in pixels (scaled with the image).
+
+    ``cx``/``cy`` are in this module's convention (pixel ``i`` spans ``[i, i + 1)``): a ROS or OpenCV
+    camera matrix has them half a pixel less. ``D`` are the distortion coefficients of ``distortion``
+    (the ROS ``CameraInfo`` names): ``plumb_bob`` (k1 k2 p1 p2 k3) or ``rational_polynomial`` (k1 k2 p1
+    p2 k3 k4 k5 k6) on a :class:`Pinhole`, ``equidistant`` (k1 k2 k3 k4, OpenCV's fisheye model) on an
+    :class:`Equidistant`; none when ``D`` is empty or all zero.
+    """
 
     width: int
     height: int
@@ -120,6 +127,7 @@ class _Intrinsic(CameraModel):
     fy: float
     cx: float
     cy: float
+    D: tuple[float, ...] = field(default=(), kw_only=True)
 
     def resized(self, width: int, height: int) -> CameraModel:
         sx, sy = width / self.width, height / self.height
@@ -137,18 +145,56 @@ class _Intrinsic(CameraModel):
     def forward_axis(self) -> np.ndarray:
         return np.array([0.0, 0.0, 1.0])
 
+    @property
+    def distorted(self) -> bool:
+        return any(abs(float(x)) > 0.0 for x in self.D)
+
+    def camera_matrix(self) -> np.ndarray:
+        """K in OpenCV's convention (pixel centres at integers), as ``cv2`` functions take it."""
+        return np.array([[self.fx, 0.0, self.cx - 0.5], [0.0, self.fy, self.cy - 0.5], [0.0, 0.0, 1.0]])
+
+    def _cv_points(self, ua: np.ndarray, va: np.ndarray) -> np.ndarray:
+        return np.stack([ua.reshape(-1) - 0.5, va.reshape(-1) - 0.5], axis=-1).reshape(-1, 1, 2)
+
 
 @dataclass(frozen=True)
 class Equidistant(_Intrinsic):
-    """A fisheye, ``r = f * theta`` (optical axes; ``theta`` from +z), seeing up to ``fov_deg / 2`` off axis."""
+    """A fisheye, ``r = f * theta_d`` (optical axes; ``theta`` from +z), seeing up to ``fov_deg / 2`` off axis.
+
+    With ``D = (k1, k2, k3, k4)`` the angle is distorted as in OpenCV's fisheye model,
+    ``theta_d = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8)``; without, ``theta_d = theta``.
+    """
 
     fov_deg: float = 180.0
     name: ClassVar[str] = "equidistant"
 
+    def _theta_d(self, theta: np.ndarray) -> np.ndarray:
+        if not self.distorted:
+            return theta
+        k = [float(x) for x in (*self.D, 0.0, 0.0, 0.0, 0.0)[:4]]
+        t2 = theta * theta
+        return theta * (1.0 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3]))))
+
+    def _theta(self, theta_d: np.ndarray) -> np.ndarray:
+        """The undistorted angle of ``theta_d`` (Newton's method on :meth:`_theta_d`)."""
+        if not self.distorted:
+            return theta_d
+        k = [float(x) for x in (*self.D, 0.0, 0.0, 0.0, 0.0)[:4]]
+        theta = np.array(theta_d, dtype=np.float64, copy=True)
+        for _ in range(20):
+            t2 = theta * theta
+            f = theta * (1.0 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3])))) - theta_d
+            df = 1.0 + t2 * (3 * k[0] + t2 * (5 * k[1] + t2 * (7 * k[2] + t2 * 9 * k[3])))
+            step = f / np.where(np.abs(df) > 1e-12, df, 1e-12)
+            theta -= step
+            if np.all(np.abs(step) < 1e-12):
+                break
+        return theta
+
     def rays(self, u: ArrayLike, v: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         ua, va = _uv(u, v)
         x, y = (ua - self.cx) / self.fx, (va - self.cy) / self.fy
-        theta = np.hypot(x, y)
+        theta = self._theta(np.hypot(x, y))
         psi = np.arctan2(y, x)
         d = np.stack([np.sin(theta) * np.cos(psi), np.sin(theta) * np.sin(psi), np.cos(theta)], axis=-1)
         return d, theta <= math.radians(self.fov_deg) / 2.0
@@ -157,20 +203,36 @@ class Equidistant(_Intrinsic):
         d = np.asarray(rays, dtype=np.float64)
         theta = np.arctan2(np.hypot(d[..., 0], d[..., 1]), d[..., 2])
         psi = np.arctan2(d[..., 1], d[..., 0])
-        u, v = self.cx + self.fx * theta * np.cos(psi), self.cy + self.fy * theta * np.sin(psi)
+        r = self._theta_d(theta)
+        u, v = self.cx + self.fx * r * np.cos(psi), self.cy + self.fy * r * np.sin(psi)
         ok = (theta <= math.radians(self.fov_deg) / 2.0) & (u >= 0) & (u <= self.width) & (v >= 0) & (v <= self.height)
         return u, v, ok
 
 
 @dataclass(frozen=True)
 class Pinhole(_Intrinsic):
-    """A rectilinear camera (optical axes), no distortion."""
+    """A rectilinear camera (optical axes), with OpenCV's (ROS ``plumb_bob`` / ``rational_polynomial``) lens
+    distortion when ``D`` has any non-zero coefficient."""
 
     name: ClassVar[str] = "pinhole"
 
     def rays(self, u: ArrayLike, v: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         ua, va = _uv(u, v)
-        d = np.stack([(ua - self.cx) / self.fx, (va - self.cy) / self.fy, np.ones_like(ua)], axis=-1)
+        if self.distorted:
+            import cv2
+
+            xy = cv2.undistortPointsIter(
+                self._cv_points(ua, va),
+                self.camera_matrix(),
+                np.asarray(self.D, dtype=np.float64),
+                np.eye(3),
+                np.eye(3),
+                (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10),
+            ).reshape(ua.shape + (2,))
+            x, y = xy[..., 0], xy[..., 1]
+        else:
+            x, y = (ua - self.cx) / self.fx, (va - self.cy) / self.fy
+        d = np.stack([x, y, np.ones_like(ua)], axis=-1)
         d /= np.linalg.norm(d, axis=-1, keepdims=True)
         return d, (ua >= 0) & (ua <= self.width) & (va >= 0) & (va <= self.height)
 
@@ -178,7 +240,16 @@ class Pinhole(_Intrinsic):
         d = np.asarray(rays, dtype=np.float64)
         z = d[..., 2]
         zs = np.where(z > 1e-9, z, 1e-9)
-        u, v = self.cx + self.fx * d[..., 0] / zs, self.cy + self.fy * d[..., 1] / zs
+        x, y = d[..., 0] / zs, d[..., 1] / zs
+        if self.distorted:
+            k = [float(c) for c in (*self.D, *(0.0,) * 8)[:8]]
+            r2 = x * x + y * y
+            radial = (1 + r2 * (k[0] + r2 * (k[1] + r2 * k[4]))) / (1 + r2 * (k[5] + r2 * (k[6] + r2 * k[7])))
+            x, y = (
+                x * radial + 2 * k[2] * x * y + k[3] * (r2 + 2 * x * x),
+                y * radial + k[2] * (r2 + 2 * y * y) + 2 * k[3] * x * y,
+            )
+        u, v = self.cx + self.fx * x, self.cy + self.fy * y
         ok = (z > 1e-9) & (u >= 0) & (u <= self.width) & (v >= 0) & (v <= self.height)
         return u, v, ok
 
@@ -472,6 +543,28 @@ class CameraModelError(ValueError):
     """A camera declaration that cannot be a model (the message names the key)."""
 
 
+# the ROS distortion models each intrinsic model applies, and their coefficient counts
+DISTORTIONS = {"pinhole": {"plumb_bob": (4, 5), "rational_polynomial": (8, 8)}, "equidistant": {"equidistant": (4, 4)}}
+
+
+def _distortion(kind: str, params: Mapping[str, Any]) -> tuple[float, ...]:
+    """The distortion coefficients of an intrinsic camera: ``D`` with ``distortion`` (as recorded in a
+    ``CameraInfo``, kept under ``camera_info``), checked against the model; none when not given."""
+    recorded = params.get("camera_info")
+    info: Mapping[str, Any] = recorded if isinstance(recorded, Mapping) else {}
+    coeffs = params.get("D", info.get("D"))
+    name = params.get("distortion", info.get("distortion_model")) or ""
+    if not coeffs or not any(float(c) != 0.0 for c in coeffs):
+        return ()
+    allowed = DISTORTIONS[kind]
+    if name not in allowed:
+        raise CameraModelError(f"distortion {name!r} does not apply to a {kind} camera; it takes {', '.join(allowed)}")
+    lo, hi = allowed[name]
+    if not lo <= len(coeffs) <= hi:
+        raise CameraModelError(f"distortion {name} takes {lo}..{hi} coefficients D, got {len(coeffs)}")
+    return tuple(float(c) for c in coeffs)
+
+
 def model_from_params(params: Mapping[str, Any], width: int | None = None, height: int | None = None) -> CameraModel:
     """The model of a profile's or an episode's camera declaration (``model``, ``width``, ``height``, parameters).
 
@@ -508,10 +601,11 @@ def model_from_params(params: Mapping[str, Any], width: int | None = None, heigh
             if missing:
                 raise CameraModelError(f"a {kind} camera needs {', '.join(missing)} (pixels)")
             args = (w0, h0, float(fx), float(fy), float(params["cx"]), float(params["cy"]))
+            dist = _distortion(kind, params)
             if kind == "equidistant":
-                m = Equidistant(*args, fov_deg=float(params.get("fov_deg") or 180.0))
+                m = Equidistant(*args, D=dist, fov_deg=float(params.get("fov_deg") or 180.0))
             else:
-                m = Pinhole(*args)
+                m = Pinhole(*args, D=dist)
         else:
             raise CameraModelError(f"camera model {kind!r} is not one of {', '.join(MODELS)}")
     except CameraModelError:

@@ -17,6 +17,8 @@ def camera_summary(cam: CameraMeta) -> dict[str, Any]:
     for k in ("fx", "fy", "cx", "cy", "fov_deg", "mount_height_m"):
         if getattr(cam, k) is not None:
             out[k] = getattr(cam, k)
+    if cam.extra.get("D"):
+        out["distortion"] = {"model": cam.extra.get("distortion"), "D": list(cam.extra["D"])}
     if cam.lenses is not None:
         out["lenses"] = [dict(x) for x in cam.lenses]
     if cam.occlusions is not None:

@@ -33,6 +33,7 @@ from huron_data.format.schema import schema_problems, table_spec
 STAGE_TABLES = {
     "pedestrians": ("pedestrians", "detections"),
     "graph": ("graph_nodes", "graph_edges", "graph_tags"),
+    "tags": ("tag_detections",),
 }
 # the command that rewrites a processor table
 _COMMAND_OF = {

@@ -1,4 +1,4 @@
-"""Processors: stages over a converted dataset's tables (pedestrians, chaining, topological graph).
+"""Processors: stages over a converted dataset's tables (pedestrians, tags, chaining, topological graph).
 
 Each processor lives in its own subpackage or module and is imported only when used,
 so importing this package costs nothing. Every stage has the same shape:
@@ -14,9 +14,11 @@ _LAZY = {
     "ChainOptions": "huron_data.processors.chain.options",
     "GraphOptions": "huron_data.processors.graph",
     "PedestriansOptions": "huron_data.processors.pedestrians.options",
+    "TagsOptions": "huron_data.processors.tags.options",
     "run_chain": "huron_data.processors.chain.pipeline",
     "run_graph": "huron_data.processors.graph",
     "run_pedestrians": "huron_data.processors.pedestrians.pipeline",
+    "run_tags": "huron_data.processors.tags.pipeline",
 }
 
 __all__ = sorted(_LAZY)

@@ -33,8 +33,9 @@ from huron_data.format.schema import table_spec
 from huron_data.geometry import flatten_se3, se2_to_se3, se3_inverse, unflatten_se3
 from huron_data.processors.chain.anchors import episode_anchors, nearest_index
 from huron_data.processors.chain.options import ChainOptions
+from huron_data.processors.tags.table import check_source, episode_tag_detections
 from huron_data.runner import Executor
-from huron_data.stage import EpisodeStage, StageOptions, StageReport, how, run_episode_stage
+from huron_data.stage import EpisodeStage, StageOptions, StageReport, how, run_options_stage
 
 GRAPH_TABLES = ("graph_nodes", "graph_edges", "graph_tags")
 
@@ -187,6 +188,7 @@ def episode_graph(
     camera: str = "spherical",
     options: ChainOptions | None = None,
     tolerance_s: float = 0.5,
+    detections: str | None = None,
 ) -> EpisodeGraph:
     """The topological graph of one episode of ``ds`` (anchors by the chaining's pass logic and ``options``)."""
     cams = ds.episode_meta(episode).cameras
@@ -196,10 +198,12 @@ def episode_graph(
             "choose camera from those"
         )
     options = replace(options or ChainOptions(), camera=camera)
+    if detections is not None:
+        options = replace(options, detections=detections)
     frames = ds.frames(episode, camera)
     anchors = episode_anchors(
         episode,
-        ds.table("ar_detections", episode),
+        episode_tag_detections(ds, episode, options.detections),
         ds.table("odometry", episode),
         frames.select(["frame_index", "t_ns", "x", "y", "yaw"]),
         options,
@@ -269,6 +273,8 @@ class GraphOptions(StageOptions):
 
     fps: float = 0.5
     camera: str = "spherical"
+    # which tag detections (as ChainOptions.detections): recorded, image (huron-data tags), both, or auto
+    detections: str = "auto"
     episodes: tuple[str, ...] = how(())
     force: bool = how(False)
     export_dir: str | None = how(None)
@@ -279,6 +285,7 @@ class GraphOptions(StageOptions):
             self.fail("fps", f"must be > 0 nodes per second, got {self.fps}")
         if not self.camera:
             self.fail("camera", "must name a camera (e.g. spherical)")
+        check_source(self.detections, self)
         if self.workers < 1:
             self.fail("workers", f"must be >= 1, got {self.workers}")
 
@@ -301,7 +308,7 @@ class GraphReport(StageReport):
 def graph_episode_task(root: str, episode: str, options: GraphOptions) -> dict[str, Any]:
     """One task of the graph stage: build and store the graph of ``episode`` (and export it when asked)."""
     ds = Dataset(root)
-    g = episode_graph(ds, episode, fps=options.fps, camera=options.camera)
+    g = episode_graph(ds, episode, fps=options.fps, camera=options.camera, detections=options.detections)
     write_graph(ds, g)
     if options.export_dir is not None:
         export_graph(ds, g, options.export_dir)
@@ -355,17 +362,7 @@ def run_graph(
 
 def _run_graph(ds: Dataset, options: GraphOptions, executor: Executor | None, progress: bool) -> GraphReport:
     report = GraphReport(ds.root)
-    run_episode_stage(
-        GRAPH_STAGE,
-        ds,
-        options,
-        report,
-        episodes=options.episodes or None,
-        force=options.force,
-        executor=executor,
-        workers=options.workers,
-        progress=progress,
-    )
+    run_options_stage(GRAPH_STAGE, ds, options, report, executor=executor, progress=progress)
     without_camera = {r.episode_id: r.reason for r in report.skipped if not r.value}
     if options.export_dir is not None:
         for r in report.skipped:

@@ -13,6 +13,7 @@ Pixel conventions (integer pixel index = pixel centre, as OpenCV):
 
 from __future__ import annotations
 
+import math
 import sys
 from dataclasses import dataclass
 from functools import cache, lru_cache
@@ -172,6 +173,36 @@ class _PlaneTables:
         self.mark = np.clip(np.array([0.10, 0.14, 0.22]) * gain255, 0, 255).astype(np.uint8)
 
 
+# a printed tag: value 0.03 (black) .. 0.98 (white) per cell, 0.97 for the quiet zone (times the lighting gain)
+_TAG_BLACK, _TAG_WHITE, _TAG_PAPER = 0.03, 0.98, 0.97
+
+
+class _TagGeometry:
+    """What drawing one tag needs, computed once per renderer: its plane, and its printed square as
+    ``m x m`` bins of constant value (the quiet zone ring, then the family's cells; rows top to bottom)
+    with the bin edges (ascending, the same in x and y, tag frame) and the cumulative integrals of
+    every bin row along x (``cum_x[:, k]``: from the square's left edge to ``edge[k]``)."""
+
+    __slots__ = ("wall", "cx", "cy", "nx", "ny", "ax", "ay", "tz", "reach", "vals", "edge", "width", "cum_x")
+
+    def __init__(self, tag):
+        T = tag.T_world_tag
+        self.wall = int(tag.wall)
+        self.cx, self.cy, self.tz = (float(v) for v in T[:3, 3])
+        self.nx, self.ny = float(T[0, 2]), float(T[1, 2])  # z: out of the wall (horizontal)
+        self.ax, self.ay = float(T[0, 0]), float(T[1, 0])  # x: to the right seen from the front
+        cells = np.asarray(tag.pattern(), dtype=np.float64)
+        n = cells.shape[0]
+        half, quiet = tag.size / 2.0, tag.quiet_zone
+        self.reach = half + quiet  # half the printed square
+        vals = np.full((n + 2, n + 2), _TAG_PAPER)
+        vals[1:-1, 1:-1] = _TAG_BLACK + (_TAG_WHITE - _TAG_BLACK) * cells
+        edge = np.concatenate([[-self.reach], -half + tag.size * np.arange(n + 1) / n, [self.reach]])
+        edge[1], edge[-2] = -half, half
+        self.vals, self.edge, self.width = vals, edge, np.diff(edge)
+        self.cum_x = np.concatenate([np.zeros((n + 2, 1)), np.cumsum(vals * self.width[None, :], axis=1)], axis=1)
+
+
 class PanoramaRenderer:
     """Renders an equirectangular image (or a column window of one) of the world by ray casting.
 
@@ -209,6 +240,12 @@ class PanoramaRenderer:
         self.wall_colors = world.wall_colors.astype(np.float32)
         self.wall_offset = np.cumsum(np.concatenate([[0.0], self.wall_len[:-1]]))  # texture phase per wall
         self._neg_tan = -self.tan_e.astype(np.float64)  # increasing with the row: searchsorted per column
+        # elevation tangents of the row edges: edge k is the top of row k (v = k - 0.5), float64
+        self._tag_geometry = [_TagGeometry(tag) for tag in world.tags]
+        self._edge_offsets = np.array([[0.5], [0.0], [-0.5]]) * self.dphi  # column edges u - 0.5, u, u + 0.5
+        self._tan_edge = np.tan(
+            np.clip((self.height / 2.0 - np.arange(self.height + 1) + 0.5) * np.pi / self.height, -1.5707, 1.5707)
+        )
         self._row16 = v.astype(np.int16)[:, None]
         self._fan = len(self.columns) > 1 and bool(np.all(np.diff(self.columns) == 1))
         self._tables_key: tuple[float, tuple[float, ...]] | None = None
@@ -303,7 +340,7 @@ class PanoramaRenderer:
         self._paint_band(img, np.maximum(rail0, vt), np.minimum(rail1, vb), wcol * np.float32(1.25))
         for mx_, my_, mr in floor_marks:
             self._draw_floor_mark(img, x, y, z, yaw, mx_, my_, mr, dist, tab.mark)
-        self._draw_tags(img, widx, along, x, y, z, yaw, dist.astype(np.float32), gain)
+        self._draw_tags(img, widx, x, y, z, yaw, gain)
         if figures:
             self._draw_figures(img, figures, x, y, z, yaw, dist, gain)
         return img
@@ -359,56 +396,102 @@ class PanoramaRenderer:
         block[m] = colour
         img[v0 : v1 + 1, idx] = block
 
-    def _draw_tags(self, img, widx, along, x, y, z, yaw, d32, gain):
+    def _draw_tags(self, img, widx, x, y, z, yaw, gain):
+        """Paint the tags (black square, cells and white quiet zone) on their walls, anti-aliased.
+
+        Each pixel the printed tag touches gets the exact area fraction of every cell and of the
+        quiet zone inside its footprint (the rectangle its edges cut from the tag's plane: column edges
+        at ``u -+ 0.5``, row edges at ``v -+ 0.5`` at the column's distance), blended over the wall by
+        the fraction the paper covers; tag values are 0.03 (black), 0.98 (white cells) and 0.97 (quiet
+        zone) times the gain. Pixels the tag does not touch are not visited.
+        """
         ncols = len(self.columns)
-        margin = 0.02
-        for tag in self.world.tags:
-            # only columns within the tag's angular half-width (+ margin) of its centre can show it
-            rel = tag.T_world_tag[:2, 3] - (x, y)
-            d_t = float(np.hypot(rel[0], rel[1]))
-            reach = tag.size / 2.0 + margin
+        H = self.height
+        phi0, dphi = float(self.phi[0]), self.dphi
+        for g in self._tag_geometry:
+            relx, rely = g.cx - x, g.cy - y
+            front = -(relx * g.nx + rely * g.ny)  # the camera's distance in front of the tag's plane
+            if front <= 1e-6:
+                continue
+            reach = g.reach
+            # only columns within the tag's angular half-width (+ one column) of its centre can show it
+            d_t = math.hypot(relx, rely)
             if d_t <= reach:
-                cols = np.flatnonzero(widx == tag.wall)
+                cols = np.flatnonzero(widx == g.wall)
             else:
-                u_c = ((self.phi[0] - (np.arctan2(rel[1], rel[0]) - yaw)) % TWO_PI) / self.dphi
-                k = np.arcsin(reach / d_t) / self.dphi + 1.0
-                near = np.arange(int(np.floor(u_c - k)), int(np.ceil(u_c + k)) + 1)
-                near = near[(near >= 0) & (near < ncols)] if ncols < self.width else near % self.width
-                cols = near[widx[near] == tag.wall]
+                u_c = ((phi0 - (math.atan2(rely, relx) - yaw)) % TWO_PI) / dphi
+                k = math.asin(reach / d_t) / dphi + 1.0
+                c0, c1 = math.floor(u_c - k), math.ceil(u_c + k) + 1
+                if ncols < self.width:
+                    c0, c1 = max(c0, 0), min(c1, ncols)
+                    if c1 <= c0:
+                        continue
+                    near = np.arange(c0, c1)
+                else:
+                    near = np.arange(c0, c1) % self.width
+                cols = near[widx[near] == g.wall]
             if len(cols) == 0:
                 continue
-            half = tag.size / 2.0
-            t_world = tag.T_world_tag
-            tx_axis = t_world[:2, 0]
-            centre = t_world[:2, 3]
-            wall = self.world.walls[tag.wall]
-            hit_xy = wall[0][None, :] + along[cols, None] * self.wall_dir[tag.wall][None, :]
-            lx = (hit_xy - centre[None, :]) @ tx_axis  # tag-frame x of each column's wall point
-            sel = np.abs(lx) <= half + margin
-            if not sel.any():
-                continue
-            cols, lx = cols[sel], lx[sel]
-            # rows whose ray meets the wall within the tag's height (one row of slack; exact test below)
-            d = d32[cols].astype(np.float64)
-            tz = t_world[2, 3]
-            r0 = max(int(self._rows_where(((tz + half + margin - z) / d).max(), "left")) - 1, 0)
-            r1 = min(int(self._rows_where(((tz - half - margin - z) / d).min(), "right")), self.height - 1)
+            # each column's rays (left edge, centre, right edge) in the tag's plane: distance t, tag-frame x
+            ang = (yaw + self.phi[cols])[None, :] + self._edge_offsets
+            dx, dy = np.cos(ang), np.sin(ang)
+            den = dx * g.nx + dy * g.ny
+            if den.max() >= -1e-9:  # a ray parallel to the plane or away from it
+                ok = den.max(axis=0) < -1e-9
+                if not ok.any():
+                    continue
+                cols, dx, dy, den = cols[ok], dx[:, ok], dy[:, ok], den[:, ok]
+            t = -front / den
+            lx = t * (dx * g.ax + dy * g.ay) - (relx * g.ax + rely * g.ay)
+            lo, hi = np.minimum(lx[0], lx[2]), np.maximum(lx[0], lx[2])
+            ok = (hi > -reach) & (lo < reach)
+            if not ok.all():
+                if not ok.any():
+                    continue
+                cols, lo, hi, t = cols[ok], lo[ok], hi[ok], t[:, ok]
+            n = len(cols)
+            t_c = t[1]
+            # horizontal: per column the integral of every bin row over the pixel's width / its width
+            xs = np.concatenate([lo, hi])
+            xc = np.minimum(np.maximum(xs, -reach), reach)
+            kx = np.minimum(np.searchsorted(g.edge, xc, side="right") - 1, len(g.width) - 1)
+            ix = g.cum_x[:, kx] + g.vals[:, kx] * (xc - g.edge[kx])[None, :]  # [m, 2n]
+            wx = hi - lo
+            a_y = ((ix[:, n:] - ix[:, :n]) / wx[None, :])[::-1]  # [m, n], bins of ascending y
+            s_x = (xc[n:] - xc[:n]) / wx  # the fraction of the pixel's width on the paper
+            cum_y = np.empty((len(g.width) + 1, n))
+            cum_y[0] = 0.0
+            np.cumsum(a_y * g.width[:, None], axis=0, out=cum_y[1:])
+            # vertical: the rows whose footprint can reach the paper (slack rows are skipped below)
+            tz = g.tz
+            t_lo, t_hi = float(t_c.min()), float(t_c.max())
+            top_tan = max((tz + reach - z) / t_lo, (tz + reach - z) / t_hi)
+            bot_tan = min((tz - reach - z) / t_lo, (tz - reach - z) / t_hi)
+            r0 = max(int(self._rows_where(top_tan, "left")) - 2, 0)
+            r1 = min(int(self._rows_where(bot_tan, "right")) + 1, H - 1)
             if r1 < r0:
                 continue
-            zh = z + self.tan_e[r0 : r1 + 1, None] * d32[None, cols]  # height where each pixel's ray meets the wall
-            ly = zh - tz  # [rows, c]
-            inside = np.abs(ly) <= half + margin
-            if not inside.any():
-                continue
-            pat = tag.pattern()
-            cj = np.clip(((lx + half) / tag.size * 6).astype(int), 0, 5)
-            ri = np.clip(((half - ly) / tag.size * 6).astype(int), 0, 5)
-            cell = pat[ri, cj[None, :]].astype(np.float32)
-            core = (np.abs(ly) <= half) & (np.abs(lx)[None, :] <= half)
-            val = np.where(core, cell * 0.95 + 0.03, 0.97)
-            block = img[r0 : r1 + 1, cols]
-            block[inside] = np.clip(val[inside][:, None] * gain[None, :], 0, 255).astype(np.uint8)
-            img[r0 : r1 + 1, cols] = block
+            ys = (z - tz) + self._tan_edge[r0 : r1 + 2, None] * t_c[None, :]  # tag-frame y of the row edges
+            yc = np.minimum(np.maximum(ys, -reach), reach)
+            ky = np.minimum(np.searchsorted(g.edge, yc.ravel(), side="right") - 1, len(g.width) - 1)
+            ky = ky.reshape(yc.shape)
+            ci = np.arange(n)[None, :]
+            iy = cum_y[ky, ci] + a_y[ky, ci] * (yc - g.edge[ky])  # [rows + 1, n]
+            wy = ys[:-1] - ys[1:]
+            cover = s_x[None, :] * ((yc[:-1] - yc[1:]) / wy)  # the fraction of each pixel on the paper
+            val = (iy[:-1] - iy[1:]) / wy  # its mean tag value (0 where the paper is not)
+            # the block of the tag's rows and columns: pixels off the paper (cover 0) keep their value exactly
+            if cols[-1] - cols[0] == n - 1:  # contiguous columns: a view
+                block = img[r0 : r1 + 1, int(cols[0]) : int(cols[0]) + n]
+            else:
+                block = img[r0 : r1 + 1, cols]
+            out = val.astype(np.float32)[..., None] * gain + (1.0 - cover).astype(np.float32)[..., None] * block
+            np.rint(out, out=out)
+            np.clip(out, 0, 255, out=out)
+            if cols[-1] - cols[0] == n - 1:
+                block[...] = out
+            else:
+                img[r0 : r1 + 1, cols] = out
 
     def _draw_figures(self, img, figures, x, y, z, yaw, wall_dist, gain):
         """Paint the figures' parts far to near; every (part, column) pair is evaluated at once."""
@@ -502,8 +585,8 @@ class FisheyeCamera:
         width=640,
         height=480,
         f=155.0,
-        cx=320.0,
-        cy=240.0,
+        cx=319.5,
+        cy=239.5,
         fov_deg=170.0,
         pano_width=960,
         pano_height=480,

@@ -23,7 +23,7 @@ import heapq
 import json
 import os
 import shutil
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -44,11 +44,19 @@ from huron_data.geometry import (
     wrap_angle,
     yaw_to_quat,
 )
+from huron_data.processors.tags.families import FAMILIES, TagFamilyError, family_name
 from huron_data.runner import Executor, ProgressFn, Task, make_executor, run_tasks
 from huron_data.sim.render import BODY_BGR, DualFisheyeCamera, Figure, FisheyeCamera, LaserScanner, PanoramaRenderer
 from huron_data.sim.synth_bag import FORMATS, BagWriter
 from huron_data.sim.synth_sim import MODES, EpisodeSim, SynthParams, simulate_episode
-from huron_data.sim.world import World, cast_rays, default_world, line_of_sight
+from huron_data.sim.world import (
+    DEFAULT_TAG_FAMILY,
+    TAG_QUIET_ZONE_CELLS,
+    World,
+    cast_rays,
+    default_world,
+    line_of_sight,
+)
 from huron_data.stage import EpisodeResult, OptionError, StageOptions, StageReport, how
 
 if TYPE_CHECKING:
@@ -75,6 +83,7 @@ class SynthOptions(StageOptions):
     seed: int = 0
     fmt: str = "ros1"
     spherical_model: str = "dual_fisheye"
+    tag_family: str = DEFAULT_TAG_FAMILY
     workers: int = how(1)
 
     def validate(self) -> None:
@@ -82,6 +91,7 @@ class SynthOptions(StageOptions):
             self.fail("fmt", f"must be one of {', '.join(FORMATS)}, got {self.fmt!r}")
         if self.spherical_model not in SPHERICAL_MODELS:
             self.fail("spherical_model", f"must be one of {', '.join(SPHERICAL_MODELS)}, got {self.spherical_model!r}")
+        object.__setattr__(self, "tag_family", _tag_family(self.tag_family, self.fail))
         if not _is_int(self.episodes) or self.episodes < 1:
             self.fail("episodes", f"must be a whole number of at least 1, got {self.episodes!r}")
         if isinstance(self.minutes, bool) or not isinstance(self.minutes, (int, float)) or not self.minutes > 0:
@@ -94,6 +104,16 @@ class SynthOptions(StageOptions):
 
 def _is_int(value: Any) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def _tag_family(name: Any, fail: Callable[[str, str], NoReturn]) -> str:
+    """The canonical name of tag family ``name`` (``tag36h11`` is ``apriltag_36h11``), else ``fail`` names it."""
+    if not isinstance(name, str):
+        fail("tag_family", f"must be a tag family name such as {DEFAULT_TAG_FAMILY}, got {name!r}")
+    try:
+        return family_name(name)
+    except TagFamilyError as err:
+        fail("tag_family", str(err))
 
 
 @dataclass
@@ -126,14 +146,14 @@ def run_synth(
                     f"{p} exists already; write to a new output directory or delete the old episodes first"
                 )
     out.mkdir(parents=True, exist_ok=True)
-    world = default_world()
+    world = default_world(options.tag_family)
     world.save_json(out / "world.json")
     seconds = options.minutes * 60.0
     tasks = [
         Task(
             _episode_name(i),
             _synth_task,
-            (str(out), i, options.minutes, options.seed, options.fmt, options.spherical_model),
+            (str(out), i, options.minutes, options.seed, options.fmt, options.spherical_model, options.tag_family),
             weight=seconds,
             reports_progress=True,
         )
@@ -161,6 +181,7 @@ def run_synth(
         "fmt": options.fmt,
         "seed": options.seed,
         "spherical_model": options.spherical_model,
+        "tag_family": options.tag_family,
     }
     _plot_world(out, world)
     return report
@@ -173,10 +194,11 @@ def _synth_task(
     seed: int,
     fmt: str,
     spherical_model: str = "dual_fisheye",
+    tag_family: str = DEFAULT_TAG_FAMILY,
     progress: ProgressFn | None = None,
 ) -> dict[str, Any]:
     timings = Timings()
-    sensors = SensorConfig(spherical_model=spherical_model)
+    sensors = SensorConfig(spherical_model=spherical_model, tag_family=tag_family)
     path = synthesize_episode(out_dir, episode, minutes, seed, fmt, sensors=sensors, progress=progress, timings=timings)
     return {
         "bag": str(path),
@@ -194,12 +216,19 @@ def synthesize(
     workers: int = 1,
     progress: bool = True,
     spherical_model: str = "dual_fisheye",
+    tag_family: str = DEFAULT_TAG_FAMILY,
 ) -> list[Path]:
     """:func:`run_synth` in one call: the bag paths in episode order (a failed episode raises)."""
     report = run_synth(
         out_dir,
         SynthOptions(
-            episodes=episodes, minutes=minutes, seed=seed, fmt=fmt, spherical_model=spherical_model, workers=workers
+            episodes=episodes,
+            minutes=minutes,
+            seed=seed,
+            fmt=fmt,
+            spherical_model=spherical_model,
+            tag_family=tag_family,
+            workers=workers,
         ),
         progress=progress,
     )
@@ -215,7 +244,9 @@ class SensorConfig:
     lenses, mask and robot-body occlusion, remapped from a ``spherical_pano_width`` x
     ``spherical_pano_height`` panorama) or ``equirectangular`` (the panorama itself). Sizes left at 0 are
     the model's defaults (:data:`SPHERICAL_MODELS`; the panorama of a dual fisheye: 2H x H of its image);
-    a constructed config holds the actual sizes. A bad value raises :class:`OptionError` naming the field.
+    a constructed config holds the actual sizes. ``tag_family``: the family of the world's tags
+    (:mod:`huron_data.processors.tags.families`; a constructed config holds its canonical name).
+    A bad value raises :class:`OptionError` naming the field.
     """
 
     camera_fps: float = 3.0
@@ -236,8 +267,10 @@ class SensorConfig:
     fisheye_width: int = 640
     fisheye_height: int = 480
     fisheye_f: float = 155.0
-    fisheye_cx: float = 320.0
-    fisheye_cy: float = 240.0
+    # the optical axis in integer-centred pixels: (320, 240) in the camera models' convention (centres at
+    # i + 0.5), as the huron profile declares the fisheye
+    fisheye_cx: float = 319.5
+    fisheye_cy: float = 239.5
     fisheye_fov_deg: float = 170.0
     jpeg_quality: int = 85
     scan_beams: int = 720
@@ -250,8 +283,10 @@ class SensorConfig:
     ar_max_view_angle_deg: float = 70.0
     ar_sigma_pos: tuple[float, float] = (0.008, 0.004)  # sigma = a + b * distance [m]
     ar_sigma_rot_deg: tuple[float, float] = (1.0, 0.3)  # sigma = a + b * distance [deg]
+    tag_family: str = DEFAULT_TAG_FAMILY  # the tags on the walls (what the camera images show)
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "tag_family", _tag_family(self.tag_family, self._fail))
         if self.spherical_model not in SPHERICAL_MODELS:
             self._fail("spherical_model", f"must be one of {', '.join(SPHERICAL_MODELS)}, got {self.spherical_model!r}")
         w0, h0 = SPHERICAL_MODELS[self.spherical_model]
@@ -495,7 +530,7 @@ def _synthesize_episode(
         shutil.rmtree(stage)
     stage.mkdir(parents=True)
 
-    world = default_world()
+    world = default_world(sensors.tag_family)
     seqs = np.random.SeedSequence([int(seed), int(episode)]).spawn(8)
     rng_sim, rng_ped, rng_odom, rng_scan, rng_ar, rng_delay, rng_misc, rng_bump = (
         np.random.default_rng(s) for s in seqs
@@ -961,6 +996,30 @@ def camera_models(sensors: SensorConfig | None = None) -> dict[str, dict[str, An
     }
 
 
+def tags_truth(world: World) -> dict[str, Any]:
+    """The tags as ``truth.json`` records them (``tags``): family, its ``cv2.aruco`` dictionary, ids,
+    sizes, the pattern's cells, the quiet zone and the corner convention (poses: ``tags.parquet``)."""
+    family = world.tag_family
+    tag = world.tags[0] if world.tags else None
+    return {
+        "family": family,
+        "dictionary": f"cv2.aruco.{FAMILIES[family]}",
+        "ids": [t.tag_id for t in world.tags],
+        "size_m": sorted({float(t.size) for t in world.tags}),
+        "size": "edge of the black square (the family's border cells included, the quiet zone not)",
+        "cells": int(tag.pattern().shape[0]) if tag else 0,
+        "quiet_zone_cells": TAG_QUIET_ZONE_CELLS,
+        "quiet_zone_m": round(float(tag.quiet_zone), 9) if tag else 0.0,
+        "corners": "top-left, top-right, bottom-right, bottom-left of the black square seen from the front "
+        "(the order cv2.aruco reports): tag frame (-s/2, s/2, 0), (s/2, s/2, 0), (s/2, -s/2, 0), (-s/2, -s/2, 0)",
+        "rendering": "anti-aliased: every panorama pixel the printed tag touches gets the area fraction of each cell "
+        "and of the quiet zone; black 0.03, white 0.98, quiet zone 0.97 times the lighting gain",
+        "ar_detections": "the published detections are simulated from the poses (visibility rules and noise), "
+        "not detected in the images",
+        "patterns": "../world.json",
+    }
+
+
 def _write_truth(
     dst: Path,
     world: World,
@@ -1016,6 +1075,7 @@ def _write_truth(
                 for i, k in enumerate(("qx", "qy", "qz", "qw"))
             },
             "size": pa.array([t.size for t in world.tags], pa.float64()),
+            "family": pa.array([t.family for t in world.tags], pa.string()),
         }
     )
     for table, name in ((robot, "truth_robot"), (peds, "truth_pedestrians"), (tags, "truth_tags")):
@@ -1056,6 +1116,7 @@ def _write_truth(
         },
         "parameters": {"sim": params.to_json(), "sensors": asdict(sensors)},
         "camera_models": camera_models(sensors),
+        "tags": tags_truth(world),
         "extrinsics": {k: v.round(12).tolist() for k, v in ext.items()},
         "topics": {role: {"topic": topic, "type": msgtype} for role, (topic, msgtype) in topics().items()},
         "rates_hz": {
@@ -1097,6 +1158,11 @@ def load_truth(episode_truth_dir: str | Path) -> dict[str, Any]:
     out: dict[str, Any] = {"truth": doc}
     for stem, name in (("robot", "truth_robot"), ("pedestrians", "truth_pedestrians"), ("tags", "truth_tags")):
         table = pq.read_table(d / f"{stem}.parquet")
+        if stem == "tags" and "family" not in table.column_names:
+            raise DatasetError(
+                f"{d / 'tags.parquet'} has no tag family (written before the synthetic tags were a real "
+                "family's); regenerate it with `huron-data synth`"
+            )
         check_table(table, name, where=str(d / f"{stem}.parquet"))
         out[stem] = table
     return out

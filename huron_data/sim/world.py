@@ -14,14 +14,17 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
-from functools import cache, lru_cache
+from functools import lru_cache
 
 import numpy as np
 
 from huron_data.geometry import matrix_to_quat, se3_from_pose
+from huron_data.processors.tags.families import check_tag_id, family_name, marker_cells
 
 WALL_HEIGHT = 2.5
-TAG_SIZE = 0.2
+TAG_SIZE = 0.2  # edge of the black square [m]
+DEFAULT_TAG_FAMILY = "apriltag_36h11"
+TAG_QUIET_ZONE_CELLS = 1  # white paper around the black square, in cells of the tag's pattern
 TAG_HEIGHT = 0.4  # centre of the tag above the floor
 TAG_SPACING = 10.0
 
@@ -35,12 +38,18 @@ _PANEL = 6.0  # walls are split into panels of at most this length, each with it
 
 @dataclass(frozen=True)
 class Tag:
-    """An AR tag on a wall: ``T_world_tag`` has z out of the wall, y up, x to the viewer's right."""
+    """A fiducial tag on a wall: ``T_world_tag`` has z out of the wall, y up, x to the viewer's right.
+
+    ``family`` is a tag family of :mod:`huron_data.processors.tags.families` (canonical name);
+    ``size`` the edge of the black square. The printed tag has a white quiet zone of
+    :data:`TAG_QUIET_ZONE_CELLS` cells around the black square (:attr:`quiet_zone`, metres).
+    """
 
     tag_id: int
     T_world_tag: np.ndarray
     wall: int  # index of the wall segment it is fixed on
     size: float = TAG_SIZE
+    family: str = DEFAULT_TAG_FAMILY
 
     @property
     def position(self) -> np.ndarray:
@@ -51,21 +60,27 @@ class Tag:
         return matrix_to_quat(self.T_world_tag[:3, :3])
 
     def pattern(self) -> np.ndarray:
-        """6x6 cells (1 = white, 0 = black), row 0 at the top: black border, 4x4 data bits unique per id."""
-        return tag_pattern(self.tag_id)
+        """The tag's cells ``[n + 2, n + 2]`` (1 = white, 0 = black), row 0 at the top: the family's
+        marker of ``tag_id`` with its one-cell black border (the quiet zone not included)."""
+        return marker_cells(self.family, self.tag_id)
 
+    @property
+    def cell(self) -> float:
+        """Edge of one cell of the pattern [m]."""
+        return self.size / self.pattern().shape[0]
 
-@cache
-def tag_pattern(tag_id: int) -> np.ndarray:
-    bits = np.random.default_rng(1000 + int(tag_id)).integers(0, 2, size=(4, 4))
-    code = [(int(tag_id) >> k) & 1 for k in range(8)]
-    bits[0, :] = code[:4]
-    bits[3, :] = code[4:]
-    bits[0, 0], bits[0, 3], bits[3, 3], bits[3, 0] = 1, 0, 0, 0  # orientation corners
-    cells = np.zeros((6, 6), dtype=np.uint8)
-    cells[1:5, 1:5] = bits
-    cells.setflags(write=False)
-    return cells
+    @property
+    def quiet_zone(self) -> float:
+        """Width of the white margin around the black square [m]."""
+        return TAG_QUIET_ZONE_CELLS * self.cell
+
+    def corners(self) -> np.ndarray:
+        """The black square's corners in the world frame [4, 3]: top-left, top-right, bottom-right,
+        bottom-left seen from the front (tag frame (-s/2, s/2, 0), (s/2, s/2, 0), (s/2, -s/2, 0),
+        (-s/2, -s/2, 0)), the order ``cv2.aruco`` reports them in."""
+        h = self.size / 2.0
+        local = np.array([[-h, h, 0.0, 1.0], [h, h, 0.0, 1.0], [h, -h, 0.0, 1.0], [-h, -h, 0.0, 1.0]])
+        return (self.T_world_tag @ local.T).T[:, :3]
 
 
 @dataclass(frozen=True)
@@ -79,6 +94,11 @@ class World:
     wall_height: float = WALL_HEIGHT
     hall: tuple[float, float, float, float] = (14.0, -8.0, 30.0, 3.0)  # xmin, ymin, xmax, ymax
     extra: dict = field(default_factory=dict)
+
+    @property
+    def tag_family(self) -> str:
+        """The family of the world's tags (:data:`DEFAULT_TAG_FAMILY` for a world without tags)."""
+        return self.tags[0].family if self.tags else DEFAULT_TAG_FAMILY
 
     @property
     def route_length(self) -> float:
@@ -113,10 +133,13 @@ class World:
                     "position": t.position.round(6).tolist(),
                     "quat_xyzw": t.quat.round(9).tolist(),
                     "T_world_tag": t.T_world_tag.round(9).tolist(),
+                    "family": t.family,
+                    "quiet_zone": round(t.quiet_zone, 6),
                     "pattern": t.pattern().tolist(),
                 }
                 for t in self.tags
             ],
+            "tag_family": self.tag_family,
             "tag_convention": "ar_track_alvar: tag z out of the wall surface, y up, x to the right seen from the front",
         }
 
@@ -288,9 +311,17 @@ def _tag_transform(hit_xy, normal_xy) -> np.ndarray:
     return se3_from_pose(pos, matrix_to_quat(r))
 
 
-@lru_cache(maxsize=1)
-def default_world() -> World:
-    """The fixed synthetic building (identical in every episode)."""
+def default_world(tag_family: str = DEFAULT_TAG_FAMILY) -> World:
+    """The fixed synthetic building (identical in every episode) with tags of family ``tag_family``.
+
+    The family's name is canonicalised (``tag36h11`` is ``apriltag_36h11``); an unknown family, or one
+    without the world's tag ids, is a :class:`~huron_data.processors.tags.families.TagFamilyError`.
+    """
+    return _default_world(family_name(tag_family))
+
+
+@lru_cache(maxsize=4)
+def _default_world(tag_family: str) -> World:
     segs = _polygon_walls(_OUTER) + _polygon_walls(_INNER)
     for cx, cy in _PILLARS:
         h = _PILLAR_HALF
@@ -322,6 +353,9 @@ def default_world() -> World:
             dist, widx, _ = cast_rays(p, side[None, :], walls)
             if dist[0] < 2.5:
                 hit = p + side * dist[0]
-                tags.append(Tag(tag_id=k, T_world_tag=_tag_transform(hit, -side), wall=int(widx[0])))
+                tag_id = check_tag_id(tag_family, k)
+                tags.append(
+                    Tag(tag_id=tag_id, T_world_tag=_tag_transform(hit, -side), wall=int(widx[0]), family=tag_family)
+                )
                 break
     return World(walls=walls, wall_colors=np.clip(colors, 0, 1), tags=tuple(tags), route=route)

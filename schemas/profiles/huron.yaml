@@ -56,9 +56,9 @@ roles:
     by_type: true
   ar_detections:
     kind: ar_detections
-    topics: [/ar_pose_marker, /fiducial_transforms, /tag_detections]
+    topics: [/ar_pose_marker, /fiducial_transforms, /tag_detections, /apriltag/detections, /detections]
     types: [ar_track_alvar_msgs/msg/AlvarMarkers, fiducial_msgs/msg/FiducialTransformArray,
-            apriltag_ros/msg/AprilTagDetectionArray]
+            apriltag_ros/msg/AprilTagDetectionArray, apriltag_msgs/msg/AprilTagDetectionArray]
     required: false
     by_type: true
   cmd_vel:

@@ -13,3 +13,4 @@ fields:
   - {name: qz, type: float64, description: "orientation quaternion z"}
   - {name: qw, type: float64, description: "orientation quaternion w (>= 0)"}
   - {name: size, type: float64, unit: m, description: "edge length of the black square"}
+  - {name: family, type: string, description: "tag family (huron_data.processors.tags.families name, e.g. apriltag_36h11); the cv2.aruco dictionary whose marker tag_id is printed"}

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
+import numpy as np
 import pytest
 import yaml
 
@@ -27,14 +29,24 @@ def test_fisheye_intrinsics_come_from_its_camera_info(tmp_path, ros):
     meta = ds.episode_meta(ep)
     assert meta.roles["fisheye_info"].topic == "/fisheye_image/camera_info"
     cam = ds.camera_model(ep, "fisheye")
-    assert cam.model == "equidistant" and (cam.fx, cam.fy, cam.cx, cam.cy) == (61.0, 60.5, 79.5, 59.5)
+    # K's centre (79.5, 59.5) is in OpenCV's convention (pixel centres at integers): the model's is +0.5
+    assert cam.model == "equidistant" and (cam.fx, cam.fy, cam.cx, cam.cy) == (61.0, 60.5, 80.0, 60.0)
     assert (cam.width, cam.height) == (160, 120)
     assert cam.extra["intrinsics_from"] == "/fisheye_image/camera_info"
     assert cam.extra["camera_info"]["D"] == [0.02, -0.01, 0.0, 0.0]
+    assert (cam.extra["distortion"], cam.extra["D"]) == ("equidistant", [0.02, -0.01, 0.0, 0.0])
     g = cam.geometry()
-    d, ok = g.rays([79.5 + 61.0], [59.5])  # one focal length right of the centre: 1 rad off axis (equidistant)
-    assert ok[0] and d[0][0] == pytest.approx(0.8414709848, abs=1e-9)
-    assert any("distortion equidistant" in w and "projects without it" in w for w in meta.warnings)
+    assert g.D == (0.02, -0.01, 0.0, 0.0)
+    # OpenCV's fisheye model: a ray 1 rad off axis lands at r = f * theta (1 + k1 theta^2 + k2 theta^4)
+    u, v, ok = g.project([[np.sin(1.0), 0.0, np.cos(1.0)]])
+    assert ok[0] and u[0] - 0.5 == pytest.approx(79.5 + 61.0 * (1 + 0.02 - 0.01), abs=1e-9) and v[0] == 60.0
+    cv_u = cv2.fisheye.projectPoints(
+        np.array([[[np.sin(1.0), 0.0, np.cos(1.0)]]]), np.zeros(3), np.zeros(3), g.camera_matrix(), np.array(g.D)
+    )[0]
+    assert u[0] - 0.5 == pytest.approx(float(cv_u[0, 0, 0]), abs=1e-6)
+    d, ok = g.rays(u, v)  # and back
+    assert ok[0] and d[0][0] == pytest.approx(np.sin(1.0), abs=1e-9)
+    assert not any("CameraInfo" in w and "distortion" in w for w in meta.warnings)
 
 
 def test_camera_info_of_another_size_is_named(tmp_path):

@@ -62,3 +62,21 @@ def test_a_fiducial_only_bag_converts_when_its_role_is_named(tmp_path):
     )
     ds, ep = _convert(tmp_path, bag, topics={"ar_detections": "/my/fiducials"})
     assert ds.table("ar_detections", ep).num_rows == 4
+
+
+@pytest.mark.parametrize("embed", [True, False])
+def test_ros2_apriltag_msgs_are_posed_from_their_tf(tmp_path, embed):
+    """ROS 2 apriltag_ros publishes ids and corners (apriltag_msgs) and each pose on /tf as <family>:<id>."""
+    topics = {"/odom": ODOM, "/detections": "apriltag_msgs/msg/AprilTagDetectionArray", "/tf": "tf2_msgs/msg/TFMessage"}
+    bag = write_ros2(tmp_path / "a2", topics, 3, storage="mcap", embed=embed)
+    ds, ep = _convert(tmp_path, bag)
+    meta = ds.episode_meta(ep)
+    assert meta.roles["ar_detections"].msgtype == "apriltag_msgs/msg/AprilTagDetectionArray"
+    t = ds.table("ar_detections", ep).to_pydict()
+    assert t["tag_id"] == [5, 7, 5, 7, 5]  # tag 7 of the third image has no transform
+    np.testing.assert_allclose(t["sx"], [-0.4, 0.6, -0.4, 0.6, -0.4])
+    np.testing.assert_allclose(t["sz"], [2.0, 2.0, 2.1, 2.1, 2.2])
+    assert set(t["frame_id"]) == {"fisheye_optical"} and set(t["confidence"]) == {55}
+    np.testing.assert_allclose(t["bx"][:1], [2.1], atol=1e-9)
+    (w,) = [w for w in meta.warnings if "apriltag_msgs detections have no pose" in w]
+    assert "1 of 6" in w and "/tf" in w and "huron-data tags" in w

@@ -125,6 +125,7 @@ def stages(ctx: Context) -> dict[str, Any]:
     from huron_data.processors.chain import ChainOptions, run_chain
     from huron_data.processors.graph import GraphOptions, run_graph
     from huron_data.processors.pedestrians import PedestriansOptions, run_pedestrians
+    from huron_data.processors.tags import TagsOptions, run_tags
 
     ex = ctx.executor()
     root = ctx.work / "ray" / "ds"
@@ -136,6 +137,7 @@ def stages(ctx: Context) -> dict[str, Any]:
         "gnm": run_export_gnm(
             root, GnmExportOptions(out=ctx.work / "ray" / "gnm", min_length=3), executor=ex, progress=False
         ),
+        "tags": run_tags(root, TagsOptions(camera="fisheye", tag_size=0.2, frame_step=10), executor=ex, progress=False),
     }
     synth = subprocess.run(
         ctx.cli(

@@ -112,6 +112,7 @@ def _local_baseline(run: Path, bags: list[Path]) -> None:
     from huron_data.processors.chain import ChainOptions, run_chain
     from huron_data.processors.graph import GraphOptions, run_graph
     from huron_data.processors.pedestrians import PedestriansOptions, run_pedestrians
+    from huron_data.processors.tags import TagsOptions, run_tags
 
     root = run / "ds"
     convert(bags, root, progress=False).raise_for_failures()
@@ -119,6 +120,7 @@ def _local_baseline(run: Path, bags: list[Path]) -> None:
     run_chain(root, ChainOptions(), progress=False).raise_for_failures()
     run_graph(root, GraphOptions(export_dir=run / "graph"), progress=False).raise_for_failures()
     run_export_gnm(root, GnmExportOptions(out=run / "gnm", min_length=3), progress=False)
+    run_tags(root, TagsOptions(camera="fisheye", tag_size=0.2, frame_step=10), progress=False).raise_for_failures()
 
 
 # ------------------------------------------------------------------------------------------------ comparing
@@ -213,8 +215,13 @@ def test_a_worker_node_killed_mid_run_costs_nothing(cluster_run: ClusterRun) -> 
     kill_ds = cluster_run.work / "kill" / "ds"
     assert validate_dataset(kill_ds) == []
 
-    def not_made_by_the_kill_run(rel: str) -> bool:  # the local run went on to chain and graph
-        return rel.startswith("derived/") or "/graph_" in rel or rel.endswith("outputs.json") or rel == "manifest.json"
+    def not_made_by_the_kill_run(rel: str) -> bool:  # the local run went on to chain, graph and tags
+        return (
+            rel.startswith("derived/")
+            or "/graph_" in rel
+            or rel.endswith(("outputs.json", "/tag_detections.parquet"))
+            or rel == "manifest.json"
+        )
 
     local_ds = cluster_run.work / "local" / "ds"
     runs = _runs(cluster_run, "kill", "local")
@@ -228,7 +235,9 @@ def test_a_worker_node_killed_mid_run_costs_nothing(cluster_run: ClusterRun) -> 
     assert killed["derived"]["pedestrians"] == local["derived"]["pedestrians"]
     for eid in killed["episodes"]:  # the provenance of the tables the kill run wrote
         here, there = (read(d / "episodes" / eid / "outputs.json") for d in (kill_ds, local_ds))
-        there["files"] = {name: entry for name, entry in there["files"].items() if not name.startswith("graph_")}
+        there["files"] = {
+            name: entry for name, entry in there["files"].items() if not name.startswith(("graph_", "tag_detections"))
+        }
         assert here == there, eid
 
 

@@ -93,7 +93,8 @@ def test_run_graph_skips_episodes_without_the_camera_and_those_already_built(ds,
         eid: {**c, "options_key": options.key} for eid, c in counts.items()
     }
     entry = Dataset(ds.root).manifest.derived["graph"]
-    assert entry.options == {"fps": 0.5, "camera": "spherical"} and entry.options_key == options.key
+    assert entry.options == {"fps": 0.5, "camera": "spherical", "detections": "auto"}
+    assert entry.options_key == options.key
     assert entry.summary["nodes"] == sum(e["nodes"] for e in entry.episodes.values())
     out = tmp_path / "export"  # exporting still works for episodes already built
     run_graph(ds.root, GraphOptions(episodes=("episode_001",), export_dir=str(out)), progress=False)

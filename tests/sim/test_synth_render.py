@@ -95,10 +95,11 @@ def test_pedestrian_pixel_in_fisheye(world):
         assert abs(0.5 * (xs.min() + xs.max()) - u) <= 2.0
         checked += 1
     assert checked == 6
-    # the equidistant model itself: r = f * theta
+    # the equidistant model itself: r = f * theta about the axis at (319.5, 239.5) with pixel centres at
+    # integers, (320, 240) in the camera models' convention, as the huron profile declares the fisheye
     p = np.array([np.sin(0.5), 0.0, np.cos(0.5)])
     u, v = fe.project(p)
-    assert u - 320.0 == pytest.approx(155.0 * 0.5) and v == pytest.approx(240.0)
+    assert u - 319.5 == pytest.approx(155.0 * 0.5) and v == pytest.approx(239.5)
 
 
 def test_lidar_ranges_match_floor_plan(world):
@@ -379,10 +380,11 @@ def test_tag_cells_where_the_dual_fisheye_model_projects_them(world, theta, faci
     c, s = np.cos(yaw), np.sin(yaw)
     R_wc = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     pat = tag.pattern()
-    half, cell = tag.size / 2, tag.size / 6
+    n = pat.shape[0]  # the family's cells across, border included (8 for apriltag_36h11)
+    half, cell = tag.size / 2, tag.size / n
     checked = 0
-    for i in range(6):
-        for j in range(6):
+    for i in range(n):
+        for j in range(n):
             p = tag.T_world_tag @ np.array([-half + (j + 0.5) * cell, half - (i + 0.5) * cell, 0.0, 1.0])
             ray = R_wc.T @ (p[:3] - np.array([cx, cy, Z_THETA]))
             u, v, ok = theta.model.project(ray)
@@ -390,4 +392,4 @@ def test_tag_cells_where_the_dual_fisheye_model_projects_them(world, theta, faci
             grey = img[int(v), int(u)].astype(float).mean()
             assert (grey > 200) if pat[i, j] else (grey < 40), (i, j, pat[i, j], grey)
             checked += 1
-    assert checked == 36
+    assert checked == n * n

@@ -69,8 +69,9 @@ class CameraInfoWriter(RoleWriter):
 def apply_camera_info(model: dict[str, Any], info: dict[str, Any], image_size: tuple[int, int] | None) -> list[str]:
     """Fold a recorded CameraInfo into camera declaration ``model`` (changed in place); returns warnings.
 
-    Pinhole and fisheye cameras take K (fx, fy, cx, cy), the image size and, when the profile did not say, the
-    model from the distortion model; D and the distortion model are kept. Cameras of other models (a dual
+    Pinhole and fisheye cameras take K (fx, fy, cx, cy, shifted half a pixel to the models' convention), the
+    image size, the distortion (``distortion`` and ``D``, when the model applies it) and, when the profile did
+    not say, the model from the distortion model. Cameras of other models (a dual
     fisheye: a CameraInfo describes one lens) keep the info beside their own model, unused.
     """
     warnings: list[str] = []
@@ -80,18 +81,32 @@ def apply_camera_info(model: dict[str, Any], info: dict[str, Any], image_size: t
     from_distortion = DISTORTION_MODELS.get(info["distortion_model"])
     if kind in (None, "unknown") and from_distortion:
         model["model"] = kind = from_distortion
+    elif kind in ("pinhole", "equidistant") and from_distortion and from_distortion != kind:
+        # the recorded calibration is the camera's own: it wins over the profile's model
+        warnings.append(
+            f"{topic}: the CameraInfo's {info['distortion_model']} calibration is a {from_distortion} camera; "
+            f"used instead of the profile's {kind} model"
+        )
+        model["model"] = kind = from_distortion
+        model.pop("fov_deg", None)
     if kind in ("pinhole", "equidistant"):
         k = info["K"]
         if len(k) != 9 or k[0] <= 0 or k[4] <= 0:
             warnings.append(f"{topic}: CameraInfo K {k} is not a camera matrix; the profile's intrinsics are kept")
         else:
-            model.update(fx=k[0], fy=k[4], cx=k[2], cy=k[5], width=info["width"], height=info["height"])
+            # K has pixel centres at integers; the camera models at i + 0.5 (huron_data.cameras.models)
+            model.update(fx=k[0], fy=k[4], cx=k[2] + 0.5, cy=k[5] + 0.5, width=info["width"], height=info["height"])
             model["intrinsics_from"] = topic
             if any(abs(x) > 1e-12 for x in info["D"]):
-                warnings.append(
-                    f"{topic}: distortion {info['distortion_model']} D={info['D']} is recorded with the camera; "
-                    f"the {kind} model projects without it"
-                )
+                from huron_data.cameras.models import DISTORTIONS
+
+                if info["distortion_model"] in DISTORTIONS[kind]:
+                    model.update(distortion=info["distortion_model"], D=list(info["D"]))
+                else:
+                    warnings.append(
+                        f"{topic}: distortion {info['distortion_model']} D={info['D']} does not apply to a {kind} "
+                        f"camera ({', '.join(DISTORTIONS[kind])} do); the camera is used without distortion"
+                    )
     elif kind is not None:
         warnings.append(f"{topic}: a CameraInfo cannot describe a {kind} camera; kept with it, not used")
     if image_size is not None and info["width"] and (info["width"], info["height"]) != tuple(image_size):

@@ -94,9 +94,9 @@ class CameraWriter(RoleWriter):
         parts.frames[cam] = self.stream
         parts.counts.frames[cam] = len(self.stream)
         model = self._model()
-        if self.size_warning:
-            parts.warnings.append(self.size_warning)
         info = parts.camera_info.get(cam)
+        if self.size_warning and info is None:  # a recorded CameraInfo replaces the profile's intrinsics
+            parts.warnings.append(self.size_warning)
         if info is not None:
             model = dict(model)
             parts.warnings += apply_camera_info(model, info, self.first_size)

@@ -23,6 +23,7 @@ from huron_data.format.reader import Dataset
 from huron_data.processors.chain.anchors import ANCHOR_COLUMNS, anchors_table, camera_frames, episode_anchors
 from huron_data.processors.chain.matches import MatchResult, match_anchors
 from huron_data.processors.chain.options import PAIR_FIELDS, ChainOptions
+from huron_data.processors.tags.table import episode_tag_detections, tags_state
 from huron_data.runner import Executor, Task, run_tasks
 
 TABLES = ("chain_anchors", "chain_matches", "chain_pairs")
@@ -43,7 +44,7 @@ class EpisodeAnchors:
 def episode_anchor_task(root: str, episode_id: str, options: ChainOptions) -> EpisodeAnchors:
     """One task of the chaining: the anchors of episode ``episode_id`` of the dataset at ``root``."""
     ds = Dataset(root)
-    ar = ds.table("ar_detections", episode_id)
+    ar = episode_tag_detections(ds, episode_id, options.detections)
     if ar.num_rows == 0:
         return EpisodeAnchors(episode_id, skipped=NO_TAGS)
     if options.camera not in ds.episode_meta(episode_id).cameras:
@@ -153,6 +154,8 @@ def stored_chain(ds: Dataset, options: ChainOptions) -> tuple[pa.Table, pa.Table
         return None
     if list(entry.episodes) != ds.episode_ids:
         return None
+    if options.detections != "recorded" and entry.summary.get("tags_state", "") != tags_state(ds):
+        return None  # the image-found tags changed since
     if not all(ds.has_table(name) for name in TABLES[:2]):
         return None
     return ds.derived_table("chain_anchors"), ds.derived_table("chain_matches")

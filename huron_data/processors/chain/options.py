@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from huron_data.processors.tags.table import check_source
 from huron_data.stage import StageOptions, how
 
 PAIR_FIELDS = ("materialize", "seed")
@@ -17,6 +18,9 @@ class ChainOptions(StageOptions):
     nm: int = 18  # N_m: largest offset n_cr, n_gr in frames at ``rate``
     rate: float = 3.0  # frames per second at which offsets are counted
     camera: str = "spherical"  # camera whose frame indices the anchors and pairs refer to
+    # which tag detections: "recorded" (the ar_detections topic), "image" (found by `huron-data tags`), "both",
+    # or "auto" (the image-found ones of the episodes the tags stage processed, the recorded ones elsewhere)
+    detections: str = "auto"
     laps: bool = False  # also match passes of one tag within one episode (laps)
     pass_gap_s: float = 3.0  # detections of one tag further apart than this start a new pass
     min_range_m: float = 0.3  # detections closer than this (camera to tag) are not used
@@ -43,6 +47,7 @@ class ChainOptions(StageOptions):
             self.fail("rate", f"must be > 0 frames/s, got {self.rate}")
         if not self.camera:
             self.fail("camera", "must name a camera (e.g. spherical)")
+        check_source(self.detections, self)
         if not self.min_range_m >= 0:
             self.fail("min_range_m", f"must be >= 0 m, got {self.min_range_m}")
         if not self.max_range_m > self.min_range_m:

@@ -19,6 +19,7 @@ from huron_data.processors.chain.compute import MANIFEST_KEY, NO_TAGS, TABLES, C
 from huron_data.processors.chain.index import ChainIndex
 from huron_data.processors.chain.matches import matches_table
 from huron_data.processors.chain.options import ChainOptions
+from huron_data.processors.tags.table import tags_state
 from huron_data.runner import Executor, make_executor
 from huron_data.stage import EpisodeResult, StageReport
 
@@ -153,6 +154,8 @@ def _run_chain(ds: Dataset, options: ChainOptions, executor: Executor | None, pr
         "episodes_without_tags": result.episodes_without_tags,
         "episodes_without_camera": result.episodes_without_camera,
         "tags_in_one_episode": _tags_in_one_episode(result.anchors),
+        "detections": options.detections,
+        "tags_state": tags_state(ds),
     }
     per_episode = {r.episode_id: r.value if r.status == "done" else {"skipped": r.reason} for r in report.results}
     entry = DerivedEntry(

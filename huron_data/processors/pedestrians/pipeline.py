@@ -9,7 +9,6 @@ processed with the same options are skipped unless ``options.force``.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -20,7 +19,7 @@ from huron_data.processors.pedestrians.detectors import Detector
 from huron_data.processors.pedestrians.extract import detector_for, episode_sources, extract_episode
 from huron_data.processors.pedestrians.options import PedestriansOptions, resolve_detector
 from huron_data.runner import Executor, make_executor
-from huron_data.stage import EpisodeStage, StageReport, run_episode_stage
+from huron_data.stage import EpisodeStage, StageReport, run_options_stage, threads_per_worker
 
 STAGE_NAME = "pedestrians"
 TABLES = ("pedestrians", "detections")
@@ -138,15 +137,6 @@ def run_pedestrians(
     report.warnings.extend(notes)
     executor = executor or make_executor("local", options.workers)
     if options.threads is None:
-        options = replace(options, threads=max(1, (os.cpu_count() or 1) // max(1, executor.parallelism)))
-    run_episode_stage(
-        PEDESTRIANS_STAGE,
-        ds,
-        options,
-        report,
-        episodes=options.episodes or None,
-        force=options.force,
-        executor=executor,
-        progress=progress,
-    )
+        options = replace(options, threads=threads_per_worker(executor))
+    run_options_stage(PEDESTRIANS_STAGE, ds, options, report, executor=executor, progress=progress)
     return report
