@@ -352,3 +352,23 @@ def test_tags_without_a_size_are_counted_not_written(aruco_dataset, capsys):
     assert report.summary["unsized"] == {str(i): 1 for i in (100, 103, 106, 107, 111, 112)}
     assert any("tags without a size" in w and "--tag-size" in w for w in report.warnings)
     assert isinstance(t.schema.field("corners").type, pa.FixedSizeListType)
+
+
+def test_a_camera_without_intrinsics_is_one_line(tmp_path, capsys):
+    """A camera the profile has no model for and the recording no CameraInfo: nothing to pose tags with."""
+    import yaml
+
+    from tests.bagfactory import BagSpec, write_ros1_bag
+
+    doc = yaml.safe_load((Path(__file__).resolve().parents[2] / "schemas" / "profiles" / "huron.yaml").read_text())
+    del doc["cameras"]["fisheye"]
+    profile = tmp_path / "no_fisheye_model.yaml"
+    profile.write_text(yaml.safe_dump(doc))
+    bag = write_ros1_bag(tmp_path / "r.bag", BagSpec(duration_s=2.0))
+    code, _, err = _cli("convert", bag, "-o", tmp_path / "ds", "-q", "--profile", profile, capsys=capsys)
+    assert code == 0, err
+    code, _, err = _cli("tags", tmp_path / "ds", "--tag-size", "0.2", "--no-progress", capsys=capsys)
+    assert code != 0 and "Traceback" not in err
+    assert "camera 'fisheye' (unknown) has no usable intrinsics" in err
+    assert "--topic fisheye_info=/its/camera_info" in err and "fx, fy, cx, cy" in err
+    assert not (tmp_path / "ds" / "episodes" / "r" / "tag_detections.parquet").exists()
