@@ -7,6 +7,7 @@ from typing import Any
 import click
 
 from cli.common import executor_options, scene_window_options, workers_option
+from huron_data.errors import UsageError
 from huron_data.exports import FORMATS
 
 # stage option fields whose flag is not their name
@@ -18,6 +19,15 @@ OPTION_FLAGS = {
     "trail_s": "--trail",
     "images": "--small-images",
     "hfov_deg": "--hfov",
+}
+
+
+# what each other format exports instead of a --image-size (which only gnm resizes to)
+_STORED_SIZES = {
+    "lerobot": "lerobot exports the training-size copies where every episode has them, else the recorded frames "
+    "(`convert --image-size ROLE=WxH` makes the copies)",
+    "foxglove": "foxglove exports the recorded frames, or with --small-images the training-size copies "
+    "(`convert --image-size ROLE=WxH` makes them)",
 }
 
 
@@ -159,6 +169,12 @@ def command(
 
     foxglove: one MCAP per episode with Foxglove's well-known schemas, and a layout.json for the Foxglove app.
     """
+    from huron_data.format.paths import check_output_dir
+
+    if image_size is not None and fmt != "gnm":
+        instead = _STORED_SIZES.get(fmt, f"{fmt} keeps the stored image sizes")
+        raise UsageError(f"--image-size {image_size}: applies to --format gnm only; {instead}; drop it")
+    check_output_dir(output)  # under a file, /proc or /sys, not writable: one clear line before any work
     from huron_data.exports import get_exporter
 
     run, options_class = get_exporter(fmt)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
 from huron_data.errors import UsageError
@@ -18,6 +20,7 @@ def command(dataset: str, episode: str | None, chain_id: int | None, output: str
     from huron_data.format.reader import Dataset
 
     check_output_file(output, "plot output")
+    check_picture_format(output)
     if episode is not None and chain_id is None:
         from huron_data.processors.pedestrians import plot_episode
 
@@ -29,3 +32,15 @@ def command(dataset: str, episode: str | None, chain_id: int | None, output: str
     else:
         raise UsageError("give exactly one of --episode E or --chain ID")
     click.echo(f"wrote {path}")
+
+
+def check_picture_format(output: str) -> None:
+    """A :class:`UsageError` naming ``output`` unless its extension is a picture format matplotlib writes."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    suffix = Path(output).suffix.lower()
+    formats = sorted(FigureCanvasBase.get_supported_filetypes())
+    if suffix[1:] not in formats:
+        what = f"{suffix} is not a picture format" if suffix else "has no extension"
+        others = " ".join(f".{f}" for f in formats if f not in ("png", "pdf", "svg"))
+        raise UsageError(f"plot output {output}: {what}; name it .png, .pdf or .svg (or {others})")

@@ -24,7 +24,27 @@ OPTION_FLAGS = {
 
 
 def _interrupt(signum: int, frame: Any) -> None:
+    # the first Ctrl-C (or SIGTERM) stops the viewer; more of them while it stops are ignored, so that they
+    # cannot interrupt the stop itself
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
     raise KeyboardInterrupt
+
+
+def _print_report(report: Any, sink: str) -> None:
+    for w in report.warnings:
+        click.echo(f"warning: {w}", err=True)
+    for r in report.failed:
+        click.echo(f"failed   {r.episode_id}: {r.reason}", err=True)
+    if sink == "save":
+        for path in report.files:
+            click.echo(f"wrote {path} (open it with `rerun {path}`)")
+    click.echo(
+        f"{report.summary['episodes']} episode(s), {report.frames} camera frames logged in "
+        f"{report.seconds:.1f} s ({report.summary['frames_per_s']:.0f} frames/s)"
+    )
+    if sink == "spawn":
+        click.echo(f"sent to the Rerun viewer at {report.url}")
 
 
 @click.command("view")
@@ -112,30 +132,28 @@ def command(
         web_port=web_port,
         workers=workers,
     )
-    report = run_view(dataset, options, progress=not quiet)
-    for w in report.warnings:
-        click.echo(f"warning: {w}", err=True)
-    for r in report.failed:
-        click.echo(f"failed   {r.episode_id}: {r.reason}", err=True)
-    if sink == "save":
-        for path in report.files:
-            click.echo(f"wrote {path} (open it with `rerun {path}`)")
-    click.echo(
-        f"{report.summary['episodes']} episode(s), {report.frames} camera frames logged in "
-        f"{report.seconds:.1f} s ({report.summary['frames_per_s']:.0f} frames/s)"
-    )
-    server = report.server
-    if sink == "web" and server is not None:
+    if sink != "web":
+        report = run_view(dataset, options, progress=not quiet)
+        _print_report(report, sink)
+    else:
+        # Ctrl-C (or SIGTERM) ends `view --web` cleanly whenever it comes: while the episodes are logged, while
+        # the lines are printed, while serving; the viewer is stopped with the signals ignored, and the exit is 0
         for sig in (signal.SIGINT, signal.SIGTERM):  # also when started with SIGINT ignored (a background job)
             signal.signal(sig, _interrupt)
-        try:  # a Ctrl-C that comes while the lines below are printed stops the viewer the same way
-            click.echo(f"web viewer: {server.web_url}")
-            click.echo("serving on 127.0.0.1 only; press Ctrl-C to stop")
-            server.wait()
+        report = None
+        try:
+            report = run_view(dataset, options, progress=not quiet)
+            _print_report(report, sink)
+            if report.server is not None:
+                click.echo(f"web viewer: {report.server.web_url}")
+                click.echo("serving on 127.0.0.1 only; press Ctrl-C to stop")
+                report.server.wait()
         except KeyboardInterrupt:
             click.echo("stopped the web viewer", err=True)
+            return
         finally:
-            server.stop()
-    elif sink == "spawn":
-        click.echo(f"sent to the Rerun viewer at {report.url}")
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, signal.SIG_IGN)
+            if report is not None and report.server is not None:
+                report.server.stop()
     report.raise_for_failures()

@@ -29,7 +29,9 @@ A stage names the paths its tasks read and the directories they write
 from __future__ import annotations
 
 import multiprocessing
+import os
 import queue as queue_mod
+import sys
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Generator, Iterable, Iterator, Mapping, Sequence
@@ -155,7 +157,7 @@ class LocalExecutor(Executor):
             max_workers=min(self.workers, len(tasks)),
             mp_context=ctx,
             initializer=_init_worker,
-            initargs=(progress_queue,),
+            initargs=(progress_queue, os.getpid()),
         )
         waiting = list(reversed(tasks))
         pending: dict[Future[Outcome], Task] = {}
@@ -184,9 +186,37 @@ class LocalExecutor(Executor):
 _WORKER_QUEUE: Any = None
 
 
-def _init_worker(progress_queue: Any) -> None:
+def _init_worker(progress_queue: Any, parent_pid: int) -> None:
     global _WORKER_QUEUE
     _WORKER_QUEUE = progress_queue
+    die_with_parent(parent_pid)
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """End this worker process when its driver ``parent_pid`` dies, however it dies: on Linux the kernel sends
+    SIGKILL (``PR_SET_PDEATHSIG``); elsewhere a thread watches for the process being reparented. A worker never
+    outlives the run it belongs to (and, through ``check_writer``, never commits after it)."""
+    import signal
+    import threading
+
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(1, signal.SIGKILL, 0, 0, 0) == 0:  # PR_SET_PDEATHSIG
+                if os.getppid() != parent_pid:  # it died before we asked
+                    os._exit(1)
+                return
+        except (OSError, AttributeError):
+            pass
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
 
 
 def _call_in_worker(task: Task) -> Outcome:

@@ -256,8 +256,8 @@ def _run_episode_stage(
         with ds.manifest_transaction() as m:
             cur = m.derived.get(stage.name)
             kept = cur.episodes if cur is not None and cur.options_key == options.key else {}
-            if value is not None:
-                kept[eid] = {**value, "options_key": options.key}
+            if value is not None:  # ``run``: the tables written for it carry the same (format.outputs.stage_run)
+                kept[eid] = {**value, "options_key": options.key, "run": token}
             m.derived[stage.name] = DerivedEntry(
                 options=options.to_json(),
                 options_key=options.key,
@@ -268,8 +268,8 @@ def _run_episode_stage(
     tasks = [
         Task(
             eid,
-            guarded_work,
-            (token, stage.work, str(ds.root), eid, options, *extra_args),
+            guarded_stage_work,
+            (stage.name, token, stage.work, str(ds.root), eid, options, *extra_args),
             weight=stage.weight(ds, eid),
         )
         for eid in todo
@@ -330,6 +330,16 @@ def threads_per_worker(executor: Executor) -> int:
     return max(1, (os.cpu_count() or 1) // max(1, executor.parallelism))
 
 
+def guarded_stage_work(
+    stage: str, token: str, work: Callable[..., dict[str, Any]], root: str, *args: Any
+) -> dict[str, Any]:
+    """:func:`guarded_work`, with the tables the work writes listed as part of run ``token`` of ``stage``."""
+    from huron_data.format.outputs import stage_run
+
+    with stage_run(stage, token):
+        return guarded_work(token, work, root, *args)
+
+
 def guarded_work(token: str, work: Callable[..., dict[str, Any]], root: str, *args: Any) -> dict[str, Any]:
     """``work(root, *args)`` on behalf of the writer holding the lock with ``token``: refused, and every commit
     of the work refused, once that writer is gone (a worker a killed writer left running)."""
@@ -348,6 +358,7 @@ __all__ = [
     "StageOptions",
     "StageReport",
     "check_episodes",
+    "guarded_stage_work",
     "guarded_work",
     "how",
     "run_episode_stage",

@@ -26,19 +26,20 @@ import pytest
 
 from huron_data import Dataset
 from huron_data.convert import convert
-from huron_data.errors import ProcessingError
+from huron_data.errors import DatasetError, ProcessingError
 from huron_data.exports.gnm import GnmExportOptions, run_export_gnm
 from huron_data.format.io import FAULT_ENV, is_leftover_temp
 from huron_data.format.validate import validate_dataset
 from huron_data.processors.chain import ChainOptions, run_chain
 from huron_data.processors.graph import GraphOptions, run_graph
 from huron_data.processors.pedestrians import PedestriansOptions, run_pedestrians
+from huron_data.processors.tags import TagsOptions, run_tags
 from huron_data.sim.synth import synthesize
 
 SMALL = {"spherical": (64, 32)}
-# fields of the manifest and the other documents that are times, not results
-TIMES = {"created_ns", "updated_ns", "finished_ns", "failed_ns", "written_ns", "seconds"}
-STAGES = ("convert", "reconvert", "pedestrians", "chain", "graph", "export")
+# fields of the manifest and the other documents that are times (or run tokens), not results
+TIMES = {"created_ns", "updated_ns", "finished_ns", "failed_ns", "written_ns", "seconds", "run"}  # run: a token
+STAGES = ("convert", "reconvert", "pedestrians", "tags", "chain", "rechain", "graph", "export")
 
 
 def run_stage(stage: str, bags: list[str], root: Path, out: Path) -> None:
@@ -52,8 +53,14 @@ def run_stage(stage: str, bags: list[str], root: Path, out: Path) -> None:
         assert convert(bags, root, image_sizes=SMALL, progress=False).ok
     elif stage == "pedestrians":
         run_pedestrians(root, PedestriansOptions(detector="lidar"), progress=False).raise_for_failures()
+    elif stage == "tags":
+        run_tags(root, TagsOptions(camera="fisheye", tag_size=0.2), progress=False).raise_for_failures()
     elif stage == "chain":
         run_chain(root, ChainOptions(materialize=2), progress=False).raise_for_failures()
+    elif stage == "rechain":  # over a chain made with other options
+        run_chain(
+            root, ChainOptions(materialize=5, seed=3, laps=True, max_range_m=3.0), progress=False
+        ).raise_for_failures()
     elif stage == "graph":
         run_graph(root, GraphOptions(fps=1.0, export_dir=str(out)), progress=False).raise_for_failures()
     else:
@@ -145,13 +152,18 @@ def names_a_rerun(problem: str) -> bool:
     return "re-run" in problem or "`huron-data " in problem
 
 
-STAGE_TABLES = {"pedestrians": ("pedestrians", "detections"), "graph": ("graph_nodes", "graph_edges", "graph_tags")}
+STAGE_TABLES = {
+    "pedestrians": ("pedestrians", "detections"),
+    "tags": ("tag_detections",),
+    "graph": ("graph_nodes", "graph_edges", "graph_tags"),
+}
 
 
-def check_old_or_new(root: Path, old: dict[str, Any], new: dict[str, Any]) -> None:
-    """The state a kill left reads as the old one or the new one (``old``/``new``: snapshots of the dataset)."""
+def check_old_or_new(root: Path, old: dict[str, Any], new: dict[str, Any]) -> int:
+    """The state a kill left reads as the old one or the new one (``old``/``new``: snapshots of the dataset);
+    returns how many tables of unfinished results were there (each refused by the reader)."""
     if not (root / "manifest.json").is_file():
-        return  # a new dataset killed before its first manifest: nothing yet
+        return 0  # a new dataset killed before its first manifest: nothing yet
     problems = validate_dataset(root, checksums=False)  # the snapshots compare every byte
     assert all(names_a_rerun(p) for p in problems), problems
     now = snapshot(root)
@@ -170,6 +182,26 @@ def check_old_or_new(root: Path, old: dict[str, Any], new: dict[str, Any]) -> No
         if name == "chains":
             for t in ("chain_anchors", "chain_matches", "chain_pairs"):
                 assert now.get(f"derived/{t}.parquet") == new[f"derived/{t}.parquet"]
+    # a table of a result its stage did not finish is never served beside the result's other tables
+    ds = Dataset(root)
+    refused = 0
+    for name, tables in STAGE_TABLES.items():
+        listed = manifest["derived"].get(name, {}).get("episodes", {})
+        for eid in ds.episode_ids:
+            for table in tables:
+                rel = f"episodes/{eid}/{table}.parquet"
+                if eid not in listed and rel in now and now[rel] != old.get(rel):
+                    with pytest.raises(DatasetError, match=f"part of an unfinished result.*huron-data {name}"):
+                        ds.table(table, eid)
+                    refused += 1
+    if "chains" not in manifest["derived"]:
+        for t in ("chain_anchors", "chain_matches", "chain_pairs"):
+            rel = f"derived/{t}.parquet"
+            if rel in now and now[rel] != old.get(rel):
+                with pytest.raises(DatasetError, match="part of an unfinished result.*huron-data chain"):
+                    ds.derived_table(t)
+                refused += 1
+    return refused
 
 
 def check_export_old_or_new(out: Path, new: dict[str, Any]) -> None:
@@ -210,6 +242,8 @@ def _prepare(stage: str, converted: Path, root: Path, out: Path) -> None:
         shutil.rmtree(root, ignore_errors=True)
     if stage not in ("convert", "export"):
         shutil.copytree(converted, root)
+    if stage == "rechain":
+        run_chain(root, ChainOptions(materialize=2), progress=False).raise_for_failures()
 
 
 @pytest.mark.parametrize("stage", STAGES)
@@ -230,12 +264,13 @@ def test_kill_at_every_commit_then_rerun(stage, recordings, converted, tmp_path)
     new, new_out = state()
     assert not leftovers(root) and not (out.is_dir() and leftovers(out))
 
+    refused = 0
     for k in range(1, n + 1):
         _prepare(stage, converted, root, out)
         code = run_with_fault(stage, recordings, root, out, f"rename:{k}")
         assert code == -signal.SIGKILL, f"{stage}: no commit {k} of {n}"
         if stage != "export":
-            check_old_or_new(root, old, new)
+            refused += check_old_or_new(root, old, new)
         if out.is_dir():
             check_export_old_or_new(out, new_out)
         run_stage(stage, recordings, root, out)
@@ -245,6 +280,9 @@ def test_kill_at_every_commit_then_rerun(stage, recordings, converted, tmp_path)
         assert not leftovers(root) and not (out.is_dir() and leftovers(out)), f"{stage}: kill at commit {k} of {n}"
         if stage != "export":
             assert validate_dataset(root, checksums=False) == []
+    if stage in ("pedestrians", "graph"):  # several tables a result: some kill fell between two (the tiny
+        # recordings chain to empty tables, the same in both chain runs: test_chain_synthetic checks that case)
+        assert refused > 0, f"{stage}: no kill left a table of an unfinished result"
     if stage == "export":
         assert Dataset(converted).manifest.derived == {}  # the export never writes the dataset
 

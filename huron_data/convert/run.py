@@ -36,6 +36,8 @@ from huron_data.format.manifest import (
     LOCK_FILE,
     WRITER_LOCK_FILE,
     dataset_lock,
+    foreign_entry,
+    foreign_message,
     staged_name,
     sync_episodes_table,
     take_in,
@@ -122,6 +124,8 @@ def _dataset_name(kind: str, directory: Path) -> str:
     try:
         info = json.loads(meta.read_text())
     except (OSError, ValueError):
+        info = {}
+    if not isinstance(info, dict):  # the reader names what is wrong with it; here only a name is wanted
         info = {}
     if kind == "rlds":
         return str(info.get("name") or Path(directory).parent.name)
@@ -248,6 +252,7 @@ def commit_episode(root: Path, staged: StagedEpisode) -> None:
         final.parent.mkdir(parents=True, exist_ok=True)
     aside = root / STAGING_DIR / staged_name(eid, ASIDE)
     with dataset_lock(root):
+        _refuse_foreign(root, final)  # what install_dir would swap out lies where it is removed below
         old = install_dir(staging, final, aside)
         try:
             fsync_dir(final.parent)
@@ -262,6 +267,18 @@ def commit_episode(root: Path, staged: StagedEpisode) -> None:
         sync_episodes_table(root, manifest)
     if old is not None:
         remove_tree(old)
+
+
+def _refuse_foreign(root: Path, final: Path) -> None:
+    """Refuse to replace (and then remove) ``final`` when huron-data did not write it: something put there by hand
+    after the run healed the dataset (:func:`~huron_data.format.manifest.heal_dataset` refuses it before)."""
+    if not (final.exists() or final.is_symlink()):
+        return
+    if isinstance(Manifest.load(root).episodes.get(final.name), EpisodeMeta):
+        return  # the conversion it replaces
+    why = foreign_entry(final)
+    if why is not None:
+        raise DatasetError(foreign_message(root, {final.name: why}))
 
 
 def _listed(root: Path, meta: EpisodeMeta) -> bool:

@@ -37,14 +37,16 @@ place; the marker lists it with the key of the options and of its source, so a s
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
+import logging
 import math
 import os
 import shlex
 import time
-from collections.abc import Callable
-from contextlib import closing
+from collections.abc import Callable, Iterator
+from contextlib import closing, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
@@ -52,12 +54,17 @@ from typing import Any, ClassVar
 import numpy as np
 
 from huron_data import __version__
-from huron_data.errors import ProcessingError, UsageError
+from huron_data.errors import DiskFullError, HuronError, ProcessingError, UsageError
 from huron_data.format.io import (
+    caused_by_disk_full,
     commit_rename,
+    disk_full_as_error,
+    disk_full_error,
     fsync_dir,
     fsync_file,
     is_leftover_temp,
+    mentions_disk_full,
+    nearly_full,
     remove_leftover_temps,
     remove_tree,
     write_bytes_atomic,
@@ -65,6 +72,7 @@ from huron_data.format.io import (
 )
 from huron_data.format.layout import STAGING_DIR
 from huron_data.format.manifest import LOCK_FILE, WRITER_LOCK_FILE, writer_lock
+from huron_data.format.paths import check_output_dir
 from huron_data.format.reader import Dataset
 from huron_data.format.versions import EXPORT
 from huron_data.geometry import matrix_to_quat
@@ -923,18 +931,72 @@ def _export_episode(
         panorama=options.panorama,
     )
     tmp, dst = Path(staging), Path(final)
-    try:
-        result = write_episode(scene, tmp, compression=options.compression, progress=progress)
-        fsync_file(tmp)
-        commit_rename(tmp, dst)
-        fsync_dir(dst.parent)
-    except OSError as err:
-        tmp.unlink(missing_ok=True)
-        raise ProcessingError(f"episode {episode!r}: writing {dst} failed: {err}") from err
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with _sdk_log_watch() as watch:
+
+        def step(n: float) -> None:
+            if watch.disk_full:  # the SDK goes on after a failed write: stop at the first
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(tmp))
+            if progress is not None:
+                progress(n)
+
+        try:
+            result = write_episode(scene, tmp, compression=options.compression, progress=step)
+            fsync_file(tmp)
+            commit_rename(tmp, dst)
+            fsync_dir(dst.parent)
+        except Exception as err:
+            # the SDK's error says only "I/O error": its log, the error's causes or the disk tell whether it was full
+            full = not isinstance(err, HuronError) and (
+                watch.disk_full or caused_by_disk_full(err) or (isinstance(err, RuntimeError) and nearly_full(tmp))
+            )
+            written = tmp.stat().st_size if tmp.exists() else 0
+            tmp.unlink(missing_ok=True)  # before the free space is measured
+            if full:
+                # the images are most of a file (about 1.3 times their bytes with the rest of the episode)
+                images = int(1.3 * sum(int(scene.frames(c)["length"].sum()) for c in scene.cameras))
+                what = f"episode {episode!r} of the foxglove export"
+                raise disk_full_error(dst, max(written, images), what=what) from err
+            if isinstance(err, OSError):
+                raise ProcessingError(f"episode {episode!r}: writing {dst} failed: {err}") from err
+            raise
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
     return {"file": dst.name, "bytes": dst.stat().st_size, **result, "warnings": scene.warnings}
+
+
+class _SdkLogWatch(logging.Handler):
+    """The foxglove SDK's log records while one episode is written: it logs every message it could not write
+    (``error logging message: McapError(Io(Os { code: 28, kind: StorageFull, ... }))``, through Python's
+    ``logging``) and raises only at the end, with "I/O error". A full disk is noted here, not printed (the export
+    says it in one line); any other record goes on to the handlers it would have reached."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.disk_full = False
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            text = record.getMessage()
+        except Exception:
+            text = str(record.msg)
+        if mentions_disk_full(text):
+            self.disk_full = True
+            return
+        logging.getLogger().handle(record)  # where it would have propagated to ("foxglove" is a top logger)
+
+
+@contextmanager
+def _sdk_log_watch() -> Iterator[_SdkLogWatch]:
+    logger = logging.getLogger("foxglove")
+    watch = _SdkLogWatch()
+    propagate, logger.propagate = logger.propagate, False
+    logger.addHandler(watch)
+    try:
+        yield watch
+    finally:
+        logger.removeHandler(watch)
+        logger.propagate = propagate
 
 
 def _in_chain(ds: Dataset, chain: int | None, episode: str) -> bool:
@@ -999,7 +1061,7 @@ def run_export_foxglove(
     import_foxglove()
     ds = dataset if isinstance(dataset, Dataset) else Dataset(dataset)
     root = Path(ds.root)
-    out = options.out
+    out = check_output_dir(options.out)  # under a file, /proc or /sys, not writable: refused before any work
     if not ds.episode_ids:
         raise UsageError(f"dataset {root} has no complete episode; run `huron-data convert` first")
     episodes = check_episodes(ds, options.episodes or None)
@@ -1033,10 +1095,15 @@ def run_export_foxglove(
     if options.chain is not None and not any(_in_chain(ds, options.chain, e) for e in episodes):
         raise UsageError(f"chain {options.chain} pairs none of the exported episodes; add one of its episodes")
     previous = _check_output(out, root)
-    out.mkdir(parents=True, exist_ok=True)
-    with writer_lock(out, "export_foxglove", heal=False):
+    with disk_full_as_error(out, what="the foxglove export"):
+        out.mkdir(parents=True, exist_ok=True)
+    with writer_lock(out, "export_foxglove", heal=False), disk_full_as_error(out, what="the foxglove export"):
         remove_leftover_temps(out)
-        _export_into(ds, out, options, episodes, previous, weights, keys, report, executor, progress)
+        try:
+            _export_into(ds, out, options, episodes, previous, weights, keys, report, executor, progress)
+        except DiskFullError:
+            remove_tree(out / STAGING_DIR)  # nothing half-written stays; the episodes the marker lists are whole
+            raise
     report.seconds = time.perf_counter() - started
     report.summary["seconds"] = report.seconds
     return report
@@ -1109,6 +1176,8 @@ def _export_into(
         )
     ) as outcomes:
         for outcome in outcomes:
+            if isinstance(outcome.error, DiskFullError):
+                raise outcome.error  # one line; what finished is listed in the marker (incomplete) and kept
             if outcome.error is not None:
                 report.results.append(EpisodeResult(outcome.key, "failed", str(outcome.error), outcome.seconds))
                 continue

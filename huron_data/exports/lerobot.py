@@ -29,13 +29,21 @@ the pose, ``v`` and ``omega`` interpolated at the step's time. Features:
 One task per episode encodes its videos and writes its rows under ``OUT/.staging`` (a rerun skips the
 episodes already staged with the same plan); the assembly then concatenates them into the chunked files,
 with the statistics merged from per-episode moments and histograms (streaming: no episode is held twice).
+
+Commits (:func:`~huron_data.format.io.commit_rename`, each one atomic rename): the marker ``incomplete``; each
+staged episode directory, renamed into ``.staging/episodes``; ``meta/``, ``data/``, ``videos/`` (each swapped with
+its older version in one step: :func:`~huron_data.format.io.replace_dir`) and ``README.md``; last the marker
+``complete``. So a kill leaves the earlier export (its marker ``complete``), or a marker that says
+``incomplete`` (over old and new parts, each part whole), or the new export; the rerun, under the writer lock,
+removes what the killed run left (temporary files, unfinished staging) and completes. A full disk is one
+:class:`~huron_data.errors.DiskFullError` line.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import shutil
+import os
 import time
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -47,10 +55,23 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from huron_data import __version__
-from huron_data.errors import ProcessingError, UsageError
-from huron_data.format.io import remove_tree, write_json_atomic
+from huron_data.errors import HuronError, ProcessingError, UsageError
+from huron_data.format.io import (
+    caused_by_disk_full,
+    commit_rename,
+    disk_full_as_error,
+    disk_full_error,
+    fsync_dir,
+    fsync_tree,
+    is_leftover_temp,
+    json_text,
+    remove_leftover_temps,
+    remove_tree,
+    replace_dir,
+    write_json_atomic,
+)
 from huron_data.format.layout import STAGING_DIR
-from huron_data.format.manifest import LOCK_FILE, WRITER_LOCK_FILE, writer_lock
+from huron_data.format.manifest import ASIDE, LOCK_FILE, WRITER_LOCK_FILE, staged_name, writer_lock
 from huron_data.format.versions import EXPORT
 from huron_data.runner import Executor, Task, make_executor, run_tasks
 from huron_data.stage import EpisodeResult, StageOptions, StageReport, how
@@ -66,6 +87,10 @@ BINS = 2048
 STATE_NAMES = ["x", "y", "yaw", "v", "omega"]
 ACTION_NAMES = ["v", "omega"]
 DEFAULT_TASK = "navigate"
+PARTS = ("meta", "data", "videos")  # the directories of a LeRobot dataset, each replaced as a whole
+CARD = "README.md"
+EPISODES_STAGING = "episodes"  # .staging/episodes/<index>: the finished per-episode work a rerun reuses
+ASSEMBLED = "assembled"  # .staging/assembled: the chunked files, built before they replace the parts
 
 
 @dataclass(frozen=True)
@@ -361,20 +386,67 @@ def write_episode(
     scan_beams: int | None,
 ) -> dict[str, Any]:
     """Encode one episode's videos and write its rows under ``out/.staging/episodes``; returns its statistics."""
-    import cv2
-
-    from huron_data.format.reader import Dataset
-
-    staged = Path(out) / STAGING_DIR / "episodes" / f"{plan.index:06d}"
+    staged = Path(out) / STAGING_DIR / EPISODES_STAGING / f"{plan.index:06d}"
     done = staged / "done.json"
     if done.is_file():
         previous = json.loads(done.read_text())
         if previous.get("key") == plan.key:
             return {**previous, "reused": True}
     remove_tree(staged)
-    work = staged.with_name(staged.name + ".tmp")
-    remove_tree(work)
-    work.mkdir(parents=True)
+    work = staged.parent / staged_name(staged.name, str(os.getpid()))
+    try:
+        work.mkdir(parents=True)
+        result = _write_episode_files(root, work, plan, cameras, fps, codec, gop, crf, lows, highs, scan_beams)
+        fsync_tree(work)
+        commit_rename(work, staged)  # staged is not there: one atomic rename of the directory
+        fsync_dir(staged.parent)
+    except BaseException as err:
+        written = _tree_bytes(work)
+        remove_tree(work)
+        if isinstance(err, Exception) and caused_by_disk_full(err):
+            needed = max(written, _episode_bytes(root, plan, cameras, scan_beams))
+            raise disk_full_error(out, needed, what=f"episode {plan.episode_id!r} of the lerobot export") from err
+        raise
+    return {**result, "reused": False}
+
+
+def _tree_bytes(path: Path) -> int:
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file()) if path.is_dir() else 0
+
+
+def _episode_bytes(root: str, plan: EpisodePlan, cameras: list[CameraPlan], scan_beams: int | None) -> int:
+    """About what one staged episode needs: its videos (as much as the stored images they are made of), its rows
+    and its moments (the histograms)."""
+    from huron_data.format.reader import Dataset
+
+    dims = 5 + 2 + (scan_beams or 0)
+    other = plan.length * dims * 4 + (dims * BINS + 3 * 256 * len(cameras)) * 8
+    try:
+        ds = Dataset(root)
+        sizes = {c.name: np.asarray(ds.frames(plan.episode_id, c.name)["length"].to_numpy()) for c in cameras}
+        return other + int(sum(int(sizes[c.name][plan.frame_of[c.name]].sum()) for c in cameras))
+    except Exception:  # an estimate for a message: never a second error
+        return other
+
+
+def _write_episode_files(
+    root: str,
+    work: Path,
+    plan: EpisodePlan,
+    cameras: list[CameraPlan],
+    fps: int,
+    codec: str,
+    gop: int,
+    crf: int,
+    lows: dict[str, list[float]],
+    highs: dict[str, list[float]],
+    scan_beams: int | None,
+) -> dict[str, Any]:
+    """The files of one staged episode, written into ``work``: the videos, the rows, the moments, ``done.json``."""
+    import cv2
+
+    from huron_data.format.reader import Dataset
+
     ds = Dataset(root)
     stats: dict[str, Any] = {}
     for cam in cameras:
@@ -427,8 +499,7 @@ def write_episode(
     np.savez(work / "stats.npz", **{f"{k}|{a}": getattr(m, a) for k, m in stats.items() for a in _STAT_FIELDS})
     result = {"key": plan.key, "steps": n}
     (work / "done.json").write_text(json.dumps(result))
-    work.rename(staged)
-    return {**result, "reused": False}
+    return result
 
 
 _STAT_FIELDS = ("count", "sum", "sumsq", "min", "max", "lo", "hi", "hist")
@@ -532,7 +603,9 @@ def _check_output(out: Path) -> dict[str, Any] | None:
         raise UsageError(f"output {out} exists and is not a directory; choose a new or empty directory")
     if not out.is_dir():
         return None
-    entries = sorted(p.name for p in out.iterdir() if p.name not in (LOCK_FILE, WRITER_LOCK_FILE, STAGING_DIR))
+    # what a killed export leaves beside the marker is ours too: the locks, staging, temporary files
+    ours = (LOCK_FILE, WRITER_LOCK_FILE, STAGING_DIR)
+    entries = sorted(p.name for p in out.iterdir() if p.name not in ours and not is_leftover_temp(p.name))
     if not entries:
         return None
     marker = out / MARKER
@@ -659,8 +732,10 @@ def run_export_lerobot(
             digest.update(np.ascontiguousarray(arr).tobytes())
         plan.key = digest.hexdigest()
 
-    previous = _check_output(out)
-    with writer_lock(out, "export_lerobot", heal=False):
+    _check_output(out)
+    with writer_lock(out, "export_lerobot", heal=False), disk_full_as_error(out, what="the lerobot export"):
+        previous = _check_output(out)  # again, now that no other export can be writing it
+        _remove_leftovers(out)
         marker: dict[str, Any] = {
             **EXPORT.stamp(),
             "export_format": "lerobot",
@@ -704,7 +779,14 @@ def run_export_lerobot(
             if outcome.error is not None:
                 raise outcome.error
             report.reused += int(bool(outcome.value.get("reused")))
-        _assemble(out, plans, camera_plans, tasks, fps, scan_beams, options, report)
+        try:
+            _assemble(out, plans, camera_plans, tasks, fps, scan_beams, options, report)
+        except Exception as err:
+            if isinstance(err, HuronError) or not caused_by_disk_full(err):
+                raise
+            remove_tree(out / STAGING_DIR / ASSEMBLED)  # the half-written assembly
+            needed = _tree_bytes(out / STAGING_DIR / EPISODES_STAGING)  # the files are those of the episodes
+            raise disk_full_error(out, needed, what="the assembled lerobot dataset") from err
         for plan in plans:
             report.results.append(
                 EpisodeResult(plan.episode_id, "done", value={"steps": plan.length, "episode_index": plan.index})
@@ -718,6 +800,30 @@ def run_export_lerobot(
     return report
 
 
+def _remove_leftovers(out: Path) -> None:
+    """What a killed export left in ``out`` (the caller holds its writer lock, so no export is writing): temporary
+    files of atomic writes, unfinished staging, an assembly, parts set aside; the finished staged episodes stay
+    (a rerun reuses those of the same plan)."""
+    remove_leftover_temps(out)
+    staging = out / STAGING_DIR
+    if not staging.is_dir():
+        return
+    for entry in staging.iterdir():
+        if entry.name == EPISODES_STAGING and entry.is_dir():
+            for episode in entry.iterdir():
+                if not (episode.name.isdigit() and episode.is_dir() and (episode / "done.json").is_file()):
+                    _remove(episode)
+        else:
+            _remove(entry)
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        remove_tree(path)
+    else:
+        path.unlink(missing_ok=True)
+
+
 def _assemble(
     out: Path,
     plans: list[EpisodePlan],
@@ -728,9 +834,10 @@ def _assemble(
     options: LeRobotExportOptions,
     report: LeRobotExportReport,
 ) -> None:
-    """The staged episodes into the chunked v3.0 files, written beside the old ones and then moved into place."""
-    staged = out / STAGING_DIR / "episodes"
-    build = out / STAGING_DIR / "assembled"
+    """The staged episodes into the chunked v3.0 files, written beside the old ones and then moved into place (the
+    marker says ``incomplete`` meanwhile): each part in one atomic step, old or new."""
+    staged = out / STAGING_DIR / EPISODES_STAGING
+    build = out / STAGING_DIR / ASSEMBLED
     remove_tree(build)
     (build / "meta" / "episodes" / "chunk-000").mkdir(parents=True)
     rows: list[dict[str, Any]] = [
@@ -852,17 +959,16 @@ def _assemble(
         "video_path": "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4",
         "features": features,
     }
-    write_json_atomic(build / "meta" / "info.json", info)
-    write_json_atomic(build / "meta" / "stats.json", stats)
-    (build / "README.md").write_text(_card(info, report, options))
+    (build / "meta" / "info.json").write_text(json_text(info))
+    (build / "meta" / "stats.json").write_text(json_text(stats))
+    (build / CARD).write_text(_card(info, report, options))
     report.features = list(features)
-    for name in ("meta", "data", "videos", "README.md"):
-        target = out / name
-        if target.is_dir():
-            shutil.rmtree(target)
-        elif target.exists():
-            target.unlink()
-        (build / name).rename(target)
+    fsync_tree(build)  # durable before any of it is committed
+    for name in PARTS:
+        # an older part is exchanged with the new one in one step and then removed (it lies in the build)
+        replace_dir(build / name, out / name, out / STAGING_DIR / staged_name(name, ASIDE))
+    commit_rename(build / CARD, out / CARD)
+    fsync_dir(out)
 
 
 CAMERA_TEXT = {

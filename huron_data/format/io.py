@@ -19,11 +19,13 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import errno
+import fcntl
 import json
 import os
 import shutil
 import signal
 import tempfile
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -107,17 +109,20 @@ def _fault_spec() -> tuple[str, str] | None:
     if not _fault_read:
         _fault_read = True
         kind, _, arg = os.environ.get(FAULT_ENV, "").partition(":")
-        _fault = (kind, arg) if kind in ("rename", "log") and arg else None
+        _fault = (kind, arg) if kind in ("rename", "log", "slow") and arg else None
     return _fault
 
 
 def _before_commit(dst: Path | str) -> None:
-    """The guard and the fault hook: count this commit point, log it, or SIGKILL the process at the chosen one."""
+    """The fault hook and the guard: count this commit point, log it, SIGKILL the process at the chosen one, or
+    (``slow:SECONDS``, for tests of what happens meanwhile) wait before it; then the guard may refuse it."""
     global _commits
+    spec = _fault_spec()
+    if spec is not None and spec[0] == "slow":
+        time.sleep(float(spec[1]))
     if _guard is not None:
         _guard()
-    spec = _fault_spec()
-    if spec is None:
+    if spec is None or spec[0] == "slow":
         return
     _commits += 1
     kind, arg = spec
@@ -215,12 +220,124 @@ def remove_leftover_temps(directory: Path) -> list[str]:
     return removed
 
 
+def fsync_tree(path: Path) -> None:
+    """fsync every file and directory below ``path`` (and ``path``): a directory written without fsync,
+    made durable once before it is committed by a rename (nothing when not durable)."""
+    if not _DURABLE:
+        return
+    for dirpath, _, files in os.walk(path):
+        for name in files:
+            fsync_file(Path(dirpath) / name)
+        fsync_dir(Path(dirpath))
+
+
+@contextlib.contextmanager
+def held_temp_beside(path: Path | str) -> Iterator[Path]:
+    """A new temporary file beside ``path`` (``.<name>.<random>.tmp``) for a writer that opens the file by its
+    name (a library writing it from its own thread): while the block runs this process holds an exclusive
+    ``flock`` on it, which the kernel drops when the process dies, however it dies, so that
+    :func:`remove_dead_temps` tells a killed writer's leftover from a live writer's file. Commit it with
+    :func:`commit_rename` inside the block (the lock goes with the file); it is removed when the block raises.
+    The writer must write the file in place (open it with truncation), not replace it."""
+    path = Path(path)
+    while True:
+        fd, tmp = _temp_beside(path)
+        fcntl.flock(fd, fcntl.LOCK_EX)  # waits while a remover that found it a moment ago holds it
+        try:
+            ours = os.stat(tmp).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            ours = False  # that remover took it for a leftover: make another
+        if ours:
+            break
+        os.close(fd)
+    try:
+        yield Path(tmp)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    finally:
+        os.close(fd)
+
+
+def remove_dead_temps(path: Path | str) -> list[str]:
+    """Remove the temporary files beside ``path`` (``.<name>.<random>.tmp``, see :func:`held_temp_beside`) that
+    no live process holds: what writers of ``path`` that were killed left; returns their names. A live
+    writer's file (its lock held) is left alone, so this needs no other lock."""
+    path = Path(path)
+    prefix = f".{path.name}."
+    removed: list[str] = []
+    try:
+        entries = list(os.scandir(path.parent))
+    except (FileNotFoundError, NotADirectoryError):
+        return removed
+    for entry in entries:
+        rest = entry.name[len(prefix) : -len(TEMP_SUFFIX)]
+        if not (entry.name.startswith(prefix) and is_leftover_temp(entry.name) and rest and "." not in rest):
+            continue  # not a temporary file of this path (another file's, or a name of someone else's)
+        try:
+            if not entry.is_file(follow_symlinks=False):
+                continue
+            fd = os.open(entry.path, os.O_RDONLY | os.O_CLOEXEC)
+        except FileNotFoundError:
+            continue
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                continue  # a live writer's
+            try:
+                same = os.stat(entry.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                continue
+            if same:
+                os.unlink(entry.path)
+                removed.append(entry.name)
+        finally:
+            os.close(fd)
+    return removed
+
+
 # --------------------------------------------------------------------------- a full disk
 
 
 def is_disk_full(err: BaseException) -> bool:
     """Whether ``err`` says the file system is full (or the quota is used up)."""
     return isinstance(err, OSError) and err.errno in (errno.ENOSPC, errno.EDQUOT)
+
+
+# how libraries that report a system error as text (Rust's io::Error) say the disk is full
+_DISK_FULL_TEXTS = ("no space left on device", "os error 28", "storagefull", "disk quota exceeded", "os error 122")
+
+
+def mentions_disk_full(text: str) -> bool:
+    """Whether ``text`` (an error message, a library's log line) says the disk is full (or the quota used up):
+    ``No space left on device (os error 28)``, ``Os { code: 28, kind: StorageFull, ... }``."""
+    low = text.lower()
+    return any(t in low for t in _DISK_FULL_TEXTS)
+
+
+def caused_by_disk_full(err: BaseException) -> bool:
+    """Whether ``err`` or an error it was raised from or while handling (``__cause__``, ``__context__``, and
+    theirs) is a full disk: an ``ENOSPC`` / ``EDQUOT`` :class:`OSError`, or a message that says so
+    (:func:`mentions_disk_full`: libraries in Rust or C++ that raise a ``RuntimeError`` with the text)."""
+    seen: set[int] = set()
+    todo: list[BaseException | None] = [err]
+    while todo:
+        e = todo.pop()
+        if e is None or id(e) in seen:
+            continue
+        seen.add(id(e))
+        if is_disk_full(e) or mentions_disk_full(str(e)):
+            return True
+        todo += [e.__cause__, e.__context__]
+    return False
+
+
+def nearly_full(path: Path | str, margin: int = 1 << 20) -> bool:
+    """Whether the file system holding ``path`` has less than ``margin`` bytes free to this user (asked right
+    after a write failed, before its partial output is removed: a writer whose error does not say why)."""
+    free = free_bytes(path)
+    return free is not None and free < margin
 
 
 def free_bytes(path: Path | str) -> int | None:
@@ -324,6 +441,11 @@ def write_parquet_atomic(path: Path, table: pa.Table, **kwargs: Any) -> None:
             Path(tmp).unlink(missing_ok=True)
             raise
         fsync_dir(path.parent)
+
+
+def json_text(obj: Any) -> str:
+    """``obj`` as the JSON text :func:`write_json_atomic` writes (for a file of a directory committed as a whole)."""
+    return json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n"
 
 
 def _json_default(obj: Any) -> Any:

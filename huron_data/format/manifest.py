@@ -15,9 +15,12 @@ removes: see "Commits, the writer lock and healing" in ``docs/FORMAT.md``.
 from __future__ import annotations
 
 import contextlib
+import copy
 import fcntl
 import json
+import math
 import os
+import re
 import socket
 import time
 import uuid
@@ -35,7 +38,7 @@ from huron_data.format.io import (
     disk_full_as_error,
     remove_leftover_temps,
     remove_tree,
-    write_parquet_atomic,
+    write_bytes_atomic,
 )
 from huron_data.format.layout import DERIVED_DIR, EPISODE_META, EPISODES_DIR, EPISODES_TABLE, MANIFEST, STAGING_DIR
 from huron_data.format.meta import EpisodeMeta, Manifest
@@ -57,6 +60,23 @@ def dataset_lock(root: Path | str) -> Iterator[None]:
             yield
         finally:
             fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+
+
+@contextlib.contextmanager
+def dataset_read_lock(root: Path | str) -> Iterator[None]:
+    """A shared lock on the dataset's ``.lock`` (when there is one; nothing is created): writers hold it
+    exclusively while they replace the manifest and ``episodes.parquet`` together, so a reader holding it
+    reads both from one commit."""
+    try:
+        fd = os.open(Path(root) / LOCK_FILE, os.O_RDONLY | os.O_CLOEXEC)
+    except OSError:
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH)
+        yield
+    finally:
+        os.close(fd)
 
 
 @contextlib.contextmanager
@@ -163,6 +183,23 @@ def _busy_message(root: Path, path: Path) -> str:
     return f"{root} is being written by {who}; wait until it finishes (or stop it), then re-run"
 
 
+def active_writer(root: Path | str) -> WriterRecord | None:
+    """The writer that holds ``root``'s writer lock now, as far as a reader can tell without taking it: the
+    record a writer leaves while it runs, when its process is alive (a writer on another host counts as
+    alive). None when no writer runs."""
+    record = WriterRecord.read(Path(root) / WRITER_LOCK_FILE)
+    if record is None:
+        return None
+    if record.host == socket.gethostname():
+        try:
+            os.kill(record.pid, 0)
+        except ProcessLookupError:
+            return None  # it died: the next writer heals what it left
+        except PermissionError:
+            pass  # alive, another user's
+    return record
+
+
 def check_writer(root: Path | str, token: str) -> None:
     """Raise :class:`DatasetBusyError` unless the writer with ``token`` still holds ``root``'s writer lock.
 
@@ -174,6 +211,10 @@ def check_writer(root: Path | str, token: str) -> None:
     if holder is None or holder.token != token:
         now = f"now held by {holder.describe()}" if holder is not None else "no longer held"
         raise DatasetBusyError(f"{root}: the writer this work belongs to is gone ({now}); nothing was written")
+    if active_writer(root) is None:  # its record is there, but its process died (killed: no one cleared it)
+        raise DatasetBusyError(
+            f"{root}: the writer this work belongs to ({holder.describe()}) died; nothing was written"
+        )
 
 
 # --------------------------------------------------------------------------- healing
@@ -191,10 +232,17 @@ def heal_dataset(root: Path | str, *, interrupted: bool = False) -> list[str]:
     atomic writes and staging directories are removed; an episode directory a killed
     non-atomic replace left aside is put back; an episode directory committed by a run that
     was killed before it wrote the manifest is taken into the manifest when it is complete
-    (its ``episode.json`` and every file of its inventory are there), else removed; and
-    ``episodes.parquet`` is rewritten when it does not match the manifest. With
+    (its ``episode.json`` and every file of its inventory are there), else removed (an
+    empty one too); results ``derived`` lists for episodes that are not complete are dropped,
+    ``counts`` recomputed when they are not the episodes' sums, and ``episodes.parquet``
+    rewritten when it is not, byte for byte, the file the manifest gives. With
     ``interrupted`` (the previous writer died, or left staging behind) every listed episode's
     ``episode.json`` is compared with the manifest too, and their temporary files removed.
+
+    Something in ``episodes/`` that huron-data did not write (:func:`foreign_entry`: a file,
+    a directory without ``episode.json`` that is not empty, one whose ``episode.json`` is
+    another episode's) is never removed: the dataset is refused with one
+    :class:`DatasetError` line naming it, before anything is changed.
     """
     root = Path(root)
     done = [f"removed {name}" for name in remove_leftover_temps(root)]
@@ -207,6 +255,9 @@ def heal_dataset(root: Path | str, *, interrupted: bool = False) -> list[str]:
     episodes_dir = root / EPISODES_DIR
     with dataset_lock(root):
         manifest = Manifest.load(root)
+        foreign = foreign_entries(root, manifest)
+        if foreign:
+            raise DatasetError(foreign_message(root, foreign))
         changed = False
         for name in staged:
             eid, kind, _ = (name.rsplit(".", 2) + ["", ""])[:3]
@@ -217,30 +268,130 @@ def heal_dataset(root: Path | str, *, interrupted: bool = False) -> list[str]:
         remove_tree(staging)
         present = sorted(os.listdir(episodes_dir)) if episodes_dir.is_dir() else []
         for eid in present:
+            if eid.startswith("."):
+                continue  # never an episode (huron-data writes none there); not ours to remove
             listed = manifest.episodes.get(eid)
             if isinstance(listed, EpisodeMeta) and not full:
                 continue
             edir = episodes_dir / eid
+            if not isinstance(listed, EpisodeMeta) and foreign_entry(edir) is not None:
+                continue  # refused above; never removed, whatever put it there meanwhile
             if full:
                 done += [f"removed {EPISODES_DIR}/{eid}/{n}" for n in remove_leftover_temps(edir)]
             meta = committed_episode(edir, eid)
             if isinstance(listed, EpisodeMeta) and (meta is None or meta.task_key == listed.task_key):
                 continue
             if meta is None:
+                empty = not any(edir.iterdir())
                 remove_tree(edir)
-                done.append(f"removed {EPISODES_DIR}/{eid} (never committed)")
+                done.append(f"removed {EPISODES_DIR}/{eid} ({'empty' if empty else 'never committed'})")
                 continue
             take_in(manifest, meta)
             changed = True
             done.append(f"took in episode {eid}, committed by a run killed before it updated {MANIFEST}")
         if full:
             done += [f"removed {DERIVED_DIR}/{n}" for n in remove_leftover_temps(root / DERIVED_DIR)]
+        for stage, entry in manifest.derived.items():
+            stale = sorted(eid for eid in entry.episodes if eid not in manifest.complete)
+            for eid in stale:
+                del entry.episodes[eid]
+            if stale:
+                changed = True
+                done.append(f"dropped derived.{stage} results of {', '.join(stale)}: not complete episodes")
+        if counts_differences(manifest):
+            changed = True
+            done.append(f"recomputed counts in {MANIFEST} from its episodes")
         if changed:
             manifest.summarize()
             manifest.write(root)
         if sync_episodes_table(root, manifest):
             done.append(f"rewrote {EPISODES_TABLE} from {MANIFEST}")
     return done
+
+
+# a staging directory's name, ``<id>.<pid>.<ns>`` or ``<id>.aside.<ns>`` (huron-data 0.2: ``<id>.old.<ns>``)
+_STAGED_NAME = re.compile(r".+\.(?:\d+|aside|old)\.\d+")
+
+
+def foreign_entry(path: Path) -> str | None:
+    """Why ``path``, an entry of ``episodes/`` that the manifest does not list as complete, was not written by
+    huron-data (None when it may have been: healing completes or removes it).
+
+    huron-data only ever puts a finished episode directory there, by one rename, under the id its
+    ``episode.json`` names (or a staging name). So an entry is foreign when it is a file or a symbolic
+    link, a directory that holds things but no ``episode.json``, or one whose ``episode.json`` names
+    another episode (copied or renamed by hand). An empty directory holds nothing to lose.
+    """
+    if path.is_symlink():
+        return "a symbolic link"
+    if not path.is_dir():
+        return "a file, not an episode directory" if path.exists() else None
+    meta = path / EPISODE_META
+    if meta.is_file():
+        try:
+            doc = json.loads(meta.read_text())
+        except (OSError, ValueError):
+            return None  # its own, damaged: an episode that never finished
+        named = doc.get("episode_id") if isinstance(doc, dict) else None
+        if isinstance(named, str) and named != path.name:
+            return f"its {EPISODE_META} names episode {named}: copied or renamed by hand"
+        return None
+    if _STAGED_NAME.fullmatch(path.name):
+        return None
+    try:
+        with os.scandir(path) as it:
+            holds = any(True for _ in it)
+    except OSError:
+        holds = True
+    return f"no {EPISODE_META}" if holds else None
+
+
+def foreign_entries(root: Path | str, manifest: Manifest) -> dict[str, str]:
+    """The entries of ``root/episodes/`` that huron-data did not write, with why (:func:`foreign_entry`);
+    hidden names are left out (no episode has one)."""
+    episodes_dir = Path(root) / EPISODES_DIR
+    try:
+        names = sorted(os.listdir(episodes_dir))
+    except OSError:
+        return {}
+    out: dict[str, str] = {}
+    for name in names:
+        if name.startswith(".") or isinstance(manifest.episodes.get(name), EpisodeMeta):
+            continue
+        why = foreign_entry(episodes_dir / name)
+        if why is not None:
+            out[name] = why
+    return out
+
+
+def foreign_message(root: Path | str, foreign: dict[str, str]) -> str:
+    """One line: what in ``episodes/`` huron-data did not write, and that it will not write until it is gone."""
+    episodes_dir = Path(root) / EPISODES_DIR
+    shown = "; ".join(f"{EPISODES_DIR}/{name} ({why})" for name, why in list(foreign.items())[:3])
+    more = f" and {len(foreign) - 3} more" if len(foreign) > 3 else ""
+    return (
+        f"{root} holds what huron-data did not write: {shown}{more}; huron-data never deletes that and writes "
+        f"nothing into the dataset while it is there: move it out of {episodes_dir}, then re-run"
+    )
+
+
+def counts_differences(manifest: Manifest) -> dict[str, tuple[Any, Any]]:
+    """The fields of the manifest's ``counts`` that are not what its complete episodes give, each with
+    (what the manifest says, what the episodes give): ``{"counts.hours": (5.0, 0.0016)}``."""
+    fresh = copy.copy(manifest)
+    fresh.summarize()
+    want, have = fresh.counts.to_json(), manifest.counts.to_json()
+    out: dict[str, tuple[Any, Any]] = {}
+    for key, a in want.items():
+        b = have.get(key)
+        same = (
+            math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)  # sums of floats: the last digit may differ
+            if isinstance(a, float) and isinstance(b, (int, float))
+            else a == b
+        )
+        if not same:
+            out[f"counts.{key}"] = (b, a)
+    return out
 
 
 def committed_episode(edir: Path, episode_id: str) -> EpisodeMeta | None:
@@ -312,16 +463,25 @@ def episodes_table(manifest: Manifest) -> pa.Table:
     return table
 
 
+def episodes_table_bytes(table: pa.Table) -> bytes:
+    """``episodes.parquet`` as :func:`sync_episodes_table` writes ``table`` (the same settings, so the same bytes:
+    Parquet output is deterministic for one pyarrow version)."""
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    return bytes(sink.getvalue().to_pybytes())
+
+
 def sync_episodes_table(root: Path | str, manifest: Manifest) -> bool:
-    """Rewrite ``episodes.parquet`` when it is missing or differs from the manifest; returns whether it did."""
+    """Rewrite ``episodes.parquet`` when it is missing or not, byte for byte, the file the manifest gives (a byte
+    changed outside its data pages can leave its values as they were); returns whether it did."""
     path = Path(root) / EPISODES_TABLE
-    want = episodes_table(manifest)
+    want = episodes_table_bytes(episodes_table(manifest))
     try:
-        if pq.read_table(path).to_pylist() == want.to_pylist():
+        if path.read_bytes() == want:
             return False
-    except (OSError, ValueError, pa.ArrowException):
+    except OSError:
         pass
-    write_parquet_atomic(path, want)
+    write_bytes_atomic(path, want)  # the bytes validate compares the file with
     return True
 
 
@@ -333,12 +493,19 @@ __all__ = [
     "WriterRecord",
     "check_writer",
     "committed_episode",
+    "counts_differences",
     "dataset_lock",
     "episodes_table",
+    "episodes_table_bytes",
+    "foreign_entries",
+    "foreign_entry",
+    "foreign_message",
     "heal_dataset",
     "manifest_transaction",
     "staged_name",
     "sync_episodes_table",
+    "active_writer",
+    "dataset_read_lock",
     "take_in",
     "writer_lock",
 ]

@@ -17,11 +17,20 @@ directory: the new file's entry is recorded under ``pending``, the file is renam
 into place, and the entry moves to ``files``. At every instant the file on disk
 matches ``files`` or ``pending``, so a writer killed at any point leaves a dataset
 that still validates (with the old table or the new one).
+
+A stage writes several tables for one result (``pedestrians`` and ``detections`` of an
+episode; the three chain tables). Written inside :func:`stage_run`, each entry records
+the stage and its run (``"stage": "pedestrians", "run": "<token>"``); the stage lists the
+result in the manifest's ``derived.<stage>`` with the same run only once every table is
+written. A table whose run the manifest does not list is part of an unfinished result:
+:class:`huron_data.Dataset` refuses it and ``validate`` names the command that redoes it,
+so no reader ever gets one new table beside an old one.
 """
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import fcntl
 import json
 import os
@@ -41,30 +50,77 @@ from huron_data.format.meta import CHECKSUM_NAME
 from huron_data.format.versions import DATASET
 
 OUTPUTS = "outputs.json"
+COMMAND_OF_STAGE = {"chains": "chain"}  # a ``derived`` key that is not its command's name
 
 
 @dataclass(frozen=True)
 class OutputEntry:
-    """One table a processor wrote: which declared table, its size, checksum, rows, and when."""
+    """One table a processor wrote: which declared table, its size, checksum, rows, and when; ``stage`` and
+    ``run`` when a stage wrote it as part of one result (:func:`stage_run`)."""
 
     table: str
     size: int
     xxh3_128: str
     rows: int
     written_ns: int = 0
+    stage: str = ""
+    run: str = ""
 
     def to_json(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "table": self.table,
             "size": self.size,
             CHECKSUM_NAME: self.xxh3_128,
             "rows": self.rows,
             "written_ns": self.written_ns,
         }
+        if self.run:
+            out.update(stage=self.stage, run=self.run)
+        return out
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> OutputEntry:
-        return cls(str(d["table"]), int(d["size"]), str(d[CHECKSUM_NAME]), int(d["rows"]), int(d.get("written_ns", 0)))
+        return cls(
+            str(d["table"]),
+            int(d["size"]),
+            str(d[CHECKSUM_NAME]),
+            int(d["rows"]),
+            int(d.get("written_ns", 0)),
+            str(d.get("stage", "")),
+            str(d.get("run", "")),
+        )
+
+
+_RUN: contextvars.ContextVar[tuple[str, str] | None] = contextvars.ContextVar("huron_stage_run", default=None)
+
+
+@contextlib.contextmanager
+def stage_run(stage: str, run: str) -> Iterator[None]:
+    """Within the block, the tables written are listed as part of run ``run`` of ``stage``."""
+    token = _RUN.set((stage, run))
+    try:
+        yield
+    finally:
+        _RUN.reset(token)
+
+
+def unfinished_result(entry: OutputEntry, derived: Mapping[str, Any], episode: str | None) -> str | None:
+    """Why the table of ``entry`` is part of an unfinished result (None when it is not): the manifest's
+    ``derived`` (stage name -> DerivedEntry) must list ``episode`` (or, for a dataset-level table, the stage)
+    with the entry's run."""
+    if not entry.run:
+        return None
+    d = derived.get(entry.stage)
+    if d is None:
+        command = COMMAND_OF_STAGE.get(entry.stage, entry.stage)
+        return f"`huron-data {command}` wrote it in a run that did not finish (the manifest lists no result)"
+    listed = d.extra.get("run") if episode is None else (d.episodes.get(episode) or {}).get("run")
+    command = COMMAND_OF_STAGE.get(entry.stage, entry.stage)
+    if listed == entry.run:
+        return None
+    if listed is None:
+        return f"`huron-data {command}` wrote it in a run that did not finish with this episode"
+    return f"`huron-data {command}` wrote it in another run than the result the manifest lists"
 
 
 @dataclass
@@ -135,7 +191,8 @@ def write_output_table(path: Path, name: str, table: pa.Table) -> OutputEntry:
     data = parquet_bytes(table)
     h = file_hasher()
     h.update(memoryview(data))
-    entry = OutputEntry(name, data.size, h.hexdigest(), table.num_rows, time.time_ns())
+    run = _RUN.get()
+    entry = OutputEntry(name, data.size, h.hexdigest(), table.num_rows, time.time_ns(), *(run or ("", "")))
     directory = path.parent
     directory.mkdir(parents=True, exist_ok=True)
     with directory_lock(directory):
@@ -165,4 +222,13 @@ def _replace_file(path: Path, data: pa.Buffer) -> None:
     fsync_dir(path.parent)
 
 
-__all__ = ["OUTPUTS", "OutputEntry", "OutputInventory", "directory_lock", "parquet_bytes", "write_output_table"]
+__all__ = [
+    "OUTPUTS",
+    "OutputEntry",
+    "OutputInventory",
+    "directory_lock",
+    "parquet_bytes",
+    "stage_run",
+    "unfinished_result",
+    "write_output_table",
+]

@@ -30,6 +30,7 @@ from __future__ import annotations
 import json
 import os
 import struct
+import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -44,10 +45,17 @@ import pyarrow.parquet as pq
 
 from huron_data.errors import DatasetError, HuronError, UsageError
 from huron_data.format.images import file_hasher
-from huron_data.format.layout import EPISODE_META, MANIFEST, episode_dir, table_path
-from huron_data.format.manifest import episodes_table, manifest_transaction
+from huron_data.format.layout import EPISODE_META, EPISODES_DIR, MANIFEST, episode_dir, table_path
+from huron_data.format.manifest import active_writer, committed_episode, episodes_table, manifest_transaction
 from huron_data.format.meta import CHECKSUM_NAME, CameraMeta, EpisodeMeta, Extrinsics, Manifest
-from huron_data.format.outputs import OUTPUTS, OutputInventory, write_output_table
+from huron_data.format.outputs import (
+    COMMAND_OF_STAGE,
+    OUTPUTS,
+    OutputEntry,
+    OutputInventory,
+    unfinished_result,
+    write_output_table,
+)
 from huron_data.format.schema import check_table, empty_table, schema_problems, table_spec
 from huron_data.format.validate import STAGE_TABLES, episode_differences, one_line
 
@@ -62,6 +70,7 @@ class _Expected:
     versions: tuple[tuple[int, str], ...]
     rows: tuple[int, ...]
     listed_in: str
+    entries: tuple[OutputEntry, ...] = ()  # the outputs.json entries (processor tables)
 
 
 class Dataset:
@@ -88,7 +97,39 @@ class Dataset:
 
     @property
     def episode_ids(self) -> list[str]:
+        """The complete episodes the manifest lists. The first time, a complete episode directory it does not list
+        (a convert killed before its manifest write, an entry removed by hand) is one warning naming it and the
+        command that takes it in: the manifest is the authority, so it is left out until then."""
+        if not self.__dict__.get("_unlisted_checked"):
+            self._unlisted_checked = True
+            self._warn_unlisted()
         return self.manifest.complete_ids
+
+    def _warn_unlisted(self) -> None:
+        episodes = self.root / EPISODES_DIR
+        try:
+            names = os.listdir(episodes)
+        except OSError:
+            return
+        complete = self.manifest.complete
+        unlisted = [n for n in sorted(names) if not n.startswith(".") and n not in complete]
+        unlisted = [n for n in unlisted if committed_episode(episodes / n, n) is not None]
+        if not unlisted or active_writer(self.root) is not None:
+            return  # a writer that runs lists what it commits (and took in what a killed one left)
+        try:
+            now = Manifest.load(self.root).complete
+        except DatasetError:
+            return
+        unlisted = [n for n in unlisted if n not in now]  # committed since this Dataset read the manifest
+        if unlisted:
+            shown = ", ".join(f"{EPISODES_DIR}/{n}" for n in unlisted[:5]) + (" ..." if len(unlisted) > 5 else "")
+            warnings.warn(
+                f"{self.root}: {shown} holds a complete episode that {MANIFEST} does not list (a convert killed "
+                "before it updated the manifest, or its entry removed by hand), so Dataset.episode_ids leaves it "
+                "out; re-run `huron-data convert` on the dataset's inputs to take it in (any writing command does)",
+                UserWarning,
+                stacklevel=3,
+            )
 
     @property
     def failed_episodes(self) -> dict[str, str]:
@@ -242,7 +283,9 @@ class Dataset:
         listed = self._inventory(path.parent).entries(rel)
         if listed:
             where = OUTPUTS if episode is not None else f"derived/{OUTPUTS}"
-            return _Expected(tuple((e.size, e.xxh3_128) for e in listed), tuple(e.rows for e in listed), where)
+            return _Expected(
+                tuple((e.size, e.xxh3_128) for e in listed), tuple(e.rows for e in listed), where, tuple(listed)
+            )
         return None
 
     def _read_table(
@@ -257,6 +300,8 @@ class Dataset:
             raise self._damaged(
                 episode, path, f"has {size} bytes, {expected.listed_in} lists {sizes}: it was modified or damaged"
             )
+        if expected is not None and expected.entries:
+            self._check_finished(path, episode, [e for e in expected.entries if e.size == size])
         try:
             if self.verify and expected is not None:
                 data = path.read_bytes()
@@ -286,6 +331,21 @@ class Dataset:
                 raise self._damaged(episode, path, f"does not match its declared schema ({problems[0]})")
         return t
 
+    def _check_finished(self, path: Path, episode: str | None, entries: list[OutputEntry]) -> None:
+        """Refuse a processor table that is part of a result its stage has not finished (a run killed between
+        two of its tables, or one running now): the manifest must list the run that wrote it."""
+        for attempt in range(2):
+            reasons = [unfinished_result(e, self.manifest.derived, episode) for e in entries]
+            if not entries or any(r is None for r in reasons):
+                return
+            if attempt == 0:
+                self.manifest = Manifest.load(self.root)  # the stage may have finished since we opened
+        command = COMMAND_OF_STAGE.get(entries[0].stage, entries[0].stage)
+        raise DatasetError(
+            f"{path}: part of an unfinished result ({reasons[0]}), so the other tables of that result may be "
+            f"older; re-run `huron-data {command}` to finish it"
+        )
+
     @staticmethod
     def _check_columns(path: Path, columns: list[str]) -> None:
         try:
@@ -299,6 +359,19 @@ class Dataset:
     # ------------------------------------------------------------------ tables
     def has_table(self, name: str, episode: str | None = None) -> bool:
         return table_path(self.root, name, episode).is_file()
+
+    def table_written(self, name: str, episode: str | None = None) -> bool:
+        """Whether table ``name`` was written: its file is there, or an inventory (``outputs.json``, the episode's
+        metadata) or the manifest's ``derived.<stage>`` lists it. :meth:`table` then reads it, or says what
+        happened to it; False means the table was never made (a stage that has not run)."""
+        if self.has_table(name, episode) or self._expected(name, episode) is not None:
+            return True
+        if episode is None:
+            return False
+        return any(
+            name in tables and (d := self.manifest.derived.get(stage)) is not None and episode in d.episodes
+            for stage, tables in STAGE_TABLES.items()
+        )
 
     def table(self, name: str, episode: str | None = None, columns: list[str] | None = None) -> pa.Table:
         """Table ``name`` of one episode; ``episode=None`` concatenates all episodes with an ``episode_id`` column.

@@ -11,7 +11,10 @@ a library raise escapes as a traceback.
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import re
 import struct
 from collections.abc import Callable
 from pathlib import Path
@@ -23,10 +26,25 @@ import pyarrow.parquet as pq
 
 from huron_data.errors import DatasetError, HuronError
 from huron_data.format.images import file_checksum, message_data_offsets
-from huron_data.format.layout import DERIVED_DIR, EPISODE_META, EPISODES_TABLE, MANIFEST, episode_dir
-from huron_data.format.manifest import episodes_table
+from huron_data.format.layout import (
+    DERIVED_DIR,
+    EPISODE_META,
+    EPISODES_DIR,
+    EPISODES_TABLE,
+    MANIFEST,
+    episode_dir,
+)
+from huron_data.format.manifest import (
+    active_writer,
+    committed_episode,
+    counts_differences,
+    dataset_read_lock,
+    episodes_table,
+    episodes_table_bytes,
+    foreign_entry,
+)
 from huron_data.format.meta import CHECKSUM_NAME, CameraMeta, EpisodeMeta, Manifest
-from huron_data.format.outputs import OUTPUTS, OutputInventory
+from huron_data.format.outputs import OUTPUTS, OutputEntry, OutputInventory
 from huron_data.format.schema import schema_problems, table_spec
 
 # the per-episode tables of each processor's manifest entry (``derived.<stage>.episodes`` lists the episodes done)
@@ -44,6 +62,18 @@ _COMMAND_OF = {
 }
 # manifest-entry fields that may differ from episode.json (a later failed attempt is noted in the manifest only)
 _NOT_COMPARED = ("last_failure",)
+# what the top of a dataset holds (hidden names besides: .staging, the locks, temporary files of atomic writes)
+_TOP_LEVEL = (MANIFEST, EPISODES_TABLE, EPISODES_DIR, DERIVED_DIR)
+# per stage, the numbers its result for an episode (derived.<stage>.episodes.<id>) records of each table's rows
+_RESULT_ROWS: dict[str, dict[str, tuple[str, ...]]] = {
+    "pedestrians": {"pedestrians": ("rows",), "detections": ("detections.camera", "detections.lidar")},
+    "graph": {"graph_nodes": ("nodes",), "graph_edges": ("edges",), "graph_tags": ("tags",)},
+    "tags": {"tag_detections": ("detections",)},
+}
+# the chain's summary (derived.chains.summary) of each of its tables' rows
+_CHAIN_SUMMARY_ROWS = {"chain_anchors": "anchors", "chain_matches": "matches", "chain_pairs": "pairs"}
+# the created_by of a Parquet file pyarrow wrote (episodes.parquet is compared byte for byte only with one's own)
+_PYARROW_WRITER = re.compile(r"parquet-cpp-arrow version [0-9A-Za-z.+-]+")
 
 Versions = list[tuple[int, str]]
 
@@ -74,20 +104,184 @@ def _differences(a: Any, b: Any, where: str) -> list[str]:
 def validate_dataset(
     root: Path | str, checksums: bool = True, progress: Callable[[str], None] | None = None
 ) -> list[str]:
-    """All problems found in the dataset at ``root``, one line each (empty when it is sound)."""
+    """All problems found in the dataset at ``root``, one line each (empty when it is sound).
+
+    The manifest and ``episodes.parquet`` are read together under the dataset's shared lock, so they come from
+    one commit even while a writer runs (and so are the names in the dataset's top and in ``episodes/``). When
+    problems are found while a writer holds the dataset, the check is repeated if the writer committed
+    meanwhile; problems that remain are preceded by one line naming the writer.
+    """
     root = Path(root)
-    try:
-        manifest = Manifest.load(root)
-    except DatasetError as err:
-        return [str(err)]
     problems: list[str] = []
-    for entry in manifest.iter_complete():
-        problems.extend(_check_episode(root, entry, manifest, checksums))
-        if progress is not None:
-            progress(entry.episode_id)
-    problems.extend(_check_episodes_table(root, manifest))
-    problems.extend(_check_derived(root, manifest, checksums))
+    for _attempt in range(3):
+        try:
+            with dataset_read_lock(root):
+                manifest_bytes = _read_or_none(root / MANIFEST)
+                manifest = Manifest.load(root)
+                episodes_bytes = _read_or_none(root / EPISODES_TABLE)
+                top, present = _names(root), _names(root / EPISODES_DIR)
+        except DatasetError as err:
+            return [str(err)]
+        problems = []
+        raw = _raw_episodes(manifest_bytes)
+        for entry in manifest.iter_complete():
+            problems.extend(_check_episode(root, entry, manifest, checksums, raw.get(entry.episode_id)))
+            if progress is not None:
+                progress(entry.episode_id)
+        problems.extend(_check_episodes_table(root, manifest, episodes_bytes))
+        problems.extend(_check_derived(root, manifest, checksums))
+        layout, taken_in = _check_layout(root, manifest, top, present)
+        problems.extend(_check_manifest_doc(manifest, taken_in))
+        problems.extend(layout)
+        if not problems:
+            return []
+        writer = active_writer(root)
+        if writer is None:
+            return problems
+        if _read_or_none(root / MANIFEST) == manifest_bytes:
+            return [
+                f"{root} is being written by {writer.describe()}: the problems below may be its work in progress; "
+                "validate again when it finishes",
+                *problems,
+            ]
     return problems
+
+
+def _read_or_none(path: Path) -> bytes | None:
+    try:
+        return path.read_bytes()
+    except OSError:
+        return None
+
+
+def _names(directory: Path) -> list[str]:
+    try:
+        return sorted(os.listdir(directory))
+    except OSError:
+        return []
+
+
+# --------------------------------------------------------------------------- what the manifest does not list
+
+
+def _check_layout(root: Path, manifest: Manifest, top: list[str], present: list[str]) -> tuple[list[str], set[str]]:
+    """What lies in the dataset's top and in ``episodes/`` (the names ``top``, ``present``) without being part of
+    it; and the unlisted complete episode directories the next writer takes in (:func:`heal_dataset`)."""
+    problems: list[str] = []
+    for name in top:
+        if name.startswith(".") or name in _TOP_LEVEL:
+            continue
+        kind = "a directory" if (root / name).is_dir() else "a file"
+        problems.append(
+            f"{name}: {kind} that is not part of the dataset (huron-data writes no {name} there; added by hand?); "
+            f"move it out of {root}"
+        )
+    episodes_dir = root / EPISODES_DIR
+    taken_in: set[str] = set()
+    for name in present:
+        if name.startswith(".") or name in manifest.complete:
+            continue
+        path, rel = episodes_dir / name, f"{EPISODES_DIR}/{name}"
+        why = foreign_entry(path)
+        listed = "lists as failed" if name in manifest.failed else "does not list"
+        if why is not None:
+            problems.append(
+                f"{rel}: not written by huron-data ({why}); move it out of {episodes_dir}: huron-data never deletes "
+                "it, and every writing command refuses the dataset while it is there"
+            )
+        elif committed_episode(path, name) is not None:
+            taken_in.add(name)
+            problems.append(
+                f"{rel}: a complete episode that {MANIFEST} {listed} (a convert killed before it updated {MANIFEST}, "
+                "or its entry removed by hand), so readers leave it out; re-run `huron-data convert` on the "
+                "dataset's inputs to take it in (any writing command does), or delete it"
+            )
+        else:
+            state = "an empty directory" if not any(path.iterdir()) else "an episode directory that never finished"
+            problems.append(
+                f"{rel}: {state} that {MANIFEST} {listed}; re-run `huron-data convert` on the dataset's inputs to "
+                "remove it (any writing command does), or delete it"
+            )
+    return problems, taken_in
+
+
+# --------------------------------------------------------------------------- the manifest against itself
+
+
+def _raw_episodes(data: bytes | None) -> dict[str, Any]:
+    """The manifest's episode entries as its document (its bytes ``data``) holds them, before huron-data reads them."""
+    try:
+        doc = json.loads(data or b"")
+    except ValueError:
+        return {}  # Manifest.load read it: it changed since (a writer), and is checked again then
+    episodes = doc.get("episodes") if isinstance(doc, dict) else None
+    return episodes if isinstance(episodes, dict) else {}
+
+
+_REWRITE_MANIFEST = f"re-run `huron-data convert` on the dataset's inputs to rewrite {MANIFEST}"
+
+
+def _check_manifest_doc(manifest: Manifest, taken_in: set[str]) -> list[str]:
+    """The manifest against what huron-data derives: ``counts`` as its episodes sum up, and ``derived`` results
+    only of complete episodes (or of ``taken_in`` ones, which the next writer lists), made with its options."""
+    rewrite = _REWRITE_MANIFEST
+    problems: list[str] = []
+    # (an episode to take in changes the counts: taking it in recomputes them)
+    for where, (said, derived) in counts_differences(manifest).items() if not taken_in else ():
+        problems.append(
+            f"{MANIFEST}: {where} says {said!r}, but its complete episodes give {derived!r} (edited?); {rewrite}"
+        )
+    for stage, d in manifest.derived.items():
+        stale = sorted(eid for eid in d.episodes if eid not in manifest.complete and eid not in taken_in)
+        if stale:
+            shown = ", ".join(stale[:5]) + (f" (and {len(stale) - 5} more)" if len(stale) > 5 else "")
+            problems.append(
+                f"{MANIFEST}: derived.{stage} lists results of {shown}, not a complete episode of the dataset "
+                "(edited, or its entry removed); re-run `huron-data convert` on the dataset's inputs to drop them "
+                "(any writing command does)"
+            )
+        command = _STAGE_COMMAND.get(stage, stage)
+        for eid, result in sorted(d.episodes.items()):
+            key = result.get("options_key") if isinstance(result, dict) else None
+            if key is not None and d.options_key and key != d.options_key:
+                problems.append(
+                    f"{MANIFEST}: derived.{stage} lists episode {eid} as made with options_key {key}, the entry's "
+                    f"options are {d.options_key} (edited?); re-run `huron-data {command} --force`"
+                )
+    return problems
+
+
+# fields of an entry that huron-data derives from others, and what they are derived from
+_GIVEN_BY = {"duration_s": "its start_ns and end_ns give"}
+_STAGE_COMMAND = {"chains": "chain"}
+
+
+def _not_as_written(raw: Any, canonical: Any) -> list[str]:
+    """Where the document ``raw`` holds another value than ``canonical`` (the same document as huron-data reads and
+    writes it back), each as ``says duration_s 99.0, but its start_ns and end_ns give 2.95 (edited?)``."""
+    if raw is None:
+        return []
+    canonical = json.loads(json.dumps(canonical, default=str))  # tuples as lists, as in the file
+    return [
+        f"says {at} {said!r}, but {_GIVEN_BY.get(at, 'huron-data reads it as')} {derived!r} (edited?)"
+        for at, said, derived in _values_differ(raw, canonical, "")
+    ]
+
+
+def _values_differ(raw: Any, canonical: Any, where: str) -> list[tuple[str, Any, Any]]:
+    """(path, raw value, canonical value) where they differ; keys of both only, so a key a newer huron-data adds,
+    or an older one wrote, is no difference."""
+    if isinstance(raw, dict) and isinstance(canonical, dict):
+        return [
+            d
+            for k in sorted(set(raw) & set(canonical), key=str)
+            for d in _values_differ(raw[k], canonical[k], f"{where}.{k}" if where else str(k))
+        ]
+    if isinstance(raw, list) and isinstance(canonical, list) and len(raw) == len(canonical):
+        return [d for i, (x, y) in enumerate(zip(raw, canonical)) for d in _values_differ(x, y, f"{where}[{i}]")]
+    if isinstance(raw, float) and isinstance(canonical, float) and math.isnan(raw) and math.isnan(canonical):
+        return []
+    return [] if raw == canonical else [(where or "(document)", raw, canonical)]
 
 
 # --------------------------------------------------------------------------- files against inventories
@@ -178,7 +372,12 @@ def one_line(err: BaseException) -> str:
 # --------------------------------------------------------------------------- episodes
 
 
-def _check_episode(root: Path, entry: EpisodeMeta, manifest: Manifest, checksums: bool) -> list[str]:
+def _check_episode(
+    root: Path, entry: EpisodeMeta, manifest: Manifest, checksums: bool, raw_entry: Any = None
+) -> list[str]:
+    """One complete episode: its ``episode.json`` against the manifest's entry (and both, as their documents hold
+    them, ``raw_entry`` for the manifest's, against what huron-data reads: ``duration_s`` is derived), its files
+    against their inventories, its tables, image files, cameras and processor results."""
     eid = entry.episode_id
     edir = episode_dir(root, eid)
     where = f"episode {eid}"
@@ -208,6 +407,15 @@ def _check_episode(root: Path, entry: EpisodeMeta, manifest: Manifest, checksums
                     f"{where}: {EPISODE_META} differs from its entry in {MANIFEST} at {shown} (edited or damaged); "
                     f"restore it, or {reconvert}"
                 )
+            else:  # the same as read: a field huron-data derives (duration_s) may still be edited in either
+                problems.extend(
+                    f"{where}: {EPISODE_META} {said}; restore it, or {reconvert}"
+                    for said in _not_as_written(_json_or_none(edir / EPISODE_META), meta.to_json())
+                )
+                problems.extend(
+                    f"{MANIFEST}: the entry of episode {eid} {said}; {_REWRITE_MANIFEST}"
+                    for said in _not_as_written(raw_entry, entry.to_json())
+                )
     # the manifest's entry is the authority on what the episode holds
     files = _Files(edir, where, checksums, problems)
     for rel, info in entry.files.items():
@@ -220,6 +428,8 @@ def _check_episode(root: Path, entry: EpisodeMeta, manifest: Manifest, checksums
         versions = outputs.entries(rel)
         files.check(rel, [(e.size, e.xxh3_128) for e in versions], OUTPUTS, _rerun(versions[0].table))
     problems.extend(_check_inventoried(edir, where, entry, manifest, outputs, unreadable, files))
+    if unreadable is None:
+        problems.extend(_check_results(where, eid, manifest, outputs))
     for table in entry.tables:
         rel = f"{table}.parquet"
         if rel not in entry.files:
@@ -403,6 +613,54 @@ def _first_frames(edir: Path, files: _Files) -> dict[str, dict[str, tuple[str, i
     return out
 
 
+def _json_or_none(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _result_number(result: dict[str, Any], fields: tuple[str, ...]) -> int | None:
+    """The sum of the integer fields ``fields`` (``detections.camera``) of a result; None when one is not there."""
+    total = 0
+    for name in fields:
+        value: Any = result
+        for part in name.split("."):
+            value = value.get(part) if isinstance(value, dict) else None
+        if not isinstance(value, int) or isinstance(value, bool):
+            return None
+        total += value
+    return total
+
+
+def _same_run(entries: list[OutputEntry], run: Any) -> list[OutputEntry]:
+    """The inventory entries written by the run ``run`` of a stage (the one whose result the manifest lists)."""
+    return [e for e in entries if isinstance(run, str) and run and getattr(e, "run", "") == run]
+
+
+def _check_results(where: str, eid: str, manifest: Manifest, outputs: OutputInventory) -> list[str]:
+    """The numbers each processor's result for the episode records (``derived.graph`` ``nodes``) against the rows
+    ``outputs.json`` lists for the tables of the same run (a table written by another run, or outside a stage, is
+    not that result's)."""
+    problems: list[str] = []
+    for stage, tables in _RESULT_ROWS.items():
+        d = manifest.derived.get(stage)
+        result = d.episodes.get(eid) if d is not None else None
+        if not isinstance(result, dict):
+            continue
+        for table, fields in tables.items():
+            said = _result_number(result, fields)
+            same = _same_run(outputs.entries(f"{table}.parquet"), result.get("run"))
+            rows = sorted({e.rows for e in same})
+            if said is None or not same or said in rows:
+                continue
+            problems.append(
+                f"{where}: {MANIFEST} derived.{stage} says {' + '.join(fields)} {said}, but {table}.parquet has "
+                f"{' or '.join(map(str, rows))} rows ({OUTPUTS}; edited?); re-run `huron-data {stage} --force`"
+            )
+    return problems
+
+
 def _check_inventoried(
     edir: Path,
     where: str,
@@ -524,17 +782,17 @@ def _check_frames(edir: Path, meta: EpisodeMeta, where: str, broken: set[str], r
 # --------------------------------------------------------------------------- dataset-level files
 
 
-def _check_episodes_table(root: Path, manifest: Manifest) -> list[str]:
-    """``episodes.parquet`` is derived from the manifest: it must be readable and agree with it, row by row."""
+def _check_episodes_table(root: Path, manifest: Manifest, data: bytes | None) -> list[str]:
+    """``episodes.parquet`` (its bytes ``data``, read with the manifest) is derived from the manifest: it must be
+    readable and agree with it, row by row."""
     complete = manifest.complete
-    path = root / EPISODES_TABLE
     rewrite = "re-run `huron-data convert` on the dataset's inputs to rewrite it"
     if not complete:
         return []
-    if not path.is_file():
+    if data is None:
         return [f"{EPISODES_TABLE} is missing; {rewrite}"]
     try:
-        t = pq.read_table(path, page_checksum_verification=True)
+        t = pq.read_table(pa.BufferReader(data), page_checksum_verification=True)
     except (OSError, ValueError, pa.ArrowException) as err:
         return [f"{EPISODES_TABLE} cannot be read ({one_line(err)}); {rewrite}"]
     problems = schema_problems(t.schema, "episodes")
@@ -543,7 +801,8 @@ def _check_episodes_table(root: Path, manifest: Manifest) -> list[str]:
     ids = t["episode_id"].to_pylist()
     if sorted(ids) != sorted(complete):
         return [f"{EPISODES_TABLE} lists {t.num_rows} episodes, the manifest {len(complete)} complete ones; {rewrite}"]
-    want = {row["episode_id"]: row for row in episodes_table(manifest).to_pylist()}
+    table = episodes_table(manifest)
+    want = {row["episode_id"]: row for row in table.to_pylist()}
     for row in t.to_pylist():
         wrong = sorted(k for k, v in want[row["episode_id"]].items() if row.get(k) != v)
         if wrong:
@@ -551,7 +810,26 @@ def _check_episodes_table(root: Path, manifest: Manifest) -> list[str]:
                 f"{EPISODES_TABLE}: the row of episode {row['episode_id']} differs from the manifest in "
                 f"{', '.join(wrong)}; {rewrite}"
             )
+    if not problems and not _written_as(data, episodes_table_bytes(table)):
+        problems.append(
+            f"{EPISODES_TABLE}: its values agree with {MANIFEST}, but it is not byte for byte the file huron-data "
+            f"writes from it (damaged outside its data pages: its header, footer or page headers); {rewrite}"
+        )
     return problems
+
+
+def _written_as(data: bytes, canonical: bytes) -> bool:
+    """Whether ``data`` is the file ``canonical`` (which this pyarrow wrote), or may be it as another pyarrow
+    version wrote it: Parquet output is the same byte for byte for one version only, and the page checksums
+    cover the data pages alone, so a byte changed in a file's header, footer or page headers shows here only."""
+    if data == canonical:
+        return True
+    ours = pq.ParquetFile(pa.BufferReader(canonical)).metadata.created_by
+    try:
+        theirs = pq.ParquetFile(pa.BufferReader(data)).metadata.created_by
+    except (OSError, ValueError, pa.ArrowException):
+        return False
+    return theirs != ours and isinstance(theirs, str) and _PYARROW_WRITER.fullmatch(theirs) is not None
 
 
 def _check_derived(root: Path, manifest: Manifest, checksums: bool) -> list[str]:
@@ -579,6 +857,18 @@ def _check_derived(root: Path, manifest: Manifest, checksums: bool) -> list[str]
             f"{where}: {rel} is in no inventory (added by hand?); {_rerun(Path(rel).stem)} to record it, or remove it"
             for rel in files.unlisted({*outputs.files, *outputs.pending, OUTPUTS})
         )
+    chains = manifest.derived.get("chains")
+    if chains is not None:  # its summary counts the rows of the tables of its run
+        for table, key in _CHAIN_SUMMARY_ROWS.items():
+            said = _result_number(chains.summary, (key,))
+            same = _same_run(outputs.entries(f"{table}.parquet"), chains.extra.get("run"))
+            counted = sorted({e.rows for e in same})
+            if said is not None and same and said not in counted:
+                problems.append(
+                    f"{MANIFEST}: derived.chains says summary.{key} {said}, but {DERIVED_DIR}/{table}.parquet has "
+                    f"{' or '.join(map(str, counted))} rows ({DERIVED_DIR}/{OUTPUTS}; edited?); "
+                    "re-run `huron-data chain`"
+                )
     for stage, entry in manifest.derived.items():
         for rel in entry.extra.get("tables", []) if isinstance(entry.extra.get("tables"), list) else []:
             name = Path(str(rel)).name

@@ -116,6 +116,37 @@ def check_steps(raw: Any, problems: list[str]) -> StepsSpec | None:
     return StepsSpec(float(rate) if rate is not None else None, features)
 
 
+# --------------------------------------------------------------------------- untrusted metadata
+
+WHOLE_DATASET = "metadata"  # the selector of the one failing episode that stands for a dataset with bad metadata
+
+
+class MetadataError(ReaderError):
+    """An episode dataset's metadata is damaged, hostile or disagrees with its files (a count, a type, a path that
+    leaves the directory). The dataset is then listed as one episode, ``DIR#metadata``, whose conversion fails with
+    this message: the dataset fails as one input, and the other inputs of the same convert still convert."""
+
+
+def inside(root: Path, path: Path) -> bool:
+    """Whether ``path`` resolves, symlinks followed, to ``root`` (resolved) or below it."""
+    try:
+        Path(path).resolve().relative_to(root)
+    except (ValueError, OSError, RuntimeError):  # outside, unreadable, a symlink loop
+        return False
+    return True
+
+
+def one_line(err: BaseException | str) -> str:
+    """A foreign library's message on one line (some span several)."""
+    return " ".join(str(err).split())
+
+
+def show(value: Any, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters: a hostile value does not make a message long."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 4] + " ..."
+
+
 # --------------------------------------------------------------------------- addresses
 
 
@@ -295,6 +326,11 @@ class EpisodeSource(Source):
 
 def open_episode(address: EpisodeAddress, steps: StepsSpec | None, keys: _KeyCounter) -> EpisodeSource:
     """The episode at ``address`` as a source; ``steps`` is the profile's steps section (required)."""
+    if address.selector == WHOLE_DATASET:  # a dataset with bad metadata: its error, whatever the profile
+        _reader(address.kind).load(address.directory)
+        raise ReaderError(
+            f"{address}: the dataset's metadata reads now; convert {address.directory} itself to list its episodes"
+        )
     if steps is None:
         dataset = "an RLDS dataset" if address.kind == "rlds" else "a LeRobot dataset"
         builtin = "oxe_sac_son" if address.kind == "rlds" else "lerobot_sac_son"
@@ -315,10 +351,12 @@ def pose_indices(role: FeatureRole, names: Sequence[str] | None = None) -> tuple
 
 __all__ = [
     "ACTIONS_TOPIC",
+    "WHOLE_DATASET",
     "EpisodeAddress",
     "EpisodeSource",
     "EpisodeSteps",
     "FeatureRole",
+    "MetadataError",
     "StepsSpec",
     "actions_message",
     "check_steps",
@@ -330,8 +368,11 @@ __all__ = [
     "episode_name",
     "episode_size",
     "image_message",
+    "inside",
     "odometry_message",
+    "one_line",
     "open_episode",
     "parse_address",
     "pose_indices",
+    "show",
 ]

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import lru_cache
@@ -31,20 +32,26 @@ from huron_data.readers.episodic import (
     ACTIONS_TYPE,
     IMAGE_TYPE,
     ODOMETRY_TYPE,
+    WHOLE_DATASET,
     EpisodeAddress,
     EpisodeSource,
     EpisodeSteps,
+    MetadataError,
     StepsSpec,
     actions_message,
     image_message,
+    inside,
     odometry_message,
+    one_line,
     pose_indices,
+    show,
 )
 from huron_data.readers.sources import _KeyCounter
 from huron_data.readers.tfrecord import (
     ExampleError,
     TFRecordError,
     Value,
+    census,
     iter_records,
     locate,
     parse_example,
@@ -80,7 +87,8 @@ class Leaf:
 class Split:
     name: str
     shards: tuple[Path, ...]
-    lengths: tuple[int, ...]  # episodes per shard
+    lengths: tuple[int, ...]  # episodes per shard: the records found (dataset_info.json's when a shard is damaged)
+    warnings: tuple[str, ...] = ()  # where dataset_info.json and the shards disagree (each episode says so)
 
 
 @dataclass(frozen=True)
@@ -109,94 +117,291 @@ class RldsDataset:
         raise ReaderError(f"{self.root}: split {split} has {start} episodes, so it has no episode {index}")
 
 
-def _json(path: Path) -> Any:
+# Bounds on what dataset_info.json and features.json may declare; beyond them the file is hostile or damaged.
+MAX_METADATA_BYTES = 16 << 20
+MAX_SPLITS = 1000
+MAX_SHARDS = 100_000
+MAX_TEMPLATE_CHARS = 1000
+MAX_FEATURE_DEPTH = 32
+MAX_DIMENSION = 1 << 31
+_MIN_RECORD = 16  # the framing of an empty record: length, its CRC, the data's CRC
+_NAME = re.compile(r"^(?!\.+$)[A-Za-z0-9_.-]{1,200}$")  # a dataset or split name: no path, no ':' (addresses)
+_VERSION = re.compile(r"^\d+(\.\d+)*$")  # TFDS's DATA_DIR/<name>/<version>
+_PLACEHOLDER = re.compile(r"\{([^{}]*)\}")
+_TEMPLATE_KEYS = ("DATASET", "SPLIT", "FILEFORMAT", "SHARD_X_OF_Y", "SHARD_INDEX", "NUM_SHARDS")
+_DEFAULT_TEMPLATE = "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}"
+_RESTORE = "restore it from the dataset's source"
+
+
+def _json(path: Path, root: Path) -> Any:
+    """A metadata file, read with its size bounded (the directory is not trusted)."""
+    if not inside(root, path) or not path.is_file():
+        raise ReaderError(f"{path} is not a regular file inside {root} (a symlink out of it?); copy the file there")
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as err:
-        raise ReaderError(f"{path} could not be read as JSON ({err}); restore it from the dataset's source") from err
+        with path.open("rb") as f:
+            raw = f.read(MAX_METADATA_BYTES + 1)
+    except OSError as err:
+        raise ReaderError(f"{path} could not be read ({err.strerror}); {_RESTORE}") from err
+    if len(raw) > MAX_METADATA_BYTES:
+        raise ReaderError(f"{path} is larger than {MAX_METADATA_BYTES >> 20} MiB: not TFDS metadata; {_RESTORE}")
+    try:
+        return json.loads(raw)
+    except (ValueError, RecursionError) as err:
+        raise ReaderError(f"{path} could not be read as JSON ({one_line(err)}); {_RESTORE}") from err
 
 
-def _dims(shape: Any) -> tuple[int, ...]:
-    return tuple(int(d) for d in (shape or {}).get("dimensions", []))
+def _bad(root: Path, file: str, field: str, value: Any, want: str) -> MetadataError:
+    return MetadataError(
+        f"{root / file}: {field} is {show(value, 200 if isinstance(value, str) else 60)}, {want}; {_RESTORE}"
+    )
 
 
-def _walk(node: dict[str, Any], prefix: str, out: dict[str, Leaf], in_sequence: bool) -> None:
+def _count(value: Any) -> int | None:
+    """A non-negative count as TFDS writes it (a JSON number or a string of digits), else None."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, int):
+        return value if value >= 0 else None
+    if isinstance(value, str) and value.isascii() and value.isdigit() and len(value) <= 18:
+        return int(value)
+    return None
+
+
+def _dims(shape: Any, where: str, root: Path) -> tuple[int, ...]:
+    if shape is None:
+        return ()
+    dims = shape.get("dimensions", []) if isinstance(shape, dict) else None
+    if not isinstance(dims, list) or len(dims) > 8:
+        raise _bad(root, "features.json", f"{where} shape", shape, "not a TFDS shape (up to 8 dimensions)")
+    out = []
+    for d in dims:
+        n = _count(d) if d not in (-1, "-1") else -1
+        if n is None or n > MAX_DIMENSION:
+            want = f"not a TFDS shape (dimensions -1..{MAX_DIMENSION})"
+            raise _bad(root, "features.json", f"{where} shape", shape, want)
+        out.append(n)
+    return tuple(out)
+
+
+def _walk(node: Any, prefix: str, out: dict[str, Leaf], in_sequence: bool, root: Path, depth: int = 0) -> None:
+    where = f"feature {prefix or '(root)'}"
+    if not isinstance(node, dict):
+        raise _bad(root, "features.json", where, node, "not a feature (a JSON object)")
+    if depth > MAX_FEATURE_DEPTH:
+        raise MetadataError(f"{root / 'features.json'}: {where} is nested deeper than {MAX_FEATURE_DEPTH}; {_RESTORE}")
     if "featuresDict" in node:
-        for name, child in node["featuresDict"].get("features", {}).items():
-            _walk(child, f"{prefix}/{name}" if prefix else name, out, in_sequence)
+        features = node["featuresDict"].get("features", {}) if isinstance(node["featuresDict"], dict) else None
+        if not isinstance(features, dict):
+            raise _bad(root, "features.json", f"{where} featuresDict", node["featuresDict"], "not {features: {...}}")
+        for name, child in features.items():
+            if not name or "/" in name:
+                raise _bad(root, "features.json", f"a feature name under {prefix or '(root)'}", name, "not a name")
+            _walk(child, f"{prefix}/{name}" if prefix else name, out, in_sequence, root, depth + 1)
     elif "sequence" in node:
         if in_sequence:  # a sequence inside the steps: ragged, not read
             out[prefix] = Leaf(prefix, "unsupported", "", ())
             return
-        _walk(node["sequence"]["feature"], prefix, out, True)
-    elif "tensor" in node:
-        t = node["tensor"]
-        dtype = str(t.get("dtype", ""))
-        kind = "text" if dtype == "string" else "tensor"
-        out[prefix] = Leaf(prefix, kind, dtype, _dims(t.get("shape")), str(t.get("encoding", "none")))
-    elif "image" in node:
-        im = node["image"]
-        out[prefix] = Leaf(
-            prefix, "image", str(im.get("dtype", "uint8")), _dims(im.get("shape")), im.get("encodingFormat") or "png"
-        )
+        seq = node["sequence"]
+        if not isinstance(seq, dict) or "feature" not in seq:
+            raise _bad(root, "features.json", f"{where} sequence", seq, "not {feature: {...}}")
+        _walk(seq["feature"], prefix, out, True, root, depth + 1)
+    elif "tensor" in node or "image" in node:
+        kind = "tensor" if "tensor" in node else "image"
+        t = node[kind]
+        if not isinstance(t, dict):
+            raise _bad(root, "features.json", f"{where} {kind}", t, "not a JSON object")
+        dtype = t.get("dtype", "uint8" if kind == "image" else "")
+        encoding = t.get("encoding", "none") if kind == "tensor" else (t.get("encodingFormat") or "png")
+        if not isinstance(dtype, str) or not isinstance(encoding, str) or len(dtype) > 40 or len(encoding) > 40:
+            raise _bad(root, "features.json", f"{where} dtype/encoding", t, "not strings")
+        shape = _dims(t.get("shape"), where, root)
+        if kind == "image":
+            out[prefix] = Leaf(prefix, "image", dtype, shape, encoding)
+        else:
+            out[prefix] = Leaf(prefix, "text" if dtype == "string" else "tensor", dtype, shape, encoding)
     elif "text" in node:
         out[prefix] = Leaf(prefix, "text", "string", ())
     else:
         out[prefix] = Leaf(prefix, "unsupported", "", ())
 
 
+def _shard_name(template: str, name: str, split: str, file_format: str, i: int, n: int) -> str:
+    return (
+        template.replace("{DATASET}", name)
+        .replace("{SPLIT}", split)
+        .replace("{FILEFORMAT}", file_format)
+        .replace("{SHARD_X_OF_Y}", f"{i:05d}-of-{n:05d}")
+        .replace("{SHARD_INDEX}", f"{i:05d}")
+        .replace("{NUM_SHARDS}", f"{n:05d}")
+    )
+
+
+def _split(root: Path, k: int, sp: Any, name: str, file_format: str) -> Split:
+    """Split ``k`` of dataset_info.json, its shards inside ``root`` and its counts checked against the shards."""
+    info = "dataset_info.json"
+    if not isinstance(sp, dict):
+        raise _bad(root, info, f"splits[{k}]", sp, "not a split (a JSON object)")
+    split = sp.get("name")
+    if not isinstance(split, str) or not _NAME.match(split):
+        raise _bad(root, info, f"splits[{k}].name", split, "not a split name (letters, digits, '_', '-', '.')")
+    field = f"split {split!r} shardLengths"
+    raw = sp.get("shardLengths")
+    if not isinstance(raw, list) or len(raw) > MAX_SHARDS:
+        raise _bad(root, info, field, raw, f"not a list of up to {MAX_SHARDS} record counts")
+    declared = []
+    for i, value in enumerate(raw):
+        n = _count(value)
+        if n is None:
+            raise _bad(root, info, f"{field}[{i}]", value, "not a number of records (a whole number >= 0)")
+        declared.append(n)
+    template = sp.get("filepathTemplate") or _DEFAULT_TEMPLATE
+    tfield = f"split {split!r} filepathTemplate"
+    if not isinstance(template, str) or len(template) > MAX_TEMPLATE_CHARS:
+        raise _bad(root, info, tfield, template, f"not a file name template of up to {MAX_TEMPLATE_CHARS} characters")
+    unknown = sorted({key for key in _PLACEHOLDER.findall(template) if key not in _TEMPLATE_KEYS})
+    if unknown:
+        raise _bad(root, info, tfield, template, f"not a TFDS template (it uses {{{unknown[0]}}})")
+    shards: list[Path] = []
+    for i in range(len(declared)):
+        fname = _shard_name(template, name, split, file_format, i, len(declared))
+        if not fname or "\0" in fname or Path(fname).is_absolute() or ".." in Path(fname).parts:
+            raise _bad(root, info, tfield, template, f"naming {show(fname, 200)}, outside the dataset directory {root}")
+        path = root / fname
+        if not inside(root, path):
+            raise MetadataError(
+                f"{path} (shard {i} of split {split!r}, by its filepathTemplate) resolves to {path.resolve()}, outside "
+                f"the dataset directory {root}: shards must lie in the directory; copy the shard there"
+            )
+        shards.append(path)
+    missing = [p.name for p in shards if not p.is_file()]
+    if missing:
+        raise MetadataError(
+            f"{root}: split {split} lists {len(shards)} shards but {len(missing)} are missing or not files "
+            f"({', '.join(missing[:3])}{' ...' if len(missing) > 3 else ''}); download them or remove the split"
+        )
+    lengths, notes = [], []
+    for i, (path, want) in enumerate(zip(shards, declared)):
+        try:
+            found = census(path)
+        except TFRecordError as err:  # unreadable (permissions): the dataset fails as one input
+            raise MetadataError(str(err)) from err
+        if found.damage is None:  # every length field CRC-checked up to the clean end of the file
+            if found.records < want:
+                raise MetadataError(
+                    f"{root / info}: {field}[{i}] says {want} records but {path.name} holds {found.records} (its "
+                    f"records end cleanly at byte {found.size}): download the shard again if it was cut off at a "
+                    "record boundary, else correct shardLengths"
+                )
+            if found.records > want:
+                notes.append(
+                    f"{root / info}: {field}[{i}] says {want} records but {path.name} holds {found.records}, each "
+                    "framed and CRC-checked to the end of the file: all are read, and the split's episodes are "
+                    "numbered by the records found; correct shardLengths"
+                )
+            lengths.append(found.records)
+            continue
+        # damaged at record found.records: the records before it are intact; after it, only the metadata knows
+        # how many there were (they are listed, and each fails naming the damage)
+        most = found.records + max(1, (found.size - found.stop) // _MIN_RECORD)
+        if want > most:
+            raise MetadataError(
+                f"{root / info}: {field}[{i}] says {want} records but {path.name} ({found.size} bytes, damaged at byte "
+                f"{found.stop}) cannot hold more than {most}; correct shardLengths or download the shard again"
+            )
+        if want <= found.records:  # what the metadata counts is intact; the damage lies after it
+            notes.append(
+                f"{path.name} is damaged after its {found.records} intact records (no record can be framed from "
+                f"byte {found.stop} on) and {root / info} {field}[{i}] counts {want}: the {found.records} are read, "
+                "the bytes after them are not"
+            )
+        lengths.append(max(want, found.records))
+    return Split(split, tuple(shards), tuple(lengths), tuple(notes))
+
+
 @lru_cache(maxsize=16)
-def _load(root: Path, _mtime_ns: int) -> RldsDataset:
-    info = _json(root / "dataset_info.json")
-    features = _json(root / "features.json")
+def _load(root: Path, _stamp: tuple[int, ...]) -> RldsDataset:
+    info = _json(root / "dataset_info.json", root)
+    features = _json(root / "features.json", root)
     if not isinstance(info, dict) or not isinstance(features, dict):
         raise ReaderError(f"{root}: dataset_info.json and features.json must be JSON objects")
-    name = str(info.get("name") or root.parent.name)
-    file_format = str(info.get("fileFormat") or "tfrecord")
+    file_format = info.get("fileFormat") or "tfrecord"
     if file_format != "tfrecord":
-        raise ReaderError(f"{root}: its shards are {file_format}; only tfrecord shards are read (convert them first)")
-    splits = {}
-    for sp in info.get("splits", []):
-        lengths = tuple(int(n) for n in sp.get("shardLengths", []))
-        template = str(sp.get("filepathTemplate") or "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}")
-        shards = []
-        for i in range(len(lengths)):
-            fname = (
-                template.replace("{DATASET}", name)
-                .replace("{SPLIT}", str(sp["name"]))
-                .replace("{FILEFORMAT}", file_format)
-                .replace("{SHARD_X_OF_Y}", f"{i:05d}-of-{len(lengths):05d}")
-                .replace("{SHARD_INDEX}", f"{i:05d}")
-                .replace("{NUM_SHARDS}", f"{len(lengths):05d}")
-            )
-            shards.append(root / fname)
-        missing = [p.name for p in shards if not p.is_file()]
-        if missing:
-            raise ReaderError(
-                f"{root}: split {sp['name']} lists {len(shards)} shards but {len(missing)} are missing "
-                f"({', '.join(missing[:3])}{' ...' if len(missing) > 3 else ''}); download them or remove the split"
-            )
-        splits[str(sp["name"])] = Split(str(sp["name"]), tuple(shards), lengths)
+        raise ReaderError(
+            f"{root}: its shards are {show(file_format)}; only tfrecord shards are read (convert them first)"
+        )
     leaves: dict[str, Leaf] = {}
-    _walk(features, "", leaves, False)
+    if not isinstance(features.get("featuresDict"), dict) or STEPS not in (
+        features["featuresDict"].get("features") or {}
+    ):
+        raise ReaderError(f"{root}/features.json has no 'steps' sequence: it is a TFDS dataset but not RLDS")
+    _walk(features, "", leaves, False, root)
     if not any(leaf.in_steps for leaf in leaves.values()):
         raise ReaderError(f"{root}/features.json has no 'steps' sequence: it is a TFDS dataset but not RLDS")
-    return RldsDataset(root, name, str(info.get("version", "")), splits, leaves)
+    # from here the directory is an RLDS dataset: what is wrong with it fails it as one input (MetadataError)
+    name = info.get("name") or root.parent.name
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise _bad(root, "dataset_info.json", "name", name, "not a dataset name (letters, digits, '_', '-', '.')")
+    version = info.get("version", "")
+    if not isinstance(version, str) or len(version) > 100:
+        raise _bad(root, "dataset_info.json", "version", version, "not a version string")
+    raw_splits = info.get("splits", [])
+    if not isinstance(raw_splits, list) or len(raw_splits) > MAX_SPLITS:
+        raise _bad(root, "dataset_info.json", "splits", raw_splits, f"not a list of up to {MAX_SPLITS} splits")
+    splits: dict[str, Split] = {}
+    for k, sp in enumerate(raw_splits):
+        split = _split(root, k, sp, name, file_format)
+        if split.name in splits:
+            raise _bad(root, "dataset_info.json", f"splits[{k}].name", split.name, "a split listed twice")
+        splits[split.name] = split
+    if not any(sum(sp.lengths) for sp in splits.values()):
+        raise MetadataError(
+            f"{root / 'dataset_info.json'}: its splits list no records ({', '.join(splits) or 'no splits'}): "
+            f"there is no episode to convert; {_RESTORE}"
+        )
+    return RldsDataset(root, name, version, splits, leaves)
+
+
+def _stamp(root: Path) -> tuple[int, ...]:
+    out: list[int] = []
+    for name in ("dataset_info.json", "features.json"):
+        try:
+            st = (root / name).stat()
+        except OSError as err:
+            raise ReaderError(f"{root / name} could not be read ({err.strerror})") from err
+        out += [st.st_mtime_ns, st.st_size]
+    return tuple(out)
 
 
 def load(root: Path) -> RldsDataset:
-    """The dataset at ``root`` (cached per modification time of dataset_info.json)."""
+    """The dataset at ``root`` (cached per modification time of its metadata). Every shard lies inside ``root``
+    (symlinks resolved) and its records are counted against ``shardLengths``: a metadata file that is damaged or
+    hostile, or disagrees with the shards, is a :class:`~huron_data.readers.episodic.MetadataError`."""
     root = Path(root)
+    return _load(root.resolve(), _stamp(root))
+
+
+def _trusted(address: EpisodeAddress) -> RldsDataset | None:
+    """The dataset of ``address``; None for ``DIR#metadata`` or a dataset whose metadata cannot be trusted: its
+    episode's name, size and digests then come from the metadata files, and opening it raises the error."""
+    if address.selector == WHOLE_DATASET:
+        return None
     try:
-        mtime = (root / "dataset_info.json").stat().st_mtime_ns
-    except OSError as err:
-        raise ReaderError(f"{root}/dataset_info.json could not be read ({err.strerror})") from err
-    return _load(root.resolve(), mtime)
+        return load(address.directory)
+    except MetadataError:
+        return None
+
+
+def _metadata_files(address: EpisodeAddress) -> list[Path]:
+    return [Path(address.directory) / n for n in ("dataset_info.json", "features.json")]
 
 
 def addresses(root: Path) -> list[EpisodeAddress]:
-    """Every episode, split by split in file order."""
-    ds = load(root)
+    """Every episode, split by split in file order; a dataset with bad metadata is the one failing episode
+    ``DIR#metadata`` (see :class:`~huron_data.readers.episodic.MetadataError`)."""
+    try:
+        ds = load(root)
+    except MetadataError:
+        return [EpisodeAddress(Path(root), "rlds", WHOLE_DATASET)]
     return [
         EpisodeAddress(Path(root), "rlds", f"{sp.name}:{i}")
         for sp in ds.splits.values()
@@ -206,47 +411,89 @@ def addresses(root: Path) -> list[EpisodeAddress]:
 
 def _split_index(address: EpisodeAddress) -> tuple[str, int]:
     split, sep, index = address.selector.rpartition(":")
-    if not sep or not index.isdigit():
+    if not sep or not index.isascii() or not index.isdigit() or len(index) > 18:
         raise ReaderError(f"{address}: an RLDS episode is addressed DIR#<split>:<index>, e.g. DIR#train:0")
     return split, int(index)
 
 
 def episode_name(address: EpisodeAddress) -> str:
+    ds = _trusted(address)
+    if ds is None:
+        root = Path(address.directory).resolve()
+        label = root.parent.name if _VERSION.match(root.name) else root.name
+        if address.selector == WHOLE_DATASET:
+            return f"{label}_{WHOLE_DATASET}"
+        split, index = _split_index(address)
+        return f"{label}_{split}_{index:06d}"
     split, index = _split_index(address)
-    return f"{load(address.directory).name}_{split}_{index:06d}"
+    return f"{ds.name}_{split}_{index:06d}"
 
 
-def _record(address: EpisodeAddress) -> tuple[Path, int]:
+def _record(ds: RldsDataset, address: EpisodeAddress) -> tuple[Path, int]:
     split, index = _split_index(address)
-    return load(address.directory).locate(split, index)
+    return ds.locate(split, index)
+
+
+def _file_size(path: Path) -> int:
+    try:
+        return path.stat().st_size
+    except OSError:
+        return 0
+
+
+def _files(address: EpisodeAddress) -> list[Path]:
+    ds = _trusted(address)
+    return _metadata_files(address) if ds is None else [_record(ds, address)[0]]
 
 
 def episode_size(address: EpisodeAddress) -> int:
     """The record's length; for a record that cannot be located (damaged shard) the shard's size, so that
     finding the episodes never fails: reading it does, in its own task, naming the shard."""
-    shard, record = _record(address)
+    ds = _trusted(address)
+    if ds is None:
+        return sum(_file_size(p) for p in _metadata_files(address))
+    shard, record = _record(ds, address)
     try:
         return locate(shard, record).length
     except TFRecordError:
-        return shard.stat().st_size
+        return _file_size(shard)
 
 
 def episode_mtime_ns(address: EpisodeAddress) -> int:
-    shard, _ = _record(address)
-    return shard.stat().st_mtime_ns
+    stamps = [0]
+    for path in _files(address):
+        try:
+            stamps.append(path.stat().st_mtime_ns)
+        except OSError:
+            pass
+    return max(stamps)
 
 
 def episode_digest(address: EpisodeAddress, sha256: bool) -> tuple[int, int, str, str | None]:
-    """Digests of the record's bytes (of the whole shard when the record is damaged: its identity for the
-    failure record)."""
-    shard, record = _record(address)
-    try:
-        data = read_record(shard, locate(shard, record))
-    except TFRecordError:
-        data = shard.read_bytes()
+    """Digests of the record's bytes (of the whole shard when the record is damaged, of the metadata files when
+    the dataset's metadata cannot be trusted: its identity for the failure record)."""
+    ds = _trusted(address)
+    data = b""
+    if ds is None:
+        for path in _metadata_files(address):
+            try:
+                with path.open("rb") as f:
+                    data += f.read(MAX_METADATA_BYTES + 1)
+            except OSError:
+                pass
+    else:
+        shard, record = _record(ds, address)
+        try:
+            data = read_record(shard, locate(shard, record))
+        except TFRecordError:
+            try:
+                data = shard.read_bytes()
+            except OSError:
+                pass
     fast = file_hasher()
     fast.update(data)
-    return len(data), shard.stat().st_mtime_ns, fast.hexdigest(), hashlib.sha256(data).hexdigest() if sha256 else None
+    sha = hashlib.sha256(data).hexdigest() if sha256 else None
+    return len(data), episode_mtime_ns(address), fast.hexdigest(), sha
 
 
 # --------------------------------------------------------------------------- decoding an episode
@@ -262,6 +509,12 @@ def _steps_array(ds: RldsDataset, leaf: Leaf, value: Value, where: str) -> tuple
         raise ReaderError(f"{where}: feature {leaf.key} uses tensor encoding {leaf.encoding!r}, which is not read")
     if isinstance(value, list):
         raise ReaderError(f"{where}: feature {leaf.key} should be a numeric list in {ds.root}")
+    want = np.float32 if leaf.dtype in _FLOATS else np.int64 if leaf.dtype in _INTS else None
+    if want is not None and len(value) and value.dtype != want:  # TFDS: floats in a float_list, ints in an int64_list
+        held = "floats" if value.dtype == np.float32 else "integers"
+        raise ReaderError(
+            f"{where}: feature {leaf.key} ({leaf.dtype}) holds {held}; the record is corrupt: download the shard again"
+        )
     width = int(np.prod(leaf.shape)) if leaf.shape else 1
     if width <= 0 or len(value) % width:
         raise ReaderError(
@@ -285,8 +538,13 @@ def decode_episode(ds: RldsDataset, data: bytes, where: str) -> tuple[dict[str, 
     episode: dict[str, Any] = {}
     n_steps: int | None = None
     for key, leaf in ds.leaves.items():
-        if leaf.kind == "unsupported" or key not in example:
+        if leaf.kind == "unsupported":
             continue
+        if key not in example:  # TFDS writes every feature of features.json into every record
+            raise ReaderError(
+                f"{where} lacks feature {key}, which {ds.root}/features.json declares; the record is corrupt: "
+                "download the shard again"
+            )
         if leaf.in_steps:
             values, n = _steps_array(ds, leaf, example[key], where)
             if n_steps is not None and n != n_steps:
@@ -304,12 +562,18 @@ def _text(values: Any) -> list[str]:
 
 def open_episode(address: EpisodeAddress, spec: StepsSpec, keys: _KeyCounter) -> EpisodeSource:
     """One RLDS episode as a source of synthesized messages (see :mod:`huron_data.readers.episodic`)."""
-    ds = load(address.directory)
+    ds = load(address.directory)  # a dataset with bad metadata raises its MetadataError here, in its own task
+    if address.selector == WHOLE_DATASET:
+        raise ReaderError(
+            f"{address}: the dataset's metadata reads now; convert {address.directory} itself to list its episodes"
+        )
     split, index = _split_index(address)
     shard, record = ds.locate(split, index)
     where = f"{shard} record {record} (episode {split}:{index})"
     data = read_record(shard, locate(shard, record))
     steps, episode, n = decode_episode(ds, data, where)
+    if n == 0:
+        raise ReaderError(f"{where} holds no steps; there is nothing to convert (download the shard again)")
     period = spec.period_ns
     times = np.arange(n, dtype=np.int64) * period
     labels = {"source_episode": f"{ds.name}:{split}:{index}"}
@@ -317,7 +581,7 @@ def open_episode(address: EpisodeAddress, spec: StepsSpec, keys: _KeyCounter) ->
         texts = _text(value)
         if len(texts) == 1:
             labels[name] = texts[0]
-    warnings: list[str] = []
+    warnings: list[str] = list(ds.splits[split].warnings)
     topics: dict[str, str] = {}
     images, poses, actions = [], [], []
     for name, role in spec.features.items():

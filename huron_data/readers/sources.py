@@ -36,7 +36,8 @@ from huron_data.readers import ros1scan
 
 # What the libraries raise on damaged input besides their own error classes.
 LIBRARY_ERRORS = (AssertionError, KeyError, IndexError, ValueError, struct.error, EOFError, OSError, RuntimeError)
-_MCAP_ERRORS = (McapError, CRCValidationError, *LIBRARY_ERRORS)
+# a zeroed or overwritten record length can exceed what a read accepts: mcap's stream_reader raises OverflowError
+_MCAP_ERRORS = (McapError, CRCValidationError, OverflowError, *LIBRARY_ERRORS)
 
 _FORMATS = {
     MessageDefinitionFormat.MSG: "msg",

@@ -110,6 +110,41 @@ def iter_records(path: Path) -> Iterator[tuple[RecordSpan, bytes]]:
             index += 1
 
 
+@dataclass(frozen=True, slots=True)
+class Census:
+    """What walking a file's length fields found: ``records`` intact headers from the start, then either the
+    clean end of the file (``damage`` None) or the first header that is cut off or corrupt (at byte ``stop``)."""
+
+    records: int
+    size: int
+    stop: int
+    damage: TFRecordError | None
+
+
+def census(path: Path) -> Census:
+    """Count the records of a TFRecord file by walking its length fields (each length CRC checked, no data read).
+
+    It never raises for a damaged file: it says where the intact records end and why."""
+    path = Path(path)
+    try:
+        f = path.open("rb")
+    except OSError as err:
+        raise TFRecordError(f"{path} could not be read ({err.strerror}); check the path and its permissions") from err
+    with f:
+        size = f.seek(0, 2)
+        pos, i = 0, 0
+        while True:
+            f.seek(pos)
+            try:
+                length = _read_header(f, path, i, pos, size)
+            except TFRecordError as err:
+                return Census(i, size, pos, err)
+            if length is None:
+                return Census(i, size, pos, None)
+            pos += _LENGTH.size + length + _CRC.size
+            i += 1
+
+
 def locate(path: Path, index: int) -> RecordSpan:
     """Find record ``index`` by walking the length fields (each length CRC is checked; no data is read)."""
     path = Path(path)
@@ -165,6 +200,8 @@ def _varint(buf: memoryview, pos: int, end: int) -> tuple[int, int]:
         pos += 1
         result |= (b & 0x7F) << shift
         if b < 0x80:
+            if result >> 64:
+                raise ExampleError("varint larger than 64 bits")
             return result, pos
         shift += 7
         if shift > 63:
@@ -185,16 +222,14 @@ def _fields(buf: memoryview, pos: int, end: int) -> Iterator[tuple[int, int, int
         elif wire == 0:
             value, pos = _varint(buf, pos, end)
             yield number, wire, value, -1
-        elif wire == 5:
-            yield number, wire, pos, pos + 4
-            pos += 4
-        elif wire == 1:
-            yield number, wire, pos, pos + 8
-            pos += 8
+        elif wire in (5, 1):
+            width = 4 if wire == 5 else 8
+            if pos + width > end:
+                raise ExampleError(f"fixed-size field {number} runs past the end of its message")
+            yield number, wire, pos, pos + width
+            pos += width
         else:
             raise ExampleError(f"field {number} has wire type {wire}, which tf.train.Example does not use")
-    if pos != end:
-        raise ExampleError("a fixed-size field runs past the end of its message")
 
 
 def _signed(values: list[int]) -> np.ndarray:
@@ -215,27 +250,45 @@ def _packed_varints(buf: memoryview, start: int, stop: int) -> list[int]:
     return out
 
 
+_LISTS = {1: "bytes_list", 2: "float_list", 3: "int64_list"}
+_LIST_WIRES = {1: (2,), 2: (2, 5), 3: (2, 0)}  # the wire types each list's values may be written with
+
+
 def _feature(buf: memoryview, start: int, stop: int) -> Value:
+    """One ``Feature``. A wire type a field of ``tf.train.Example`` is never written with is an
+    :class:`ExampleError` (a damaged record), not values read from the wrong bytes."""
     for number, wire, a, b in _fields(buf, start, stop):
-        if wire != 2 or number not in (1, 2, 3):
-            continue
+        if number not in _LISTS:
+            continue  # an unknown field: skipped, as protobuf does
+        if wire != 2:
+            raise ExampleError(f"Feature.{_LISTS[number]} has wire type {wire}, not a message")
+        values = [(s, e) for n, w, s, e in _fields(buf, a, b) if _check_value(number, n, w)]
         if number == 1:  # BytesList
-            return [buf[s:e] for n, w, s, e in _fields(buf, a, b) if n == 1 and w == 2]
+            return [buf[s:e] for s, e in values]
         if number == 2:  # FloatList: packed (wire 2) or one fixed32 per value (wire 5)
-            parts = [np.frombuffer(buf[s:e], dtype="<f4") for n, w, s, e in _fields(buf, a, b) if n == 1]
+            if any((e - s) % 4 for s, e in values):
+                raise ExampleError("a packed float list is not a whole number of 4-byte floats")
+            parts = [np.frombuffer(buf[s:e], dtype="<f4") for s, e in values]
             if not parts:
                 return np.zeros(0, dtype=np.float32)
             return parts[0] if len(parts) == 1 else np.concatenate(parts)
         ints: list[int] = []
-        for n, w, s, e in _fields(buf, a, b):
-            if n != 1:
-                continue
-            if w == 2:
-                ints.extend(_packed_varints(buf, s, e))
-            elif w == 0:
+        for s, e in values:
+            if e == -1:  # one varint: (value, -1)
                 ints.append(s)
+            else:
+                ints.extend(_packed_varints(buf, s, e))
         return _signed(ints)
     return np.zeros(0, dtype=np.float32)  # a Feature with no kind set: an empty list
+
+
+def _check_value(kind: int, number: int, wire: int) -> bool:
+    """Whether a field of a value list holds values (field 1 with its list's wire types); other fields are skipped."""
+    if number != 1:
+        return False
+    if wire not in _LIST_WIRES[kind]:
+        raise ExampleError(f"{_LISTS[kind]} holds a value of wire type {wire}")
+    return True
 
 
 def parse_example(data: bytes | memoryview) -> dict[str, Value]:
@@ -243,27 +296,39 @@ def parse_example(data: bytes | memoryview) -> dict[str, Value]:
     buf = memoryview(data)
     out: dict[str, Value] = {}
     for number, wire, a, b in _fields(buf, 0, len(buf)):
-        if number != 1 or wire != 2:
+        if number != 1:
             continue
+        _message(wire, "Example.features")
         for n, w, s, e in _fields(buf, a, b):
-            if n != 1 or w != 2:
+            if n != 1:
                 continue
+            _message(w, "Features.feature")
             key: str | None = None
             value: Value | None = None
             for fn, fw, fs, fe in _fields(buf, s, e):
-                if fn == 1 and fw == 2:
+                if fn == 1:
+                    _message(fw, "a feature's name")
                     key = bytes(buf[fs:fe]).decode("utf-8", errors="replace")
-                elif fn == 2 and fw == 2:
+                elif fn == 2:
+                    _message(fw, "a feature's value")
                     value = _feature(buf, fs, fe)
-            if key is not None:
-                out[key] = value if value is not None else np.zeros(0, dtype=np.float32)
+            if key is None:
+                raise ExampleError("a feature has no name")
+            out[key] = value if value is not None else np.zeros(0, dtype=np.float32)
     return out
 
 
+def _message(wire: int, what: str) -> None:
+    if wire != 2:
+        raise ExampleError(f"{what} has wire type {wire}, not length-delimited")
+
+
 __all__ = [
+    "Census",
     "ExampleError",
     "RecordSpan",
     "TFRecordError",
+    "census",
     "iter_records",
     "locate",
     "masked_crc32c",

@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -40,6 +41,10 @@ import pyarrow.parquet as pq
 
 from huron_data import __version__
 from huron_data.errors import DatasetError, HuronError, SchemaError, UsageError
+from huron_data.format.images import file_checksum
+from huron_data.format.io import TEMP_SUFFIX, commit_rename, fsync_file, remove_leftover_temps
+from huron_data.format.manifest import writer_lock
+from huron_data.format.paths import check_output_dir
 from huron_data.format.schema import check_table, table_spec
 from huron_data.format.versions import SIMULATION
 from huron_data.sim.social_force import SocialForceParams, simulate
@@ -122,6 +127,7 @@ class SimulateReport(StageReport):
 
 def run_simulate(out_dir: str | Path, options: SimulateOptions, *, progress: bool = True) -> SimulateReport:
     """Simulate the scenarios of ``options`` and write them into ``out_dir`` (:func:`write_simulation`)."""
+    check_output_dir(out_dir)  # under a file, /proc or /sys, not writable: one clear line before simulating
     start = time.perf_counter()
     table = simulate_config(options, progress=progress)
     sidecar = write_simulation(out_dir, table, options)
@@ -293,13 +299,16 @@ def min_robot_ped_distance(table: pa.Table) -> np.ndarray:
 
 
 def _atomic_write(path: Path, write: Callable[[Path], object]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    """``write(tmp)`` to a temporary name beside ``path`` (``.<name>.<random>.tmp``, which a later run removes
+    when a kill left it), then one commit rename over ``path``."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TEMP_SUFFIX, dir=path.parent)
+    os.close(fd)
     try:
-        write(tmp)
-        os.replace(tmp, path)
+        write(Path(tmp))
+        fsync_file(Path(tmp))
+        commit_rename(tmp, path)
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        Path(tmp).unlink(missing_ok=True)
 
 
 def write_simulation(
@@ -333,9 +342,14 @@ def write_simulation(
         "social_force": asdict(params.force),
         "counts": {"scenarios": n_scen, "steps": params.steps, "agents": 2, "rows": len(table)},
     }
-    _atomic_write(out / PARQUET_NAME, lambda p: pq.write_table(table, p))
-    _atomic_write(out / SIDECAR_NAME, lambda p: p.write_text(json.dumps(sidecar, indent=2) + "\n"))
-    _atomic_write(out / PLOT_NAME, lambda p: plot_examples(table, params, p, n_examples))
+    with writer_lock(out, "simulate", heal=False):
+        remove_leftover_temps(out)  # of a run killed mid-write: only a writer holding the lock may
+        _atomic_write(out / PARQUET_NAME, lambda p: pq.write_table(table, p))
+        # the sidecar names the table it describes: a reader refuses a table and sidecar of two runs
+        parquet = out / PARQUET_NAME
+        sidecar["file_size"], sidecar["file_xxh3_128"] = parquet.stat().st_size, file_checksum(parquet)
+        _atomic_write(out / SIDECAR_NAME, lambda p: p.write_text(json.dumps(sidecar, indent=2) + "\n"))
+        _atomic_write(out / PLOT_NAME, lambda p: plot_examples(table, params, p, n_examples))
     return sidecar
 
 
@@ -414,6 +428,13 @@ def load_simulation(out_dir: str | Path) -> tuple[pa.Table, dict[str, Any]]:
         check_table(table, TABLE_NAME, where=str(parquet))
     except HuronError as err:
         raise DatasetError(f"{err}; regenerate it with `huron-data simulate`") from err
+    if "file_size" in sidecar and (
+        parquet.stat().st_size != sidecar["file_size"] or file_checksum(parquet) != sidecar.get("file_xxh3_128")
+    ):
+        raise DatasetError(
+            f"{parquet} is not the table {sidecar_path} describes (a run killed between the two, or a file "
+            f"replaced); regenerate it with `huron-data simulate -o {out}`"
+        )
     rows = sidecar.get("counts", {}).get("rows")
     if rows != len(table):
         raise DatasetError(

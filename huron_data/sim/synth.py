@@ -20,8 +20,8 @@ Each role is written on the first topic the huron profile lists for it. See docs
 from __future__ import annotations
 
 import heapq
+import io
 import json
-import os
 import shutil
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
@@ -35,6 +35,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from huron_data.errors import DatasetError, ProfileError, UsageError
+from huron_data.format.io import commit_rename, remove_leftover_temps, write_bytes_atomic
+from huron_data.format.manifest import writer_lock
+from huron_data.format.paths import check_output_dir
 from huron_data.format.schema import check_table
 from huron_data.format.versions import SYNTH_TRUTH
 from huron_data.geometry import (
@@ -124,8 +127,8 @@ class SynthReport(StageReport):
 
     @property
     def paths(self) -> list[Path]:
-        """The recordings written, in episode order."""
-        return [Path(r.value["bag"]) for r in self.done]
+        """The recordings, in episode order: written now, or by an earlier run with the same options."""
+        return [Path(r.value["bag"]) for r in self.results if r.status in ("done", "skipped")]
 
 
 def run_synth(
@@ -133,19 +136,54 @@ def run_synth(
 ) -> SynthReport:
     """Write ``options.episodes`` synthetic recordings into ``out_dir`` (one task per episode on the runner).
 
-    Episodes already in ``out_dir`` are never overwritten: the run is refused before anything is written.
+    Resumable: an episode already there, made with the same options (its ``truth.json`` says so), is skipped;
+    one made with other options is never overwritten (the run is refused before anything is written). A run
+    killed midway leaves whole episodes only (the recording is each episode's commit point), and rerunning it
+    makes the rest. The run holds ``out_dir``'s writer lock.
     """
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"output {out} exists and is not a directory; choose a new output directory")
-    for i in range(options.episodes):
-        name = _episode_name(i)
-        for p in (out / f"{name}.bag", out / name, out / f"{name}.truth"):
-            if p.exists():
-                raise UsageError(
-                    f"{p} exists already; write to a new output directory or delete the old episodes first"
-                )
+    out = check_output_dir(out_dir)  # under a file, /proc or /sys, not writable: one clear line before any work
     out.mkdir(parents=True, exist_ok=True)
+    with writer_lock(out, "synth", heal=False):
+        return _run_synth(out, options, executor, progress)
+
+
+def _done_before(out: Path, i: int, options: SynthOptions) -> Path | None:
+    """The recording of episode ``i`` when it is there, made with ``options``; None when it is not there; a
+    :class:`UsageError` when something else has its name."""
+    name = _episode_name(i)
+    bag = out / (f"{name}.bag" if options.fmt == "ros1" else name)
+    others = [p for p in (out / f"{name}.bag", out / name) if p.exists() and p != bag]
+    if others:
+        raise UsageError(
+            f"{others[0]} exists already; write to a new output directory or delete the old episodes first"
+        )
+    if not bag.exists():
+        return None
+    try:
+        doc = json.loads((out / f"{name}.truth" / "truth.json").read_text())
+        sensors = doc["parameters"]["sensors"]
+        same = (
+            doc.get("format") == SYNTH_TRUTH.name
+            and doc["episode"] == i
+            and doc["seed"] == options.seed
+            and doc["minutes"] == options.minutes
+            and doc["bag_format"] == options.fmt
+            and sensors.get("spherical_model") == options.spherical_model
+            and sensors.get("tag_family") == options.tag_family
+        )
+    except (OSError, ValueError, KeyError, TypeError):
+        same = False
+    if not same:
+        raise UsageError(
+            f"{bag} exists already, made with other options (or without its truth); write to a new output "
+            "directory or delete the old episodes first"
+        )
+    return bag
+
+
+def _run_synth(out: Path, options: SynthOptions, executor: Executor | None, progress: bool) -> SynthReport:
+    remove_leftover_temps(out)  # of a run killed mid-write
+    done = {i: _done_before(out, i, options) for i in range(options.episodes)}
     world = default_world(options.tag_family)
     world.save_json(out / "world.json")
     seconds = options.minutes * 60.0
@@ -158,8 +196,13 @@ def run_synth(
             reports_progress=True,
         )
         for i in range(options.episodes)
+        if done[i] is None
     ]
     report = SynthReport(dataset=out)
+    for i, bag in done.items():
+        if bag is not None:
+            value = {"bag": str(bag), "truth": str(out / f"{_episode_name(i)}.truth"), "timings": {}}
+            report.results.append(EpisodeResult(_episode_name(i), "skipped", "already synthesized", value=value))
     for outcome in run_tasks(
         tasks,
         executor or make_executor("local", options.workers),
@@ -172,10 +215,9 @@ def run_synth(
             report.results.append(EpisodeResult(outcome.key, "failed", str(outcome.error), outcome.seconds))
         else:
             report.results.append(EpisodeResult(outcome.key, "done", seconds=outcome.seconds, value=outcome.value))
-    order = {t.key: i for i, t in enumerate(tasks)}
-    report.results.sort(key=lambda r: order[r.episode_id])
+    report.results.sort(key=lambda r: r.episode_id)
     report.summary = {
-        "episodes": len(report.done),
+        "episodes": len(report.done) + len(report.skipped),
         "failed": len(report.failed),
         "minutes": options.minutes,
         "fmt": options.fmt,
@@ -522,9 +564,9 @@ def _synthesize_episode(
     name = _episode_name(episode)
     bag_final = out_dir / (f"{name}.bag" if fmt == "ros1" else name)
     truth_final = out_dir / f"{name}.truth"
-    for p in (bag_final, truth_final):
-        if p.exists():
-            raise UsageError(f"{p} exists already; write to a new output directory or delete the old episode first")
+    if bag_final.exists():
+        raise UsageError(f"{bag_final} exists already; write to a new output directory or delete the old episode first")
+    _remove_stale_truth(truth_final)
     stage = out_dir / f".partial_{name}"
     if stage.exists():
         shutil.rmtree(stage)
@@ -731,11 +773,32 @@ def _synthesize_episode(
         ped_rows,
         n_markers[0],
     )
-    os.replace(truth_tmp, truth_final)
-    os.replace(bag_tmp, bag_final)
+    # the bag is the commit point: an episode exists once its bag does; its truth is committed just before it,
+    # and a truth without its bag (a run killed between the two) is redone by the next run
+    commit_rename(truth_tmp, truth_final)
+    commit_rename(bag_tmp, bag_final)
     shutil.rmtree(stage)
     timings.other += clock() - t0
     return bag_final
+
+
+def _is_synth_truth(path: Path) -> bool:
+    """Whether ``path`` is a truth folder synth wrote (its ``truth.json`` says so)."""
+    try:
+        doc = json.loads((path / "truth.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(doc, dict) and doc.get("format") == SYNTH_TRUTH.name
+
+
+def _remove_stale_truth(truth: Path) -> None:
+    """A truth folder without its recording: left by a run killed between the two commits, redone now.
+    Anything else by that name is not ours to remove."""
+    if not truth.exists():
+        return
+    if not _is_synth_truth(truth):
+        raise UsageError(f"{truth} exists and is not a synthetic ground truth; choose another output directory")
+    shutil.rmtree(truth)
 
 
 def _odom_msg(bag: BagWriter, topic: str, stamp: int, sim: EpisodeSim, k: int) -> Any:
@@ -1211,5 +1274,7 @@ def _plot_world(out: Path, world: World) -> None:
     ax.legend(loc="upper right", fontsize=7)
     ax.set_title("huron-data synthetic world")
     fig.tight_layout()
-    fig.savefig(out / "world.png", dpi=100)
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=100, format="png")
+    write_bytes_atomic(out / "world.png", buf.getvalue())
     plt.close(fig)

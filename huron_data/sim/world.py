@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -144,8 +145,10 @@ class World:
         }
 
     def save_json(self, path) -> None:
-        with open(path, "w") as fh:
-            json.dump(self.to_json(), fh, indent=1)
+        """Write the world as JSON (one atomic replace: a reader never sees half of it)."""
+        from huron_data.format.io import write_bytes_atomic
+
+        write_bytes_atomic(Path(path), json.dumps(self.to_json(), indent=1).encode())
 
 
 def _polygon_walls(points) -> list[tuple[tuple[float, float], tuple[float, float]]]:

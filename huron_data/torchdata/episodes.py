@@ -53,8 +53,10 @@ class EpisodeFrames:
 
 
 def read_tracks(ds: Dataset, episode_id: str) -> Tracks | None:
-    """The episode's ``pedestrians`` table as :class:`Tracks`; None when the table was never written."""
-    if not ds.has_table("pedestrians", episode_id):
+    """The episode's ``pedestrians`` table as :class:`Tracks`; None when it was never written (``huron-data
+    pedestrians`` has not run). A table the dataset lists but which is missing or damaged is the
+    :class:`DatasetError` of :meth:`Dataset.table`: never silently no pedestrians."""
+    if not ds.table_written("pedestrians", episode_id):
         return None
     t = ds.table("pedestrians", episode_id, columns=["track_id", "t_ns", "x", "y", "vx", "vy"])
     return Tracks(*(t.column(c).to_numpy() for c in ("track_id", "t_ns", "x", "y", "vx", "vy")))

@@ -329,6 +329,15 @@ class PolicyDataset(TaskDataset):
         self.sample_image_dtype = opts.image_dtype  # of the samples' images; the loader's workers carry uint8
         self.policy = PolicyIndex(self.ds, self.episode_ids, opts)
         self.notes.extend(self.policy.notes)
+        unprocessed = [e for e in self.episode_ids if not self.ds.table_written("pedestrians", e)]
+        if unprocessed:
+            msg = (
+                f"{len(unprocessed)} of {len(self.episode_ids)} episodes of {self.root} have no pedestrian tracks "
+                f"({', '.join(unprocessed[:5])}{', ...' if len(unprocessed) > 5 else ''}): their samples' "
+                f"ped_past and ped_future are empty (ped_mask 0). Run `huron-data pedestrians {self.root}`"
+            )
+            self.notes.append(msg)
+            warnings.warn(msg, stacklevel=4)
         self.lengths = (self.policy.n_same, self.policy.n_chained)
         self.mix_ratio = opts.chain_ratio if self.policy.n_chained else 0.0
 

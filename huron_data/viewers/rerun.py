@@ -33,6 +33,7 @@ Rerun is an optional dependency (``pip install 'huron-data[view]'``), imported o
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import signal
@@ -51,8 +52,19 @@ from urllib.parse import quote
 import numpy as np
 import pyarrow as pa
 
-from huron_data.errors import ProcessingError, UsageError
-from huron_data.format.io import fsync_dir, fsync_file
+from huron_data.errors import DiskFullError, HuronError, ProcessingError, UsageError
+from huron_data.format.io import (
+    caused_by_disk_full,
+    commit_rename,
+    disk_full_as_error,
+    disk_full_error,
+    fsync_dir,
+    fsync_file,
+    held_temp_beside,
+    nearly_full,
+    remove_dead_temps,
+)
+from huron_data.format.paths import check_output_dir, check_output_file
 from huron_data.format.reader import Dataset
 from huron_data.geometry import matrix_to_quat
 from huron_data.runner import Executor, Task, make_executor, run_tasks
@@ -80,9 +92,21 @@ LOOPBACK = "127.0.0.1"
 INSTALL_HINT = "pip install 'huron-data[view]'"
 
 
+# Rerun's own report of a failed .rrd write (its file-writer thread logs straight to stderr, and the write fails
+# again at the flush): huron-data says it in one line of its own (a full disk: DiskFullError); everything else at
+# Rerun's default level (warn). Set only while importing Rerun, and only when RUST_LOG does not say otherwise.
+RUST_LOG_QUIET_FILE_SINK = "warn,re_log_encoding::rrd::file_sink=off,re_log_encoding::rrd::encoder=off"
+
+
 def import_rerun() -> Any:
     """The ``rerun`` module, or one line saying how to install it."""
     try:
+        if "rerun" not in sys.modules and "RUST_LOG" not in os.environ:
+            os.environ["RUST_LOG"] = RUST_LOG_QUIET_FILE_SINK  # read once, when Rerun sets up its logging
+            try:
+                import rerun
+            finally:
+                os.environ.pop("RUST_LOG", None)  # not for the viewer processes it starts
         import rerun
     except ImportError as err:
         raise UsageError(f"huron-data view needs the Rerun SDK (rerun-sdk 0.41): {INSTALL_HINT}") from err
@@ -686,13 +710,81 @@ def _view_episode(
     rec.set_log_time_enabled(False)
     rec.set_log_tick_enabled(False)
     blueprint = episode_blueprint(scene)
-    final = partial = None
-    if target.startswith("file:"):
-        final = Path(target[len("file:") :])
-        partial = final.with_name(f".{final.name}.{os.getpid()}.partial")
-        rec.save(partial, default_blueprint=blueprint)
-    else:
+    if not target.startswith("file:"):
         rec.connect_grpc(target, default_blueprint=blueprint)
+        counts = _log_recording(rr, rec, root, episode, options, scene, progress)
+        return _result(target, scene, counts)
+    final = Path(target[len("file:") :])
+    what = f"the recording of episode {episode!r}"
+    # the images are most of a recording (about 1.3 times their bytes with the rest of the episode)
+    needed = int(1.3 * sum(int(scene.frames(c)["length"].sum()) for c in scene.cameras))
+    full: Exception | None = None
+    with disk_full_as_error(final, needed, what=what):
+        remove_dead_temps(final)  # what killed writers of this file left: temporary files no live process holds
+        with held_temp_beside(final) as partial:  # .<name>.<random>.tmp, locked by this process while written
+            try:
+                rec.save(partial, default_blueprint=blueprint)  # Rerun writes it in place: the lock stays on it
+                counts = _log_recording(rr, rec, root, episode, options, scene, progress, quiet_failure=True)
+                fsync_file(partial)
+                commit_rename(partial, final)
+            except Exception as err:
+                if isinstance(err, HuronError):
+                    raise
+                # Rerun's error says only that its file writer stopped: the disk tells whether it was full
+                if not (caused_by_disk_full(err) or nearly_full(partial)):
+                    if isinstance(err, OSError) or "writer" in str(err).lower():  # its own report is muted
+                        raise ProcessingError(
+                            f"saving {what} to {final} failed ({err}); check that {final.parent} can be written, "
+                            "then re-run"
+                        ) from err
+                    raise
+                full = err
+                needed = max(needed, partial.stat().st_size if partial.exists() else 0)
+                partial.unlink(missing_ok=True)  # before the free space is measured
+        if full is None:
+            fsync_dir(final.parent)
+    if full is not None:
+        raise disk_full_error(final, needed, what=what) from full
+    return _result(str(final), scene, counts)
+
+
+def _result(path: str, scene: EpisodeScene, counts: dict[str, int]) -> dict[str, Any]:
+    frames = sum(len(scene.frames(c)) for c in scene.cameras)
+    return {"path": path, "frames": frames, "counts": counts, "warnings": scene.warnings}
+
+
+@contextlib.contextmanager
+def _stderr_to_devnull() -> Any:
+    """File descriptor 2 to /dev/null within the block (Rerun's Rust logging writes there, not to sys.stderr)."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no stderr to keep quiet (closed)
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+
+
+def _log_recording(
+    rr: Any,
+    rec: Any,
+    root: str,
+    episode: str,
+    options: ViewOptions,
+    scene: EpisodeScene,
+    progress: Callable[[float], None] | None,
+    *,
+    quiet_failure: bool = False,
+) -> dict[str, int]:
+    """Log the episode into ``rec`` (connected to its sink), flush it and disconnect; the counts per entity. With
+    ``quiet_failure`` (a file sink, whose failure the caller reports) Rerun's own report is kept off stderr."""
     try:
         rec.send_recording_name(episode)
         rec.send_property(
@@ -707,22 +799,13 @@ def _view_episode(
         counts = log_episode(rec, scene, progress=progress)
         rec.flush()
         rec.disconnect()
-        if final is not None and partial is not None:
-            fsync_file(partial)
-            os.replace(partial, final)
-            fsync_dir(final.parent)
     except BaseException:
-        rec.disconnect()
-        if partial is not None:
-            partial.unlink(missing_ok=True)
+        # a failed file sink is reported by Rerun once more (to fd 2, not sys.stderr) while it lets go of it; the
+        # error itself is raised, and the caller says it in one line
+        with _stderr_to_devnull() if quiet_failure else contextlib.nullcontext():
+            rec.disconnect()
         raise
-    frames = sum(len(scene.frames(c)) for c in scene.cameras)
-    return {
-        "path": str(final) if final is not None else target,
-        "frames": frames,
-        "counts": counts,
-        "warnings": scene.warnings,
-    }
+    return counts
 
 
 @dataclass
@@ -740,6 +823,22 @@ class ViewReport(StageReport):
     @property
     def frames(self) -> int:
         return sum(int(r.value.get("frames", 0)) for r in self.done)
+
+
+def _check_save_path(out: Path, episodes: Sequence[str]) -> None:
+    """Refuse, before any work, an output no recording can be saved to: one episode goes to a ``.rrd`` file (or
+    into an existing directory), several into a directory; not under a file, ``/proc`` or ``/sys``."""
+    if len(episodes) == 1 and not out.is_dir():
+        if out.suffix != ".rrd":
+            raise OptionError(
+                "out",
+                f"{out} is not a .rrd file: a Rerun recording is saved as FILE.rrd; "
+                f"name it {out.with_suffix('.rrd').name}, or give an existing directory",
+                "ViewOptions",
+            )
+        check_output_file(out, "output")
+    else:
+        check_output_dir(out, "output")
 
 
 def _targets(ds: Dataset, episodes: Sequence[str], options: ViewOptions) -> dict[str, str]:
@@ -771,6 +870,8 @@ def run_view(
     if not episodes:
         episodes = [chain_pair(ds, int(options.chain or 0))["current_episode_id"]]
     episodes = check_episodes(ds, episodes)
+    if options.sink == "save" and options.out is not None:
+        _check_save_path(options.out, episodes)
     report = ViewReport(dataset=Path(ds.root))
     weights: dict[str, int] = {}
     image_bytes = 0
@@ -820,6 +921,8 @@ def run_view(
             )
         ) as outcomes:
             for out in outcomes:
+                if isinstance(out.error, DiskFullError):
+                    raise out.error  # one line; the recordings saved so far are whole, the rest are not begun
                 if out.error is not None:
                     report.results.append(EpisodeResult(out.key, "failed", str(out.error), out.seconds))
                     continue

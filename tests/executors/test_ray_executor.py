@@ -31,7 +31,15 @@ from huron_data.stage import OptionError
 HELPER = Path(__file__).with_name("ray_cluster.py")
 EPISODES, MINUTES, SEED = 4, 0.3, 7
 NAMESPACE = ["unshare", "--net", "--pid", "--fork", "--mount-proc", "--kill-child"]
-TIME_KEYS = {"seconds", "created_ns", "updated_ns", "finished_ns", "written_ns", "options_key"}  # key: of paths
+TIME_KEYS = {
+    "seconds",
+    "created_ns",
+    "updated_ns",
+    "finished_ns",
+    "written_ns",
+    "options_key",
+    "run",
+}  # key: of paths; run: a token
 
 
 def _namespace_problem() -> str | None:

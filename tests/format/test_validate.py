@@ -280,3 +280,37 @@ def test_a_table_write_killed_at_any_step_leaves_old_or_new(ds_root, step, monke
     ds.write_table("graph_nodes", new, EPISODE)  # the next write completes
     assert not OutputInventory.load(edir(ds_root)).pending
     assert validate_dataset(ds_root) == []
+
+
+def test_validate_while_convert_commits_sees_one_consistent_view(tmp_path):
+    """validate run again and again while `convert` commits episode after episode (another process): every
+    answer is "sound" or names the writer; never a false mismatch between the manifest and episodes.parquet."""
+    import subprocess
+    import sys
+    import time
+
+    from huron_data.format.validate import validate_dataset
+    from tests.bagfactory import BagSpec, write_ros1_bag
+
+    bags = [write_ros1_bag(tmp_path / f"r{i:02d}.bag", BagSpec(duration_s=1.0)) for i in range(12)]
+    root = tmp_path / "ds"
+    # a first episode, so that the dataset exists when the loop starts
+    subprocess.run(
+        [sys.executable, "-c", "from cli.main import main; main()", "convert", str(bags[0]), "-o", str(root), "-q"],
+        check=True,
+        capture_output=True,
+    )
+    writer = subprocess.Popen(
+        [sys.executable, "-c", "from cli.main import main; main()", "convert", *map(str, bags), "-o", str(root), "-q"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    answers = []
+    deadline = time.monotonic() + 120
+    while writer.poll() is None and time.monotonic() < deadline:
+        answers.append(validate_dataset(root, checksums=False))
+    assert writer.wait(timeout=60) == 0, writer.stderr.read().decode() if writer.stderr else ""
+    assert len(answers) >= 3
+    false = [a for a in answers if a and "is being written by convert" not in a[0]]
+    assert false == [], false[0]
+    assert validate_dataset(root) == []

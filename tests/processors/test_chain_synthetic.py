@@ -237,3 +237,39 @@ def test_bad_options_and_camera_are_usage_errors(world):
         compute_chain(world["ds"], ChainOptions(camera="nope"))
     result = CliRunner().invoke(cli, ["chain", str(world["ds"].root), "--camera", "nope"])
     assert result.exit_code != 0
+
+
+def test_a_chain_killed_between_its_tables_is_refused_not_mixed(world, tmp_path):
+    """A chain re-run with other options killed after its first table (HURON_DATA_FAULT kills it at that commit):
+    the new chain_anchors beside the old matches and pairs is never served; a rerun finishes it."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    from huron_data.errors import DatasetError
+    from huron_data.format.io import FAULT_ENV
+
+    root = tmp_path / "ds"
+    shutil.copytree(world["ds"].root, root)
+    log = tmp_path / "commits.log"
+    code = (
+        "from huron_data.processors.chain import ChainOptions, run_chain; "
+        f"run_chain({str(root)!r}, ChainOptions(laps=True, max_range_m=3.0), progress=False)"
+    )
+    env = {**os.environ, FAULT_ENV: f"log:{log}"}
+    probe = tmp_path / "probe"
+    shutil.copytree(world["ds"].root, probe)
+    subprocess.run([sys.executable, "-c", code.replace(str(root), str(probe))], env=env, check=True)
+    commits = log.read_text().splitlines()
+    # the first commit after chain_anchors.parquet is renamed into place: the outputs.json that lists it
+    k = next(i for i, line in enumerate(commits, 1) if line.endswith("chain_anchors.parquet")) + 1
+    killed = subprocess.run([sys.executable, "-c", code], env={**os.environ, FAULT_ENV: f"rename:{k}"})
+    assert killed.returncode == -9
+    ds = Dataset(root)
+    assert "chains" not in ds.manifest.derived
+    for name in ("chain_anchors", "chain_matches", "chain_pairs"):
+        with pytest.raises(DatasetError, match="part of an unfinished result.*re-run `huron-data chain`"):
+            ds.derived_table(name)
+    run_chain(root, ChainOptions(laps=True, max_range_m=3.0), progress=False).raise_for_failures()
+    assert Dataset(root).derived_table("chain_anchors").num_rows > 0

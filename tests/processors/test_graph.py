@@ -86,11 +86,12 @@ def test_run_graph_skips_episodes_without_the_camera_and_those_already_built(ds,
     first = run_graph(ds.root, options, progress=False)
     assert first.ok and {r.episode_id for r in first.results} == set(options.episodes)
     counts = {r.episode_id: r.value for r in first.results}
+    runs = {eid: e["run"] for eid, e in Dataset(ds.root).manifest.derived["graph"].episodes.items()}
     for eid, c in counts.items():
         assert c["nodes"] == ds.table("graph_nodes", eid).num_rows == c["edges"] + 1
     again = run_graph(ds.root, options, progress=False)
     assert not again.done and {r.episode_id: r.value for r in again.skipped} == {
-        eid: {**c, "options_key": options.key} for eid, c in counts.items()
+        eid: {**c, "options_key": options.key, "run": runs[eid]} for eid, c in counts.items()
     }
     entry = Dataset(ds.root).manifest.derived["graph"]
     assert entry.options == {"fps": 0.5, "camera": "spherical", "detections": "auto"}

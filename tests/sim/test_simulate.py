@@ -103,7 +103,7 @@ def test_deterministic_for_a_seed_and_independent_of_batch_size():
 def test_write_and_load_round_trip(tmp_path, table):
     config = SimulateOptions(n_scenarios=N, seed=7)
     sidecar = write_simulation(tmp_path, table, config)
-    assert {p.name for p in tmp_path.iterdir()} == {
+    assert {p.name for p in tmp_path.iterdir() if not p.name.startswith(".")} == {  # .writer.lock: hidden
         "social_force.parquet",
         "social_force.json",
         "social_force_examples.png",
@@ -213,3 +213,13 @@ def test_cli_option_error_is_one_line_naming_the_flag(tmp_path, capsys, args, fl
     assert err.count("\n") == 1 and err.startswith(f"huron-data: error: {flag}: "), err
     assert "Traceback" not in err
     assert not (tmp_path / "x").exists()
+
+
+def test_a_table_and_sidecar_of_two_runs_are_refused(tmp_path):
+    """The sidecar names its table (size and checksum): a table of another run beside it is not read."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    write_simulation(a, generate_scenarios(n_scenarios=2, steps=20, seed=7), SimulateOptions(n_scenarios=2, steps=20))
+    write_simulation(b, generate_scenarios(n_scenarios=2, steps=20, seed=8), SimulateOptions(n_scenarios=2, steps=20))
+    (a / "social_force.parquet").write_bytes((b / "social_force.parquet").read_bytes())
+    with pytest.raises(DatasetError, match=r"social_force.parquet is not the table .*social_force.json describes"):
+        load_simulation(a)

@@ -161,6 +161,9 @@ def test_no_chained_pairs_warns_once_and_uses_same_trajectory(bare_dataset):
     said = [w for w in caught if "same trajectory only" in str(w.message)]
     assert len(said) == 1
     assert d.lengths[1] == 0 and "same trajectory only" in repr(d)
+    # no pedestrians table either: said, not silently zero pedestrians
+    (ped,) = {str(w.message) for w in caught if "no pedestrian tracks" in str(w.message)}
+    assert "1 of 1 episodes" in ped and "ped_mask 0" in ped and "huron-data pedestrians" in ped
     batch = next(iter(DataLoader(d, batch_sampler=d.batch_sampler(batch_size=8))))
     assert not batch["goal_chained"].any() and not batch["ped_mask"].any()
 
@@ -307,3 +310,19 @@ def test_loader_keeps_uint8_when_asked_and_float_for_transforms(synth_dataset):
     assert seen == [torch.float32] * 4 and batch["image"].dtype == torch.float32
     with pytest.raises(UsageError, match="loader\\(\\) draws its own mixed batches.*collate_fn"):
         t.loader(4, collate_fn=default_collate)
+
+
+def test_a_pedestrians_table_gone_missing_is_an_error_not_zeros(synth_dataset, tmp_path):
+    """The table was written (outputs.json lists it) and then deleted: the policy dataset refuses, naming it."""
+    import shutil
+
+    from huron_data.errors import DatasetError
+
+    root = tmp_path / "ds"
+    shutil.copytree(synth_dataset, root)
+    eid = Dataset(root).episode_ids[1]
+    (root / "episodes" / eid / "pedestrians.parquet").unlink()
+    with pytest.raises(DatasetError, match=rf"{eid}/pedestrians.parquet.*the file is missing"):
+        TorchDataset(root, task="policy", split="all")
+    with pytest.raises(DatasetError, match="the file is missing"):
+        TorchDataset(root, task="predictor", split="all")

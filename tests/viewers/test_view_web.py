@@ -144,6 +144,20 @@ def test_headless_chromium_loads_the_viewer_and_takes_a_screenshot(web_view, tmp
     assert colours > 500, f"the viewer drew nothing: {colours} colours in {shot}"
 
 
+def test_ctrl_c_twice_still_ends_cleanly(web_view):
+    """A second Ctrl-C while the viewer is being stopped does not turn the clean stop into an interrupt."""
+    proc = web_view["proc"]
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.05)
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=30) == 0
+    deadline = time.monotonic() + 10
+    while listening(web_view["web"]) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not listening(web_view["web"]) and not listening(web_view["grpc"])
+
+
 def test_ctrl_c_stops_the_web_viewer(web_view):
     proc = web_view["proc"]
     proc.send_signal(signal.SIGINT)

@@ -12,6 +12,7 @@ import pyarrow as pa
 from huron_data.errors import DiskFullError, ProcessingError
 from huron_data.format.manifest import writer_lock
 from huron_data.format.meta import DerivedEntry, Manifest
+from huron_data.format.outputs import stage_run
 from huron_data.format.reader import Dataset
 from huron_data.format.schema import table_spec
 from huron_data.geometry import flatten_se3
@@ -110,12 +111,12 @@ def run_chain(
     and written again after them, so a killed run leaves no entry describing tables it did not finish.
     """
     ds = dataset if isinstance(dataset, Dataset) else Dataset(dataset)
-    with writer_lock(ds.root, "chain"):
+    with writer_lock(ds.root, "chain") as writer:
         ds.manifest = Manifest.load(ds.root)
-        return _run_chain(ds, options, executor, progress)
+        return _run_chain(ds, options, executor, progress, writer.token)
 
 
-def _run_chain(ds: Dataset, options: ChainOptions, executor: Executor | None, progress: bool) -> ChainReport:
+def _run_chain(ds: Dataset, options: ChainOptions, executor: Executor | None, progress: bool, run: str) -> ChainReport:
     if not ds.episode_ids:
         raise ProcessingError(f"dataset {ds.root} has no complete episode; convert recordings into it first")
     report = ChainReport(ds.root)
@@ -141,8 +142,14 @@ def _run_chain(ds: Dataset, options: ChainOptions, executor: Executor | None, pr
     if MANIFEST_KEY in ds.manifest.derived:
         with ds.manifest_transaction() as m:
             m.derived.pop(MANIFEST_KEY, None)
-    for name, table in (("chain_anchors", result.anchors), ("chain_matches", result.matches), ("chain_pairs", pairs)):
-        ds.write_table(name, table)
+    # the three tables are one result: each lists this run, and derived.chains names the run once all are written
+    with stage_run(MANIFEST_KEY, run):
+        for name, table in (
+            ("chain_anchors", result.anchors),
+            ("chain_matches", result.matches),
+            ("chain_pairs", pairs),
+        ):
+            ds.write_table(name, table)
     report.summary = {
         "episodes": len(ds.episode_ids),
         "anchors": result.anchors.num_rows,
@@ -163,7 +170,7 @@ def _run_chain(ds: Dataset, options: ChainOptions, executor: Executor | None, pr
         options_key=options.key,
         episodes=per_episode,
         summary=report.summary,
-        extra={"tables": [f"derived/{t}.parquet" for t in TABLES]},
+        extra={"tables": [f"derived/{t}.parquet" for t in TABLES], "run": run},
     )
     with ds.manifest_transaction() as m:
         m.derived[MANIFEST_KEY] = entry

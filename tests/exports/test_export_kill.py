@@ -1,0 +1,327 @@
+"""Kill -9 at every commit point of the LeRobot export and of ``view -o`` (a ``.rrd`` file, a directory of them),
+then check that the output is the old one, the new one, or says it is incomplete, and that a rerun heals.
+
+As in ``tests/test_kill.py``: each writer runs once with ``HURON_DATA_FAULT=log:...`` to count its commit
+renames (N), then for every K = 1..N again, in a fresh copy of the old output, with ``HURON_DATA_FAULT=rename:K``
+(SIGKILL right before the K-th rename). What the kill left must read as the old output or the new one (the
+LeRobot export: its marker ``complete`` over the old or the new files, or ``incomplete`` over parts each of which
+is whole, old or new; a recording: the old file byte for byte, or the new recording), and a rerun must give what
+a clean run gives (files equal; the marker apart from times; recordings by their content) and leave no temporary
+file or staging behind.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+import multiprocessing
+import os
+import shutil
+import signal
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from huron_data.exports.lerobot import LeRobotExportOptions, run_export_lerobot
+from huron_data.format.io import FAULT_ENV, held_temp_beside, is_leftover_temp, remove_dead_temps
+from tests.conftest import DATA
+
+# fields of the marker that are times, not results ("previous": the created_ns of the export it replaced)
+TIMES = {"created_ns", "updated_ns", "finished_ns", "failed_ns", "written_ns", "seconds", "previous"}
+PARTS = ("meta", "data", "videos", "README.md")  # what a LeRobot export replaces, each as a whole
+EPISODES = ("episode_000", "episode_001")
+
+needs_rerun = pytest.mark.skipif(
+    importlib.util.find_spec("rerun") is None,
+    reason="the view tests need the [view] extra: pip install 'huron-data[view]'",
+)
+
+
+# --------------------------------------------------------------------------- the writers, here or in a child
+
+
+def run_writer(writer: str, source: str, out: str) -> Any:
+    """One run of ``writer``: here (the rerun, which must heal and complete) or in a child that a fault kills."""
+    if writer == "lerobot":
+        return run_export_lerobot(source, LeRobotExportOptions(out=Path(out)), progress=False)
+    if writer == "lerobot_old":  # an earlier export with other options: the old state of "over" runs
+        return run_export_lerobot(source, LeRobotExportOptions(out=Path(out), fps=5), progress=False)
+    from huron_data.viewers.rerun import ViewOptions, run_view
+
+    if writer in ("view_file", "view_dir"):
+        episodes = EPISODES[:1] if writer == "view_file" else EPISODES
+        report = run_view(source, ViewOptions(episodes=episodes, sink="save", out=Path(out)), progress=False)
+    else:  # the old recordings: the first second only
+        episodes = EPISODES[:1] if writer == "view_file_old" else EPISODES
+        report = run_view(source, ViewOptions(episodes=episodes, sink="save", out=Path(out), end_s=1.0), progress=False)
+    report.raise_for_failures()
+    return report
+
+
+def _child(writer: str, source: str, out: str, fault: str) -> None:
+    os.environ[FAULT_ENV] = fault  # read at the child's first commit
+    run_writer(writer, source, out)
+
+
+# children are forked from a server that imported the writers once: a kill costs no start-up
+_SERVER = multiprocessing.get_context("forkserver")
+_SERVER.set_forkserver_preload([__name__])
+
+
+def run_with_fault(writer: str, source: Path, out: Path, fault: str) -> int | None:
+    """Run ``writer`` in a child process with ``HURON_DATA_FAULT=fault``; its exit code (-9: killed)."""
+    child = _SERVER.Process(target=_child, args=(writer, str(source), str(out), fault))
+    child.start()
+    child.join(300)
+    assert child.exitcode in (0, -signal.SIGKILL), f"{writer} with {fault}: exit code {child.exitcode}"
+    return child.exitcode
+
+
+def commits(writer: str, source: Path, out: Path, log: Path) -> list[str]:
+    """The commit points of one clean run of ``writer`` (their targets, in order)."""
+    log.unlink(missing_ok=True)
+    assert run_with_fault(writer, source, out, f"log:{log}") == 0
+    return [line.split(" ", 2)[2] for line in log.read_text().splitlines()]
+
+
+# --------------------------------------------------------------------------- snapshots
+
+
+def _untimed(doc: Any) -> Any:
+    if isinstance(doc, dict):
+        return {k: _untimed(v) for k, v in doc.items() if k not in TIMES}
+    if isinstance(doc, list):
+        return [_untimed(v) for v in doc]
+    return doc
+
+
+def _file_state(path: Path) -> Any:
+    if path.suffix == ".parquet":  # the values, not the file's bytes
+        table = pq.read_table(path).combine_chunks()
+        sink = pa.BufferOutputStream()
+        with pa.ipc.new_stream(sink, table.schema) as writer:
+            writer.write_table(table)
+        return hashlib.sha256(sink.getvalue()).hexdigest()
+    if path.suffix == ".json":
+        return _untimed(json.loads(path.read_text()))
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def snapshot(root: Path) -> dict[str, Any]:
+    """Every visible file below ``root`` by relative path: tables as rows, JSON without times, other files hashed."""
+    if not root.is_dir():
+        return {}
+    out = {}
+    for p in sorted(root.rglob("*")):
+        rel = p.relative_to(root)
+        if p.is_file() and not any(part.startswith(".") for part in rel.parts):
+            out[rel.as_posix()] = _file_state(p)
+    return out
+
+
+def part(state: dict[str, Any], name: str) -> dict[str, Any]:
+    return {k: v for k, v in state.items() if k == name or k.startswith(name + "/")}
+
+
+def leftovers(root: Path) -> list[str]:
+    """What a run must not leave: temporary files of atomic writes, staging that is not empty."""
+    if not root.is_dir():
+        return []
+    found = [p.relative_to(root).as_posix() for p in root.rglob("*") if is_leftover_temp(p.name)]
+    staging = root / ".staging"
+    if staging.is_dir():
+        found += [f".staging/{p.relative_to(staging).as_posix()}" for p in staging.rglob("*")]
+    return found
+
+
+def rrd_content(path: Path) -> dict[str, pa.Table]:
+    """A recording as Rerun's own loader reads it: every row on the timeline and every static row (a rerun of
+    the same view gives the same tables; the file's bytes differ: chunk and row ids)."""
+    from rerun.chunk import RrdReader
+
+    store = RrdReader(path).stream().collect()
+    return {
+        "t_ns": store.reader(index="t_ns").to_arrow_table(),
+        "static": store.reader(index=None).to_arrow_table(),
+    }
+
+
+def same_recording(path: Path, expected: dict[str, pa.Table]) -> bool:
+    got = rrd_content(path)
+    return all(got[k].equals(expected[k]) for k in expected)
+
+
+# --------------------------------------------------------------------------- fixtures
+
+
+@pytest.fixture(scope="module")
+def lerobot_source(tmp_path_factory) -> Path:
+    """The RLDS fixture converted: 3 episodes of 20-22 steps, a fisheye camera."""
+    from huron_data.convert import convert
+
+    root = tmp_path_factory.mktemp("kill_lerobot_source") / "ds"
+    assert convert([DATA / "rlds"], root, profile="oxe_sac_son", progress=False).ok
+    return root
+
+
+@pytest.fixture(scope="module")
+def lerobot_old(lerobot_source, tmp_path_factory) -> Path:
+    """An earlier export into the same directory, made with other options (5 fps)."""
+    out = tmp_path_factory.mktemp("kill_lerobot_old") / "out"
+    run_writer("lerobot_old", str(lerobot_source), str(out))
+    return out
+
+
+@pytest.fixture(scope="module")
+def view_source(tmp_path_factory) -> Path:
+    """A synthetic world of two 6 s episodes, converted."""
+    from huron_data.convert import convert
+    from huron_data.sim.synth import synthesize
+
+    base = tmp_path_factory.mktemp("kill_view_world")
+    bags = synthesize(base / "recordings", episodes=2, minutes=0.1, seed=0, fmt="ros1", workers=1, progress=False)
+    root = base / "ds"
+    assert convert(bags, str(root), image_sizes={"spherical": (128, 64)}, workers=1, progress=False).ok
+    return root
+
+
+# --------------------------------------------------------------------------- the LeRobot export
+
+
+def check_lerobot_old_or_new(out: Path, old: dict[str, Any], new: dict[str, Any]) -> str:
+    """What a kill left is the old export, the new one, or says it is incomplete over whole parts; which."""
+    now = snapshot(out)
+    marker = out / "huron_export.json"
+    if not marker.is_file():
+        assert now == {} and old == {}, sorted(now)  # a new export killed before its first marker
+        return "nothing yet"
+    status = json.loads(marker.read_text())["status"]
+    if status == "complete":
+        assert now in (old, new), "a marker that says complete over neither the old export nor the new one"
+        return "old" if now == old else "new"
+    assert status == "incomplete", status
+    for name in PARTS:  # each part whole: the old one or the new one (absent only where there was none)
+        assert part(now, name) in (part(old, name), part(new, name)), f"{name} is neither old nor new"
+    return "incomplete"
+
+
+@pytest.mark.parametrize("start", ["new", "over"])
+def test_lerobot_export_killed_at_every_commit_then_rerun(start, lerobot_source, lerobot_old, tmp_path):
+    out = tmp_path / "out"
+
+    def prepare() -> None:
+        shutil.rmtree(out, ignore_errors=True)
+        if start == "over":
+            shutil.copytree(lerobot_old, out)
+
+    prepare()
+    old = snapshot(out)
+    points = commits("lerobot", lerobot_source, out, tmp_path / "commits.log")
+    new = snapshot(out)
+    assert new != old and not leftovers(out)
+    # the marker, the three staged episodes, meta, data, videos, the card, the marker
+    assert len(points) == 9, points
+    assert points[0] == points[-1] == str(out / "huron_export.json")
+    assert [Path(p).name for p in points[4:8]] == ["meta", "data", "videos", "README.md"], points
+
+    seen = []
+    for k in range(1, len(points) + 1):
+        prepare()
+        assert run_with_fault("lerobot", lerobot_source, out, f"rename:{k}") == -signal.SIGKILL, f"no commit {k}"
+        seen.append(check_lerobot_old_or_new(out, old, new))
+        staged_before = sum("/.staging/episodes/" in p for p in points[: k - 1])
+        report = run_writer("lerobot", str(lerobot_source), str(out))
+        assert report.reused == staged_before, f"kill at commit {k}: the staged episodes are not reused"
+        got = snapshot(out)
+        assert got == new, f"the rerun after a kill at commit {k} of {len(points)} differs: " + ", ".join(
+            sorted(r for r in got.keys() | new.keys() if got.get(r) != new.get(r))
+        )
+        assert not leftovers(out), f"kill at commit {k}: {leftovers(out)}"
+    first = "old" if start == "over" else "nothing yet"
+    assert seen == [first] + ["incomplete"] * (len(points) - 1), seen
+
+
+def test_a_killed_marker_write_does_not_make_the_rerun_refuse_the_directory(lerobot_source, tmp_path):
+    """The issue as it was found: killed at its first marker write, the output holds only the lock and
+    ``.huron_export.json.*.tmp``; the rerun takes it as its own, removes the file and completes."""
+    out = tmp_path / "out"
+    assert run_with_fault("lerobot", lerobot_source, out, "rename:1") == -signal.SIGKILL
+    assert [p.name for p in out.iterdir() if is_leftover_temp(p.name)], sorted(p.name for p in out.iterdir())
+    report = run_writer("lerobot", str(lerobot_source), str(out))
+    assert report.summary["episodes"] == 3 and not leftovers(out)
+    assert json.loads((out / "huron_export.json").read_text())["status"] == "complete"
+
+
+# --------------------------------------------------------------------------- view -o
+
+
+@needs_rerun
+@pytest.mark.parametrize("writer,start", [("view_file", "new"), ("view_file", "over"), ("view_dir", "over")])
+def test_view_killed_at_every_commit_then_rerun(writer, start, view_source, tmp_path):
+    target = tmp_path / ("recording.rrd" if writer == "view_file" else "recordings")
+    files = [target] if writer == "view_file" else [target / f"{e}.rrd" for e in EPISODES]
+    old_target = tmp_path / "old" / target.name
+    old: dict[Path, bytes] = {}  # the recordings there before, byte for byte
+    if start == "over":
+        old_target.parent.mkdir()
+        run_writer(f"{writer}_old", str(view_source), str(old_target))
+        for f in files:
+            old[f] = (old_target if writer == "view_file" else old_target / f.name).read_bytes()
+
+    def prepare() -> None:
+        if target.is_dir():
+            shutil.rmtree(target)
+        target.unlink(missing_ok=True)
+        for p in tmp_path.glob(f".{target.name}.*"):
+            p.unlink()
+        if start == "over":
+            if writer == "view_file":
+                shutil.copyfile(old_target, target)
+            else:
+                shutil.copytree(old_target, target)
+
+    prepare()
+    points = commits(writer, view_source, target, tmp_path / "commits.log")
+    assert points == [str(f) for f in files], points  # one commit a recording: its rename into place
+    new = {f: rrd_content(f) for f in files}
+    where = target.parent if writer == "view_file" else target
+    assert not leftovers(where)
+
+    for k in range(1, len(points) + 1):
+        prepare()
+        assert run_with_fault(writer, view_source, target, f"rename:{k}") == -signal.SIGKILL, f"no commit {k}"
+        for i, f in enumerate(files):  # those committed before the kill are new, the others old (or absent)
+            if i < k - 1:
+                assert same_recording(f, new[f]), f"{f.name}: committed before the kill at {k}, but not the new one"
+            elif f in old:
+                assert f.read_bytes() == old[f], f"{f.name}: not the old recording after a kill at {k}"
+            else:
+                assert not f.exists(), f"{f.name}: there before its commit"
+        assert leftovers(where), "the kill came before a commit: its temporary file is there"
+        run_writer(writer, str(view_source), str(target))
+        for f in files:
+            assert same_recording(f, new[f]), f"the rerun after a kill at commit {k}: {f.name} differs"
+        assert not leftovers(where), f"kill at commit {k}: {leftovers(where)}"
+
+
+def test_a_live_writers_temporary_file_is_not_taken_for_a_leftover(tmp_path):
+    """``remove_dead_temps`` removes what killed writers of a file left and never a live writer's file."""
+    target = tmp_path / "recording.rrd"
+    dead = tmp_path / ".recording.rrd.abc123.tmp"
+    dead.write_bytes(b"killed")
+    other = tmp_path / ".other.rrd.abc123.tmp"  # another file's: not this target's business
+    other.write_bytes(b"x")
+    with held_temp_beside(target) as live:
+        live.write_bytes(b"being written")
+        assert is_leftover_temp(live.name) and live.name.startswith(".recording.rrd.")
+        assert remove_dead_temps(target) == [dead.name]
+        assert live.read_bytes() == b"being written"
+    assert remove_dead_temps(target) == [live.name]  # its writer let go of it without a commit
+    assert sorted(p.name for p in tmp_path.iterdir()) == [other.name]
+    with pytest.raises(RuntimeError), held_temp_beside(target) as failed:
+        raise RuntimeError("a write that failed")
+    assert not failed.exists()
