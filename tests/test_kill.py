@@ -27,6 +27,7 @@ import pytest
 from huron_data import Dataset
 from huron_data.convert import convert
 from huron_data.errors import DatasetError, ProcessingError
+from huron_data.exports.foxglove import FoxgloveExportOptions, run_export_foxglove
 from huron_data.exports.gnm import GnmExportOptions, run_export_gnm
 from huron_data.format.io import FAULT_ENV, is_leftover_temp
 from huron_data.format.validate import validate_dataset
@@ -39,7 +40,8 @@ from huron_data.sim.synth import synthesize
 SMALL = {"spherical": (64, 32)}
 # fields of the manifest and the other documents that are times (or run tokens), not results
 TIMES = {"created_ns", "updated_ns", "finished_ns", "failed_ns", "written_ns", "seconds", "run"}  # run: a token
-STAGES = ("convert", "reconvert", "pedestrians", "tags", "chain", "rechain", "graph", "export")
+STAGES = ("convert", "reconvert", "pedestrians", "tags", "chain", "rechain", "graph", "export", "foxglove")
+EXPORTS = ("export", "foxglove")  # they write their own directory, never the dataset
 
 
 def run_stage(stage: str, bags: list[str], root: Path, out: Path) -> None:
@@ -63,6 +65,9 @@ def run_stage(stage: str, bags: list[str], root: Path, out: Path) -> None:
         ).raise_for_failures()
     elif stage == "graph":
         run_graph(root, GraphOptions(fps=1.0, export_dir=str(out)), progress=False).raise_for_failures()
+    elif stage == "foxglove":
+        report = run_export_foxglove(root, FoxgloveExportOptions(out=out), progress=False)
+        report.raise_for_failures()
     else:
         run_export_gnm(root, GnmExportOptions(out=out), progress=False)
 
@@ -238,9 +243,9 @@ def converted(recordings, tmp_path_factory) -> Path:
 def _prepare(stage: str, converted: Path, root: Path, out: Path) -> None:
     """The old state: no output; and a new dataset (convert), a copy of the converted one, or it as is (export)."""
     shutil.rmtree(out, ignore_errors=True)
-    if stage != "export":
+    if stage not in EXPORTS:
         shutil.rmtree(root, ignore_errors=True)
-    if stage not in ("convert", "export"):
+    if stage not in ("convert", *EXPORTS):
         shutil.copytree(converted, root)
     if stage == "rechain":
         run_chain(root, ChainOptions(materialize=2), progress=False).raise_for_failures()
@@ -248,11 +253,11 @@ def _prepare(stage: str, converted: Path, root: Path, out: Path) -> None:
 
 @pytest.mark.parametrize("stage", STAGES)
 def test_kill_at_every_commit_then_rerun(stage, recordings, converted, tmp_path):
-    root = converted if stage == "export" else tmp_path / "ds"
+    root = converted if stage in EXPORTS else tmp_path / "ds"
     out = tmp_path / "out"
 
     def state() -> tuple[dict[str, Any], dict[str, Any]]:
-        dataset = snapshot(root) if stage != "export" and root.is_dir() else {}
+        dataset = snapshot(root) if stage not in EXPORTS and root.is_dir() else {}
         return dataset, snapshot(out) if out.is_dir() else {}
 
     _prepare(stage, converted, root, out)
@@ -269,7 +274,7 @@ def test_kill_at_every_commit_then_rerun(stage, recordings, converted, tmp_path)
         _prepare(stage, converted, root, out)
         code = run_with_fault(stage, recordings, root, out, f"rename:{k}")
         assert code == -signal.SIGKILL, f"{stage}: no commit {k} of {n}"
-        if stage != "export":
+        if stage not in EXPORTS:
             refused += check_old_or_new(root, old, new)
         if out.is_dir():
             check_export_old_or_new(out, new_out)
@@ -278,13 +283,13 @@ def test_kill_at_every_commit_then_rerun(stage, recordings, converted, tmp_path)
         where = differs(got, new) + differs(got_out, new_out)
         assert not where, f"{stage}: the rerun after a kill at commit {k} of {n} differs: {where}"
         assert not leftovers(root) and not (out.is_dir() and leftovers(out)), f"{stage}: kill at commit {k} of {n}"
-        if stage != "export":
+        if stage not in EXPORTS:
             assert validate_dataset(root, checksums=False) == []
     if stage in ("pedestrians", "graph"):  # several tables a result: some kill fell between two (the tiny
         # recordings chain to empty tables, the same in both chain runs: test_chain_synthetic checks that case)
         assert refused > 0, f"{stage}: no kill left a table of an unfinished result"
-    if stage == "export":
-        assert Dataset(converted).manifest.derived == {}  # the export never writes the dataset
+    if stage in EXPORTS:
+        assert Dataset(converted).manifest.derived == {}  # an export never writes the dataset
 
 
 def test_gnm_export_defaults_on_synthetic_data(converted, tmp_path):
