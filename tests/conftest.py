@@ -6,6 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.smalldisk import small_disk  # noqa: F401 (a real small disk, shared by the full-disk tests)
+
 DATA = Path(__file__).resolve().parent / "data"
 REALBAGS = DATA / "realbags"
 IMAGES = DATA / "images"

@@ -11,7 +11,6 @@ byte-identical, manifest equal apart from times) and leave nothing behind.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import multiprocessing
 import os
@@ -20,8 +19,6 @@ import signal
 from pathlib import Path
 from typing import Any
 
-import pyarrow as pa
-import pyarrow.parquet as pq
 import pytest
 
 from huron_data import Dataset
@@ -29,17 +26,16 @@ from huron_data.convert import convert
 from huron_data.errors import DatasetError, ProcessingError
 from huron_data.exports.foxglove import FoxgloveExportOptions, run_export_foxglove
 from huron_data.exports.gnm import GnmExportOptions, run_export_gnm
-from huron_data.format.io import FAULT_ENV, is_leftover_temp
+from huron_data.format.io import FAULT_ENV
 from huron_data.format.validate import validate_dataset
 from huron_data.processors.chain import ChainOptions, run_chain
 from huron_data.processors.graph import GraphOptions, run_graph
 from huron_data.processors.pedestrians import PedestriansOptions, run_pedestrians
 from huron_data.processors.tags import TagsOptions, run_tags
 from huron_data.sim.synth import synthesize
+from tests.snapshots import leftovers, snapshot
 
 SMALL = {"spherical": (64, 32)}
-# fields of the manifest and the other documents that are times (or run tokens), not results
-TIMES = {"created_ns", "updated_ns", "finished_ns", "failed_ns", "written_ns", "seconds", "run"}  # run: a token
 STAGES = ("convert", "reconvert", "pedestrians", "tags", "chain", "rechain", "graph", "export", "foxglove")
 EXPORTS = ("export", "foxglove")  # they write their own directory, never the dataset
 
@@ -92,45 +88,6 @@ def run_with_fault(stage: str, bags: list[str], root: Path, out: Path, fault: st
 
 
 # --------------------------------------------------------------------------- snapshots
-
-
-def _untimed(doc: Any) -> Any:
-    if isinstance(doc, dict):
-        return {k: _untimed(v) for k, v in doc.items() if k not in TIMES}
-    if isinstance(doc, list):
-        return [_untimed(v) for v in doc]
-    return doc
-
-
-def _file_state(path: Path) -> Any:
-    if path.suffix == ".parquet":  # the values (NaN included), not the file's bytes
-        table = pq.read_table(path).combine_chunks()
-        sink = pa.BufferOutputStream()
-        with pa.ipc.new_stream(sink, table.schema) as writer:
-            writer.write_table(table)
-        return hashlib.sha256(sink.getvalue()).hexdigest()
-    if path.suffix == ".json":
-        return _untimed(json.loads(path.read_text()))
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def snapshot(root: Path) -> dict[str, Any]:
-    """Every visible file below ``root`` by relative path: tables as rows, JSON without times, other files hashed."""
-    out = {}
-    for p in sorted(root.rglob("*")):
-        rel = p.relative_to(root)
-        if p.is_file() and not any(part.startswith(".") for part in rel.parts):
-            out[rel.as_posix()] = _file_state(p)
-    return out
-
-
-def leftovers(root: Path) -> list[str]:
-    """Hidden things a run must not leave: temporary files of atomic writes and non-empty staging."""
-    found = [p.relative_to(root).as_posix() for p in root.rglob("*") if is_leftover_temp(p.name)]
-    staging = root / ".staging"
-    if staging.is_dir():
-        found += [f".staging/{n}" for n in os.listdir(staging)]
-    return found
 
 
 def _episode_files(state: dict[str, Any], eid: str) -> dict[str, Any]:

@@ -978,7 +978,7 @@ class _SdkLogWatch(logging.Handler):
     def emit(self, record: logging.LogRecord) -> None:
         try:
             text = record.getMessage()
-        except Exception:
+        except (TypeError, ValueError):  # a record whose arguments do not fit its format
             text = str(record.msg)
         if mentions_disk_full(text):
             self.disk_full = True

@@ -425,7 +425,8 @@ def _episode_bytes(root: str, plan: EpisodePlan, cameras: list[CameraPlan], scan
         ds = Dataset(root)
         sizes = {c.name: np.asarray(ds.frames(plan.episode_id, c.name)["length"].to_numpy()) for c in cameras}
         return other + int(sum(int(sizes[c.name][plan.frame_of[c.name]].sum()) for c in cameras))
-    except Exception:  # an estimate for a message: never a second error
+    except (HuronError, OSError, KeyError, IndexError, ValueError, pa.ArrowException):  # an estimate for a
+        # message about the disk being full: it must not become a second error
         return other
 
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import re
 import struct
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -349,7 +349,19 @@ def pose_indices(role: FeatureRole, names: Sequence[str] | None = None) -> tuple
     return order.index("x"), order.index("y"), order.index("yaw")
 
 
+def newest_mtime_ns(paths: Iterable[Path]) -> int:
+    """The newest modification time of ``paths`` (0 when none can be read): a source's mtime never raises."""
+    stamps = [0]
+    for path in paths:
+        try:
+            stamps.append(path.stat().st_mtime_ns)
+        except OSError:
+            pass
+    return max(stamps)
+
+
 __all__ = [
+    "newest_mtime_ns",
     "ACTIONS_TOPIC",
     "WHOLE_DATASET",
     "EpisodeAddress",

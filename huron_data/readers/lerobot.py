@@ -43,6 +43,7 @@ from huron_data.readers.episodic import (
     StepsSpec,
     actions_message,
     inside,
+    newest_mtime_ns,
     odometry_message,
     one_line,
     pose_indices,
@@ -495,13 +496,7 @@ def episode_size(address: EpisodeAddress) -> int:
 
 
 def episode_mtime_ns(address: EpisodeAddress) -> int:
-    stamps = [0]
-    for path in _files(address):
-        try:
-            stamps.append(path.stat().st_mtime_ns)
-        except OSError:
-            pass
-    return max(stamps)
+    return newest_mtime_ns(_files(address))
 
 
 def _opened(path: Path, what: str) -> None:

@@ -121,49 +121,54 @@ class Census:
     damage: TFRecordError | None
 
 
+def _open(path: Path) -> BinaryIO:
+    try:
+        return path.open("rb")
+    except OSError as err:
+        raise TFRecordError(f"{path} could not be read ({err.strerror}); check the path and its permissions") from err
+
+
+def _headers(f: BinaryIO, path: Path) -> Iterator[tuple[int, int, int]]:
+    """(index, position, data length) of each record of the open file ``f``, walking the length fields (each
+    length CRC checked, no data read); a damaged length field raises :class:`TFRecordError`."""
+    size = f.seek(0, 2)
+    pos, i = 0, 0
+    while True:
+        f.seek(pos)
+        length = _read_header(f, path, i, pos, size)
+        if length is None:
+            return
+        yield i, pos, length
+        pos += _LENGTH.size + length + _CRC.size
+        i += 1
+
+
 def census(path: Path) -> Census:
     """Count the records of a TFRecord file by walking its length fields (each length CRC checked, no data read).
 
     It never raises for a damaged file: it says where the intact records end and why."""
     path = Path(path)
-    try:
-        f = path.open("rb")
-    except OSError as err:
-        raise TFRecordError(f"{path} could not be read ({err.strerror}); check the path and its permissions") from err
-    with f:
+    count, end = 0, 0
+    with _open(path) as f:
         size = f.seek(0, 2)
-        pos, i = 0, 0
-        while True:
-            f.seek(pos)
-            try:
-                length = _read_header(f, path, i, pos, size)
-            except TFRecordError as err:
-                return Census(i, size, pos, err)
-            if length is None:
-                return Census(i, size, pos, None)
-            pos += _LENGTH.size + length + _CRC.size
-            i += 1
+        try:
+            for i, pos, length in _headers(f, path):
+                count, end = i + 1, pos + _LENGTH.size + length + _CRC.size
+        except TFRecordError as err:
+            return Census(count, size, end, err)
+    return Census(count, size, end, None)
 
 
 def locate(path: Path, index: int) -> RecordSpan:
     """Find record ``index`` by walking the length fields (each length CRC is checked; no data is read)."""
     path = Path(path)
-    try:
-        f = path.open("rb")
-    except OSError as err:
-        raise TFRecordError(f"{path} could not be read ({err.strerror}); check the path and its permissions") from err
-    with f:
-        size = f.seek(0, 2)
-        pos, i = 0, 0
-        while True:
-            f.seek(pos)
-            length = _read_header(f, path, i, pos, size)
-            if length is None:
-                raise TFRecordError(f"{path} holds {i} records, so it has no record {index}; the dataset is incomplete")
+    count = 0
+    with _open(path) as f:
+        for i, pos, length in _headers(f, path):
             if i == index:
                 return RecordSpan(index, pos + _LENGTH.size, length)
-            pos += _LENGTH.size + length + _CRC.size
-            i += 1
+            count = i + 1
+    raise TFRecordError(f"{path} holds {count} records, so it has no record {index}; the dataset is incomplete")
 
 
 def read_record(path: Path, span: RecordSpan) -> bytes:

@@ -13,10 +13,8 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
-import shutil
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -30,40 +28,6 @@ needs_rerun = pytest.mark.skipif(
     importlib.util.find_spec("rerun") is None,
     reason="the view tests need the [view] extra: pip install 'huron-data[view]'",
 )
-
-
-class SmallDisk:
-    """A tmpfs of ``size`` bytes at ``path``; :meth:`grow` frees space (a remount with a larger size)."""
-
-    def __init__(self, path: Path, size: int):
-        self.path = path
-        path.mkdir()
-        got = subprocess.run(
-            ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True, text=True
-        )
-        if got.returncode != 0:
-            pytest.skip(f"mounting a tmpfs is not permitted here ({got.stderr.strip() or got.returncode})")
-
-    def grow(self, size: int) -> None:
-        subprocess.run(["mount", "-o", f"remount,size={size}", str(self.path)], check=True)
-
-    def close(self) -> None:
-        subprocess.run(["umount", str(self.path)], check=False)
-
-
-@pytest.fixture
-def small_disk(tmp_path) -> Iterator:
-    disks: list[SmallDisk] = []
-
-    def make(size: int) -> SmallDisk:
-        if shutil.which("mount") is None:
-            pytest.skip("no mount command here")
-        disks.append(SmallDisk(tmp_path / f"disk{len(disks)}", size))
-        return disks[-1]
-
-    yield make
-    for d in disks:
-        d.close()
 
 
 def huron_data(*args: object) -> subprocess.CompletedProcess[str]:

@@ -12,7 +12,6 @@ file or staging behind.
 
 from __future__ import annotations
 
-import hashlib
 import importlib.util
 import json
 import multiprocessing
@@ -23,15 +22,13 @@ from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
-import pyarrow.parquet as pq
 import pytest
 
 from huron_data.exports.lerobot import LeRobotExportOptions, run_export_lerobot
 from huron_data.format.io import FAULT_ENV, held_temp_beside, is_leftover_temp, remove_dead_temps
 from tests.conftest import DATA
+from tests.snapshots import leftovers, snapshot
 
-# fields of the marker that are times, not results ("previous": the created_ns of the export it replaced)
-TIMES = {"created_ns", "updated_ns", "finished_ns", "failed_ns", "written_ns", "seconds", "previous"}
 PARTS = ("meta", "data", "videos", "README.md")  # what a LeRobot export replaces, each as a whole
 EPISODES = ("episode_000", "episode_001")
 
@@ -91,51 +88,8 @@ def commits(writer: str, source: Path, out: Path, log: Path) -> list[str]:
 # --------------------------------------------------------------------------- snapshots
 
 
-def _untimed(doc: Any) -> Any:
-    if isinstance(doc, dict):
-        return {k: _untimed(v) for k, v in doc.items() if k not in TIMES}
-    if isinstance(doc, list):
-        return [_untimed(v) for v in doc]
-    return doc
-
-
-def _file_state(path: Path) -> Any:
-    if path.suffix == ".parquet":  # the values, not the file's bytes
-        table = pq.read_table(path).combine_chunks()
-        sink = pa.BufferOutputStream()
-        with pa.ipc.new_stream(sink, table.schema) as writer:
-            writer.write_table(table)
-        return hashlib.sha256(sink.getvalue()).hexdigest()
-    if path.suffix == ".json":
-        return _untimed(json.loads(path.read_text()))
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def snapshot(root: Path) -> dict[str, Any]:
-    """Every visible file below ``root`` by relative path: tables as rows, JSON without times, other files hashed."""
-    if not root.is_dir():
-        return {}
-    out = {}
-    for p in sorted(root.rglob("*")):
-        rel = p.relative_to(root)
-        if p.is_file() and not any(part.startswith(".") for part in rel.parts):
-            out[rel.as_posix()] = _file_state(p)
-    return out
-
-
 def part(state: dict[str, Any], name: str) -> dict[str, Any]:
     return {k: v for k, v in state.items() if k == name or k.startswith(name + "/")}
-
-
-def leftovers(root: Path) -> list[str]:
-    """What a run must not leave: temporary files of atomic writes, staging that is not empty."""
-    if not root.is_dir():
-        return []
-    found = [p.relative_to(root).as_posix() for p in root.rglob("*") if is_leftover_temp(p.name)]
-    staging = root / ".staging"
-    if staging.is_dir():
-        found += [f".staging/{p.relative_to(staging).as_posix()}" for p in staging.rglob("*")]
-    return found
 
 
 def rrd_content(path: Path) -> dict[str, pa.Table]:
