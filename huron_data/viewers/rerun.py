@@ -34,6 +34,7 @@ Rerun is an optional dependency (``pip install 'huron-data[view]'``), imported o
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import re
 import signal
@@ -724,7 +725,9 @@ def _view_episode(
         with held_temp_beside(final) as partial:  # .<name>.<random>.tmp, locked by this process while written
             try:
                 rec.save(partial, default_blueprint=blueprint)  # Rerun writes it in place: the lock stays on it
-                counts = _log_recording(rr, rec, root, episode, options, scene, progress, quiet_failure=True)
+                counts = _log_recording(
+                    rr, rec, root, episode, options, scene, progress, quiet_failure=True, out_file=partial
+                )
                 fsync_file(partial)
                 commit_rename(partial, final)
             except Exception as err:
@@ -772,6 +775,30 @@ def _stderr_to_devnull() -> Any:
         os.close(devnull)
 
 
+FLUSH_WATCH_S = 5.0
+
+
+def _flush(rec: Any, out_file: Path | None) -> None:
+    """Flush ``rec`` into its sink. Into a file, the flush is watched: Rerun's file writer stops on a full disk
+    and a plain flush would then wait forever, so every few seconds the file must have grown, or the disk be
+    found full (an ENOSPC error for the caller to report), or Rerun's own error goes on."""
+    if out_file is None:
+        rec.flush()
+        return
+    last = -1
+    while True:
+        try:
+            rec.flush(timeout_sec=FLUSH_WATCH_S)
+            return
+        except Exception as err:  # Rerun's timeout has no type of its own: classified here, else raised as is
+            if nearly_full(out_file):
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(out_file)) from err
+            size = out_file.stat().st_size if out_file.exists() else 0
+            if size == last:
+                raise
+            last = size
+
+
 def _log_recording(
     rr: Any,
     rec: Any,
@@ -782,9 +809,11 @@ def _log_recording(
     progress: Callable[[float], None] | None,
     *,
     quiet_failure: bool = False,
+    out_file: Path | None = None,
 ) -> dict[str, int]:
     """Log the episode into ``rec`` (connected to its sink), flush it and disconnect; the counts per entity. With
-    ``quiet_failure`` (a file sink, whose failure the caller reports) Rerun's own report is kept off stderr."""
+    ``quiet_failure`` (a file sink, whose failure the caller reports) Rerun's own report is kept off stderr;
+    ``out_file``: the file a file sink writes, watched while the recording is flushed into it."""
     try:
         rec.send_recording_name(episode)
         rec.send_property(
@@ -797,7 +826,7 @@ def _log_recording(
             ),
         )
         counts = log_episode(rec, scene, progress=progress)
-        rec.flush()
+        _flush(rec, out_file)
         rec.disconnect()
     except BaseException:
         # a failed file sink is reported by Rerun once more (to fd 2, not sys.stderr) while it lets go of it; the
