@@ -1,4 +1,5 @@
-"""Convert throughput and memory, side by side with rosbags-convert, and random image reads.
+"""Convert throughput and memory, side by side with rosbags-convert and the disk's durable-write limit, and
+random image reads.
 
     python benchmarks/bench_convert.py                 # 1 GB recording
     python benchmarks/bench_convert.py --size-gb 4     # memory on a 4 GB recording
@@ -9,6 +10,12 @@ The input is an image-heavy ROS 1 bag written here with rosbags' writer: a
 at 20 Hz and a 720-beam scan at 10 Hz (frames are real-looking JPEGs made from
 the OpenCV sample photographs in tests/data/images, upscaled). Every tool runs
 in its own process; peak RSS is that process's ru_maxrss.
+
+The limit is ``dd bs=8M conv=fsync`` of the bag into the same directory: the same bytes
+written once and made durable, with nothing parsed, hashed or indexed. ``x dd`` is
+dd's seconds over the tool's (1.0 would be convert at the disk's limit). The tools
+take turns, round by round, so drift in the disk's speed over the run touches them
+alike; each row is the median of its rounds.
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ import argparse
 import json
 import os
 import random
+import shlex
 import shutil
 import subprocess
 import sys
@@ -176,17 +184,26 @@ def random_reads(bag: Path, dataset: Path, n: int = 200, seed: int = 0) -> tuple
     return ds_rate, bag_rate
 
 
-def _median_run(cmd: list[str], out: Path, repeat: int) -> tuple[float, float]:
-    """Median wall time and max peak RSS over ``repeat`` runs, each from a synced, warm page cache."""
-    times, rss = [], []
+def _rounds(variants: list[tuple[str, list[str]]], out: Path, repeat: int) -> dict[str, tuple[float, float]]:
+    """Median wall time and max peak RSS of each variant over ``repeat`` rounds in which every variant runs once
+    (in turn, so that drift in the disk's speed over the run touches them alike), each from a synced, warm page
+    cache."""
+    times: dict[str, list[float]] = {name: [] for name, _ in variants}
+    rss: dict[str, list[float]] = {name: [] for name, _ in variants}
     for _ in range(repeat):
-        shutil.rmtree(out, ignore_errors=True)
-        os.sync()  # no writeback of an earlier run may disturb this one
-        t, r = _measure([*cmd])
-        times.append(t)
-        rss.append(r)
-    times.sort()
-    return times[len(times) // 2], max(rss)
+        for name, cmd in variants:
+            shutil.rmtree(out, ignore_errors=True)
+            if name.startswith("dd"):
+                out.mkdir(parents=True)  # dd writes a file into it; the converters make it themselves
+            os.sync()  # no writeback of an earlier run may disturb this one
+            t, r = _measure(cmd)
+            times[name].append(t)
+            rss[name].append(r)
+    return {name: (sorted(times[name])[len(times[name]) // 2], max(rss[name])) for name in times}
+
+
+def _rosbags_cmd(bag: Path, out: Path) -> str:
+    return f"rosbags-convert --src {shlex.quote(str(bag))} --dst {shlex.quote(str(out))} --dst-storage mcap"
 
 
 def main() -> None:
@@ -208,10 +225,12 @@ def main() -> None:
         _drop_caches_hint(bag)
         out = args.workdir / "out"
         variants = [
+            ("dd bs=8M conv=fsync (the limit)", ["dd", f"if={bag}", f"of={out / 'dd.bin'}", "bs=8M", "conv=fsync"]),
             (
                 "rosbags-convert --dst-storage mcap",
                 ["rosbags-convert", "--src", str(bag), "--dst", str(out), "--dst-storage", "mcap"],
             ),
+            ("rosbags-convert --dst-storage mcap + sync", ["sh", "-c", f"{_rosbags_cmd(bag, out)} && sync"]),
             ("huron-data convert", [*huron, "convert", str(bag), "-o", str(out), "-q"]),
             ("huron-data convert --no-sha256", [*huron, "convert", str(bag), "-o", str(out), "-q", "--no-sha256"]),
             (
@@ -219,39 +238,38 @@ def main() -> None:
                 [*huron, "convert", str(bag), "-o", str(out), "-q", "--no-sha256", "--no-fsync"],
             ),
         ]
+        results = _rounds(variants, out, args.repeat)
         if not args.skip_resize:
-            variants.append(
-                (
-                    "huron-data convert --image-size",
-                    [
-                        *huron,
-                        "convert",
-                        str(bag),
-                        "-o",
-                        str(out),
-                        "-q",
-                        "--image-size",
-                        "spherical=256x128,fisheye=160x120",
-                    ],
-                )
-            )
-        base = None
-        for name, cmd in variants:
-            t, rss = _median_run(cmd, out, 1 if "image-size" in name else args.repeat)
-            base = base or t
-            rows.append((mb, name, t, rss, base / t))
+            resize = [
+                *huron,
+                "convert",
+                str(bag),
+                "-o",
+                str(out),
+                "-q",
+                "--image-size",
+                "spherical=256x128,fisheye=160x120",
+            ]
+            results.update(_rounds([("huron-data convert --image-size", resize)], out, 1))
+        limit = results[variants[0][0]][0]
+        peer = results[variants[2][0]][0]  # durable, as huron-data's default is
+        for name, (t, rss) in results.items():
+            rows.append((mb, name, t, rss, peer / t, limit / t))
         shutil.rmtree(out, ignore_errors=True)
         _measure([*huron, "convert", str(bag), "-o", str(out), "-q"])
         reads.append((mb, *random_reads(bag, out)))
         shutil.rmtree(out, ignore_errors=True)
     print(
-        f"\nconvert benchmark: image-heavy ROS 1 bag, {os.cpu_count()} cores, median of {args.repeat} runs "
-        "(resize: 1 run)\n"
+        f"\nconvert benchmark: image-heavy ROS 1 bag, {os.cpu_count()} cores, median of {args.repeat} rounds "
+        "(resize: 1 run); x rosbags: against rosbags-convert + sync (durable, as huron-data's default)\n"
     )
-    print(f"{'input':>8} | {'tool':<44} | {'s':>6} | {'MB/s':>6} | {'x rosbags':>9} | {'peak RSS MB':>11}")
-    print("-" * 102)
-    for mb, name, t, rss, ratio in rows:
-        print(f"{mb:7.0f}M | {name:<44} | {t:6.2f} | {mb / t:6.0f} | {ratio:9.2f} | {rss:11.0f}")
+    head = (
+        f"{'input':>8} | {'tool':<44} | {'s':>6} | {'MB/s':>6} | {'x rosbags':>9} | {'x dd':>5} | {'peak RSS MB':>11}"
+    )
+    print(head)
+    print("-" * len(head))
+    for mb, name, t, rss, ratio, of_limit in rows:
+        print(f"{mb:7.0f}M | {name:<44} | {t:6.2f} | {mb / t:6.0f} | {ratio:9.2f} | {of_limit:5.2f} | {rss:11.0f}")
     print("\nrandom full-size image reads (spherical, 1920x960 JPEG)\n")
     for mb, ds_rate, bag_rate in reads:
         print(

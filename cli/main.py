@@ -14,6 +14,7 @@ import sys
 import click
 
 from huron_data import __version__
+from huron_data._lazy import skip_pandas_probe
 from huron_data.errors import HuronError, UsageError
 from huron_data.stage import OptionError
 
@@ -49,6 +50,8 @@ class LazyGroup(click.Group):
         return importlib.import_module(mod).command
 
     def invoke(self, ctx):
+        if ctx.protected_args:  # a sub-command runs (not --help / --version)
+            skip_pandas_probe()
         try:
             return super().invoke(ctx)
         except OptionError as err:

@@ -41,6 +41,7 @@ from importlib import import_module
 from pathlib import Path
 from typing import Any
 
+from huron_data._lazy import skip_pandas_probe
 from huron_data.errors import HuronError, UsageError
 
 ProgressFn = Callable[[float], None]
@@ -190,6 +191,7 @@ def _init_worker(progress_queue: Any, parent_pid: int) -> None:
     global _WORKER_QUEUE
     _WORKER_QUEUE = progress_queue
     die_with_parent(parent_pid)
+    skip_pandas_probe()
 
 
 def die_with_parent(parent_pid: int) -> None:

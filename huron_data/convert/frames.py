@@ -35,9 +35,12 @@ class FrameStream:
 
 
 def read_aligned_tables(staging: Path, rows: dict[str, int]) -> dict[str, pa.Table]:
-    """The written stream tables the frames are aligned with (those with rows), only the columns needed."""
+    """The written stream tables the frames are aligned with (those with rows), only the columns needed.
+
+    Read with ``ParquetFile``: ``pq.read_table`` goes through pyarrow's dataset layer, whose import (with
+    ``pyarrow.compute``) costs a tenth of a second that a conversion has no other use for."""
     return {
-        name: pq.read_table(staging / f"{name}.parquet", columns=cols)
+        name: pq.ParquetFile(staging / f"{name}.parquet").read(columns=cols)
         for name, cols in ALIGNED_COLUMNS.items()
         if rows.get(name)
     }

@@ -6,13 +6,12 @@ from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
-import cv2
 import numpy as np
 
 from huron_data.errors import ConvertError
 from huron_data.format.images import ImageFileWriter
 
-_REDUCED = ((8, cv2.IMREAD_REDUCED_COLOR_8), (4, cv2.IMREAD_REDUCED_COLOR_4), (2, cv2.IMREAD_REDUCED_COLOR_2))
+_REDUCED = (8, 4, 2)  # JPEG's reduced-resolution decodes (cv2.IMREAD_REDUCED_COLOR_<factor>)
 _IN_FLIGHT = 16  # training-size copies queued per camera before the oldest is waited for
 
 
@@ -64,14 +63,16 @@ def jpeg_size(data: bytes | memoryview) -> tuple[int, int] | None:
 
 def small_copy(payload: bytes | memoryview, size: tuple[int, int], quality: int) -> bytes:
     """Decode at reduced resolution where JPEG allows, area-resize, re-encode JPEG."""
+    import cv2  # here, not at the top: a conversion that makes no copies never needs OpenCV (30 ms to import)
+
     buf = np.frombuffer(payload, dtype=np.uint8)
     w, h = size
     flag = cv2.IMREAD_COLOR
     dims = jpeg_size(payload)
     if dims is not None:
-        for factor, reduced in _REDUCED:
+        for factor in _REDUCED:
             if dims[0] >= w * factor and dims[1] >= h * factor:
-                flag = reduced
+                flag = getattr(cv2, f"IMREAD_REDUCED_COLOR_{factor}")
                 break
     img = cv2.imdecode(buf, flag)
     if img is None:

@@ -10,6 +10,7 @@ killed writer can never change the dataset.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -75,6 +76,9 @@ def profile_digest(profile: str) -> str:
     return hashlib.sha256(profile_path(profile).read_bytes()).hexdigest()
 
 
+_DIGEST_BLOCK = 4 * 1024 * 1024
+
+
 def file_digest(path: Path, sha256: bool = True) -> SourceDigest:
     """Size, mtime, xxh3-128 and (by default) sha256 of a source file, or of every file of a ROS 2 bag directory.
 
@@ -90,13 +94,18 @@ def file_digest(path: Path, sha256: bool = True) -> SourceDigest:
     fast = file_hasher()
     slow = hashlib.sha256() if sha256 else None
     size = 0
+    buf = bytearray(_DIGEST_BLOCK)  # one buffer, refilled: no fresh 8 MB allocation (page faults) per read
+    view = memoryview(buf)
     for p in files:
-        with open(p, "rb") as f:
-            while chunk := f.read(8 * 1024 * 1024):
-                fast.update(chunk)
+        with open(p, "rb", buffering=0) as f:
+            with contextlib.suppress(AttributeError, OSError):  # a hint only (not on every platform)
+                os.posix_fadvise(f.fileno(), 0, 0, os.POSIX_FADV_SEQUENTIAL)
+            while n := f.readinto(buf):
+                part = view[:n]
+                fast.update(part)
                 if slow is not None:
-                    slow.update(chunk)
-                size += len(chunk)
+                    slow.update(part)
+                size += n
     return SourceDigest(
         str(path.resolve()),
         path.name,

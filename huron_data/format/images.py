@@ -64,7 +64,7 @@ class ImageFileWriter:
         self._durable = is_durable()
         self._syncer = _BackgroundSync(self._file.fileno()) if self._durable else None
         self._unsynced = 0
-        self._chunk: list[bytes] = []
+        self._chunk: list[bytes | memoryview] = []
         self._chunk_len = 0
         self._chunk_index_records: list[tuple[int, int]] = []  # (log_time, offset in chunk records)
         self._chunk_start_t: int | None = None
@@ -102,7 +102,9 @@ class ImageFileWriter:
         raw, payload_offset = Ros1CompressedImage.write(stamp_ns, self.frame_id, fmt, data, seq=self._count)
         self.add_raw_ros1(t_ns, stamp_ns, raw, payload_offset, len(data))
 
-    def add_raw_ros1(self, t_ns: int, stamp_ns: int, raw: bytes, payload_offset: int, payload_length: int) -> None:
+    def add_raw_ros1(
+        self, t_ns: int, stamp_ns: int, raw: bytes | memoryview, payload_offset: int, payload_length: int
+    ) -> None:
         """Add a ROS 1-serialized CompressedImage (copied from a ROS 1 bag as is)."""
         t_ns, stamp_ns = int(t_ns), int(stamp_ns)
         if self._chunk_start_t is None:

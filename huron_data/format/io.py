@@ -422,8 +422,7 @@ def write_bytes_atomic(path: Path, data: bytes, *, durable: bool | None = None) 
 
 def write_json_atomic(path: Path, obj: Any) -> None:
     """Write JSON to a temp file in the same directory, fsync, and rename over ``path``."""
-    text = json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n"
-    write_bytes_atomic(Path(path), text.encode())
+    write_bytes_atomic(Path(path), json_text(obj).encode())
 
 
 def write_parquet_atomic(path: Path, table: pa.Table, **kwargs: Any) -> None:

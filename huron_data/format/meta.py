@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 from huron_data import __version__
 from huron_data.errors import DatasetError
-from huron_data.format.io import write_json_atomic
+from huron_data.format.io import json_text, write_bytes_atomic, write_json_atomic
 from huron_data.format.layout import MANIFEST
 from huron_data.format.versions import DATASET
 
@@ -534,13 +534,16 @@ class Manifest:
                 "convert recordings into it with `huron-data convert`"
             )
         try:
-            doc = json.loads(path.read_text())
+            text = path.read_text()
+            doc = json.loads(text)
         except (OSError, ValueError) as err:
             raise DatasetError(
                 f"{path} is unreadable or not JSON ({err}); restore it or re-run `huron-data convert`"
             ) from err
         DATASET.check(doc, root)
-        problems = schema_problems(doc)
+        problems = [] if _CHECKED.get(str(path)) == text else schema_problems(doc)
+        if not problems:
+            _CHECKED[str(path)] = text
         if problems:
             shown = "; ".join(problems[:3]) + (f" (and {len(problems) - 3} more)" if len(problems) > 3 else "")
             raise DatasetError(f"{path} does not match the manifest schema: {shown}; re-run `huron-data convert`")
@@ -550,7 +553,16 @@ class Manifest:
         """Replace ``root/manifest.json`` atomically (temp file, fsync, rename)."""
         self.updated_ns = time.time_ns()
         self.tool_version = __version__
-        write_json_atomic(Path(root) / MANIFEST, self.to_json())
+        path = Path(root) / MANIFEST
+        text = json_text(self.to_json())
+        write_bytes_atomic(path, text.encode())
+        _CHECKED[str(path)] = text
+
+
+# manifest path -> the text last written or schema-checked there by this process: a load of the same bytes is
+# not checked again (the check imports jsonschema and walks the whole document, on every commit of a convert);
+# any other bytes, an edit by hand or another writer's manifest, are checked as before
+_CHECKED: dict[str, str] = {}
 
 
 @lru_cache(maxsize=1)

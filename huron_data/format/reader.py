@@ -40,7 +40,6 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from huron_data.errors import DatasetError, HuronError, UsageError
@@ -430,6 +429,8 @@ class Dataset:
                     f"episode {episode!r} has no camera {camera!r}; "
                     f"it has: {', '.join(self.cameras(episode)) or 'none'}"
                 )
+            import pyarrow.compute as pc  # here: 60 ms to import, which opening a dataset does not need
+
             t = t.filter(pc.equal(t["camera"], camera))
         return t
 
@@ -496,7 +497,7 @@ class Dataset:
         jpeg = (
             np.ones(t.num_rows, dtype=bool)
             if size == "small"
-            else pc.equal(t["image_format"], "jpeg").to_numpy(zero_copy_only=False)
+            else t["image_format"].to_numpy(zero_copy_only=False) == "jpeg"
         )
         loc = (
             [str(edir / f) for f in files],

@@ -268,10 +268,13 @@ class Recording:
                 f"recording, nor in the shipped schemas/msg, nor in the ROS type store; pass its .msg with "
                 f"open_recording(..., msg_paths=[DIR]) laid out as DIR/{package}/{name}.msg"
             )
+        # a view into a source's chunk becomes bytes of its own: the decoded arrays (np.frombuffer) keep their
+        # buffer alive, and a role writer that holds them must not keep whole chunks of images with them
+        raw = bytes(msg.rawdata) if isinstance(msg.rawdata, memoryview) else msg.rawdata
         try:
             if msg.encoding == "ros1":
-                return resolver.store.deserialize_ros1(msg.rawdata, msg.msgtype)
-            return resolver.store.deserialize_cdr(msg.rawdata, msg.msgtype)
+                return resolver.store.deserialize_ros1(raw, msg.msgtype)
+            return resolver.store.deserialize_cdr(raw, msg.msgtype)
         except (SerdeError, TypesysError, *LIBRARY_ERRORS) as err:
             raise ReaderError(
                 f"message on topic {msg.topic} at t={msg.t_ns} in {self.paths[0]} could not be decoded as "

@@ -121,21 +121,21 @@ def parse_header(buf: bytes | memoryview, where: str) -> dict[str, bytes]:
     return fields
 
 
-def _field_u32(fields: dict[str, bytes], name: str, where: str) -> int:
+def field_u32(fields: dict[str, bytes], name: str, where: str) -> int:
     value = fields.get(name)
     if value is None or len(value) != 4:
         raise BagDamaged(f"{where}: header field {name!r} is missing or not 4 bytes")
     return _U32.unpack(value)[0]
 
 
-def _field_u64(fields: dict[str, bytes], name: str, where: str) -> int:
+def field_u64(fields: dict[str, bytes], name: str, where: str) -> int:
     value = fields.get(name)
     if value is None or len(value) != 8:
         raise BagDamaged(f"{where}: header field {name!r} is missing or not 8 bytes")
     return struct.unpack("<Q", value)[0]
 
 
-def _field_time(fields: dict[str, bytes], name: str, where: str) -> int:
+def field_time(fields: dict[str, bytes], name: str, where: str) -> int:
     value = fields.get(name)
     if value is None or len(value) != 8:
         raise BagDamaged(f"{where}: header field {name!r} is missing or not 8 bytes")
@@ -143,7 +143,7 @@ def _field_time(fields: dict[str, bytes], name: str, where: str) -> int:
     return sec * 1_000_000_000 + nsec
 
 
-def _field_op(fields: dict[str, bytes], where: str) -> int:
+def field_op(fields: dict[str, bytes], where: str) -> int:
     value = fields.get("op")
     if value is None or len(value) != 1:
         raise BagDamaged(f"{where}: record has no 1-byte 'op' field")
@@ -186,12 +186,12 @@ def read_bag_header(f: BinaryIO, path: Path, file_size: int) -> BagHeader:
     try:
         fields, _, _, _ = _read_record(f, file_size, read_data=False)
         where = f"{path}: bag header"
-        if _field_op(fields, where) != OP_BAG_HEADER:
+        if field_op(fields, where) != OP_BAG_HEADER:
             raise BagDamaged(f"{where}: first record is not a bag header")
         header = BagHeader(
-            index_pos=_field_u64(fields, "index_pos", where),
-            conn_count=_field_u32(fields, "conn_count", where),
-            chunk_count=_field_u32(fields, "chunk_count", where),
+            index_pos=field_u64(fields, "index_pos", where),
+            conn_count=field_u32(fields, "conn_count", where),
+            chunk_count=field_u32(fields, "chunk_count", where),
             end_offset=f.tell(),
         )
     except BagDamaged as err:
@@ -224,26 +224,32 @@ def iter_chunk_records(raw: bytes, where: str) -> Iterator[tuple[dict[str, bytes
     """Header fields and data of each record inside a decompressed chunk."""
     view = memoryview(raw)
     pos = 0
-    size = len(raw)
-    while pos < size:
-        if pos + 4 > size:
-            raise BagDamaged(f"{where}: record length cut off inside the chunk")
-        (hlen,) = _U32.unpack_from(view, pos)
-        pos += 4
-        if hlen + 4 > size - pos:
-            raise BagDamaged(f"{where}: record header runs past the end of the chunk")
-        fields = parse_header(view[pos : pos + hlen], where)
-        pos += hlen
-        (dlen,) = _U32.unpack_from(view, pos)
-        pos += 4
-        if dlen > size - pos:
-            raise BagDamaged(f"{where}: record data runs past the end of the chunk")
-        yield fields, view[pos : pos + dlen]
-        pos += dlen
+    while pos < len(view):
+        fields, data, pos = record_at(view, pos, where)
+        yield fields, data
+
+
+def record_at(view: memoryview, pos: int, where: str) -> tuple[dict[str, bytes], memoryview, int]:
+    """The record of a decompressed chunk that starts at ``pos``: its header fields, its data (a view, not a
+    copy) and where the next record starts."""
+    size = len(view)
+    if pos + 4 > size:
+        raise BagDamaged(f"{where}: record length cut off inside the chunk")
+    (hlen,) = _U32.unpack_from(view, pos)
+    pos += 4
+    if hlen + 4 > size - pos:
+        raise BagDamaged(f"{where}: record header runs past the end of the chunk")
+    fields = parse_header(view[pos : pos + hlen], where)
+    pos += hlen
+    (dlen,) = _U32.unpack_from(view, pos)
+    pos += 4
+    if dlen > size - pos:
+        raise BagDamaged(f"{where}: record data runs past the end of the chunk")
+    return fields, view[pos : pos + dlen], pos + dlen
 
 
 def _connection(fields: dict[str, bytes], data: bytes | memoryview, where: str) -> ScannedConnection:
-    conn_id = _field_u32(fields, "conn", where)
+    conn_id = field_u32(fields, "conn", where)
     topic = fields.get("topic", b"").decode("utf-8", "replace")
     inner = parse_header(data, where)
     msgtype = inner.get("type", b"").decode("utf-8", "replace")
@@ -279,20 +285,20 @@ def scan_bag(f: BinaryIO, path: Path) -> ScanResult:
         try:
             fields, data_offset, dlen, data = _read_record(f, file_size, read_data=False)
             where = f"{path}: record at byte {offset}"
-            op = _field_op(fields, where)
+            op = field_op(fields, where)
             if op == OP_CHUNK:
                 compression = fields.get("compression", b"").decode("ascii", "replace")
-                uncompressed = _field_u32(fields, "size", where)
+                uncompressed = field_u32(fields, "size", where)
                 f.seek(data_offset)
                 raw = decompress_chunk(compression, _read_exact(f, dlen, where), uncompressed, where)
                 found: list[ScannedConnection] = []
                 messages: list[tuple[int, int]] = []
                 for rec_fields, rec_data in iter_chunk_records(raw, where):
-                    rec_op = _field_op(rec_fields, where)
+                    rec_op = field_op(rec_fields, where)
                     if rec_op == OP_CONNECTION:
                         found.append(_connection(rec_fields, rec_data, where))
                     elif rec_op == OP_MSG_DATA:
-                        messages.append((_field_u32(rec_fields, "conn", where), _field_time(rec_fields, "time", where)))
+                        messages.append((field_u32(rec_fields, "conn", where), field_time(rec_fields, "time", where)))
                 # The chunk is complete: commit what it holds.
                 for conn in found:
                     result.connections.setdefault(conn.conn_id, conn)
@@ -319,7 +325,7 @@ def scan_bag(f: BinaryIO, path: Path) -> ScanResult:
             elif op == OP_CHUNK_INFO:
                 result.has_index = in_index = True
             elif op == OP_INDEX_DATA and fields.get("ver") == b"\x01\x00\x00\x00":
-                expected = 12 * _field_u32(fields, "count", where)
+                expected = 12 * field_u32(fields, "count", where)
                 if expected != dlen:
                     # Some old writers put a wrong data length on index records; the entries are 12 bytes each.
                     result.index_fixes.append(offset)
@@ -361,12 +367,12 @@ def iter_scanned_messages(
             chunk.compression, _read_exact(f, chunk.data_size, where), chunk.uncompressed_size, where
         )
         for fields, data in iter_chunk_records(raw, where):
-            if _field_op(fields, where) != OP_MSG_DATA:
+            if field_op(fields, where) != OP_MSG_DATA:
                 continue
-            conn_id = _field_u32(fields, "conn", where)
+            conn_id = field_u32(fields, "conn", where)
             if conn_id not in scan.connections:
                 continue
-            t_ns = _field_time(fields, "time", where)
+            t_ns = field_time(fields, "time", where)
             running_max = max(running_max, t_ns)
             if conn_id in wanted:
                 heapq.heappush(heap, (t_ns, seq, conn_id, bytes(data)))

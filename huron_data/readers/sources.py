@@ -8,6 +8,7 @@ merges sources of a split recording into one stream.
 from __future__ import annotations
 
 import heapq
+import os
 import struct
 from abc import ABC, abstractmethod
 from collections import Counter
@@ -28,8 +29,6 @@ from mcap.stream_reader import CRCValidationError, StreamReader
 from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag1 import Reader as Rosbag1Reader
 from rosbags.rosbag1 import ReaderError as Rosbag1ReaderError
-from rosbags.rosbag2 import ReaderError as Rosbag2ReaderError
-from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 
 from huron_data.errors import ReaderError
 from huron_data.readers import ros1scan
@@ -73,7 +72,7 @@ class Source(ABC):
     warnings: list[str]
 
     @abstractmethod
-    def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes]]:
+    def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes | memoryview]]:
         """(t_ns, connection key, raw bytes) of ``conns``, in non-decreasing t_ns."""
 
     @abstractmethod
@@ -130,16 +129,15 @@ class Ros1IndexedSource(Source):
         topics = {c.native.id: c.topic for c in self.conns}
         self.index_problem = ros1_index_problem(self._reader.chunk_infos, self._reader.indexes, topics)
 
-    def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes]]:
+    def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes | memoryview]]:
         if not conns:
             return
-        by_native = {id(c.native): c.key for c in conns}
         last_t = None
         try:
-            for conn, t_ns, data in self._reader.messages(connections=[c.native for c in conns]):
+            for t_ns, key, data in self._indexed_messages(conns):
                 last_t = t_ns
-                yield t_ns, by_native[id(conn)], data
-        except (Rosbag1ReaderError, *LIBRARY_ERRORS) as err:
+                yield t_ns, key, data
+        except (Rosbag1ReaderError, ros1scan.BagDamaged, *LIBRARY_ERRORS) as err:
             after = f" after t={last_t}" if last_t is not None else ""
             if self._recover:
                 remedy = (
@@ -151,6 +149,45 @@ class Ros1IndexedSource(Source):
             raise ReaderError(
                 f"{self.path}: a chunk could not be read{after} ({type(err).__name__}: {err}); {remedy}"
             ) from err
+
+    def _indexed_messages(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, memoryview]]:
+        """The messages of ``conns`` in the order of rosbags' ``Reader.messages`` (its index entries merged by
+        time), read here: one ``pread`` per chunk, and each message a view into the chunk's bytes instead of a
+        copy. The views stay valid for as long as they are held (the bytes are immutable), so the image writer
+        queues them as they are; rosbags copies every message out of its chunk, which was most of convert's
+        reading time on image bags."""
+        reader = self._reader
+        assert reader.bio is not None
+        fd = reader.bio.fileno()
+        key_of = {c.native.id: c.key for c in conns}
+        chunk_pos: int | None = None
+        view = memoryview(b"")
+        where = str(self.path)
+        for entry in heapq.merge(*(reader.indexes[c.native.id] for c in conns)):
+            if entry.chunk_pos != chunk_pos:
+                chunk = reader.chunks[entry.chunk_pos]
+                where = f"{self.path}: chunk at byte {entry.chunk_pos}"
+                data = os.pread(fd, chunk.datasize, chunk.datapos)
+                if len(data) != chunk.datasize:
+                    raise ros1scan.BagDamaged(f"{where}: expected {chunk.datasize} bytes, the file has {len(data)}")
+                view = memoryview(chunk.decompressor(data))
+                chunk_pos = entry.chunk_pos
+            pos = entry.offset
+            while True:  # a connection record may precede the message the index points at
+                fields, payload, pos = ros1scan.record_at(view, pos, where)
+                op = ros1scan.field_op(fields, where)
+                if op != ros1scan.OP_CONNECTION:
+                    break
+            if op != ros1scan.OP_MSG_DATA:
+                raise ros1scan.BagDamaged(f"{where}: the index points at a record that is not message data")
+            conn_id = ros1scan.field_u32(fields, "conn", where)
+            key = key_of.get(conn_id)
+            if key is None or ros1scan.field_time(fields, "time", where) != entry.time:
+                raise ros1scan.BagDamaged(
+                    f"{where}: the index entry of t={entry.time} points at a message of connection {conn_id} "
+                    "at another time or of another connection"
+                )
+            yield entry.time, key, payload
 
     def close(self) -> None:
         if self._reader.bio is not None:
@@ -181,8 +218,11 @@ def ros1_index_problem(
             counts[(pos, conn_id)] = n
         last.update(zip(((p, conn_id) for p in pos_of), times))
         first.update(zip(((p, conn_id) for p in reversed(pos_of)), reversed(times)))
+    conns_at: dict[int, set[int]] = {}
+    for pos, conn_id in counts:
+        conns_at.setdefault(pos, set()).add(conn_id)
     for i, ci in enumerate(chunk_infos):
-        for conn_id in sorted(set(ci.connection_counts) | {c for p, c in counts if p == ci.pos}):
+        for conn_id in sorted(set(ci.connection_counts) | conns_at.get(ci.pos, set())):
             want = ci.connection_counts.get(conn_id, 0)
             have = counts.get((ci.pos, conn_id), 0)
             topic = topics.get(conn_id, f"connection {conn_id}")
@@ -256,7 +296,7 @@ class Ros1ScannedSource(Source):
             text += f"; reading stopped at byte {scan.damaged_at} of {scan.file_size}: {scan.damage}"
         return text
 
-    def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes]]:
+    def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes | memoryview]]:
         if not conns:
             return
         wanted = [c.native for c in conns]
@@ -273,16 +313,25 @@ class Ros1ScannedSource(Source):
 # --------------------------------------------------------------------------- ROS 2 sqlite3
 
 
+def _rosbag2_error() -> type[Exception]:
+    from rosbags.rosbag2 import ReaderError as Rosbag2ReaderError
+
+    return Rosbag2ReaderError
+
+
 class SqliteSource(Source):
     """A rosbag2 sqlite3 storage file, read with rosbags."""
 
     def __init__(self, path: Path, keys: _KeyCounter) -> None:
+        # imported here: rosbags' rosbag2 package costs 30 ms to import, which a ROS 1 conversion has no use for
+        from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
+
         self.path = path
         self.warnings = []
         reader = Sqlite3Reader(path)
         try:
             reader.open()
-        except (Rosbag2ReaderError, apsw.Error, *LIBRARY_ERRORS) as err:
+        except (_rosbag2_error(), apsw.Error, *LIBRARY_ERRORS) as err:
             raise ReaderError(
                 f"{path} is not a readable ROS 2 sqlite3 bag ({err}); the file is truncated or corrupt"
             ) from err
@@ -307,14 +356,14 @@ class SqliteSource(Source):
         else:
             self.start_ns = self.end_ns = None
 
-    def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes]]:
+    def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes | memoryview]]:
         if not conns:
             return
         by_id = {c.native.id: c.key for c in conns}
         try:
             for conn, t_ns, data in self._reader.messages([c.native for c in conns]):
                 yield t_ns, by_id[conn.id], data
-        except (Rosbag2ReaderError, apsw.Error, *LIBRARY_ERRORS) as err:
+        except (_rosbag2_error(), apsw.Error, *LIBRARY_ERRORS) as err:
             raise ReaderError(f"{self.path}: messages could not be read ({err}); the database is corrupt") from err
 
     def close(self) -> None:
@@ -526,7 +575,7 @@ class McapSource(Source):
             self.warnings.append(f"{self.path} has no MCAP summary; it was read by streaming ({total} messages)")
         return schemas, channels, counts, start, end
 
-    def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes]]:
+    def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes | memoryview]]:
         if not conns:
             return
         wanted = {c.native: c.key for c in conns}

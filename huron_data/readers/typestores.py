@@ -124,6 +124,8 @@ class TypeResolver:
     _sources: dict[str, str] = field(default_factory=dict)
     _combined: dict[str, tuple] = field(default_factory=dict)
     _needed: set[str] = field(default_factory=set)
+    _msgtypes: set[str] = field(default_factory=set)
+    _with_builtins: bool = False
 
     def add_embedded(self, typs: dict[str, tuple], where: str) -> None:
         for name, definition in typs.items():
@@ -136,13 +138,26 @@ class TypeResolver:
                 )
 
     def build(self, msgtypes: Iterable[str]) -> None:
-        """Merge built-in, shipped and embedded types (later ones win); register what ``msgtypes`` need."""
+        """Merge built-in, shipped and embedded types (later ones win); register what ``msgtypes`` need.
+
+        The built-in stores are merged in only when the shipped and embedded definitions leave a type undefined:
+        importing a rosbags store module costs a fifth of a second, and a ROS 1 bag embeds every definition.
+        """
+        self._msgtypes = set(msgtypes)
+        self._merge(with_builtins=False)
+        if not all(_closure(t, self._combined, set()) for t in self._msgtypes):
+            self._merge(with_builtins=True)
+
+    def _merge(self, *, with_builtins: bool) -> None:
         combined: dict[str, tuple] = {}
         sources: dict[str, str] = {}
         layers: list[tuple[str, dict[str, tuple]]] = []
-        if self.base is not Stores.LATEST and self.base is not Stores.ROS1_NOETIC:
-            layers.append(("typestore", builtin_fielddefs(Stores.LATEST)))
-        layers.append(("typestore", builtin_fielddefs(self.base)))
+        if with_builtins:
+            if self.base is not Stores.LATEST and self.base is not Stores.ROS1_NOETIC:
+                layers.append(("typestore", builtin_fielddefs(Stores.LATEST)))
+            layers.append(("typestore", builtin_fielddefs(self.base)))
+        else:
+            layers.append(("typestore", _time_fielddefs()))
         layers.append(("shipped", {**shipped_fielddefs(), **load_msg_dirs(self.extra_msg_dirs)}))
         layers.append(("embedded", self.embedded))
         for source, typs in layers:
@@ -150,11 +165,12 @@ class TypeResolver:
                 combined[name] = definition
                 sources[name] = source
         needed: set[str] = set()
-        for msgtype in msgtypes:
+        for msgtype in self._msgtypes:
             _closure(msgtype, combined, needed)
         self._needed = needed
         self._sources = sources
         self._combined = combined
+        self._with_builtins = with_builtins
 
     @property
     def store(self) -> Typestore:
@@ -172,10 +188,22 @@ class TypeResolver:
         """``embedded`` | ``shipped`` | ``typestore`` | ``unknown`` for a topic's message type."""
         if embedded:
             return "embedded"
+        if not self._with_builtins and not _closure(msgtype, self._combined, set()):
+            self._merge(with_builtins=True)  # a type the recording does not define: ask the built-in stores
         source = self._sources.get(msgtype)
         if source is None or not _closure(msgtype, self._combined, set()):
             return "unknown"
         return source
+
+
+@cache
+def _time_fielddefs() -> dict[str, tuple]:
+    """``builtin_interfaces`` Time and Duration, which ROS 1's ``time`` and ``duration`` become: every store
+    defines them alike, and they are all a ROS 1 bag's embedded definitions leave out."""
+    typs: dict[str, tuple] = {}
+    for name in ("Time", "Duration"):
+        typs.update(get_types_from_msg("int32 sec\nuint32 nanosec\n", f"builtin_interfaces/msg/{name}"))
+    return typs
 
 
 @cache

@@ -8,7 +8,6 @@ The frames themselves become rows of the ``frames`` table once every role is wri
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from huron_data.convert.frames import FrameStream
@@ -58,7 +57,7 @@ class CameraWriter(RoleWriter):
         if msg.msgtype.endswith("CompressedImage") and msg.encoding == "ros1":
             image = Ros1CompressedImage.read(msg.rawdata)
             stamp, fmt = image.stamp_ns, image_format(image.format)
-            raw = msg.rawdata if isinstance(msg.rawdata, bytes) else bytes(msg.rawdata)  # kept until written
+            raw = _immutable(msg.rawdata)  # kept until written
             self.images.add_raw_ros1(msg.t_ns, stamp, raw, image.data_offset, image.data_length)
             payload = memoryview(raw)[image.data_offset : image.data_offset + image.data_length]
         else:
@@ -67,6 +66,8 @@ class CameraWriter(RoleWriter):
             if msg.msgtype.endswith("CompressedImage"):
                 payload, fmt = np.asarray(decoded.data, dtype=np.uint8).tobytes(), image_format(decoded.format)
             else:
+                import cv2  # only raw Image messages need OpenCV here (30 ms to import)
+
                 quality = [cv2.IMWRITE_JPEG_QUALITY, self.ctx.options.jpeg_quality]
                 ok, enc = cv2.imencode(".jpg", raw_image_to_bgr(decoded), quality)
                 if not ok:
@@ -113,6 +114,8 @@ class CameraWriter(RoleWriter):
         """(W, H) of the first image: the JPEG header, else one decode (PNG, raw)."""
         if fmt == "jpeg":
             return jpeg_size(payload)
+        import cv2  # PNG and raw images only
+
         img = cv2.imdecode(np.frombuffer(payload, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
         return None if img is None else (int(img.shape[1]), int(img.shape[0]))
 
@@ -155,3 +158,12 @@ class CameraWriter(RoleWriter):
         self.images.abort()
         if self.small is not None:
             self.small.abort()
+
+
+def _immutable(raw: bytes | memoryview) -> bytes | memoryview:
+    """``raw`` itself when its bytes cannot change while the image writer's queue holds it (``bytes``, or a view
+    of ``bytes``: a ROS 1 chunk read by the indexed source), otherwise a copy (a view into a buffer its source
+    may reuse)."""
+    if isinstance(raw, bytes) or (isinstance(raw, memoryview) and isinstance(raw.obj, bytes)):
+        return raw
+    return bytes(raw)

@@ -13,11 +13,16 @@ import math
 
 from huron_data.convert.roles.base import EpisodeContext, EpisodeParts, RoleWriter, stamp_ns
 from huron_data.errors import ConvertError
-from huron_data.geometry import quat_to_yaw
 from huron_data.readers.profile import RoleBinding
 from huron_data.readers.recording import Message
 
 _NO_TWIST = (math.nan, math.nan, math.nan)  # poses without a measured twist
+
+
+def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
+    """:func:`huron_data.geometry.quat_to_yaw` of one quaternion, with ``math``: NumPy spends microseconds per call
+    on scalars, once per odometry message. Equal to it within one ulp."""
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
 class OdometryWriter(RoleWriter):
@@ -66,7 +71,7 @@ class OdometryWriter(RoleWriter):
                 "x": xyz[0],
                 "y": xyz[1],
                 "z": xyz[2],
-                "yaw": float(quat_to_yaw(*quat)),
+                "yaw": _yaw(*quat),
                 "twist_vx": twist[0],
                 "twist_vy": twist[1],
                 "twist_wz": twist[2],
