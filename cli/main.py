@@ -50,8 +50,7 @@ class LazyGroup(click.Group):
         return importlib.import_module(mod).command
 
     def invoke(self, ctx):
-        if ctx.protected_args:  # a sub-command runs (not --help / --version)
-            skip_pandas_probe()
+        skip_pandas_probe()  # a sub-command runs (--help and --version never get here)
         try:
             return super().invoke(ctx)
         except OptionError as err:
