@@ -33,6 +33,11 @@ topic                       schema                       what
 Each episode is written under ``OUT/.staging`` by the foxglove-sdk MCAP writer (Rust), fsynced and renamed into
 place; the marker lists it with the key of the options and of its source, so a second run skips it, and says
 ``complete`` only when every episode is there. One task per episode runs on the one runner.
+
+The messages are not built one by one as SDK objects (that cost ten times the copy of the images): a minute of
+each stream at a time is encoded in bulk, NumPy column by column (:mod:`.foxglove_messages` over
+:mod:`.foxglove_wire`), into the very bytes the SDK's encoder writes, and logged on raw SDK channels that carry the
+SDK's own ``foxglove.*`` schemas; an image is a small head around its stored bytes, made as it is logged.
 """
 
 from __future__ import annotations
@@ -48,6 +53,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import closing, contextmanager
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -55,6 +61,8 @@ import numpy as np
 
 from huron_data import __version__
 from huron_data.errors import DiskFullError, HuronError, ProcessingError, UsageError
+from huron_data.exports import foxglove_messages as fox
+from huron_data.exports.foxglove_wire import rows, string
 from huron_data.format.io import (
     caused_by_disk_full,
     commit_rename,
@@ -82,6 +90,7 @@ from huron_data.viewers.panorama import PANORAMA_MODELS
 from huron_data.viewers.scene import (
     INTERACTION_COLOR,
     ODOM_FRAME,
+    Boxes,
     EpisodeScene,
     check_scene_window,
     is_whole,
@@ -93,13 +102,14 @@ EXPORT_FORMAT = "foxglove"
 MARKER = "huron_export.json"
 LAYOUT = "layout.json"
 COMPRESSIONS = ("none", "lz4", "zstd")
-WINDOW_S = 1.0
+WINDOW_S = 60.0
 PATH_PERIOD_S = 1.0
 PATH_STEP_S = 0.5
 HOLD_S = 0.5
 PEDESTRIAN_HEIGHT_M = 1.7
 PEDESTRIAN_RADIUS_M = 0.25
 TAG_SIZE_M = (0.2, 0.2, 0.01)
+TRAIL_Z_M = 0.02
 INSTALL_HINT = "pip install 'huron-data[foxglove]'"
 
 JSON_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
@@ -208,18 +218,29 @@ class FoxgloveExportReport(StageReport):
 # --------------------------------------------------------------------------- messages
 
 
-def _num(value: float) -> str:
-    """A JSON number (null where not finite): the scalar topics are formatted directly, not through json.dumps."""
-    v = float(value)
-    return repr(v) if math.isfinite(v) else "null"
+def _json_numbers(values: np.ndarray) -> list[str]:
+    """JSON numbers (null where not finite), as ``repr`` writes them: the scalar topics are formatted directly,
+    not through json.dumps."""
+    v = np.asarray(values, np.float64)
+    out = list(map(repr, v.tolist()))
+    for i in np.flatnonzero(~np.isfinite(v)).tolist():
+        out[i] = "null"
+    return out
 
 
-def _bool(value: bool) -> str:
-    return "true" if value else "false"
+def _rgba(rgb: np.ndarray, a: float = 1.0) -> np.ndarray:
+    """Colours ``[n, 4]`` (0..1) from 0..255 ``rgb`` ``[n, 3]`` and alpha ``a``, as the SDK's ``Color`` was given."""
+    return np.hstack([np.asarray(rgb, np.float64) / 255.0, np.full((len(rgb), 1), a)])
+
+
+def _color(rgb: tuple[int, int, int], a: float = 1.0) -> tuple[float, float, float, float]:
+    """One colour (0..1) from 0..255 ``rgb`` and alpha ``a``."""
+    return (rgb[0] / 255.0, rgb[1] / 255.0, rgb[2] / 255.0, a)
 
 
 class _Messages:
-    """Builders of the Foxglove messages of one episode (the SDK's message classes, imported once)."""
+    """Builders of the one-off Foxglove messages of an episode (the SDK's message classes, imported once; the SDK
+    encodes them): the extrinsics, the anchors, the graph and the chain, one message each."""
 
     def __init__(self, fg: Any):
         self.fm = fg.messages
@@ -273,23 +294,126 @@ class _Messages:
             pose=self.pose(xyz), billboard=True, font_size=size, scale_invariant=True, color=self.color(rgb), text=text
         )
 
-    def lifetime(self, seconds: float) -> Any:
-        ns = int(round(seconds * 1e9))
-        return self.fm.Duration(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
+
+# the order of the streams at one instant (a camera's image before its boxes, every camera's images before the boxes)
+_STREAMS = (
+    "tf",
+    "velocity",
+    "path",
+    "scan",
+    "bumper",
+    "pedestrians",
+    "nearest",
+    "ar",
+    "image",
+    "boxes",
+    "panorama",
+    "panorama_boxes",
+)
+_BUMPER = [f'{{"left":{left},"right":{right}}}'.encode() for left in ("false", "true") for right in ("false", "true")]
+_HOLD_NS = int(round(HOLD_S * 1e9))
+
+
+class _Window:
+    """The encoded messages of one window, put into log order: by time, then by stream (:data:`_STREAMS`), then as
+    they were added (a stream's rows in order, the cameras in order); so the order does not depend on how long the
+    windows are. Images are made as they are logged (:meth:`add_built`), so a window holds one at a time."""
+
+    def __init__(self) -> None:
+        self.t_ns: list[np.ndarray] = []
+        self.streams: list[int] = []
+        self.topics: list[str] = []
+        self.payloads: list[bytes | None] = []
+        self.builders: dict[int, tuple[Callable[[int], bytes], int]] = {}
+        self.counts: dict[str, int] = {}
+        self.image_bytes = 0
+
+    def add(self, stream: str, topic: str, t_ns: np.ndarray, payloads: list[bytes]) -> None:
+        """Messages ``payloads`` of ``topic`` at ``t_ns`` (one each), from ``stream``."""
+        self._add(stream, topic, t_ns)
+        self.payloads.extend(payloads)
+
+    def add_built(self, stream: str, topic: str, t_ns: np.ndarray, build: Callable[[int], bytes]) -> None:
+        """Messages of ``topic`` at ``t_ns``, message ``j`` made by ``build(j)`` when its turn comes."""
+        first = len(self.payloads)
+        self._add(stream, topic, t_ns)
+        self.payloads.extend([None] * len(t_ns))
+        self.builders.update({first + j: (build, j) for j in range(len(t_ns))})
+
+    def _add(self, stream: str, topic: str, t_ns: np.ndarray) -> None:
+        self.t_ns.append(np.asarray(t_ns, np.int64))
+        self.streams.append(_STREAMS.index(stream))
+        self.topics.extend([topic] * len(t_ns))
+        self.counts[topic] = self.counts.get(topic, 0) + len(t_ns)
+
+    def ordered(self) -> Iterator[tuple[str, int, bytes]]:
+        """(topic, log time, payload) in log order."""
+        if not self.t_ns:
+            return
+        t = np.concatenate(self.t_ns)
+        stream = np.repeat(self.streams, [len(x) for x in self.t_ns])
+        order = np.lexsort((stream, t)).tolist()  # a stable sort: ties keep the order they were added in
+        times, topics, payloads, builders = t.tolist(), self.topics, self.payloads, self.builders
+        for i in order:
+            payload = payloads[i]
+            if payload is None:
+                build, j = builders[i]
+                payload = build(j)
+            yield topics[i], times[i], payload
+
+
+class _TrackRows:
+    """A scene's pedestrian tracks as rows: every track's rows one after the other (``xy``, ``distance``, ...),
+    ``at`` them in the order ``/pedestrians`` draws them (by time, then track); with what all of a track's
+    entities share (id, metadata) encoded once per track, and every row's trail point once."""
+
+    def __init__(self, scene: EpisodeScene):
+        tracks = scene.tracks
+        sizes = np.array([len(tr.t_ns) for tr in tracks], np.int64)
+        track = np.repeat(np.arange(len(tracks)), sizes)
+        self.first = np.concatenate([[0], np.cumsum(sizes)[:-1]])  # the row of each track's first
+        t = np.concatenate([tr.t_ns for tr in tracks])
+        self.at = np.lexsort((track, t))
+        self.t_ns, self.track = t[self.at], track[self.at]
+        self.xy = np.concatenate([tr.xy for tr in tracks]).reshape(-1, 2)
+        self.distance = np.concatenate([tr.distance for tr in tracks])
+        self.close = np.concatenate([tr.close for tr in tracks]).astype(bool)
+        self.trail_start = np.concatenate([tr.trail_start for tr in tracks])
+        self.stride = np.array([tr.trail_stride for tr in tracks], np.int64)
+        self.names = [str(tr.track_id) for tr in tracks]
+        self.rgb = np.array([track_color(tr.track_id) for tr in tracks], np.float64).reshape(-1, 3)
+        self.ids = string(3, [f"pedestrian/{name}" for name in self.names])
+        self.metadata = rows(fox.key_values(6, "track_id", self.names), len(tracks))
+        # the trail points ordered by track, row % stride, row: a trail (rows k - m * stride ... k of one track)
+        # is then one run of them, cut from one buffer
+        k = np.arange(len(track)) - self.first[track]
+        order = np.lexsort((k, k % self.stride[track], track))
+        self.point_at = np.empty(len(order), np.int64)
+        self.point_at[order] = np.arange(len(order))
+        self.points = fox.point_entries(np.column_stack([self.xy, np.full(len(self.xy), TRAIL_Z_M)])[order]).pack()
 
 
 class EpisodeWriter:
-    """Writes one :class:`EpisodeScene` into one MCAP file; ``messages`` counts what went to each topic."""
+    """Writes one :class:`EpisodeScene` into one MCAP file; ``messages`` counts what went to each topic.
+
+    The streams are encoded in bulk, a window at a time (:mod:`.foxglove_messages`: NumPy columns, no message
+    objects), and logged as bytes on raw SDK channels that carry the SDK's own ``foxglove.*`` schemas; the SDK's
+    MCAP writer writes the file. The one-off messages (extrinsics, anchors, graph, chain) are built with the SDK's
+    message classes and encoded by the SDK."""
+
+    PROTOBUF: ClassVar[dict[str, str]] = {
+        "/scan": "LaserScan",
+        "/tf": "FrameTransforms",
+        "/tf_static": "FrameTransforms",
+        "/robot/path": "PosesInFrame",
+        "/pedestrians": "SceneUpdate",
+        "/ar/detections": "SceneUpdate",
+        "/ar/anchors": "SceneUpdate",
+        "/graph": "SceneUpdate",
+        "/chain": "SceneUpdate",
+    }
 
     def __init__(self, fg: Any, scene: EpisodeScene, path: Path, compression: str):
-        from foxglove.channels import (
-            CompressedImageChannel,
-            FrameTransformsChannel,
-            ImageAnnotationsChannel,
-            LaserScanChannel,
-            PosesInFrameChannel,
-            SceneUpdateChannel,
-        )
         from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
         self.fg = fg
@@ -297,36 +421,33 @@ class EpisodeWriter:
         self.m = _Messages(fg)
         self.fm = fg.messages
         self.context = fg.Context()
-        ctx = self.context
         self.messages: dict[str, int] = {}
         self.image_bytes = 0
         self.channels: dict[str, Any] = {}
         boxes = scene.has("detections") or scene.has("pedestrians")
         for cam in scene.cameras:
             if len(scene.frames(cam)):
-                self.channels[f"/camera/{cam}/image"] = CompressedImageChannel(f"/camera/{cam}/image", context=ctx)
+                self._channel(f"/camera/{cam}/image", "CompressedImage")
                 if boxes:
-                    self.channels[f"/camera/{cam}/boxes"] = ImageAnnotationsChannel(f"/camera/{cam}/boxes", context=ctx)
+                    self._channel(f"/camera/{cam}/boxes", "ImageAnnotations")
         for cam in scene.panorama_cameras:
-            topic = f"/camera/{cam}/panorama/image"
-            self.channels[topic] = CompressedImageChannel(topic, context=ctx)
+            self._channel(f"/camera/{cam}/panorama/image", "CompressedImage")
             if boxes:
-                topic = f"/camera/{cam}/panorama/boxes"
-                self.channels[topic] = ImageAnnotationsChannel(topic, context=ctx)
-        protobuf = {
-            "/scan": (LaserScanChannel, len(scene.scan)),
-            "/tf": (FrameTransformsChannel, len(scene.odometry)),
-            "/tf_static": (FrameTransformsChannel, len(scene.sensor_frames)),
-            "/robot/path": (PosesInFrameChannel, len(scene.odometry)),
-            "/pedestrians": (SceneUpdateChannel, len(scene.tracks)),
-            "/ar/detections": (SceneUpdateChannel, len(scene.ar_detections)),
-            "/ar/anchors": (SceneUpdateChannel, len(scene.anchors)),
-            "/graph": (SceneUpdateChannel, scene.graph is not None and len(scene.graph["node"])),
-            "/chain": (SceneUpdateChannel, scene.chain is not None),
+                self._channel(f"/camera/{cam}/panorama/boxes", "ImageAnnotations")
+        present = {
+            "/scan": len(scene.scan),
+            "/tf": len(scene.odometry),
+            "/tf_static": len(scene.sensor_frames),
+            "/robot/path": len(scene.odometry),
+            "/pedestrians": len(scene.tracks),
+            "/ar/detections": len(scene.ar_detections),
+            "/ar/anchors": len(scene.anchors),
+            "/graph": scene.graph is not None and len(scene.graph["node"]),
+            "/chain": scene.chain is not None,
         }
-        for topic, (cls, present) in protobuf.items():
-            if present:
-                self.channels[topic] = cls(topic, context=ctx)
+        for topic, name in self.PROTOBUF.items():
+            if present[topic]:
+                self._channel(topic, name)
         json_present = {
             "/robot/velocity": len(scene.odometry),
             "/pedestrians/nearest": len(scene.tracks),
@@ -338,22 +459,28 @@ class EpisodeWriter:
                     topic,
                     schema=fg.Schema(name=name, encoding="jsonschema", data=json.dumps(schema).encode()),
                     message_encoding="json",
-                    context=ctx,
+                    context=self.context,
                 )
-        self._ped_rows = self._pedestrian_rows()
-        self._ped_times = np.array([t for t, _ in self._ped_rows], dtype=np.int64)
+        self._tracks = _TrackRows(scene) if scene.tracks else None
         self._path_rows, self._path_keep = self._path_samples()
-        o = scene.odometry
-        # the path so far reuses the poses built once (messages are immutable: sharing them is safe)
-        self._path_poses = [self.m.planar_pose(o["x"][j], o["y"][j], o["yaw"][j], o["z"][j]) for j in self._path_keep]
-        self._trail_points: dict[int, list[Any]] = {}
+        o, keep = scene.odometry, self._path_keep
+        # the path so far: the poses drawn are encoded once, and a message takes the first n of them as they are
+        self._path_poses = fox.pose_entries(
+            3, np.stack([o["x"][keep], o["y"][keep], o["z"][keep]], axis=1), fox.planar_quat(o["yaw"][keep])
+        )
         # opened last, once everything it needs is built, so a failure above leaves no open writer
         comp = {"none": None, "lz4": MCAPCompression.Lz4, "zstd": MCAPCompression.Zstd}[compression]
         self.writer = fg.open_mcap(
             str(path),
             allow_overwrite=True,
-            context=ctx,
+            context=self.context,
             writer_options=MCAPWriteOptions(compression=comp, chunk_size=4 << 20, profile=""),
+        )
+
+    def _channel(self, topic: str, schema: str) -> None:
+        """A raw protobuf channel with the schema of ``foxglove.<schema>`` that the SDK's typed channels carry."""
+        self.channels[topic] = self.fg.Channel(
+            topic, schema=fox.schema(schema), message_encoding="protobuf", context=self.context
         )
 
     def close(self) -> None:
@@ -364,17 +491,23 @@ class EpisodeWriter:
     # ---------------------------------------------------------------- writing
     def write(self, progress: Callable[[float], None] | None = None) -> None:
         self._static()
+        # the native log that foxglove.Channel.log calls once it has checked that it was given bytes: those checks
+        # are about half of what logging a small message costs (foxglove-sdk 0.30)
+        logs = {topic: ch.base.log for topic, ch in self.channels.items()}
         for lo, hi in self.scene.windows(WINDOW_S):
-            out: list[tuple[int, int, str, Any]] = []
-            image_bytes = self._window(lo, hi, out)
-            out.sort(key=lambda e: (e[0], e[1]))
-            for t, _, topic, msg in out:
-                self._log(topic, t, msg)
-            if progress is not None and image_bytes:
-                progress(image_bytes)
+            window = _Window()
+            self._window(lo, hi, window)
+            for topic, t, payload in window.ordered():
+                logs[topic](payload, t, None)
+            for topic, n in window.counts.items():
+                self.messages[topic] = self.messages.get(topic, 0) + n
+            self.image_bytes += window.image_bytes
+            if progress is not None and window.image_bytes:
+                progress(window.image_bytes)
 
     def _log(self, topic: str, t_ns: int, msg: Any) -> None:
-        self.channels[topic].log(msg, log_time=int(t_ns))
+        """Log one SDK message object (the one-off messages), encoded by the SDK."""
+        self.channels[topic].log(msg.encode(), log_time=int(t_ns))
         self.messages[topic] = self.messages.get(topic, 0) + 1
 
     def _static(self) -> None:
@@ -485,68 +618,33 @@ class EpisodeWriter:
                 ),
             )
 
-    def _window(self, lo: int, hi: int, out: list[tuple[int, int, str, Any]]) -> int:
-        s, m, fm = self.scene, self.m, self.fm
+    def _window(self, lo: int, hi: int, window: _Window) -> None:
+        s = self.scene
         o = s.odometry
         r = o.rows(lo, hi)
-        for i in range(r.start, r.stop):
-            t = int(o.t_ns[i])
-            out.append(
-                (
-                    t,
-                    0,
-                    "/tf",
-                    fm.FrameTransforms(
-                        transforms=[
-                            m.transform(t, ODOM_FRAME, s.base_frame, (o["x"][i], o["y"][i], o["z"][i]), o["quat"][i])
-                        ]
-                    ),
-                )
-            )
-            out.append((t, 1, "/robot/velocity", f'{{"v":{_num(o["v"][i])},"omega":{_num(o["omega"][i])}}}'))
-        for k in self._path_rows[(o.t_ns[self._path_rows] >= lo) & (o.t_ns[self._path_rows] < hi)]:
-            t = int(o.t_ns[k])
-            n = int(np.searchsorted(self._path_keep, k, side="left"))
-            here = m.planar_pose(o["x"][k], o["y"][k], o["yaw"][k], o["z"][k])
-            out.append(
-                (
-                    t,
-                    2,
-                    "/robot/path",
-                    fm.PosesInFrame(timestamp=m.ts(t), frame_id=ODOM_FRAME, poses=[*self._path_poses[:n], here]),
-                )
-            )
+        if r.start < r.stop:
+            t = o.t_ns[r]
+            xyz = np.stack([o["x"][r], o["y"][r], o["z"][r]], axis=1)
+            window.add("tf", "/tf", t, fox.frame_transforms(t, ODOM_FRAME, s.base_frame, xyz, o["quat"][r]))
+            velocity = map('{{"v":{},"omega":{}}}'.format, _json_numbers(o["v"][r]), _json_numbers(o["omega"][r]))
+            window.add("velocity", "/robot/velocity", t, [v.encode() for v in velocity])
+        self._path(lo, hi, window)
         sc = s.scan
         r = sc.rows(lo, hi)
-        frame = s.laser_frame or s.base_frame
-        for i in range(r.start, r.stop):
-            t = int(sc.t_ns[i])
-            ranges = sc["ranges"][i]
-            a0, inc = float(sc["angle_min"][i]), float(sc["angle_increment"][i])
-            out.append(
-                (
-                    t,
-                    3,
-                    "/scan",
-                    fm.LaserScan(
-                        timestamp=m.ts(t),
-                        frame_id=frame,
-                        pose=m.pose((0, 0, 0)),
-                        start_angle=a0,
-                        end_angle=a0 + inc * (len(ranges) - 1),
-                        ranges=ranges.astype(np.float64).tolist(),
-                    ),
-                )
+        if r.start < r.stop:
+            t = sc.t_ns[r]
+            scans = fox.laser_scans(
+                t, s.laser_frame or s.base_frame, sc["angle_min"][r], sc["angle_increment"][r], sc["ranges"][r]
             )
+            window.add("scan", "/scan", t, scans)
         b = s.bumper
         r = b.rows(lo, hi)
-        for i in range(r.start, r.stop):
-            out.append(
-                (int(b.t_ns[i]), 4, "/bumper", f'{{"left":{_bool(b["left"][i])},"right":{_bool(b["right"][i])}}}')
-            )
-        self._pedestrians(lo, hi, out)
-        self._ar(lo, hi, out)
-        return self._cameras(lo, hi, out)
+        if r.start < r.stop:
+            pressed = (2 * b["left"][r].astype(np.int64) + b["right"][r]).tolist()
+            window.add("bumper", "/bumper", b.t_ns[r], [_BUMPER[p] for p in pressed])
+        self._pedestrians(lo, hi, window)
+        self._ar(lo, hi, window)
+        self._cameras(lo, hi, window)
 
     def _path_samples(self) -> tuple[np.ndarray, np.ndarray]:
         """(odometry rows that get a /robot/path message: one a second and the last; the rows of the path drawn,
@@ -561,194 +659,131 @@ class EpisodeWriter:
         rows = np.flatnonzero(np.r_[True, tick[1:] != tick[:-1]])
         return np.unique(np.r_[rows, len(o) - 1]), keep
 
-    def _pedestrian_rows(self) -> list[tuple[int, list[tuple[int, int]]]]:
-        """(t_ns, [(track index, row), ...]) per tracked instant."""
-        tracks = self.scene.tracks
-        if not tracks:
-            return []
-        t = np.concatenate([tr.t_ns for tr in tracks])
-        which = np.concatenate([np.full(len(tr.t_ns), i) for i, tr in enumerate(tracks)])
-        row = np.concatenate([np.arange(len(tr.t_ns)) for tr in tracks])
-        order = np.lexsort((which, t))
-        t, which, row = t[order], which[order], row[order]
-        starts = np.flatnonzero(np.r_[True, t[1:] != t[:-1]])
-        ends = np.r_[starts[1:], len(t)]
-        return [(int(t[a]), list(zip(which[a:b].tolist(), row[a:b].tolist()))) for a, b in zip(starts, ends)]
-
-    def _pedestrians(self, lo: int, hi: int, out: list[tuple[int, int, str, Any]]) -> None:
-        if not self._ped_rows:
+    def _path(self, lo: int, hi: int, window: _Window) -> None:
+        """/robot/path: the poses drawn up to a row, then the row's own pose."""
+        o = self.scene.odometry
+        at = self._path_rows[(o.t_ns[self._path_rows] >= lo) & (o.t_ns[self._path_rows] < hi)]
+        if not len(at):
             return
-        s, m, fm = self.scene, self.m, self.fm
-        a, b = np.searchsorted(self._ped_times, [lo, hi], side="left")
-        size = fm.Vector3(x=2 * PEDESTRIAN_RADIUS_M, y=2 * PEDESTRIAN_RADIUS_M, z=PEDESTRIAN_HEIGHT_M)
-        lifetime, origin = m.lifetime(HOLD_S), m.pose((0.0, 0.0, 0.0))
-        close_color, close_fill = m.color(INTERACTION_COLOR), m.color(INTERACTION_COLOR, 0.8)
-        half, top = PEDESTRIAN_HEIGHT_M / 2, PEDESTRIAN_HEIGHT_M + 0.2
-        for t, rows in self._ped_rows[a:b]:
-            stamp = m.ts(t)
-            entities = []
-            for i, k in rows:
-                tr = s.tracks[i]
-                x, y = float(tr.xy[k, 0]), float(tr.xy[k, 1])
-                color, fill, meta = self._track_style(tr)
-                close = bool(tr.close[k])
-                label = f"{tr.track_id} ({tr.distance[k]:.1f} m)" if close else str(tr.track_id)
-                lines = []
-                if s.trail_ns > 0 and k > 0:
-                    pts = self._trail_points[tr.track_id]
-                    lines = [
-                        fm.LinePrimitive(
-                            type=fm.LinePrimitiveLineType.LineStrip,
-                            thickness=0.04,
-                            pose=origin,
-                            color=color,
-                            points=[pts[j] for j in tr.trail_rows(k)],
-                        )
-                    ]
-                entities.append(
-                    fm.SceneEntity(
-                        timestamp=stamp,
-                        frame_id=ODOM_FRAME,
-                        id=f"pedestrian/{tr.track_id}",
-                        lifetime=lifetime,
-                        cylinders=[
-                            fm.CylinderPrimitive(
-                                pose=m.pose((x, y, half)),
-                                bottom_scale=1.0,
-                                top_scale=1.0,
-                                size=size,
-                                color=close_fill if close else fill,
-                            )
-                        ],
-                        texts=[
-                            fm.TextPrimitive(
-                                pose=m.pose((x, y, top)),
-                                billboard=True,
-                                font_size=14.0,
-                                scale_invariant=True,
-                                color=close_color if close else color,
-                                text=label,
-                            )
-                        ],
-                        lines=lines,
-                        metadata=meta,
-                    )
-                )
-            out.append((t, 5, "/pedestrians", fm.SceneUpdate(entities=entities)))
+        t = o.t_ns[at]
+        drawn = np.searchsorted(self._path_keep, at, side="left").tolist()
+        here = fox.pose_entries(
+            3, np.stack([o["x"][at], o["y"][at], o["z"][at]], axis=1), fox.planar_quat(o["yaw"][at])
+        ).tolist()
+        heads = fox.poses_in_frame_heads(t, ODOM_FRAME)
+        poses = self._path_poses
+        window.add("path", "/robot/path", t, [b"".join((h, poses.head(n), p)) for h, n, p in zip(heads, drawn, here)])
+
+    def _pedestrians(self, lo: int, hi: int, window: _Window) -> None:
+        """/pedestrians: per tracked instant one update, per track a cylinder, its id (with the distance when
+        close) and its trail; /pedestrians/nearest."""
+        s, tr = self.scene, self._tracks
+        if tr is None:
+            return
+        a, b = np.searchsorted(tr.t_ns, [lo, hi], side="left")
+        if a < b:
+            t, i, g = tr.t_ns[a:b], tr.track[a:b], tr.at[a:b]
+            n, k = len(t), g - tr.first[i]
+            x, y, close = tr.xy[g, 0], tr.xy[g, 1], tr.close[g]
+            fill = np.where(close[:, None], _color(INTERACTION_COLOR, 0.8), _rgba(tr.rgb[i], 0.8))
+            ink = np.where(close[:, None], _color(INTERACTION_COLOR), _rgba(tr.rgb[i]))
+            names = [tr.names[j] for j in i.tolist()]
+            labels = [
+                f"{name} ({d:.1f} m)" if c else name
+                for name, d, c in zip(names, tr.distance[g].tolist(), close.tolist())
+            ]
+            # the trail ending at row k: rows k - m * stride back to the trail's start, oldest first
+            stride = tr.stride[i]
+            oldest = g - (k - tr.trail_start[g]) // stride * stride
+            points = tr.points.runs(tr.point_at[oldest], tr.point_at[g] + 1)
+            entities = fox.scene_entities(
+                t,
+                ODOM_FRAME,
+                tr.ids.take(i),
+                _HOLD_NS,
+                tr.metadata.take(i),
+                fox.cylinder_primitive(
+                    10,
+                    np.column_stack([x, y, np.full(n, PEDESTRIAN_HEIGHT_M / 2)]),
+                    (2 * PEDESTRIAN_RADIUS_M, 2 * PEDESTRIAN_RADIUS_M, PEDESTRIAN_HEIGHT_M),
+                    fill,
+                ),
+                rows(fox.line_primitive(11, points, _rgba(tr.rgb[i])), n).only((k > 0) & (s.trail_ns > 0)),
+                fox.text_primitive(13, np.column_stack([x, y, np.full(n, PEDESTRIAN_HEIGHT_M + 0.2)]), labels, ink),
+            )
+            starts = np.flatnonzero(np.r_[True, t[1:] != t[:-1]])
+            window.add("pedestrians", "/pedestrians", t[starts], entities.spans(starts, np.r_[starts[1:], n]))
         near = s.nearest_pedestrian
         r = near.rows(lo, hi)
-        for i in range(r.start, r.stop):
-            out.append((int(near.t_ns[i]), 6, "/pedestrians/nearest", f'{{"distance_m":{_num(near["distance"][i])}}}'))
+        if r.start < r.stop:
+            distances = map('{{"distance_m":{}}}'.format, _json_numbers(near["distance"][r]))
+            window.add("nearest", "/pedestrians/nearest", near.t_ns[r], [d.encode() for d in distances])
 
-    def _track_style(self, tr: Any) -> tuple[Any, Any, list[Any]]:
-        """(line and text colour, cylinder colour, metadata) of a track, and its trail points, built once."""
-        style = self.__dict__.setdefault("_styles", {})
-        if tr.track_id not in style:
-            m, fm = self.m, self.fm
-            rgb = track_color(tr.track_id)
-            style[tr.track_id] = (
-                m.color(rgb),
-                m.color(rgb, 0.8),
-                [fm.KeyValuePair(key="track_id", value=str(tr.track_id))],
-            )
-            self._trail_points[tr.track_id] = [fm.Point3(x=float(px), y=float(py), z=0.02) for px, py in tr.xy]
-        return style[tr.track_id]
-
-    def _ar(self, lo: int, hi: int, out: list[tuple[int, int, str, Any]]) -> None:
-        s, m, fm = self.scene, self.m, self.fm
+    def _ar(self, lo: int, hi: int, window: _Window) -> None:
+        """/ar/detections: per AlvarMarkers message one update, per tag a cube and its id (base frame)."""
+        s = self.scene
+        groups = s.ar_groups_in(lo, hi)
+        if not groups:
+            return
         ar = s.ar_detections
-        for t, rows in s.ar_groups_in(lo, hi):
-            entities = []
-            for i in range(rows.start, rows.stop):
-                tag = int(ar["tag_id"][i])
-                xyz, q = ar["xyz"][i], ar["quat"][i]
-                entities.append(
-                    fm.SceneEntity(
-                        timestamp=m.ts(t),
-                        frame_id=s.base_frame,
-                        id=f"ar/{tag}",
-                        lifetime=m.lifetime(HOLD_S),
-                        cubes=[
-                            fm.CubePrimitive(
-                                pose=m.pose(xyz, q),
-                                size=fm.Vector3(x=TAG_SIZE_M[0], y=TAG_SIZE_M[1], z=TAG_SIZE_M[2]),
-                                color=m.color((250, 120, 0)),
-                            )
-                        ],
-                        texts=[m.text(xyz + np.array([0, 0, 0.25]), f"tag {tag}", (250, 120, 0))],
-                    )
-                )
-            out.append((t, 7, "/ar/detections", fm.SceneUpdate(entities=entities)))
+        a, b = groups[0][1].start, groups[-1][1].stop  # the groups of a window are consecutive rows
+        xyz, tags = ar["xyz"][a:b], ar["tag_id"][a:b].tolist()
+        orange = _color((250, 120, 0))
+        entities = fox.scene_entities(
+            ar.t_ns[a:b],
+            s.base_frame,
+            string(3, [f"ar/{tag}" for tag in tags]),
+            _HOLD_NS,
+            fox.cube_primitive(8, xyz, ar["quat"][a:b], TAG_SIZE_M, orange),
+            fox.text_primitive(13, xyz + np.array([0, 0, 0.25]), [f"tag {tag}" for tag in tags], orange),
+        )
+        starts = np.array([g.start - a for _, g in groups])
+        stops = np.array([g.stop - a for _, g in groups])
+        window.add("ar", "/ar/detections", np.array([t for t, _ in groups]), entities.spans(starts, stops))
 
-    def _cameras(self, lo: int, hi: int, out: list[tuple[int, int, str, Any]]) -> int:
-        s, m, fm = self.scene, self.m, self.fm
-        n = 0
+    def _cameras(self, lo: int, hi: int, window: _Window) -> None:
+        """Per camera its images (the stored bytes) and boxes; with ``panorama`` the panorama and its boxes."""
+        s = self.scene
         for cam in s.cameras:
             f = s.frames(cam)
             r = f.rows(lo, hi)
+            if r.start == r.stop:
+                continue
             frame_id = s.meta.cameras[cam].frame_id
+            t, frames = f.t_ns[r], f["frame_index"][r].tolist()
+            images = fox.CompressedImages(t, frame_id, "jpeg")
+            window.add_built("image", f"/camera/{cam}/image", t, partial(self._image, window, images, cam, frames))
             topic = f"/camera/{cam}/boxes"
-            boxes = s.boxes(cam) if topic in self.channels else {}
-            pano = f"/camera/{cam}/panorama/image" in self.channels
-            pano_topic = f"/camera/{cam}/panorama/boxes"
-            pano_boxes = s.panorama_boxes(cam) if pano_topic in self.channels else {}
-            for i in range(r.start, r.stop):
-                t = int(f.t_ns[i])
-                idx = int(f["frame_index"][i])
-                data = s.image(cam, idx)
-                n += len(data)
-                out.append(
-                    (
-                        t,
-                        8,
-                        f"/camera/{cam}/image",
-                        fm.CompressedImage(timestamp=m.ts(t), frame_id=frame_id, data=data, format="jpeg"),
-                    )
+            if topic in self.channels:
+                window.add("boxes", topic, t, _annotations(t, frames, s.boxes(cam)))
+            if f"/camera/{cam}/panorama/image" in self.channels:
+                panoramas = fox.CompressedImages(t, frame_id, "jpeg")
+                window.add_built(
+                    "panorama", f"/camera/{cam}/panorama/image", t, partial(self._panorama, panoramas, cam, frames)
                 )
+                topic = f"/camera/{cam}/panorama/boxes"
                 if topic in self.channels:
-                    out.append((t, 9, topic, self._annotations(t, boxes.get(idx))))
-                if pano:
-                    image = s.panorama_image(cam, idx)
-                    out.append(
-                        (
-                            t,
-                            10,
-                            f"/camera/{cam}/panorama/image",
-                            fm.CompressedImage(timestamp=m.ts(t), frame_id=frame_id, data=image, format="jpeg"),
-                        )
-                    )
-                    if pano_topic in self.channels:
-                        out.append((t, 11, pano_topic, self._annotations(t, pano_boxes.get(idx))))
-        self.image_bytes += n
-        return n
+                    window.add("panorama_boxes", topic, t, _annotations(t, frames, s.panorama_boxes(cam)))
 
-    def _annotations(self, t: int, bx: Any) -> Any:
-        """The ImageAnnotations of one frame's boxes (``bx``: :class:`~huron_data.viewers.scene.Boxes` or None)."""
-        m, fm = self.m, self.fm
-        points, texts = [], []
-        if bx is not None:
-            for (u0, v0, u1, v1), tid in zip(bx.xyxy, bx.track_ids):
-                rgb = track_color(int(tid)) if tid >= 0 else (200, 200, 200)
-                points.append(
-                    fm.PointsAnnotation(
-                        timestamp=m.ts(t),
-                        type=fm.PointsAnnotationType.LineLoop,
-                        thickness=2.0,
-                        outline_color=m.color(rgb),
-                        points=[fm.Point2(x=float(u), y=float(v)) for u, v in ((u0, v0), (u1, v0), (u1, v1), (u0, v1))],
-                    )
-                )
-                texts.append(
-                    fm.TextAnnotation(
-                        timestamp=m.ts(t),
-                        position=fm.Point2(x=float(u0), y=float(v0) - 2.0),
-                        text=str(int(tid)) if tid >= 0 else "-",
-                        font_size=14.0,
-                        text_color=m.color(rgb),
-                        background_color=m.color((0, 0, 0), 0.6),
-                    )
-                )
-        return fm.ImageAnnotations(timestamp=m.ts(t), points=points, texts=texts)
+    def _image(self, window: _Window, images: fox.CompressedImages, cam: str, frames: list[int], j: int) -> bytes:
+        data = self.scene.image(cam, frames[j])
+        window.image_bytes += len(data)
+        return images.message(j, data)
+
+    def _panorama(self, panoramas: fox.CompressedImages, cam: str, frames: list[int], j: int) -> bytes:
+        return panoramas.message(j, self.scene.panorama_image(cam, frames[j]))
+
+
+def _annotations(t_ns: np.ndarray, frames: list[int], boxes: dict[int, Boxes]) -> list[bytes]:
+    """The ImageAnnotations of frames ``frames`` at ``t_ns`` from their ``boxes``: an outline and the track id
+    (``-`` for none) in the track's colour (grey for none)."""
+    have = [(p, boxes[i]) for p, i in enumerate(frames) if i in boxes]
+    frame_of_box = np.concatenate([np.full(len(bx.track_ids), p) for p, bx in have] or [np.zeros(0, np.int64)])
+    xyxy = np.concatenate([bx.xyxy for _, bx in have] or [np.zeros((0, 4))]).reshape(-1, 4)
+    track_ids = np.concatenate([bx.track_ids for _, bx in have] or [np.zeros(0, np.int64)]).tolist()
+    labels = [str(int(tid)) if tid >= 0 else "-" for tid in track_ids]
+    rgb = np.array([track_color(int(tid)) if tid >= 0 else (200, 200, 200) for tid in track_ids], np.float64)
+    return fox.image_annotations(t_ns, frame_of_box.astype(np.int64), xyxy, labels, rgb.reshape(-1, 3))
 
 
 def write_episode(

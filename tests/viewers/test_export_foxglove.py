@@ -6,6 +6,7 @@ statistics)."""
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import zlib
 from collections import Counter
@@ -209,6 +210,152 @@ def test_pedestrians_and_boxes_equal_the_tracks_and_detections(export):
     )
     images = {lt for lt, _ in topics["/camera/spherical/image"]}
     assert {lt for lt, _ in boxes} == images  # every frame has its annotations message, boxes or none
+
+
+def _sdk_message(msg):
+    """The Foxglove SDK's message object holding the values of the decoded protobuf message ``msg``: encoded by
+    the SDK, it gives the bytes the SDK would have written for these values."""
+    import foxglove.messages as fm
+
+    if msg.DESCRIPTOR.full_name in ("google.protobuf.Timestamp", "google.protobuf.Duration"):
+        cls = fm.Timestamp if msg.DESCRIPTOR.name == "Timestamp" else fm.Duration
+        return cls(sec=msg.seconds, nsec=msg.nanos)
+    fields = {}
+    for fd in msg.DESCRIPTOR.fields:
+        value = getattr(msg, fd.name)
+        if fd.type == fd.TYPE_MESSAGE:
+            if fd.is_repeated:
+                fields[fd.name] = [_sdk_message(v) for v in value]
+            elif msg.HasField(fd.name):  # a sub-message that was written, however empty
+                fields[fd.name] = _sdk_message(value)
+        elif fd.type == fd.TYPE_ENUM:  # LinePrimitive.Type -> LinePrimitiveLineType.LineStrip, ...
+            member = "".join(w.title() for w in fd.enum_type.values_by_number[value].name.split("_"))
+            owner = fd.containing_type.name
+            enum = next(getattr(fm, n) for n in dir(fm) if n.startswith(owner) and hasattr(getattr(fm, n), member))
+            fields[fd.name] = getattr(enum, member)
+        else:
+            fields[fd.name] = list(value) if fd.is_repeated else value
+    return getattr(fm, msg.DESCRIPTOR.name)(**fields)
+
+
+def test_every_message_is_the_bytes_the_sdk_encodes_for_its_values(export):
+    factory = DecoderFactory()
+    seen = Counter()
+    with open(export["out"] / "episode_000.mcap", "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            if channel.message_encoding != "protobuf":
+                continue
+            decoded = factory.decoder_for("protobuf", schema)(message.data)
+            assert _sdk_message(decoded).encode() == message.data, (channel.topic, message.log_time)
+            seen[schema.name] += 1
+    assert {"foxglove.FrameTransforms", "foxglove.LaserScan", "foxglove.SceneUpdate", "foxglove.PosesInFrame"} <= set(
+        seen
+    )
+    assert {"foxglove.CompressedImage", "foxglove.ImageAnnotations"} <= set(seen)
+
+
+def _json(values) -> list:
+    """What the JSON topics hold for ``values``: the number, or null where it is not finite."""
+    return [v if math.isfinite(v) else None for v in np.asarray(values, np.float64).tolist()]
+
+
+def test_every_bulk_message_decodes_to_the_dataset(export):
+    """Every message of the streams the writer encodes in bulk, decoded by protobuf, against the dataset: poses,
+    scans, AR tags, images and the scalars exactly; pedestrians against the tracks (trails and boxes against what
+    the scene derives: the trail's rows, the boxes at the logged image size)."""
+    from huron_data.geometry import yaw_to_quat
+    from huron_data.viewers.scene import INTERACTION_COLOR, EpisodeScene, track_color
+
+    ds, ep = export["ds"], "episode_000"
+    got = read_topics(export["out"] / f"{ep}.mcap")
+    scene = EpisodeScene(ds, ep, chain=0)
+
+    odo = ds.table("odometry", ep)
+    order = np.argsort(odo["t_ns"].to_numpy(), kind="stable")
+    t, x, y, z, yaw = (odo[c].to_numpy()[order] for c in ("t_ns", "x", "y", "z", "yaw"))
+    quat = yaw_to_quat(yaw)
+    assert [lt for lt, _ in got["/tf"]] == t.tolist()
+    for k, (_, msg) in enumerate(got["/tf"]):
+        (tr,) = msg.transforms
+        assert tr.timestamp.seconds * 10**9 + tr.timestamp.nanos == t[k]
+        assert (tr.translation.x, tr.translation.y, tr.translation.z) == (x[k], y[k], z[k])
+        assert (tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w) == tuple(quat[k])
+
+    def planar(j):
+        return (x[j], y[j], z[j], 0.0, 0.0, math.sin(yaw[j] / 2.0), math.cos(yaw[j] / 2.0))
+
+    step = (t - scene.lo_ns) // 500_000_000  # the path drawn: one pose every 0.5 s, the message's own pose last
+    drawn = np.flatnonzero(np.r_[True, step[1:] != step[:-1]])
+    for lt, msg in got["/robot/path"]:
+        k = int(np.searchsorted(t, lt))
+        poses = [
+            (p.position.x, p.position.y, p.position.z, *(getattr(p.orientation, c) for c in "xyzw")) for p in msg.poses
+        ]
+        assert msg.frame_id == "odom" and poses == [planar(j) for j in drawn[drawn < k]] + [planar(k)]
+
+    scan = ds.table("scan", ep)
+    assert len(got["/scan"]) == scan.num_rows
+    for k, (lt, msg) in enumerate(got["/scan"]):
+        want = np.asarray(scan["ranges"][k].as_py(), dtype=np.float32).astype(np.float64)
+        assert lt == scan["t_ns"][k].as_py() and np.array_equal(np.asarray(msg.ranges), want, equal_nan=True)
+        a0, inc = (float(np.float32(scan[c][k].as_py())) for c in ("angle_min", "angle_increment"))
+        assert (msg.start_angle, msg.end_angle) == (a0, a0 + inc * (len(want) - 1))
+
+    updates = got["/pedestrians"]
+    assert [lt for lt, _ in updates] == sorted({int(v) for tr in scene.tracks for v in tr.t_ns})
+    entities = 0
+    for lt, msg in updates:
+        at = [tr for tr in scene.tracks if lt in tr.t_ns]
+        assert [e.id for e in msg.entities] == [f"pedestrian/{tr.track_id}" for tr in at]
+        for e, tr in zip(msg.entities, at):
+            k = int(np.searchsorted(tr.t_ns, lt))
+            close = bool(tr.close[k])
+            (cyl,) = e.cylinders
+            assert (cyl.pose.position.x, cyl.pose.position.y, cyl.pose.position.z) == (tr.xy[k, 0], tr.xy[k, 1], 0.85)
+            (text,) = e.texts
+            assert text.text == (f"{tr.track_id} ({tr.distance[k]:.1f} m)" if close else str(tr.track_id))
+            rgb = INTERACTION_COLOR if close else track_color(tr.track_id)
+            assert (text.color.r, text.color.g, text.color.b, text.color.a) == (*(c / 255.0 for c in rgb), 1.0)
+            assert cyl.color.a == 0.8 and [(m.key, m.value) for m in e.metadata] == [("track_id", str(tr.track_id))]
+            assert (e.timestamp.seconds * 10**9 + e.timestamp.nanos, e.frame_id) == (lt, "odom")
+            if k == 0:
+                assert not e.lines
+            else:
+                (line,) = e.lines
+                assert [(p.x, p.y, p.z) for p in line.points] == [(px, py, 0.02) for px, py in scene.trail(tr, k)]
+            entities += 1
+    assert entities == sum(len(tr.t_ns) for tr in scene.tracks) > 0
+
+    ar = scene.ar_detections
+    assert len(got["/ar/detections"]) == len(scene.ar_groups) > 0
+    for (lt, msg), (t_group, rows) in zip(got["/ar/detections"], scene.ar_groups):
+        assert lt == t_group and [e.id for e in msg.entities] == [f"ar/{v}" for v in ar["tag_id"][rows].tolist()]
+        for e, xyz, q in zip(msg.entities, ar["xyz"][rows], ar["quat"][rows]):
+            (cube,) = e.cubes
+            p, o = cube.pose.position, cube.pose.orientation
+            assert (p.x, p.y, p.z, o.x, o.y, o.z, o.w) == (*xyz, *q) and e.frame_id == "base_link"
+            assert (e.texts[0].pose.position.z, e.texts[0].text) == (xyz[2] + 0.25, e.id.replace("ar/", "tag "))
+
+    for cam in ("spherical", "fisheye"):
+        frames, boxes = scene.frames(cam), scene.boxes(cam)
+        images, annotations = got[f"/camera/{cam}/image"], got[f"/camera/{cam}/boxes"]
+        assert [lt for lt, _ in images] == [lt for lt, _ in annotations] == frames.t_ns.tolist()
+        for (_, image), (_, ann), idx in zip(images, annotations, frames["frame_index"].tolist()):
+            assert image.data == ds.image(ep, cam, idx) and image.format == "jpeg"
+            bx = boxes.get(idx)
+            corners = [[(p.x, p.y) for p in outline.points] for outline in ann.points]
+            assert corners == ([] if bx is None else [[(a, b), (c, b), (c, d), (a, d)] for a, b, c, d in bx.xyxy])
+            labels = [] if bx is None else [str(i) if i >= 0 else "-" for i in bx.track_ids.tolist()]
+            assert [tx.text for tx in ann.texts] == labels
+
+    v, omega = velocities_from_poses(t, x, y, yaw)
+    assert [(m["v"], m["omega"]) for _, m in got["/robot/velocity"]] == list(zip(_json(v), _json(omega)))
+    bumper = ds.table("bumper", ep)
+    assert [(m["left"], m["right"]) for _, m in got["/bumper"]] == list(
+        zip(bumper["left"].to_pylist(), bumper["right"].to_pylist())
+    )
+    nearest = [m["distance_m"] for _, m in got["/pedestrians/nearest"]]
+    assert nearest == _json(scene.nearest_pedestrian["distance"])
 
 
 def test_marker_layout_and_readme(export):
