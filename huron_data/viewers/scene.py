@@ -177,8 +177,10 @@ def _numpy(table: pa.Table, name: str, dtype: Any = None) -> np.ndarray:
 def _sorted(table: pa.Table) -> pa.Table:
     if table.num_rows < 2:
         return table
-    order = np.argsort(_numpy(table, "t_ns", np.int64), kind="stable")
-    return table.take(pa.array(order))
+    t_ns = _numpy(table, "t_ns", np.int64)
+    if np.all(t_ns[1:] >= t_ns[:-1]):
+        return table  # as written: a take would copy every column (the scans' ranges) for nothing
+    return table.take(pa.array(np.argsort(t_ns, kind="stable")))
 
 
 class EpisodeScene:
@@ -224,7 +226,9 @@ class EpisodeScene:
     def _table(self, name: str, columns: list[str] | None = None) -> pa.Table:
         t = self.ds.table(name, self.episode, columns=columns)
         if t.num_rows and "t_ns" in t.column_names:
-            t = t.filter(pc.and_(pc.greater_equal(t["t_ns"], self.lo_ns), pc.less(t["t_ns"], self.hi_ns)))
+            lo, hi = pc.min_max(t["t_ns"]).values()
+            if lo.as_py() < self.lo_ns or hi.as_py() >= self.hi_ns:  # else the whole table is in the window
+                t = t.filter(pc.and_(pc.greater_equal(t["t_ns"], self.lo_ns), pc.less(t["t_ns"], self.hi_ns)))
         return _sorted(t)
 
     def has(self, name: str) -> bool:
@@ -307,7 +311,7 @@ class EpisodeScene:
             for c in ("angle_min", "angle_increment", "range_min", "range_max", "time_increment")
         }
         if t.num_rows:
-            flat = t["ranges"].combine_chunks().flatten().to_numpy(zero_copy_only=False).astype(np.float32)
+            flat = t["ranges"].combine_chunks().flatten().to_numpy(zero_copy_only=False).astype(np.float32, copy=False)
             cols["ranges"] = flat.reshape(t.num_rows, -1)
         else:
             cols["ranges"] = np.zeros((0, 0), np.float32)
@@ -476,14 +480,19 @@ class EpisodeScene:
         ts = _numpy(t, "t_ns", np.int64)
         x, y, d = _numpy(t, "x", float), _numpy(t, "y", float), _numpy(t, "distance", float)
         near = self.interaction_distance_m
+        # one stable sort by track keeps each track's rows in time order: the tracks are slices of it, not a
+        # boolean mask over all rows per track (hundreds of tracks in a crowded episode)
+        order = np.argsort(tid, kind="stable")
+        tid, ts, d = tid[order], ts[order], d[order]
+        xy = np.stack([x[order], y[order]], axis=1)
+        cuts = np.flatnonzero(tid[1:] != tid[:-1]) + 1
         out = []
-        for k in np.unique(tid):
-            m = tid == k
-            tk = ts[m]
+        for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(tid)]):
+            tk = ts[a:b]
             dt = np.median(np.diff(tk)) if len(tk) > 1 else TRAIL_STEP_S * 1e9
             stride = max(1, int(round(TRAIL_STEP_S * 1e9 / max(dt, 1.0))))
             start = np.searchsorted(tk, tk - self.trail_ns, side="left")
-            out.append(Track(int(k), tk, np.stack([x[m], y[m]], axis=1), d[m], d[m] <= near, start, stride))
+            out.append(Track(int(tid[a]), tk, xy[a:b], d[a:b], d[a:b] <= near, start, stride))
         return out
 
     @cached_property
