@@ -2,6 +2,7 @@
 
     python benchmarks/bench_pedestrians.py [--episodes 2] [--minutes 2] [--seed 4] [--workers 2] [--repeat 3]
                                            [--out DIR] [--no-before] [--ungated] [--gate-check] [--skip-fused]
+                                           [--ssdlite-precision float [int8]]
 
 The world is the crowded synthetic one of issue 15 (``huron-data synth --episodes 2 --minutes 2 --seed 4``,
 960x480 spherical camera at 3 fps, 10 Hz scan), converted without resizing.
@@ -15,6 +16,8 @@ The world is the crowded synthetic one of issue 15 (``huron-data synth --episode
    --detector lidar, fused (the defaults) and, in the same run and alternating with it, ``fused_before``: the
    path before issue 15 (grid tiles on OpenCV's DNN: ``camera_tiling="grid"``, ``ssdlite_runtime="opencv"``);
    ``--repeat`` rounds, medians reported with the load averages seen; which detector actually ran is printed;
+   ``--ssdlite-precision float int8`` adds ``fused_int8`` (the defaults with ``ssdlite_precision="int8"``) to
+   the timed modes, alternating with the others, and the int8 model to steps 1 and 2;
 4. accuracy against the synthetic truth (``evaluate.py``; in the robot frame within 5 m): position RMSE,
    recall, precision, identity switches per 100 matched track-seconds, for every mode;
 5. with ``--gate-check``: the fused hog run with and without the LiDAR gate on every ``--gate-check-step``-th
@@ -57,7 +60,15 @@ def main(argv=None):
     ap.add_argument("--ungated", action="store_true", help="also time the fused run with the gate off")
     ap.add_argument("--gate-check", action="store_true", help="measure the gating's cost with the hog detector")
     ap.add_argument("--gate-check-step", type=int, default=3, help="frame step of the --gate-check runs")
+    ap.add_argument(
+        "--ssdlite-precision",
+        nargs="+",
+        choices=("float", "int8"),
+        default=["float"],
+        help="the fused modes to time: fused (float) and/or fused_int8 (ssdlite_precision='int8')",
+    )
     a = ap.parse_args(argv)
+    int8 = "int8" in a.ssdlite_precision
 
     from huron_data.convert import convert
     from huron_data.format.reader import Dataset
@@ -78,16 +89,19 @@ def main(argv=None):
     print(f"cpus {os.cpu_count()}, load average {os.getloadavg()[0]:.2f}; {len(bags)} episodes in {work}", flush=True)
 
     cv2.setNumThreads(1)
-    results["fps_one_thread"] = detector_speed(ds)
+    results["fps_one_thread"] = detector_speed(ds, int8)
     print("detector speed, one thread:", json.dumps(results["fps_one_thread"]), flush=True)
     if not a.skip_fused:
-        results["photographs"] = photograph_recall()
+        results["photographs"] = photograph_recall(int8=int8)
 
     recorded_s = sum(ds.episode_meta(e).duration_s for e in ds.episode_ids)
     run = {"workers": a.workers, "force": True, "threads": 1}
     timed = [("lidar", PedestriansOptions(detector="lidar", **run))]
     if not a.skip_fused:
-        timed.append(("fused", PedestriansOptions(detector="fused", camera_gate_m=a.camera_gate, **run)))
+        for precision in dict.fromkeys(a.ssdlite_precision):
+            name = "fused" if precision == "float" else f"fused_{precision}"
+            opts = PedestriansOptions(detector="fused", camera_gate_m=a.camera_gate, ssdlite_precision=precision, **run)
+            timed.append((name, opts))
         if not a.no_before:
             before = {"camera_tiling": "grid", "ssdlite_runtime": "opencv"}
             timed.append(("fused_before", PedestriansOptions(camera_gate_m=a.camera_gate, **before, **run)))
@@ -153,19 +167,22 @@ def _cpu_seconds() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
-def detector_speed(ds) -> dict[str, float]:
+def detector_speed(ds, int8: bool = False) -> dict[str, float]:
     """Frames per second of each camera detector on the first episode's panoramas; LiDAR scans per second."""
-    from huron_data.processors.pedestrians.detectors import HogDetector, SsdLiteDetector
+    from huron_data.processors.pedestrians.detectors import Detector, HogDetector, SsdLiteDetector
     from huron_data.processors.pedestrians.lidar import detect_people
 
     e0 = ds.episode_ids[0]
     imgs = [ds.image(e0, "spherical", i, decode=True) for i in range(0, 30, 3)]
     speed = {}
-    for key, det in (
+    detectors: list[tuple[str, Detector]] = [
         ("ssdlite_onnxruntime", SsdLiteDetector(threads=1, runtime="onnxruntime")),
         ("ssdlite_opencv", SsdLiteDetector(threads=1, runtime="opencv")),
         ("hog", HogDetector()),
-    ):
+    ]
+    if int8:
+        detectors.insert(1, ("ssdlite_onnxruntime_int8", SsdLiteDetector(threads=1, precision="int8")))
+    for key, det in detectors:
         det.detect(imgs[0])
         t = time.perf_counter()
         for img in imgs:
@@ -210,7 +227,7 @@ def _panorama(img: np.ndarray, scale: float = 0.625, top: int = 60):
     return pano, to_pano
 
 
-def photograph_recall(iou: float = 0.4) -> dict:
+def photograph_recall(iou: float = 0.4, int8: bool = False) -> dict:
     """Recall (labelled people found, IoU >= ``iou``) and boxes matching nobody, per ssdlite configuration."""
     from huron_data.processors.pedestrians.detectors import SsdLiteDetector
 
@@ -220,6 +237,8 @@ def photograph_recall(iou: float = 0.4) -> dict:
         "grid tiles, onnxruntime": SsdLiteDetector(threads=1, runtime="onnxruntime", tiling="grid"),
         "now: centred tiles, onnxruntime": SsdLiteDetector(threads=1, runtime="onnxruntime", tiling="centred"),
     }
+    if int8:
+        configs["centred tiles, onnxruntime int8"] = SsdLiteDetector(threads=1, tiling="centred", precision="int8")
     out: dict = {}
     for cname, det in configs.items():
         row = {"photo": [0, 0, 0], "panorama": [0, 0, 0], "panorama_gated_each": [0, 0, 0]}
@@ -281,10 +300,11 @@ def _table(results: dict, names: list[str]) -> None:
             f"{f(r['switches_per_100_track_s'], '8.2f')} {r['camera']['passes']:7d} {r['camera']['boxes']:6d}  "
             f"{'; '.join(r['ran'] or {})}"
         )
-    if "fused" in results and "fused_before" in results:
-        b, n = results["fused_before"], results["fused"]
-        ratio_wall, ratio_cpu = b["wall_s"] / n["wall_s"], b["cpu_s"] / n["cpu_s"]
-        print(f"fused vs fused_before: x{ratio_wall:.2f} wall, x{ratio_cpu:.2f} CPU (medians)")
+    for slower, faster in (("fused_before", "fused"), ("fused", "fused_int8")):
+        if slower in results and faster in results:
+            b, n = results[slower], results[faster]
+            ratio_wall, ratio_cpu = b["wall_s"] / n["wall_s"], b["cpu_s"] / n["cpu_s"]
+            print(f"{faster} vs {slower}: x{ratio_wall:.2f} wall, x{ratio_cpu:.2f} CPU (medians)")
 
 
 if __name__ == "__main__":

@@ -61,6 +61,14 @@ OPTION_FLAGS = {
     help="fused: run the image detector only where the LiDAR sees a person candidate within this many "
     "metres of the camera (0 = on every frame, everywhere).",
 )
+@click.option(
+    "--ssdlite-precision",
+    type=click.Choice(["float", "int8"]),
+    default="float",
+    show_default=True,
+    help="Arithmetic of the ssdlite network: int8 runs the static int8 model on ONNX Runtime (about 2x faster a "
+    "pass; 0.97 of the float model's boxes on the real images).",
+)
 @click.option("--episode", "episodes", multiple=True, help="Only these episodes (repeatable).")
 @workers_option
 @executor_options
@@ -76,6 +84,7 @@ def command(
     score: float | None,
     frame_step: int,
     camera_gate: float,
+    ssdlite_precision: str,
     episodes: tuple[str, ...],
     workers: int,
     force: bool,
@@ -94,6 +103,7 @@ def command(
         score_threshold=score,
         frame_step=frame_step,
         camera_gate_m=camera_gate,
+        ssdlite_precision=ssdlite_precision,
         episodes=tuple(episodes),
         force=force,
         workers=workers,

@@ -264,6 +264,7 @@ def test_how_fields_do_not_change_the_key():
         "frame_step",
         "camera_gate_m",
         "camera_tiling",
+        "ssdlite_precision",
         "interaction_distance_m",
         "interaction_min_s",
         "moving_speed_mps",

@@ -96,11 +96,13 @@ def detector_for(options: PedestriansOptions) -> Detector:
         threads=options.threads,
         runtime=options.ssdlite_runtime,
         tiling=options.camera_tiling,
+        precision=options.ssdlite_precision,
     )
 
 
 def tracks_from(options: PedestriansOptions, detector: Detector | None, lidar: bool) -> str:
-    """What produced an episode's tracks, in words: ``fused: ssdlite (onnxruntime 1.31.1) + LiDAR legs``."""
+    """What produced an episode's tracks, in words: ``fused: ssdlite (onnxruntime 1.31.1) + LiDAR legs`` (the int8
+    model: ``fused: ssdlite int8 (onnxruntime 1.31.1) + LiDAR legs``)."""
     parts = ([detector.description] if detector is not None else []) + (["LiDAR legs"] if lidar else [])
     return f"{options.detector}: {' + '.join(parts) or 'nothing'}"
 
