@@ -38,6 +38,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 IMAGES = REPO / "tests" / "data" / "images"
+# the peer, from this interpreter's environment (the venv need not be activated)
+_BESIDE = Path(sys.executable).parent / "rosbags-convert"
+ROSBAGS_CONVERT = str(_BESIDE) if _BESIDE.exists() else "rosbags-convert"
 
 
 def _jpeg_variants(size, n, quality=90):
@@ -203,7 +206,7 @@ def _rounds(variants: list[tuple[str, list[str]]], out: Path, repeat: int) -> di
 
 
 def _rosbags_cmd(bag: Path, out: Path) -> str:
-    return f"rosbags-convert --src {shlex.quote(str(bag))} --dst {shlex.quote(str(out))} --dst-storage mcap"
+    return shlex.join([ROSBAGS_CONVERT, "--src", str(bag), "--dst", str(out), "--dst-storage", "mcap"])
 
 
 def main() -> None:
@@ -228,7 +231,7 @@ def main() -> None:
             ("dd bs=8M conv=fsync (the limit)", ["dd", f"if={bag}", f"of={out / 'dd.bin'}", "bs=8M", "conv=fsync"]),
             (
                 "rosbags-convert --dst-storage mcap",
-                ["rosbags-convert", "--src", str(bag), "--dst", str(out), "--dst-storage", "mcap"],
+                [ROSBAGS_CONVERT, "--src", str(bag), "--dst", str(out), "--dst-storage", "mcap"],
             ),
             ("rosbags-convert --dst-storage mcap + sync", ["sh", "-c", f"{_rosbags_cmd(bag, out)} && sync"]),
             ("huron-data convert", [*huron, "convert", str(bag), "-o", str(out), "-q"]),

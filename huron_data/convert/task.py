@@ -15,7 +15,9 @@ import hashlib
 import json
 import os
 import struct
+import sys
 import time
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -145,8 +147,27 @@ def run_episode_task(task: EpisodeTask, progress: ProgressFn | None = None) -> S
     subclasses for bad input (:class:`DiskFullError` for a full disk); the staging
     directory is removed on any failure.
     """
-    with durability(task.options.fsync):
+    with durability(task.options.fsync), _short_gil_turns():
         return _run(task, _byte_progress(progress, task.sources))
+
+
+# How long a thread may hold the GIL while another waits for it, during a conversion (Python's default is 5 ms).
+# The reading thread runs Python almost all the time; the source hasher, the image writers and their syncers each
+# need the GIL for a moment between two long calls that release it (a 4 MB sha256, a writev). At 5 ms a turn they
+# spent most of a conversion waiting for it, and the source digest finished long after the rest: on the 1 GB
+# benchmark bag the durable convert took 2.6 s, 1.8 s with 0.5 ms turns (as fast as without the sha256).
+GIL_TURN_S = 0.0005
+
+
+@contextlib.contextmanager
+def _short_gil_turns() -> Iterator[None]:
+    """:data:`GIL_TURN_S` for the duration (the interpreter's setting, restored after)."""
+    before = sys.getswitchinterval()
+    sys.setswitchinterval(min(before, GIL_TURN_S))
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(before)
 
 
 def _byte_progress(progress: ProgressFn | None, sources: list[str]) -> FractionFn | None:
