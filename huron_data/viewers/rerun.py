@@ -24,9 +24,10 @@ timeline, ``t_ns``: the episode's log time, as a timestamp. What is logged where
       detections                     Boxes2D: the camera's boxes mapped through its model (split at the seam)
     plots/robot/v, plots/robot/omega, plots/pedestrians/nearest_m, plots/bumper/left, plots/bumper/right
 
-Data go out in windows of :data:`WINDOW_S` seconds, every stream at once, so a viewer fills up in time order while
-the episode is logged and no more than one window of images is in memory. The default blueprint puts the cameras on
-top, the 3D view below, the plots beside it.
+Every stream goes out as whole columns (``send_columns``), cut into batches of about a megabyte and sent in the order
+of their first instant (:mod:`huron_data.viewers.rerun_columns`), so a viewer fills up roughly in time order and the
+images are read one batch at a time; the static part is logged once. The default blueprint puts the cameras
+on top, the 3D view below, the plots beside it.
 
 Rerun is an optional dependency (``pip install 'huron-data[view]'``), imported only when a view runs.
 """
@@ -42,6 +43,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Sequence
 from contextlib import closing
@@ -51,7 +53,6 @@ from typing import Any, ClassVar
 from urllib.parse import quote
 
 import numpy as np
-import pyarrow as pa
 
 from huron_data.errors import DiskFullError, HuronError, ProcessingError, UsageError
 from huron_data.format.io import (
@@ -67,27 +68,12 @@ from huron_data.format.io import (
 )
 from huron_data.format.paths import check_output_dir, check_output_file
 from huron_data.format.reader import Dataset
-from huron_data.geometry import matrix_to_quat
 from huron_data.runner import Executor, Task, make_executor, run_tasks
 from huron_data.stage import EpisodeResult, OptionError, StageOptions, StageReport, check_episodes, how
-from huron_data.viewers.scene import (
-    INTERACTION_COLOR,
-    EpisodeScene,
-    chain_pair,
-    check_scene_window,
-    is_whole,
-    panorama_warning,
-    track_color,
-)
+from huron_data.viewers.rerun_columns import TIMELINE, EpisodeColumns
+from huron_data.viewers.scene import EpisodeScene, chain_pair, check_scene_window, is_whole, panorama_warning
 
 APPLICATION_ID = "huron-data"
-TIMELINE = "t_ns"
-WINDOW_S = 5.0
-PATH_PIECE_S = 5.0
-PATH_HEAD_S = 0.5
-HOLD_S = 0.5  # a pedestrian or tag detection stays drawn this long after its last sample
-TAG_HALF_SIZES = (0.1, 0.1, 0.005)  # AR tag boxes in the tag frame (the tag plane is its x-y plane)
-PEDESTRIAN_RADIUS_M = 0.25
 SINKS = ("spawn", "save", "web")
 LOOPBACK = "127.0.0.1"
 INSTALL_HINT = "pip install 'huron-data[view]'"
@@ -310,25 +296,6 @@ def start_viewer(
 # --------------------------------------------------------------------------- logging one episode
 
 
-def _times(rr: Any, t_ns: np.ndarray) -> list[Any]:
-    return [rr.TimeColumn(TIMELINE, timestamp=np.asarray(t_ns, dtype=np.int64).astype("datetime64[ns]"))]
-
-
-def _xyz(xy: np.ndarray, z: float | np.ndarray = 0.0) -> np.ndarray:
-    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-    return np.column_stack([xy, np.broadcast_to(z, (len(xy),))]).astype(np.float32)
-
-
-def _strips(rr: Any, points: np.ndarray, lengths: Sequence[int]) -> pa.Array:
-    """Line strips as one Arrow array (points [P, 3] float32, cut into ``lengths``): no per-strip conversion."""
-    dtype = rr.components.LineStrip3DBatch([]).as_arrow_array().type
-    inner = pa.FixedSizeListArray.from_arrays(
-        pa.array(np.ascontiguousarray(points, np.float32).reshape(-1)), type=dtype.value_type
-    )
-    offsets = pa.array(np.r_[0, np.cumsum(lengths)].astype(np.int32))
-    return pa.ListArray.from_arrays(offsets, inner, type=dtype)
-
-
 def episode_blueprint(scene: EpisodeScene) -> Any:
     """Cameras on top, the 3D scene (following the robot) below, the plots beside it."""
     import rerun.blueprint as rrb
@@ -373,317 +340,23 @@ def episode_blueprint(scene: EpisodeScene) -> Any:
     )
 
 
-class EpisodeLogger:
-    """Logs one :class:`EpisodeScene` into a Rerun recording, window by window; ``counts`` says how many rows
-    went to each entity (what the tests and the report read)."""
-
-    def __init__(self, rr: Any, rec: Any, scene: EpisodeScene):
-        self.rr = rr
-        self.rec = rec
-        self.scene = scene
-        self.counts: dict[str, int] = {}
-        self.hold_ns = int(HOLD_S * 1e9)
-        self._ar_next: dict[int, int | None] | None = None
-
-    def _send(self, path: str, t_ns: np.ndarray, columns: Any) -> None:
-        if len(t_ns):
-            self.rec.send_columns(path, indexes=_times(self.rr, t_ns), columns=columns)
-            self.counts[path] = self.counts.get(path, 0) + len(t_ns)
-
-    def _static(self, path: str, *archetypes: Any) -> None:
-        self.rec.log(path, *archetypes, static=True)
-        self.counts[path] = self.counts.get(path, 0) + 1
-
-    # ---------------------------------------------------------------- static
-    def log_static(self) -> None:
-        rr, s = self.rr, self.scene
-        self._static("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP)
-        self._static(
-            "world/robot/body",
-            rr.Boxes3D(
-                centers=[[0.0, 0.0, 0.15]], half_sizes=[[0.2, 0.18, 0.15]], colors=[(90, 90, 90)], labels=[s.base_frame]
-            ),
-        )
-        for f in s.sensor_frames:
-            self._static(
-                "world/robot/frames/" + "/".join(f.path),
-                rr.Transform3D(translation=f.xyz, quaternion=f.quat),
-                rr.TransformAxes3D(0.15, show_frame=False),
-            )
-        self._static("plots/robot/v", rr.SeriesLines(names="v [m/s]", colors=[(31, 119, 180)]))
-        self._static("plots/robot/omega", rr.SeriesLines(names="omega [rad/s]", colors=[(255, 127, 14)]))
-        if s.tracks:
-            self._static("plots/pedestrians/nearest_m", rr.SeriesLines(names="nearest pedestrian [m]"))
-        for side, color in (("left", (214, 39, 40)), ("right", (44, 160, 44))):
-            if len(s.bumper):
-                self._static(f"plots/bumper/{side}", rr.SeriesLines(names=f"bumper {side}", colors=[color]))
-        if s.anchors:
-            T = np.stack([a["T_odom_tag"] for a in s.anchors])
-            self._static(
-                "world/anchors",
-                rr.Boxes3D(
-                    centers=T[:, :3, 3],
-                    quaternions=matrix_to_quat(T[:, :3, :3]),
-                    half_sizes=[TAG_HALF_SIZES] * len(T),
-                    colors=[(250, 200, 0)] * len(T),
-                    labels=[f"anchor tag {a['tag_id']} pass {a['pass_index']}" for a in s.anchors],
-                ),
-            )
-        g = s.graph
-        if g is not None and len(g["node"]):
-            self._static(
-                "world/graph/nodes",
-                rr.Points3D(
-                    _xyz(g["xy"]),
-                    radii=0.08,
-                    colors=[(120, 120, 220)],
-                    labels=[str(n) for n in g["node"]],
-                    show_labels=False,
-                ),
-            )
-            if len(g["edges"]):
-                pos = {int(n): g["xy"][i] for i, n in enumerate(g["node"])}
-                strips = [_xyz(np.stack([pos[int(a)], pos[int(b)]])) for a, b in g["edges"]]
-                self._static("world/graph/edges", rr.LineStrips3D(strips, radii=0.02, colors=[(120, 120, 220)]))
-        c = s.chain
-        if c is not None:
-            # the trajectories are named by their entities (current_path: s_c, goal_path: s_g), unlabelled in 3D
-            self._static(
-                "world/chain/current_path",
-                rr.LineStrips3D([_xyz(c.current_path[:, :2])], radii=0.03, colors=[(31, 119, 180)]),
-            )
-            self._static(
-                "world/chain/goal_path",
-                rr.LineStrips3D([_xyz(c.goal_path[:, :2])], radii=0.03, colors=[(255, 127, 14)]),
-            )
-            self._static(
-                "world/chain/tag",
-                rr.Points3D(_xyz(c.tag_xy[None]), radii=0.12, colors=[(250, 200, 0)], labels=[f"tag {c.tag_id}"]),
-            )
-            for name, pose, color in (
-                ("current", c.current_pose, (44, 160, 44)),
-                ("subgoal", c.subgoal_pose, (214, 39, 40)),
-            ):
-                self._static(
-                    f"world/chain/{name}",
-                    rr.Arrows3D(
-                        origins=_xyz(pose[None, :2]),
-                        vectors=[[0.6 * np.cos(pose[2]), 0.6 * np.sin(pose[2]), 0.0]],
-                        colors=[color],
-                        radii=0.04,
-                        labels=[
-                            f"subgoal: T_gt {c.T_gt[0]:.2f}, {c.T_gt[1]:.2f} m, {np.degrees(c.T_gt[2]):.0f} deg"
-                            if name == "subgoal"
-                            else f"chain {c.pair_id}: current"
-                        ],
-                    ),
-                )
-
-    # ---------------------------------------------------------------- temporal
-    def log_window(self, lo: int, hi: int) -> int:
-        """Log every stream's rows in ``[lo, hi)``; returns the camera frames logged."""
-        self._robot(lo, hi)
-        self._scan(lo, hi)
-        self._ar(lo, hi)
-        self._pedestrians(lo, hi)
-        self._plots(lo, hi)
-        return self._cameras(lo, hi)
-
-    def _robot(self, lo: int, hi: int) -> None:
-        rr, o = self.rr, self.scene.odometry
-        r = o.rows(lo, hi)
-        if r.start == r.stop:
-            return
-        xyz = np.column_stack([o["x"][r], o["y"][r], o["z"][r]])
-        self._send("world/robot", o.t_ns[r], rr.Transform3D.columns(translation=xyz, quaternion=o["quat"][r]))
-        t0 = self.scene.lo_ns
-        piece = (o.t_ns - t0) // int(PATH_PIECE_S * 1e9)
-        # complete pieces end in this window: the last row of piece k is followed by a row of piece k + 1
-        ends = np.flatnonzero(piece[1:] != piece[:-1])
-        ends = ends[(o.t_ns[ends] >= lo) & (o.t_ns[ends] < hi)]
-        for e in ends:
-            a = int(np.searchsorted(piece, piece[e], side="left"))
-            pts = np.column_stack([o["x"][a : e + 2], o["y"][a : e + 2], o["z"][a : e + 2]]).astype(np.float32)
-            self._send(
-                f"world/path/piece_{int(piece[e]):04d}",
-                o.t_ns[e : e + 1],
-                rr.LineStrips3D.columns(strips=[pts], colors=[(60, 60, 60)], radii=[0.02]),
-            )
-        head = (o.t_ns - t0) // int(PATH_HEAD_S * 1e9)
-        rows = [i for i in range(r.start, r.stop) if i == 0 or head[i] != head[i - 1] or i == len(o) - 1]
-        if rows:
-            starts = np.searchsorted(piece, piece[rows], side="left")
-            idx = np.concatenate([np.arange(a, i + 1) for a, i in zip(starts, rows)])
-            pts = np.column_stack([o["x"][idx], o["y"][idx], o["z"][idx]]).astype(np.float32)
-            self._send(
-                "world/path/head",
-                o.t_ns[rows],
-                rr.LineStrips3D.columns(
-                    strips=_strips(rr, pts, [i + 1 - a for a, i in zip(starts, rows)]),
-                    colors=[(60, 60, 60)] * len(rows),
-                    radii=[0.02] * len(rows),
-                ),
-            )
-
-    def _scan(self, lo: int, hi: int) -> None:
-        s = self.scene.scan
-        r = s.rows(lo, hi)
-        if r.start == r.stop:
-            return
-        pts, lengths = self.scene.scan_points(r)
-        self._send(
-            "world/robot/scan",
-            s.t_ns[r],
-            self.rr.Points3D.columns(
-                positions=pts,
-                colors=np.tile(np.array([[0, 170, 255]], np.uint8), (len(pts), 1)),
-                radii=np.full(len(pts), 0.03, np.float32),
-            ).partition(lengths),
-        )
-
-    def _ar(self, lo: int, hi: int) -> None:
-        ar = self.scene.ar_detections
-        groups = self.scene.ar_groups_in(lo, hi)
-        if not groups:
-            return
-        if self._ar_next is None:
-            every = self.scene.ar_groups
-            self._ar_next = {t: (every[k + 1][0] if k + 1 < len(every) else None) for k, (t, _) in enumerate(every)}
-        next_t = self._ar_next
-        times: list[int] = []
-        lengths: list[int] = []
-        idx: list[int] = []
-        for t, rows in groups:
-            times.append(t)
-            lengths.append(rows.stop - rows.start)
-            idx.extend(range(rows.start, rows.stop))
-            nxt = next_t[t]
-            if (nxt is None or nxt - t > self.hold_ns) and t + self.hold_ns < self.scene.hi_ns:
-                times.append(t + self.hold_ns)
-                lengths.append(0)
-        idx_a = np.asarray(idx, dtype=np.int64)
-        tags = ar["tag_id"][idx_a]
-        self._send(
-            "world/robot/ar_detections",
-            np.asarray(times, np.int64),
-            self.rr.Boxes3D.columns(
-                centers=ar["xyz"][idx_a],
-                quaternions=ar["quat"][idx_a],
-                half_sizes=np.tile(np.array([TAG_HALF_SIZES], np.float32), (len(idx_a), 1)),
-                colors=np.tile(np.array([[250, 120, 0]], np.uint8), (len(idx_a), 1)),
-                labels=[f"tag {int(k)}" for k in tags],
-            ).partition(lengths),
-        )
-
-    def _pedestrians(self, lo: int, hi: int) -> None:
-        rr = self.rr
-        for tr in self.scene.tracks:
-            if tr.t_ns[0] >= hi or tr.t_ns[-1] < lo:
-                continue
-            a, b = np.searchsorted(tr.t_ns, [lo, hi], side="left")
-            if a == b:
-                continue
-            base = np.array(track_color(tr.track_id), np.uint8)
-            close = tr.close[a:b]
-            colors = np.where(close[:, None], np.array(INTERACTION_COLOR, np.uint8), base).astype(np.uint8)
-            radii = np.where(close, 1.4 * PEDESTRIAN_RADIUS_M, PEDESTRIAN_RADIUS_M).astype(np.float32)
-            labels = [f"{tr.track_id} ({d:.1f} m)" if c else str(tr.track_id) for d, c in zip(tr.distance[a:b], close)]
-            path = f"world/pedestrians/{tr.track_id}"
-            self._send(
-                path,
-                tr.t_ns[a:b],
-                rr.Points3D.columns(positions=_xyz(tr.xy[a:b]), colors=colors, radii=radii, labels=labels).partition(
-                    np.ones(b - a, int)
-                ),
-            )
-            if self.scene.trail_ns > 0:
-                trails = [tr.trail_rows(k) for k in range(a, b)]
-                idx = np.fromiter((j for rows in trails for j in rows), np.int64)
-                strips = _strips(rr, _xyz(tr.xy[idx]), [len(rows) for rows in trails])
-                self._send(
-                    f"{path}/trail",
-                    tr.t_ns[a:b],
-                    rr.LineStrips3D.columns(
-                        strips=strips, colors=np.tile(base, (b - a, 1)), radii=np.full(b - a, 0.03, np.float32)
-                    ),
-                )
-            # a track that ends inside the scene is removed HOLD_S later (one cut by the window end is not)
-            if lo <= tr.end_ns < hi and tr.end_ns + self.hold_ns < self.scene.hi_ns:
-                self.rec.set_time(TIMELINE, timestamp=np.datetime64(tr.end_ns + self.hold_ns, "ns"))
-                self.rec.log(path, rr.Clear(recursive=True))
-
-    def _plots(self, lo: int, hi: int) -> None:
-        rr, o = self.rr, self.scene.odometry
-        r = o.rows(lo, hi)
-        self._send("plots/robot/v", o.t_ns[r], rr.Scalars.columns(scalars=o["v"][r]))
-        self._send("plots/robot/omega", o.t_ns[r], rr.Scalars.columns(scalars=o["omega"][r]))
-        near = self.scene.nearest_pedestrian
-        r = near.rows(lo, hi)
-        self._send("plots/pedestrians/nearest_m", near.t_ns[r], rr.Scalars.columns(scalars=near["distance"][r]))
-        bump = self.scene.bumper
-        r = bump.rows(lo, hi)
-        for side in ("left", "right"):
-            self._send(f"plots/bumper/{side}", bump.t_ns[r], rr.Scalars.columns(scalars=bump[side][r].astype(float)))
-
-    def _cameras(self, lo: int, hi: int) -> int:
-        rr, s = self.rr, self.scene
-        n = 0
-        for cam in s.cameras:
-            f = s.frames(cam)
-            r = f.rows(lo, hi)
-            if r.start == r.stop:
-                continue
-            fidx = f["frame_index"][r]
-            blobs = [s.image(cam, int(i)) for i in fidx]
-            self._send(
-                f"cameras/{cam}", f.t_ns[r], rr.EncodedImage.columns(blob=blobs, media_type=["image/jpeg"] * len(blobs))
-            )
-            n += len(blobs)
-            has_boxes = bool(s.boxes(cam))
-            if has_boxes:
-                self._boxes(f"cameras/{cam}/detections", f.t_ns[r], fidx, s.boxes(cam))
-            if cam in s.panorama_cameras:
-                panos = [s.panorama_image(cam, int(i)) for i in fidx]
-                self._send(
-                    f"panoramas/{cam}",
-                    f.t_ns[r],
-                    rr.EncodedImage.columns(blob=panos, media_type=["image/jpeg"] * len(panos)),
-                )
-                if has_boxes:
-                    self._boxes(f"panoramas/{cam}/detections", f.t_ns[r], fidx, s.panorama_boxes(cam))
-        return n
-
-    def _boxes(self, path: str, t_ns: np.ndarray, fidx: np.ndarray, boxes: dict[int, Any]) -> None:
-        """Per frame ``fidx`` (at ``t_ns``): its boxes (none where it has none), coloured and labelled by track."""
-        per = [boxes.get(int(i)) for i in fidx]
-        lengths = [0 if b is None else len(b.xyxy) for b in per]
-        got = [b for b in per if b is not None]
-        xyxy = np.concatenate([b.xyxy for b in got]) if got else np.zeros((0, 4))
-        tids = np.concatenate([b.track_ids for b in got]) if got else np.zeros(0, np.int64)
-        colors = np.array([track_color(int(t)) if t >= 0 else (200, 200, 200) for t in tids], np.uint8)
-        colors = colors.reshape(-1, 3)
-        self._send(
-            path,
-            t_ns,
-            self.rr.Boxes2D.columns(
-                centers=(xyxy[:, :2] + xyxy[:, 2:]) / 2,
-                half_sizes=(xyxy[:, 2:] - xyxy[:, :2]) / 2,
-                colors=colors,
-                labels=[str(t) if t >= 0 else "-" for t in tids],
-            ).partition(lengths),
-        )
-
-
 def log_episode(rec: Any, scene: EpisodeScene, *, progress: Callable[[float], None] | None = None) -> dict[str, int]:
-    """Log ``scene`` into recording ``rec`` (static parts first, then window by window); rows per entity path."""
+    """Log ``scene`` into recording ``rec``: the static part once, then every stream as whole columns, batch by
+    batch in time order (:mod:`huron_data.viewers.rerun_columns`); rows per entity path. ``progress`` is told the
+    camera frames of each batch of images sent."""
     rr = import_rerun()
-    logger = EpisodeLogger(rr, rec, scene)
-    logger.log_static()
-    for lo, hi in scene.windows(WINDOW_S):
-        frames = logger.log_window(lo, hi)
-        if progress is not None and frames:
-            progress(frames)
-    return logger.counts
+    episode = EpisodeColumns(rr, scene)
+    counts: dict[str, int] = {}
+    for path, archetypes in episode.static():
+        rec.log(path, *archetypes, static=True)
+        counts[path] = counts.get(path, 0) + 1
+    for batch in episode.batches():
+        rec.send_columns(batch.path, indexes=[batch.index], columns=batch.columns())
+        if batch.counted:
+            counts[batch.path] = counts.get(batch.path, 0) + len(batch)
+        if progress is not None and batch.frames:
+            progress(batch.frames)
+    return counts
 
 
 def recording_id(ds: Dataset, episode: str) -> str:
@@ -832,9 +505,24 @@ def _log_recording(
         # a failed file sink is reported by Rerun once more (to fd 2, not sys.stderr) while it lets go of it; the
         # error itself is raised, and the caller says it in one line
         with _stderr_to_devnull() if quiet_failure else contextlib.nullcontext():
-            rec.disconnect()
+            _let_go(rr, rec)
         raise
     return counts
+
+
+DISCONNECT_WAIT_S = 5.0
+
+
+def _let_go(rr: Any, rec: Any) -> None:
+    """Disconnect ``rec`` after something failed, waiting at most :data:`DISCONNECT_WAIT_S`. Once Rerun's file
+    writer has stopped (a full disk), a flush it was asked for may never be answered (rerun 0.41), and disconnecting
+    flushes: past the wait the recording is left behind, and with it Rerun's flush of every recording at exit,
+    which would wait on it the same way and keep the process from ending."""
+    disconnect = threading.Thread(target=rec.disconnect, name="rerun-disconnect", daemon=True)
+    disconnect.start()
+    disconnect.join(DISCONNECT_WAIT_S)
+    if disconnect.is_alive():
+        rr.unregister_shutdown()
 
 
 @dataclass
@@ -976,7 +664,6 @@ def run_view(
 __all__ = [
     "APPLICATION_ID",
     "TIMELINE",
-    "EpisodeLogger",
     "ViewOptions",
     "ViewReport",
     "ViewerServer",

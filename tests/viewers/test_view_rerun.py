@@ -17,7 +17,8 @@ from cli.main import cli
 from huron_data.format.reader import Dataset
 from huron_data.geometry import velocities_from_poses
 from huron_data.stage import OptionError
-from huron_data.viewers.rerun import APPLICATION_ID, HOLD_S, ViewOptions, recording_id, run_view
+from huron_data.viewers.rerun import APPLICATION_ID, ViewOptions, recording_id, run_view
+from huron_data.viewers.rerun_columns import HOLD_S
 from tests.viewers.conftest import rerun_cli
 
 pytest.importorskip("rerun", reason="the viewer tests need the [view] extra: pip install 'huron-data[view]'")
