@@ -153,7 +153,7 @@ def _measure(cmd: list[str]) -> tuple[float, float]:
     return dt, rss
 
 
-def _drop_caches_hint(path: Path) -> None:
+def warm_page_cache(path: Path) -> None:
     """Read the file once so every tool starts from a warm page cache (fair, repeatable)."""
     with open(path, "rb") as f:
         while f.read(64 * 1024 * 1024):
@@ -225,7 +225,7 @@ def main() -> None:
     for size in sizes:
         bag = make_big_bag(args.workdir / f"big_{size:g}gb.bag", size)
         mb = bag.stat().st_size / 1e6
-        _drop_caches_hint(bag)
+        warm_page_cache(bag)
         out = args.workdir / "out"
         variants = [
             ("dd bs=8M conv=fsync (the limit)", ["dd", f"if={bag}", f"of={out / 'dd.bin'}", "bs=8M", "conv=fsync"]),

@@ -121,12 +121,12 @@ def main(argv=None):
     for rnd in range(a.repeat):
         for name, opts in timed + (once if rnd == 0 else []):
             load0 = os.getloadavg()[0]
-            cpu0 = _cpu_seconds()
+            cpu0 = cpu_seconds()
             t = time.perf_counter()
             res = run_pedestrians(base, opts, progress=False)
             res.raise_for_failures()
             wall = time.perf_counter() - t
-            cpu = _cpu_seconds() - cpu0  # this process and its (finished) workers: less sensitive to the load
+            cpu = cpu_seconds() - cpu0  # this process and its (finished) workers: less sensitive to the load
             walls.setdefault(name, []).append(wall)
             cpus.setdefault(name, []).append(cpu)
             loads.setdefault(name, []).append(load0)
@@ -161,7 +161,7 @@ def main(argv=None):
     return results
 
 
-def _cpu_seconds() -> float:
+def cpu_seconds() -> float:
     """User + system CPU seconds of this process and of its children that have finished (the pool's workers)."""
     own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime

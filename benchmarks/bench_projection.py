@@ -50,6 +50,8 @@ for _p in (str(REPO), str(BENCH)):  # measure this checkout; the sibling benchma
     if _p not in sys.path:
         sys.path.insert(0, _p)
 
+from bench_pedestrians import cpu_seconds  # noqa: E402  # this process + its finished workers (the pools')
+
 from huron_data.runner import Executor, LocalExecutor, Outcome, Task  # noqa: E402
 
 HOUR = 3600.0
@@ -178,19 +180,13 @@ class TaskClock(Executor):
             yield out
 
 
-def _cpu_seconds() -> float:
-    from bench_pedestrians import _cpu_seconds as cpu  # this process + its finished workers (the pools')
-
-    return cpu()
-
-
 def timed(workers: int, fn: Callable[[], Any], clock: TaskClock | None = None) -> tuple[Timed, Any]:
     load = os.getloadavg()[0]
-    cpu0 = _cpu_seconds()
+    cpu0 = cpu_seconds()
     t0 = time.perf_counter()
     value = fn()
     wall = time.perf_counter() - t0
-    t = Timed(workers, wall, _cpu_seconds() - cpu0, load)
+    t = Timed(workers, wall, cpu_seconds() - cpu0, load)
     if clock is not None:
         t.task_wall_s, t.task_cpu_s, t.tasks = clock.task_wall_s, clock.task_cpu_s, clock.tasks
     return t, value
@@ -446,13 +442,13 @@ def chain_scaling(a: Assumptions, sizes: Sequence[int], seed: int = 0) -> list[d
                 env_of[eid] = f"env{e}"
         built = time.perf_counter() - t0
         cols: dict[str, list] = {c: [] for c in ANCHOR_COLUMNS}
-        cpu0, t0 = _cpu_seconds(), time.perf_counter()
+        cpu0, t0 = cpu_seconds(), time.perf_counter()
         for eid, (odometry, frames, ar) in episodes.items():
             got = episode_anchors(eid, ar, odometry, frames, options)
             for c in ANCHOR_COLUMNS:
                 cols[c].extend(got[c])
         anchors = anchors_table(cols)
-        anchors_wall, anchors_cpu = time.perf_counter() - t0, _cpu_seconds() - cpu0
+        anchors_wall, anchors_cpu = time.perf_counter() - t0, cpu_seconds() - cpu0
         t, (n_matches, n_pairs) = timed(1, partial(chain_global_part, anchors, env_of, episodes, options))
         row = {
             "episodes_per_env": per_env,
@@ -534,7 +530,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 def _measure_and_project(
     args: argparse.Namespace, a: Assumptions, workers: list[int], sizes: list[int], work: Path
 ) -> dict[str, Any]:
-    from bench_convert import _drop_caches_hint
+    from bench_convert import warm_page_cache
 
     from huron_data.convert import convert
     from huron_data.exports.gnm import GnmExportOptions, run_export_gnm
@@ -549,7 +545,7 @@ def _measure_and_project(
     bag_bytes = sum(p.stat().st_size for p in bags)
     print(f"  {len(bags)} bags, {bag_bytes / 1e6:.1f} MB ({time.perf_counter() - t0:.1f} s)", flush=True)
     for bag in bags:
-        _drop_caches_hint(bag)  # every convert run starts from a warm page cache
+        warm_page_cache(bag)  # every convert run starts from a warm page cache
 
     print("[2/6] convert (durable defaults) ...", flush=True)
     conv_out = work / "convert_out"
