@@ -10,9 +10,12 @@ import errno
 import importlib
 import importlib.util
 import sys
+from collections.abc import Sequence
+from typing import Any, NoReturn
 
 import click
 
+from cli.options import flag_for
 from huron_data import __version__
 from huron_data._lazy import skip_pandas_probe
 from huron_data.errors import HuronError, UsageError
@@ -40,49 +43,37 @@ COMMANDS = {
 class LazyGroup(click.Group):
     """A group whose sub-commands are imported on first use."""
 
-    def list_commands(self, ctx):
+    def list_commands(self, ctx: click.Context) -> list[str]:
         return [name for name, mod in COMMANDS.items() if importlib.util.find_spec(mod) is not None]
 
-    def get_command(self, ctx, name):
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
         mod = COMMANDS.get(name)
         if mod is None or importlib.util.find_spec(mod) is None:
             return None
-        return importlib.import_module(mod).command
+        command: click.Command = importlib.import_module(mod).command
+        return command
 
-    def invoke(self, ctx):
+    def invoke(self, ctx: click.Context) -> Any:
         skip_pandas_probe()  # a sub-command runs (--help and --version never get here)
         try:
             return super().invoke(ctx)
         except OptionError as err:
-            raise UsageError(f"{_flag_of(ctx, err.option)}: {err.problem}") from err
+            command = self._invoked(ctx)
+            flag = flag_for(command, err.option) if command is not None else err.option
+            raise UsageError(f"{flag}: {err.problem}") from err
 
-
-def _flag_of(ctx: click.Context, option: str) -> str:
-    """The command-line flag of a stage option: the sub-command's ``OPTION_FLAGS`` entry, else the click
-    parameter of the same name, else the option's own name."""
-    name = ctx.invoked_subcommand or (ctx.protected_args[0] if getattr(ctx, "protected_args", None) else None)
-    mod = COMMANDS.get(name or "")
-    if mod is None:
-        return option
-    module = importlib.import_module(mod)
-    flags = getattr(module, "OPTION_FLAGS", {})
-    if option in flags:
-        return flags[option]
-    for param in module.command.params:
-        if param.name == option and isinstance(param, click.Option):
-            return max(param.opts, key=len)
-        if param.name == option:
-            return param.human_readable_name
-    return option
+    def _invoked(self, ctx: click.Context) -> click.Command | None:
+        name = ctx.invoked_subcommand or (ctx.protected_args[0] if getattr(ctx, "protected_args", None) else None)
+        return self.get_command(ctx, name) if name else None
 
 
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="huron-data")
-def cli():
+def cli() -> None:
     """Dataset toolkit and format converter for social robot navigation (HuRoN)."""
 
 
-def main(argv=None):
+def main(argv: Sequence[str] | None = None) -> NoReturn:
     """Entry point: user errors become one line on stderr (exit 1 data, 2 usage), never a traceback."""
     try:
         cli.main(args=argv, prog_name="huron-data", standalone_mode=False)

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any, ClassVar, Literal, NoReturn, TypeVar
 
 from huron_data.errors import DiskFullError, ProcessingError, UsageError
+from huron_data.options import coerce_choices, option
 from huron_data.runner import Executor, Task, make_executor, run_tasks
 
 Status = Literal["done", "skipped", "failed"]
@@ -46,11 +47,10 @@ class OptionError(UsageError):
         return (type(self), (self.option, self.problem, self.owner))
 
 
-def how(default: Any = MISSING, *, default_factory: Any = MISSING) -> Any:
-    """A field that says how to run, not what to compute: left out of :attr:`StageOptions.key` and ``to_json``."""
-    if default_factory is not MISSING:
-        return field(default_factory=default_factory, metadata={"identity": False})
-    return field(default=default, metadata={"identity": False})
+def how(default: Any = MISSING, *, default_factory: Any = MISSING, **spec: Any) -> Any:
+    """A field that says how to run, not what to compute: left out of :attr:`StageOptions.key` and ``to_json``.
+    ``spec`` declares it for the command line as :func:`huron_data.options.option` does."""
+    return option(default, default_factory=default_factory, identity=False, **spec)
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,7 @@ class StageOptions:
     """Base of the options dataclasses of every stage (frozen: options are values)."""
 
     def __post_init__(self) -> None:
+        coerce_choices(self, self.fail)
         self.validate()
 
     def validate(self) -> None:
@@ -135,6 +136,13 @@ class StageReport:
     @property
     def ok(self) -> bool:
         return not self.failed
+
+    def lines(self) -> list[str]:
+        """What the run did, as the lines the command line prints on stdout (warnings and failures go to stderr
+        separately); each stage's report says its own figures."""
+        return [
+            f"{self.stage or 'stage'}: {len(self.done)} done, {len(self.skipped)} skipped, {len(self.failed)} failed"
+        ]
 
     def raise_for_failures(self) -> None:
         """One :class:`ProcessingError` naming the first failure, when any episode failed."""

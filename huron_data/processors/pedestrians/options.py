@@ -6,12 +6,9 @@ import importlib.util
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from huron_data.options import Choice, episodes_field, force_field, option, workers_field
 from huron_data.processors.pedestrians.detectors import (
-    DETECTORS,
     SSDLITE_INSTALL,
-    SSDLITE_PRECISIONS,
-    SSDLITE_RUNTIMES,
-    SsdLiteDetector,
     onnxruntime_available,
     ssdlite_available,
     ssdlite_graph_path,
@@ -24,9 +21,57 @@ from huron_data.stage import StageOptions, how
 
 # a camera detector name that asks for a fallback: ssdlite when its weights are installed, else hog
 FALLBACKS = {"ssdlite-or-hog": ("ssdlite", "hog")}
-CAMERA_DETECTORS = (*DETECTORS, *FALLBACKS)
-MODES = ("fused", "lidar", *CAMERA_DETECTORS)
-CAMERAS = ("spherical", "fisheye", "both")
+
+
+class CameraDetector(Choice):
+    """The image detectors (:data:`~.detectors.DETECTORS`) and the fallback ``ssdlite-or-hog``."""
+
+    SSDLITE = "ssdlite"
+    HOG = "hog"
+    YOLO = "yolo"
+    ONNX = "onnx"
+    SSDLITE_OR_HOG = "ssdlite-or-hog"
+
+
+class Detector(Choice):
+    """What finds pedestrians: camera boxes fused with LiDAR legs, the LiDAR alone, or one camera detector."""
+
+    FUSED = "fused"
+    LIDAR = "lidar"
+    SSDLITE = "ssdlite"
+    HOG = "hog"
+    YOLO = "yolo"
+    ONNX = "onnx"
+    SSDLITE_OR_HOG = "ssdlite-or-hog"
+
+
+class Cameras(Choice):
+    SPHERICAL = "spherical"
+    FISHEYE = "fisheye"
+    BOTH = "both"
+
+
+class Tiling(Choice):
+    """ssdlite on a gated frame: the fewest full-height tiles centred on the candidates, or the fixed grid."""
+
+    CENTRED = "centred"
+    GRID = "grid"
+
+
+class Precision(Choice):
+    FLOAT = "float"
+    INT8 = "int8"
+
+
+class Runtime(Choice):
+    AUTO = "auto"
+    ONNXRUNTIME = "onnxruntime"
+    OPENCV = "opencv"
+
+
+CAMERA_DETECTORS = CameraDetector.values()
+MODES = Detector.values()
+CAMERAS = Cameras.values()
 
 
 @dataclass(frozen=True)
@@ -34,53 +79,53 @@ class PedestriansOptions(StageOptions):
     """Detectors, cameras and tracking of the pedestrian stage; the key of the fields that change results decides
     re-runs (``episodes``, ``force``, ``workers`` and ``threads`` say how to run)."""
 
-    detector: str = "fused"  # fused | lidar | ssdlite | hog | yolo | onnx | ssdlite-or-hog
-    camera: str = "spherical"  # spherical | fisheye | both
-    # the image detector of ``fused``; "ssdlite-or-hog" = hog when the SSDLite weights are not installed
-    # (plain "ssdlite" then stops with what to install)
-    camera_detector: str = "ssdlite"
-    weights: str | None = None  # ultralytics .pt file of the yolo detector
-    onnx: str | None = None  # YOLO-style ONNX model of the onnx detector
-    score_threshold: float | None = None  # camera detector score threshold (default per detector)
-    frame_step: int = 1  # run the camera detector on every n-th frame
-    # fused: run the camera detector only where the frame's LiDAR scan has a person candidate within this
-    # range of the camera (only the tiles holding them); 0 = everywhere (docs/PEDESTRIANS.md, "LiDAR gating")
-    camera_gate_m: float = 8.0
-    # ssdlite on a gated frame: "centred" = the fewest full-height tiles, each centred on the candidates it
-    # holds; "grid" = the fixed overlapping tiles that hold them (docs/PEDESTRIANS.md, "Speed")
-    camera_tiling: str = "centred"
-    # the ssdlite network's arithmetic: "float", or "int8" = the static int8 model on ONNX Runtime (2.0x faster a
-    # pass here, 0.97 of the float model's boxes on the real images; docs/PEDESTRIANS.md, "int8")
-    ssdlite_precision: str = "float"
+    detector: Detector = option(
+        Detector.FUSED,
+        help="fused = camera boxes + LiDAR legs; lidar = LiDAR only; others = that camera detector only.",
+    )
+    camera: Cameras = option(Cameras.SPHERICAL, help="Camera(s) the image detector runs on.")
+    # (plain "ssdlite" without its weights stops with what to install)
+    camera_detector: CameraDetector = option(
+        CameraDetector.SSDLITE,
+        help="Image detector of --detector fused (ssdlite stops when its weights are not installed; "
+        "ssdlite-or-hog uses hog then).",
+    )
+    weights: str | None = option(None, metavar="FILE", help="ultralytics weights (.pt) for the yolo detector.")
+    onnx: str | None = option(None, metavar="FILE", help="YOLO-style ONNX model for the onnx detector.")
+    score_threshold: float | None = option(
+        None, flag="--score", help="Camera detector score threshold (default per detector)."
+    )
+    frame_step: int = option(1, minimum=1, maximum=1000, help="Run the image detector on every n-th frame.")
+    # docs/PEDESTRIANS.md, "LiDAR gating"
+    camera_gate_m: float = option(
+        8.0,
+        flag="--camera-gate",
+        minimum=0.0,
+        help="fused: run the image detector only where the LiDAR sees a person candidate within this many "
+        "metres of the camera (0 = on every frame, everywhere).",
+    )
+    # docs/PEDESTRIANS.md, "Speed"
+    camera_tiling: Tiling = Tiling.CENTRED
+    # docs/PEDESTRIANS.md, "int8"
+    ssdlite_precision: Precision = option(
+        Precision.FLOAT,
+        help="Arithmetic of the ssdlite network: int8 runs the static int8 model on ONNX Runtime (about 2x faster "
+        "a pass; 0.97 of the float model's boxes on the real images).",
+    )
     interaction_distance_m: float = 2.0
     interaction_min_s: float = 1.0
     moving_speed_mps: float = 0.3
     static_extent_m: float = 0.4
     lidar: LidarOptions = field(default_factory=LidarOptions)
     tracker: TrackerOptions = field(default_factory=TrackerOptions)
-    episodes: tuple[str, ...] = how(())  # only these episodes (default: every complete one)
-    force: bool = how(False)  # redo episodes already processed with these options
-    workers: int = how(1)  # episode processes
+    episodes: tuple[str, ...] = episodes_field()
+    force: bool = force_field()
+    workers: int = workers_field()
     threads: int | None = how(None)  # OpenCV / ONNX Runtime threads per process (default: CPUs / workers)
     # what runs the SSDLite network: "auto" = onnxruntime when installed (about 2.5x faster here), else opencv
-    ssdlite_runtime: str = how("auto")
+    ssdlite_runtime: Runtime = how(Runtime.AUTO)
 
     def validate(self) -> None:
-        if self.detector not in MODES:
-            self.fail("detector", f"must be one of {', '.join(MODES)}, got {self.detector!r}")
-        if self.camera not in CAMERAS:
-            self.fail("camera", f"must be one of {', '.join(CAMERAS)}, got {self.camera!r}")
-        if self.camera_detector not in CAMERA_DETECTORS:
-            self.fail("camera_detector", f"must be one of {', '.join(CAMERA_DETECTORS)}, got {self.camera_detector!r}")
-        if self.camera_tiling not in SsdLiteDetector.TILINGS:
-            tilings = ", ".join(SsdLiteDetector.TILINGS)
-            self.fail("camera_tiling", f"must be one of {tilings}, got {self.camera_tiling!r}")
-        if self.ssdlite_runtime not in SSDLITE_RUNTIMES:
-            runtimes = ", ".join(SSDLITE_RUNTIMES)
-            self.fail("ssdlite_runtime", f"must be one of {runtimes}, got {self.ssdlite_runtime!r}")
-        if self.ssdlite_precision not in SSDLITE_PRECISIONS:
-            precisions = ", ".join(SSDLITE_PRECISIONS)
-            self.fail("ssdlite_precision", f"must be one of {precisions}, got {self.ssdlite_precision!r}")
         if self.ssdlite_precision == "int8" and self.ssdlite_runtime == "opencv":
             self.fail("ssdlite_precision", "'int8' runs on ONNX Runtime only, not with ssdlite_runtime 'opencv'")
         if self.image_detector == "yolo" and not self.weights:

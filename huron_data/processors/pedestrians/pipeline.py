@@ -106,6 +106,20 @@ class PedestriansReport(StageReport):
         """Episode id -> its summary, for the episodes done or skipped as already processed in this run."""
         return {r.episode_id: r.value for r in self.results if r.value}
 
+    def lines(self) -> list[str]:
+        s = self.summary
+        m = s.get("metrics", {})
+
+        def fmt(v: float | None, spec: str) -> str:
+            return "n/a" if v is None else format(v, spec)
+
+        return [
+            f"episodes {s.get('episodes', 0)}  tracks {s.get('tracks', 0)}  "
+            f"interactions {s.get('interactions', 0)}  sources {', '.join(s.get('sources', [])) or 'none'}",
+            f"Table IV  distance {fmt(m.get('mean_distance_m'), '.2f')} m  "
+            f"area {fmt(m.get('box_area_px2'), '.0f')} px^2  offset {fmt(m.get('center_offset_px'), '.1f')} px",
+        ]
+
 
 def _uses_a_camera(ds: Dataset, options: PedestriansOptions) -> bool:
     """Whether an episode to process has a camera the image detector would run on."""

@@ -1,0 +1,166 @@
+"""Click options built from the options classes' declarations (:mod:`huron_data.options`).
+
+A command lists the options classes it takes; :func:`stage_options` adds one click
+option per declared field, named after the field (so an
+:class:`~huron_data.stage.OptionError` naming a field finds its flag), and
+:func:`build` makes the options object back from what click parsed::
+
+    @click.command("pedestrians")
+    @click.argument("dataset")
+    @stage_options(PedestriansOptions)
+    def command(dataset, **given):
+        options = build(PedestriansOptions, given)
+
+Defaults, choices, bounds and help are the class's: a command never repeats them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import MISSING
+from pathlib import Path
+from typing import Any, TypeVar
+
+import click
+
+from huron_data.errors import UsageError
+from huron_data.options import DeclaredOption, declared_options
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def click_option(declared: DeclaredOption, help_prefix: str = "") -> Callable[[F], F]:
+    """The click option of one declared field."""
+    spec = declared.spec
+    names = [declared.flag, *([spec.short] if spec.short else []), declared.name]
+    kwargs: dict[str, Any] = {"help": _help(declared, help_prefix)}
+    base = declared.base_type
+    default = declared.default
+    if spec.takes_no_value:
+        kwargs.update(is_flag=True, flag_value=spec.flag_value, default=_plain(default))
+    elif base is bool and not spec.multiple:
+        kwargs.update(is_flag=True, default=bool(default))
+    else:
+        kwargs["type"] = _click_type(declared)
+        if spec.multiple:
+            kwargs["multiple"] = True
+            kwargs["default"] = ()
+        else:
+            # a parsed value (``A,B``, ``WxH``) has no command-line spelling of its default: None keeps the class's
+            kwargs["default"] = None if default is MISSING or spec.parse is not None else _plain(default)
+            kwargs["show_default"] = kwargs["default"] is not None
+        if spec.metavar:
+            kwargs["metavar"] = spec.metavar
+        if default is MISSING:
+            kwargs["required"] = True
+    return click.option(*names, **kwargs)
+
+
+def _plain(value: Any) -> Any:
+    """A default as click shows it: a Choice as its value, a Path as its string."""
+    if isinstance(value, Path):
+        return str(value)
+    value_attr = getattr(value, "value", None)
+    return value_attr if isinstance(value, str) and value_attr is not None else value
+
+
+def _click_type(declared: DeclaredOption) -> Any:
+    spec = declared.spec
+    choices = declared.choices
+    if choices is not None:
+        return click.Choice(list(choices.values()))
+    if spec.parse is not None:
+        return click.STRING
+    base = declared.base_type
+    if base is int:
+        if spec.minimum is None and spec.maximum is None:
+            return click.INT
+        return click.IntRange(_int(spec.minimum), _int(spec.maximum), min_open=spec.min_open, max_open=spec.max_open)
+    if base is float:
+        if spec.minimum is None and spec.maximum is None:
+            return click.FLOAT
+        return click.FloatRange(spec.minimum, spec.maximum, min_open=spec.min_open, max_open=spec.max_open)
+    return click.STRING
+
+
+def _int(bound: float | None) -> int | None:
+    return None if bound is None else int(bound)
+
+
+def _help(declared: DeclaredOption, prefix: str) -> str:
+    text = declared.spec.help
+    if prefix:
+        text = prefix + text[:1].lower() + text[1:]
+    if declared.spec.default_help:
+        text += f" [default: {declared.spec.default_help}]"
+    return text
+
+
+def stage_options(
+    *classes: type,
+    only: Iterable[str] | None = None,
+    exclude: Iterable[str] = (),
+    help_prefix: str = "",
+) -> Callable[[F], F]:
+    """Add the declared options of ``classes`` to a command (``only`` / ``exclude`` pick fields by name; a field
+    two classes share is added once); the command gets each as a keyword named after the field."""
+    wanted = set(only) if only is not None else None
+    dropped = set(exclude)
+    chosen: list[DeclaredOption] = []
+    seen: set[str] = set()
+    for cls in classes:
+        for declared in declared_options(cls):
+            if declared.name in seen or declared.name in dropped:
+                continue
+            if wanted is not None and declared.name not in wanted:
+                continue
+            seen.add(declared.name)
+            chosen.append(declared)
+
+    def decorate(f: F) -> F:
+        for declared in reversed(chosen):
+            f = click_option(declared, help_prefix)(f)
+        return f
+
+    return decorate
+
+
+def build(cls: type[Any], given: dict[str, Any], **fixed: Any) -> Any:
+    """``cls`` from the parsed values of its declared options, which are taken out of ``given`` (what is left are
+    the command's own parameters); a value the command line left unset (None, or an empty repetition) keeps the
+    class default; ``fixed`` sets other fields."""
+    values: dict[str, Any] = {}
+    for declared in declared_options(cls):
+        if declared.name not in given or declared.name in fixed:
+            continue
+        value = given.pop(declared.name)
+        if value is None or (declared.spec.multiple and value == ()):
+            continue
+        if declared.spec.parse is not None:
+            try:
+                value = declared.spec.parse(value)
+            except ValueError as err:
+                raise UsageError(str(err)) from err
+        elif declared.spec.multiple:
+            value = tuple(value)
+        values[declared.name] = value
+    return cls(**values, **fixed)
+
+
+def flag_for(command: click.Command, name: str) -> str:
+    """How the command line names parameter ``name`` of ``command``: its longest flag, an argument's
+    metavar, else the name itself. The one place an option's name becomes a flag."""
+    for param in command.params:
+        if param.name == name:
+            if isinstance(param, click.Option):
+                return max(param.opts, key=len)
+            return param.human_readable_name
+    return name
+
+
+def defaults_of(command: click.Command) -> Mapping[str, Any]:
+    """What each parameter of ``command`` defaults to (for tests that check the command and the class agree)."""
+    return {p.name: p.default for p in command.params if p.name}
+
+
+__all__ = ["build", "click_option", "defaults_of", "flag_for", "stage_options"]
