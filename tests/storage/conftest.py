@@ -12,6 +12,8 @@ from collections.abc import Iterator
 
 import pytest
 
+from tests.storage.proxy import CountingProxy
+
 
 @pytest.fixture(scope="session")
 def s3_server() -> Iterator[str]:
@@ -49,3 +51,14 @@ def bucket(s3_server: str) -> str:
 def s3_options(s3_server: str) -> dict[str, str]:
     """The storage options that point huron-data at the test server (what --storage-option endpoint_url=... sets)."""
     return {"endpoint_url": s3_server}
+
+
+@pytest.fixture
+def counted(s3_server: str) -> Iterator[CountingProxy]:
+    """A counting forwarder in front of the S3 server: point storage options at ``counted.url``."""
+    host, port = s3_server.removeprefix("http://").split(":")
+    proxy = CountingProxy((host, int(port)))
+    try:
+        yield proxy
+    finally:
+        proxy.close()
