@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import json
+from dataclasses import fields
 
 import click
 import numpy as np
 
+from huron_data.cameras.models import PROJECTIONS, Lens
 from huron_data.errors import UsageError
+
+# what calibration does not measure: the lens model's own defaults (the THETA S lenses)
+LENS_DEFAULTS = {f.name: f.default for f in fields(Lens)}
 
 
 @click.command("calibrate")
@@ -15,11 +20,17 @@ from huron_data.errors import UsageError
 @click.option("--camera", default="spherical", show_default=True, help="The dual-fisheye camera to measure.")
 @click.option("--episode", "episodes", multiple=True, help="Episodes to take frames from [default: all].")
 @click.option("--frames", "n_frames", default=60, show_default=True, help="Frames to use, spread over the episodes.")
-@click.option("--fov", "fov_deg", default=190.0, show_default=True, help="Field of view of each lens (not measured).")
+@click.option(
+    "--fov",
+    "fov_deg",
+    default=LENS_DEFAULTS["fov_deg"],
+    show_default=True,
+    help="Field of view of each lens (not measured).",
+)
 @click.option(
     "--projection",
-    type=click.Choice(["equidistant", "equisolid", "stereographic"]),
-    default="equidistant",
+    type=click.Choice(PROJECTIONS),
+    default=LENS_DEFAULTS["projection"],
     show_default=True,
     help="Lens projection (not measured).",
 )

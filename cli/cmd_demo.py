@@ -39,6 +39,13 @@ def _echo_summary(report: StageReport) -> None:
     )
 
 
+def _echo_lines(report: StageReport) -> None:
+    """The report's own lines (``report.lines()``); a failed episode fails the step."""
+    for line in report.lines():
+        click.echo(line)
+    report.raise_for_failures()
+
+
 @click.command("demo")
 @click.option("-o", "--output", default="demo_out", show_default=True, type=click.Path(file_okay=False))
 # 6 one-minute episodes: 4 to train the predictor on, 2 held out for its Table III (val and test splits)
@@ -49,7 +56,7 @@ def _echo_summary(report: StageReport) -> None:
 def command(output: str, episodes: int, minutes: float, workers: int, seed: int) -> None:
     """Synthesize a HuRoN-like sample, convert it, extract pedestrians, chain trajectories,
     simulate the social-force data, export for GNM and draw pictures: no data to download."""
-    from cli import cmd_export, cmd_info, cmd_simulate, cmd_synth
+    from cli import cmd_export, cmd_info
     from huron_data.convert import ConvertOptions, run_convert
     from huron_data.exports.gnm import GnmExportOptions, run_export_gnm
     from huron_data.format.reader import Dataset
@@ -82,7 +89,7 @@ def command(output: str, episodes: int, minutes: float, workers: int, seed: int)
             w,
         ],
         lambda: run_synth(rec, synth),
-        cmd_synth.echo_report,
+        _echo_lines,
     )
 
     convert = ConvertOptions(
@@ -137,7 +144,7 @@ def command(output: str, episodes: int, minutes: float, workers: int, seed: int)
         "social-force simulation",
         ["simulate", "-o", str(sim), "--scenarios", "2000", "--seed", str(seed)],
         lambda: run_simulate(sim, SimulateOptions(n_scenarios=2000, seed=seed)),
-        cmd_simulate.echo_report,
+        _echo_lines,
     )
     # the sample records its cameras at 3 fps, so waypoints are spaced at 3 Hz (GNM's own data uses 4)
     _step(

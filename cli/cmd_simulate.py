@@ -2,109 +2,46 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import click
 
-if TYPE_CHECKING:
-    from huron_data.sim.simulate import SimulateReport
+from cli.common import executor_options
+from cli.options import build, stage_options
+from huron_data.options import declared_options
+from huron_data.runner import Executor
+from huron_data.sim.options import SimulateOptions
+from huron_data.sim.social_force import SocialForceParams
 
-# stage option fields whose flag is not their name
-OPTION_FLAGS = {
-    "n_scenarios": "--scenarios",
-    "robot_radius_circle": "--robot-radius",
-    "ped_radius_circle": "--ped-radius",
-}
+F = TypeVar("F", bound=Callable[..., Any])
 
 
-_POS = click.FloatRange(min=0.0, min_open=True)
+def pair_option(cls: type, name: str) -> Callable[[F], F]:
+    """The click option of a declared ``tuple[float, float]`` field: the flag takes two numbers (LOW HIGH)."""
+    (declared,) = (d for d in declared_options(cls) if d.name == name)
+    return click.option(
+        declared.flag, name, type=(float, float), default=declared.default, show_default=True, help=declared.spec.help
+    )
 
 
 @click.command("simulate")
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False), help="Output directory.")
-@click.option(
-    "--scenarios", type=click.IntRange(1, 2**31 - 1), default=10000, show_default=True, help="Number of scenarios."
-)
-@click.option("--steps", type=click.IntRange(1, 32767), default=80, show_default=True, help="Time steps per scenario.")
-@click.option(
-    "--dt", type=_POS, default=1.0 / 3.0, show_default="0.3333", help="Step length in seconds (below 2 * tau)."
-)
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the numpy Generator.")
-@click.option("--robot-speed", type=_POS, default=0.3, show_default=True, help="Robot nominal speed, m/s.")
-@click.option("--ped-speed", type=_POS, default=0.8, show_default=True, help="Pedestrian nominal speed, m/s.")
-@click.option("--robot-radius", type=_POS, default=2.0, show_default=True, help="Radius of the robot's circle, m.")
-@click.option("--ped-radius", type=_POS, default=5.3, show_default=True, help="Radius of the pedestrian's circle, m.")
-@click.option(
-    "--shorten-range",
-    type=(float, float),
-    default=(0.3, 1.0),
-    show_default=True,
-    help="Robot goal moved to start + f * (goal - start), f ~ U(LOW, HIGH).",
-)
-@click.option(
-    "--shorten-fraction",
-    type=click.FloatRange(0.0, 1.0),
-    default=1.0,
-    show_default=True,
-    help="Share of scenarios whose robot goal is shortened.",
-)
-@click.option("--tau", type=_POS, default=0.5, show_default=True, help="Relaxation time, s.")
-@click.option(
-    "--v0", type=click.FloatRange(min=0.0), default=2.1, show_default=True, help="Agent potential strength, m^2/s^2."
-)
-@click.option("--sigma", type=_POS, default=0.3, show_default=True, help="Agent potential range, m.")
-@click.option(
-    "--batch-size", type=click.IntRange(1), default=2000, show_default=True, help="Scenarios simulated at once."
-)
+@stage_options(SimulateOptions, exclude=("shorten_range", "shorten_fraction", "batch_size", "workers"))
+@pair_option(SimulateOptions, "shorten_range")
+@stage_options(SimulateOptions, only=("shorten_fraction",))
+@stage_options(SocialForceParams)
+@stage_options(SimulateOptions, only=("batch_size", "workers"))
+@executor_options
 @click.option("--no-progress", is_flag=True, help="Do not show a progress bar.")
-def command(
-    out_dir,
-    scenarios,
-    steps,
-    dt,
-    seed,
-    robot_speed,
-    ped_speed,
-    robot_radius,
-    ped_radius,
-    shorten_range,
-    shorten_fraction,
-    tau,
-    v0,
-    sigma,
-    batch_size,
-    no_progress,
-):
+def command(out_dir: str, no_progress: bool, executor: Executor | None, **given: Any) -> None:
     """Simulate robot-pedestrian scenarios with the social force model (SACSoN appendix).
 
     Writes OUT/social_force.parquet, OUT/social_force.json and OUT/social_force_examples.png.
     """
-    from huron_data.sim.simulate import SimulateOptions, run_simulate
-    from huron_data.sim.social_force import SocialForceParams
+    from huron_data.sim.simulate import run_simulate
 
-    options = SimulateOptions(
-        n_scenarios=scenarios,
-        steps=steps,
-        dt=dt,
-        seed=seed,
-        robot_speed=robot_speed,
-        ped_speed=ped_speed,
-        robot_radius_circle=robot_radius,
-        ped_radius_circle=ped_radius,
-        shorten_range=shorten_range,
-        shorten_fraction=shorten_fraction,
-        force=SocialForceParams(tau=tau, v0=v0, sigma=sigma),
-        batch_size=batch_size,
-    )
-    echo_report(run_simulate(out_dir, options, progress=not no_progress))
-
-
-def echo_report(report: SimulateReport) -> None:
-    """The one summary line of a simulation."""
-    s = report.summary
-    d = s["min_distance_m"]
-    click.echo(
-        f"simulated {s['scenarios']} scenarios x {s['steps']} steps: {s['rows']} rows in {report.dataset}; "
-        f"min robot-pedestrian distance [m] min {d['min']:.3f} / median {d['median']:.3f} / max {d['max']:.3f}; "
-        f"{report.seconds:.2f} s"
-    )
+    force = build(SocialForceParams, given)
+    options = build(SimulateOptions, given, force=force)
+    for line in run_simulate(out_dir, options, executor=executor, progress=not no_progress).lines():
+        click.echo(line)

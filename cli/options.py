@@ -48,7 +48,9 @@ def click_option(declared: DeclaredOption, help_prefix: str = "") -> Callable[[F
         else:
             # a parsed value (``A,B``, ``WxH``) has no command-line spelling of its default: None keeps the class's
             kwargs["default"] = None if default is MISSING or spec.parse is not None else _plain(default)
-            kwargs["show_default"] = kwargs["default"] is not None
+            # a default that reads better in words than as its value (1/3 as "0.3333") says so in the help's place
+            shown = spec.default_help if spec.default_help and kwargs["default"] is not None else True
+            kwargs["show_default"] = shown if kwargs["default"] is not None else False
         if spec.metavar:
             kwargs["metavar"] = spec.metavar
         if default is MISSING:
@@ -91,7 +93,7 @@ def _help(declared: DeclaredOption, prefix: str) -> str:
     text = declared.spec.help
     if prefix:
         text = prefix + text[:1].lower() + text[1:]
-    if declared.spec.default_help:
+    if declared.spec.default_help and (declared.default is None or declared.spec.parse is not None):
         text += f" [default: {declared.spec.default_help}]"
     return text
 
@@ -148,12 +150,12 @@ def build(cls: type[Any], given: dict[str, Any], **fixed: Any) -> Any:
 
 
 def flag_for(command: click.Command, name: str) -> str:
-    """How the command line names parameter ``name`` of ``command``: its longest flag, an argument's
-    metavar, else the name itself. The one place an option's name becomes a flag."""
+    """How the command line names parameter ``name`` of ``command``: its flags (``-o/--output``), an
+    argument's metavar, else the name itself. The one place an option's name becomes a flag."""
     for param in command.params:
         if param.name == name:
             if isinstance(param, click.Option):
-                return max(param.opts, key=len)
+                return "/".join(sorted(param.opts, key=len))  # as click's own messages say it: -o/--output
             return param.human_readable_name
     return name
 

@@ -15,7 +15,7 @@ import queue
 import struct
 import threading
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import xxhash
 from mcap.data_stream import RecordBuilder
@@ -274,7 +274,7 @@ class _BackgroundWriter:
     bounded queue: file writes and hashing release the GIL, so they overlap with
     the reading and parsing of the next messages."""
 
-    def __init__(self, f, depth: int = 2):
+    def __init__(self, f: BinaryIO, depth: int = 2) -> None:
         self._f = f
         self._h = file_hasher()
         self._q: queue.Queue = queue.Queue(maxsize=depth)

@@ -15,18 +15,35 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import cache, lru_cache
+from typing import TYPE_CHECKING, Any, Literal
 
 import cv2
 import numpy as np
+from numpy.typing import ArrayLike
 
-from huron_data.sim.world import World, cast_fan, cast_rays
+from huron_data.sim.world import Tag, World, cast_fan, cast_rays
+
+if TYPE_CHECKING:
+    from huron_data.cameras.models import CameraModel, DualFisheye
 
 TWO_PI = 2.0 * np.pi
 
+Colour = tuple[float, ...]
+"""A colour as B, G, R fractions (pedestrians' clothes) or lighting gains per channel."""
+Part = tuple[str, float, float, float, float, float, Colour]
+"""A body part: (kind ``cyl`` or ``sph``, cx, cy, radius, z0, z1, colour)."""
+FloorMark = tuple[float, float, float]
+"""A low object drawn as a dark disc on the floor: (cx, cy, radius) in metres."""
+# a band of rows of a remapped image: rows b0..b1, columns x0..x1, its two fixed-point maps (and for a dual
+# fisheye the mask of its pixels that keep the background, or None)
+FisheyeBand = tuple[int, int, int, int, np.ndarray, np.ndarray]
+DualFisheyeBand = tuple[int, int, int, int, np.ndarray, np.ndarray, "np.ndarray | None"]
 
-def _frac(a):
+
+def _frac(a: np.ndarray) -> np.ndarray:
     return a - np.floor(a)
 
 
@@ -39,23 +56,23 @@ class Figure:
     heading: float
     phase: float
     height: float
-    shirt: tuple
-    trousers: tuple
-    skin: tuple
-    hair: tuple
+    shirt: Colour
+    trousers: Colour
+    skin: Colour
+    hair: Colour
     speed: float = 0.0
 
 
-def figure_parts(fig: Figure):
+def figure_parts(fig: Figure) -> list[Part]:
     """Body parts as (kind, cx, cy, radius, z0, z1, bgr): vertical cylinders ``cyl`` and spheres ``sph``."""
     k = fig.height / 1.75
     c, s = np.cos(fig.heading), np.sin(fig.heading)
     swing = np.sin(fig.phase) * min(1.0, fig.speed / 0.8)
 
-    def at(fwd, lat):
+    def at(fwd: float, lat: float) -> tuple[float, float]:
         return fig.x + c * fwd - s * lat, fig.y + s * fwd + c * lat
 
-    parts = []
+    parts: list[Part] = []
     for side in (1.0, -1.0):
         lx, ly = at(0.22 * k * swing * side, 0.09 * k * side)
         parts.append(("cyl", lx, ly, 0.065 * k, 0.0, 0.88 * k, fig.trousers))
@@ -126,7 +143,16 @@ def _lamp_mask() -> np.ndarray:
     return out
 
 
-def _texel_map(px, py, c, s, scale, ox, oy, wrap):
+def _texel_map(
+    px: np.ndarray,
+    py: np.ndarray,
+    c: float,
+    s: float,
+    scale: tuple[float, float],
+    ox: float,
+    oy: float,
+    wrap: tuple[int, int],
+) -> np.ndarray:
     """Texel coordinates (int16 x, y pairs for remap) of camera-frame plane points [m] turned by the heading
     (c, s = cos, sin), scaled to texels, shifted by (ox, oy) texels and wrapped by the bit masks ``wrap``."""
     sx, sy = scale
@@ -142,7 +168,7 @@ def _texel_map(px, py, c, s, scale, ox, oy, wrap):
 class _PlaneTables:
     """Per (camera height, gain) tables of a renderer: ground-plane coordinates and shading per pixel."""
 
-    def __init__(self, r: PanoramaRenderer, z: float, gain255: np.ndarray):
+    def __init__(self, r: PanoramaRenderer, z: float, gain255: np.ndarray) -> None:
         f32 = np.float32
         tan = r.tan_e.astype(np.float64)
         cu, su = np.cos(r.phi), np.sin(r.phi)
@@ -185,7 +211,7 @@ class _TagGeometry:
 
     __slots__ = ("wall", "cx", "cy", "nx", "ny", "ax", "ay", "tz", "reach", "vals", "edge", "width", "cum_x")
 
-    def __init__(self, tag):
+    def __init__(self, tag: Tag) -> None:
         T = tag.T_world_tag
         self.wall = int(tag.wall)
         self.cx, self.cy, self.tz = (float(v) for v in T[:3, 3])
@@ -218,7 +244,7 @@ class PanoramaRenderer:
     far to near inside their own rows and columns.
     """
 
-    def __init__(self, world: World, width: int, height: int, columns=None):
+    def __init__(self, world: World, width: int, height: int, columns: ArrayLike | None = None) -> None:
         self.world = world
         self.width, self.height = int(width), int(height)
         self.columns = np.arange(self.width) if columns is None else np.asarray(columns, dtype=np.int64)
@@ -251,7 +277,7 @@ class PanoramaRenderer:
         self._tables_key: tuple[float, tuple[float, ...]] | None = None
         self._tables: _PlaneTables | None = None
 
-    def _plane(self, z, gain255) -> _PlaneTables:
+    def _plane(self, z: float, gain255: np.ndarray) -> _PlaneTables:
         key = (float(z), tuple(float(g) for g in gain255))
         tables = self._tables
         if tables is None or key != self._tables_key:  # one camera height and lighting per renderer in practice
@@ -259,11 +285,21 @@ class PanoramaRenderer:
             self._tables, self._tables_key = tables, key
         return tables
 
-    def _rows_where(self, threshold, side):
-        """First row whose elevation tangent is <= ``threshold`` (side "left") or < ``threshold`` ("right")."""
+    def _rows_where(self, threshold: float | np.ndarray, side: Literal["left", "right"]) -> Any:
+        """First row (an int, or an array for an array ``threshold``) whose elevation tangent is <= ``threshold``
+        (side "left") or < ``threshold`` ("right")."""
         return np.searchsorted(self._neg_tan, -threshold, side=side)
 
-    def render(self, x, y, z, yaw, figures=(), floor_marks=(), gain=(1.0, 1.0, 1.0)) -> np.ndarray:
+    def render(
+        self,
+        x: float,
+        y: float,
+        z: float,
+        yaw: float,
+        figures: Sequence[Figure] = (),
+        floor_marks: Iterable[FloorMark] = (),
+        gain: Colour = (1.0, 1.0, 1.0),
+    ) -> np.ndarray:
         """BGR uint8 image [H, len(columns), 3] seen from (x, y, z) with heading ``yaw``.
 
         ``floor_marks``: (cx, cy, radius) low objects drawn as dark discs on the floor.
@@ -272,8 +308,8 @@ class PanoramaRenderer:
         world = self.world
         H, C = self.height, len(self.columns)
         wh = world.wall_height
-        gain = np.asarray(gain, dtype=np.float32) * np.float32(255.0)
-        tab = self._plane(z, gain)
+        gain255 = np.asarray(gain, dtype=np.float32) * np.float32(255.0)
+        tab = self._plane(z, gain255)
         ang = yaw + self.phi
         cu, su = np.cos(ang), np.sin(ang)
         if self._fan:
@@ -331,7 +367,7 @@ class PanoramaRenderer:
         joint = _frac(tex_s / 1.25) < 0.032
         col_shade = (0.45 + 0.55 * inc) / (1.0 + 0.04 * dist)
         col_shade = np.where(joint, col_shade * 0.6, col_shade)
-        wcol = (self.wall_colors[widx] * col_shade[:, None]).astype(np.float32) * gain[None, :]  # [C, 3]
+        wcol = (self.wall_colors[widx] * col_shade[:, None]).astype(np.float32) * gain255[None, :]  # [C, 3]
         self._paint_band(img, vt, vb, wcol)
         skirt0 = self._rows_where((0.10 - z) / dist, "right")  # zh < 0.10
         self._paint_band(img, np.maximum(skirt0, vt), vb, wcol * np.float32(0.45))
@@ -340,12 +376,12 @@ class PanoramaRenderer:
         self._paint_band(img, np.maximum(rail0, vt), np.minimum(rail1, vb), wcol * np.float32(1.25))
         for mx_, my_, mr in floor_marks:
             self._draw_floor_mark(img, x, y, z, yaw, mx_, my_, mr, dist, tab.mark)
-        self._draw_tags(img, widx, x, y, z, yaw, gain)
+        self._draw_tags(img, widx, x, y, z, yaw, gain255)
         if figures:
-            self._draw_figures(img, figures, x, y, z, yaw, dist, gain)
+            self._draw_figures(img, figures, x, y, z, yaw, dist, gain255)
         return img
 
-    def _run_mask(self, r0, r1, lo, hi):
+    def _run_mask(self, r0: int, r1: int, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """Mask [r1 - r0 + 1, n] of rows ``lo[k]..hi[k]`` (inclusive, image rows) in each of n columns."""
         ok = lo <= hi
         lo16 = np.where(ok, lo, 32000).astype(np.int16)
@@ -353,7 +389,7 @@ class PanoramaRenderer:
         d = self._row16[r0 : r1 + 1] - lo16[None, :]  # int16; negative (huge as uint16) above the run
         return d.view(np.uint16) <= span[None, :]
 
-    def _paint_band(self, img, lo, hi, colour):
+    def _paint_band(self, img: np.ndarray, lo: np.ndarray, hi: np.ndarray, colour: np.ndarray) -> None:
         """Paint rows lo[u]..hi[u] (inclusive) of every column u with colour[u] (float, rounded and saturated)."""
         ok = lo <= hi
         if not ok.any():
@@ -363,7 +399,7 @@ class PanoramaRenderer:
         col = np.clip(np.rint(colour), 0, 255).astype(np.uint8)
         cv2.copyTo(np.repeat(col[None], r1 - r0 + 1, axis=0), mask.view(np.uint8), img[r0 : r1 + 1])
 
-    def _column_range(self, bearing, half_width):
+    def _column_range(self, bearing: float, half_width: float) -> np.ndarray:
         """Indices of rendered columns within ``half_width`` of world-relative ``bearing`` (camera frame)."""
         ncols = len(self.columns)
         u_c = ((self.phi[0] - bearing) % TWO_PI) / self.dphi
@@ -374,7 +410,19 @@ class PanoramaRenderer:
             return idx[(idx >= 0) & (idx < ncols)]
         return idx % self.width
 
-    def _draw_floor_mark(self, img, x, y, z, yaw, mx, my, mr, wall_dist, colour):
+    def _draw_floor_mark(
+        self,
+        img: np.ndarray,
+        x: float,
+        y: float,
+        z: float,
+        yaw: float,
+        mx: float,
+        my: float,
+        mr: float,
+        wall_dist: np.ndarray,
+        colour: np.ndarray,
+    ) -> None:
         dm = float(np.hypot(mx - x, my - y))
         if dm <= mr or dm > 10.0:
             return
@@ -396,7 +444,9 @@ class PanoramaRenderer:
         block[m] = colour
         img[v0 : v1 + 1, idx] = block
 
-    def _draw_tags(self, img, widx, x, y, z, yaw, gain):
+    def _draw_tags(
+        self, img: np.ndarray, widx: np.ndarray, x: float, y: float, z: float, yaw: float, gain: np.ndarray
+    ) -> None:
         """Paint the tags (black square, cells and white quiet zone) on their walls, anti-aliased.
 
         Each pixel the printed tag touches gets the exact area fraction of every cell and of the
@@ -493,10 +543,20 @@ class PanoramaRenderer:
             else:
                 img[r0 : r1 + 1, cols] = out
 
-    def _draw_figures(self, img, figures, x, y, z, yaw, wall_dist, gain):
+    def _draw_figures(
+        self,
+        img: np.ndarray,
+        figures: Iterable[Figure],
+        x: float,
+        y: float,
+        z: float,
+        yaw: float,
+        wall_dist: np.ndarray,
+        gain: np.ndarray,
+    ) -> None:
         """Paint the figures' parts far to near; every (part, column) pair is evaluated at once."""
         H = self.height
-        parts = []
+        parts: list[Part] = []
         for fig in figures:
             parts.extend(figure_parts(fig))
         if not parts:
@@ -582,15 +642,15 @@ class FisheyeCamera:
     def __init__(
         self,
         world: World,
-        width=640,
-        height=480,
-        f=155.0,
-        cx=319.5,
-        cy=239.5,
-        fov_deg=170.0,
-        pano_width=960,
-        pano_height=480,
-    ):
+        width: int = 640,
+        height: int = 480,
+        f: float = 155.0,
+        cx: float = 319.5,
+        cy: float = 239.5,
+        fov_deg: float = 170.0,
+        pano_width: int = 960,
+        pano_height: int = 480,
+    ) -> None:
         self.width, self.height, self.f, self.cx, self.cy = int(width), int(height), float(f), float(cx), float(cy)
         self.fov_deg = float(fov_deg)
         xs, ys = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
@@ -616,7 +676,7 @@ class FisheyeCamera:
         self.pano = PanoramaRenderer(world, pano_width, pano_height, columns=columns)
         # the image circle in bands of rows: remap only each band's columns inside the circle
         # (pixels outside stay black, as the remap's border would make them)
-        self._bands = []
+        self._bands: list[FisheyeBand] = []
         rows = np.flatnonzero(self.valid.any(axis=1))
         if len(rows):
             for b0 in range(int(rows[0]), int(rows[-1]) + 1, 16):
@@ -635,7 +695,17 @@ class FisheyeCamera:
                         )
                     )
 
-    def render(self, x, y, z, yaw, figures=(), floor_marks=(), gain=(1.0, 1.0, 1.0)) -> np.ndarray:
+    def render(
+        self,
+        x: float,
+        y: float,
+        z: float,
+        yaw: float,
+        figures: Sequence[Figure] = (),
+        floor_marks: Iterable[FloorMark] = (),
+        gain: Colour = (1.0, 1.0, 1.0),
+    ) -> np.ndarray:
+        """BGR uint8 image [H, W, 3] seen from (x, y, z) with heading ``yaw`` (as :meth:`PanoramaRenderer.render`)."""
         window = self.pano.render(x, y, z, yaw, figures, floor_marks, gain)
         img = np.zeros((self.height, self.width, 3), dtype=np.uint8)
         for b0, b1, x0, x1, m1, m2 in self._bands:
@@ -650,7 +720,7 @@ class FisheyeCamera:
             )
         return img
 
-    def project(self, p_optical) -> np.ndarray:
+    def project(self, p_optical: ArrayLike) -> np.ndarray:
         """Pixel(s) [..., 2] of point(s) [..., 3] in the optical frame (equidistant model)."""
         p = np.asarray(p_optical, dtype=float)
         theta = np.arctan2(np.hypot(p[..., 0], p[..., 1]), p[..., 2])
@@ -677,12 +747,14 @@ class DualFisheyeCamera:
     process.
     """
 
-    def __init__(self, world: World, model, pano_width: int | None = None, pano_height: int | None = None):
+    def __init__(
+        self, world: World, model: CameraModel, pano_width: int | None = None, pano_height: int | None = None
+    ) -> None:
         from huron_data.cameras.models import DualFisheye
 
         if not isinstance(model, DualFisheye):
             raise TypeError(f"DualFisheyeCamera needs a DualFisheye model, got {type(model).__name__}")
-        self.model = model
+        self.model: DualFisheye = model
         self.width, self.height = int(model.width), int(model.height)
         ph = int(pano_height or self.height)
         pw = int(pano_width or 2 * ph)
@@ -693,7 +765,7 @@ class DualFisheyeCamera:
         self._bg_key: tuple[float, ...] | None = None
         self._bg: np.ndarray | None = None
 
-    def background(self, gain=(1.0, 1.0, 1.0)) -> np.ndarray:
+    def background(self, gain: Colour = (1.0, 1.0, 1.0)) -> np.ndarray:
         """The image where nothing of the scene is seen: black outside the lens circles, the body under the
         occlusion polygons (uint8 BGR [H, W, 3], read-only; cached for one lighting gain)."""
         key = tuple(float(g) for g in gain)
@@ -711,7 +783,16 @@ class DualFisheyeCamera:
             self._bg, self._bg_key = bg, key
         return self._bg
 
-    def render(self, x, y, z, yaw, figures=(), floor_marks=(), gain=(1.0, 1.0, 1.0)) -> np.ndarray:
+    def render(
+        self,
+        x: float,
+        y: float,
+        z: float,
+        yaw: float,
+        figures: Sequence[Figure] = (),
+        floor_marks: Iterable[FloorMark] = (),
+        gain: Colour = (1.0, 1.0, 1.0),
+    ) -> np.ndarray:
         """BGR uint8 image [H, W, 3] seen from (x, y, z) with heading ``yaw`` (as :meth:`PanoramaRenderer.render`)."""
         pano = self.pano.render(x, y, z, yaw, figures, floor_marks, gain)
         bg = self.background(gain)
@@ -723,13 +804,15 @@ class DualFisheyeCamera:
                 cv2.copyTo(bg[b0:b1, x0:x1], fill, dst)
         return img
 
-    def project(self, rays):
+    def project(self, rays: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pixels (u, v) of directions ``[..., 3]`` in the camera frame, and whether each is seen (the model's)."""
         return self.model.project(rays)
 
 
 @lru_cache(maxsize=8)
-def _dual_fisheye_maps(model, pw: int, ph: int):
+def _dual_fisheye_maps(
+    model: DualFisheye, pw: int, ph: int
+) -> tuple[np.ndarray, np.ndarray, tuple[DualFisheyeBand, ...], tuple[int, int]]:
     """(valid, inside, bands, occluded rows) of a dual-fisheye image remapped from a ``pw`` x ``ph`` panorama:
     bands of 16 rows, each with the columns that hold scene pixels, its fixed-point maps and the mask of its
     pixels that do not see the scene (None when all do)."""
@@ -746,7 +829,7 @@ def _dual_fisheye_maps(model, pw: int, ph: int):
     mu = np.where(valid, mu, 0.0).astype(np.float32)
     mv = np.where(valid, mv, 0.0).astype(np.float32)
     m1, m2 = cv2.convertMaps(mu, mv, cv2.CV_16SC2)
-    bands = []
+    bands: list[DualFisheyeBand] = []
     rows = np.flatnonzero(valid.any(axis=1))
     for b0 in range(int(rows[0]), int(rows[-1]) + 1, 16) if len(rows) else ():
         b1 = min(b0 + 16, int(rows[-1]) + 1)
@@ -777,8 +860,15 @@ class LaserScanner:
     """2D LiDAR: beams from ``angle_min`` over a full turn against walls and leg circles."""
 
     def __init__(
-        self, world: World, beams=720, angle_min=-np.pi, range_min=0.1, range_max=12.0, noise_sigma=0.01, dropout=0.002
-    ):
+        self,
+        world: World,
+        beams: int = 720,
+        angle_min: float = -np.pi,
+        range_min: float = 0.1,
+        range_max: float = 12.0,
+        noise_sigma: float = 0.01,
+        dropout: float = 0.002,
+    ) -> None:
         self.world = world
         self.beams = int(beams)
         self.angle_min = float(angle_min)
@@ -787,13 +877,13 @@ class LaserScanner:
         self.range_min, self.range_max = float(range_min), float(range_max)
         self.noise_sigma, self.dropout = float(noise_sigma), float(dropout)
 
-    def true_ranges(self, x, y, yaw, circles=None) -> np.ndarray:
+    def true_ranges(self, x: float, y: float, yaw: float, circles: ArrayLike | None = None) -> np.ndarray:
         """Noise-free ranges (float64, ``inf`` where nothing is hit) to walls and circles [K, 3] (cx, cy, r)."""
         a = yaw + self.angles
         dist, _, _ = cast_fan((x, y), a, self.world.walls)  # = cast_rays on these directions, faster
         d = np.stack([np.cos(a), np.sin(a)], axis=1)
-        if circles is not None and len(circles):
-            c = np.asarray(circles, dtype=float)
+        c = np.asarray(circles if circles is not None else (), dtype=float)
+        if len(c):
             rel = c[:, :2] - np.array([x, y])
             proj = d @ rel.T  # [B, K]
             perp2 = (rel**2).sum(axis=1)[None, :] - proj**2
@@ -804,7 +894,14 @@ class LaserScanner:
             dist = np.minimum(dist, t.min(axis=1))
         return dist
 
-    def scan(self, x, y, yaw, circles=None, rng=None) -> np.ndarray:
+    def scan(
+        self,
+        x: float,
+        y: float,
+        yaw: float,
+        circles: ArrayLike | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> np.ndarray:
         """Measured ranges (float32): noise, ``inf`` beyond ``range_max``, NaN dropouts (with ``rng``)."""
         r = self.true_ranges(x, y, yaw, circles)
         if rng is not None and self.noise_sigma > 0:

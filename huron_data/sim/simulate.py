@@ -30,6 +30,7 @@ import os
 import tempfile
 import time
 from collections.abc import Callable
+from contextlib import closing
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
@@ -47,67 +48,16 @@ from huron_data.format.manifest import writer_lock
 from huron_data.format.paths import check_output_dir
 from huron_data.format.schema import check_table, table_spec
 from huron_data.format.versions import SIMULATION
+from huron_data.runner import Executor, ProgressFn, Task, make_executor, run_tasks
+from huron_data.sim.options import SimulateOptions
 from huron_data.sim.social_force import SocialForceParams, simulate
-from huron_data.stage import StageOptions, StageReport, how
+from huron_data.stage import StageReport
 
 TABLE_NAME = "sim_social_force"
 PARQUET_NAME = "social_force.parquet"
 SIDECAR_NAME = "social_force.json"
 PLOT_NAME = "social_force_examples.png"
 ROBOT, PEDESTRIAN = 0, 1
-_DEFAULT_FORCE = SocialForceParams()
-
-
-@dataclass(frozen=True)
-class SimulateOptions(StageOptions):
-    """Everything that determines a generated dataset (with the seed, it is reproducible).
-
-    ``batch_size`` only says how many scenarios are simulated at once: the output is the same for any value.
-    """
-
-    n_scenarios: int = 10000
-    steps: int = 80
-    dt: float = 1.0 / 3.0
-    seed: int = 0
-    robot_speed: float = 0.3
-    ped_speed: float = 0.8
-    robot_radius_circle: float = 2.0
-    ped_radius_circle: float = 5.3
-    shorten_range: tuple[float, float] = (0.3, 1.0)
-    shorten_fraction: float = 1.0
-    force: SocialForceParams = field(default_factory=SocialForceParams)
-    batch_size: int = how(2000)
-
-    def validate(self) -> None:
-        for name in ("n_scenarios", "steps", "batch_size"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                self.fail(name, f"must be a positive integer, got {value!r}")
-        if self.steps > np.iinfo(np.int16).max:
-            self.fail("steps", f"must be at most {np.iinfo(np.int16).max} (stored as int16), got {self.steps}")
-        if self.n_scenarios > np.iinfo(np.int32).max:
-            self.fail("n_scenarios", f"must fit int32, got {self.n_scenarios}")
-        for name in ("dt", "robot_speed", "ped_speed", "robot_radius_circle", "ped_radius_circle"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                self.fail(name, f"must be a positive number, got {value!r}")
-        if len(self.shorten_range) != 2 or not (0.0 <= self.shorten_range[0] <= self.shorten_range[1] <= 1.0):
-            self.fail("shorten_range", f"must satisfy 0 <= low <= high <= 1, got {self.shorten_range!r}")
-        if not 0.0 <= self.shorten_fraction <= 1.0:
-            self.fail("shorten_fraction", f"must lie in [0, 1], got {self.shorten_fraction!r}")
-        if not isinstance(self.force, SocialForceParams):
-            self.fail("force", f"must be a SocialForceParams, got {type(self.force).__name__}")
-        self.force.check()
-        if self.dt >= 2.0 * self.force.tau:
-            self.fail(
-                "dt", f"must be below 2 * tau = {2 * self.force.tau} s, or the relaxation term diverges; got {self.dt}"
-            )
-
-    def to_dict(self) -> dict[str, Any]:
-        """Every field (``batch_size`` included), as the sidecar records them."""
-        out = asdict(self)
-        out["shorten_range"] = list(self.shorten_range)
-        return out
 
 
 @dataclass
@@ -124,12 +74,24 @@ class SimulateReport(StageReport):
     sidecar: dict[str, Any] = field(default_factory=dict)
     seconds: float = 0.0
 
+    def lines(self) -> list[str]:
+        s = self.summary
+        d = s["min_distance_m"]
+        return [
+            f"simulated {s['scenarios']} scenarios x {s['steps']} steps: {s['rows']} rows in {self.dataset}; "
+            f"min robot-pedestrian distance [m] min {d['min']:.3f} / median {d['median']:.3f} / max {d['max']:.3f}; "
+            f"{self.seconds:.2f} s"
+        ]
 
-def run_simulate(out_dir: str | Path, options: SimulateOptions, *, progress: bool = True) -> SimulateReport:
-    """Simulate the scenarios of ``options`` and write them into ``out_dir`` (:func:`write_simulation`)."""
+
+def run_simulate(
+    out_dir: str | Path, options: SimulateOptions, *, executor: Executor | None = None, progress: bool = True
+) -> SimulateReport:
+    """Simulate the scenarios of ``options`` (one task per batch on ``executor``, default a local pool of
+    ``options.workers``) and write them into ``out_dir`` (:func:`write_simulation`)."""
     check_output_dir(out_dir)  # under a file, /proc or /sys, not writable: one clear line before simulating
     start = time.perf_counter()
-    table = simulate_config(options, progress=progress)
+    table = simulate_config(options, progress=progress, executor=executor)
     sidecar = write_simulation(out_dir, table, options)
     d = min_robot_ped_distance(table)
     summary = {
@@ -169,70 +131,54 @@ def initial_states(
     return pos, vel, goal, desired, original_robot_goal
 
 
-def simulate_config(config: SimulateOptions, progress: bool = False) -> pa.Table:
-    """Run the scenarios of ``config`` in vectorised batches; the long-form ``sim_social_force`` table."""
+def simulate_config(config: SimulateOptions, progress: bool = False, executor: Executor | None = None) -> pa.Table:
+    """Run the scenarios of ``config`` in vectorised batches, one task each on ``executor`` (default: a local pool
+    of ``config.workers``); the long-form ``sim_social_force`` table, the same for any batch size or executor."""
     pos0, vel0, goal, desired, _ = initial_states(config)
     s, t1 = config.n_scenarios, config.steps + 1
     pos = np.empty((s, t1, 2, 2))
     vel = np.empty((s, t1, 2, 2))
-    starts = range(0, s, config.batch_size)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(starts) * config.steps, unit="step", desc="social force", leave=False)
-    try:
-        for a in starts:
-            b = min(a + config.batch_size, s)
-            p, v = simulate(
-                pos0[a:b],
-                vel0[a:b],
-                goal[a:b],
-                desired[a:b],
-                config.steps,
-                config.dt,
-                config.force,
-                on_step=(lambda _k: bar.update(1)) if bar is not None else None,
-            )
-            pos[a:b] = np.moveaxis(p, 0, 1)
-            vel[a:b] = np.moveaxis(v, 0, 1)
-    finally:
-        if bar is not None:
-            bar.close()
+    batches = {f"scenarios {a}-{min(a + config.batch_size, s) - 1}": a for a in range(0, s, config.batch_size)}
+    tasks = []
+    for key, a in batches.items():
+        b = min(a + config.batch_size, s)
+        args = (pos0[a:b], vel0[a:b], goal[a:b], desired[a:b], config.steps, config.dt, config.force)
+        tasks.append(Task(key, simulate_batch, args, weight=config.steps, reports_progress=True))
+    runs = run_tasks(
+        tasks, executor or make_executor("local", config.workers), desc="social force", unit="step", progress=progress
+    )
+    with closing(runs):
+        for outcome in runs:
+            if outcome.error is not None:
+                raise outcome.error
+            a = batches[outcome.key]
+            p, v = outcome.value
+            pos[a : a + p.shape[0]] = p
+            vel[a : a + v.shape[0]] = v
     return _to_table(pos, vel, goal, config.dt)
 
 
-def generate_scenarios(
-    n_scenarios: int = 10000,
-    steps: int = 80,
-    dt: float = 1.0 / 3.0,
-    seed: int = 0,
-    robot_speed: float = 0.3,
-    ped_speed: float = 0.8,
-    robot_radius_circle: float = 2.0,
-    ped_radius_circle: float = 5.3,
-    shorten_range: tuple[float, float] = (0.3, 1.0),
-    shorten_fraction: float = 1.0,
-    force: SocialForceParams = _DEFAULT_FORCE,
-    batch_size: int = 2000,
-    progress: bool = False,
-) -> pa.Table:
-    """The paper's social force dataset as a ``sim_social_force`` table (see the module docstring)."""
-    config = SimulateOptions(
-        n_scenarios=n_scenarios,
-        steps=steps,
-        dt=dt,
-        seed=seed,
-        robot_speed=robot_speed,
-        ped_speed=ped_speed,
-        robot_radius_circle=robot_radius_circle,
-        ped_radius_circle=ped_radius_circle,
-        shorten_range=(shorten_range[0], shorten_range[1]),
-        shorten_fraction=shorten_fraction,
-        force=force,
-        batch_size=batch_size,
+def simulate_batch(
+    pos0: np.ndarray,
+    vel0: np.ndarray,
+    goal: np.ndarray,
+    desired: np.ndarray,
+    steps: int,
+    dt: float,
+    force: SocialForceParams,
+    progress: ProgressFn | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One batch of scenarios (a task of :func:`simulate_config`): their (pos, vel) [B, T+1, 2, 2]."""
+    p, v = simulate(
+        pos0, vel0, goal, desired, steps, dt, force, on_step=(lambda _k: progress(1)) if progress is not None else None
     )
-    return simulate_config(config, progress=progress)
+    return np.moveaxis(p, 0, 1), np.moveaxis(v, 0, 1)
+
+
+def generate_scenarios(*, progress: bool = False, **fields: Any) -> pa.Table:
+    """The paper's social force dataset as a ``sim_social_force`` table (see the module docstring); ``fields``
+    are those of :class:`SimulateOptions` (its defaults: the paper's setting)."""
+    return simulate_config(SimulateOptions(**fields), progress=progress)
 
 
 def _to_table(pos: np.ndarray, vel: np.ndarray, goal: np.ndarray, dt: float) -> pa.Table:
@@ -282,7 +228,7 @@ def simulation_arrays(table: pa.Table) -> dict[str, np.ndarray]:
     ):
         raise SchemaError(f"table {TABLE_NAME!r} does not hold exactly one row per (scenario, step, agent)")
 
-    def col(name):
+    def col(name: str) -> np.ndarray:
         return table.column(name).to_numpy()[order].reshape(s, t1, n)
 
     pos = np.stack([col("x"), col("y")], axis=-1)

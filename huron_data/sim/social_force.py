@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from huron_data.errors import UsageError
+from huron_data.options import option
 from huron_data.stage import OptionError
 
 _EPS = 1e-12
@@ -49,9 +50,9 @@ class SocialForceParams:
     desired speed; ``goal_tolerance`` [m] within which agents decelerate to a stop.
     """
 
-    tau: float = 0.5
-    v0: float = 2.1
-    sigma: float = 0.3
+    tau: float = option(0.5, minimum=0.0, min_open=True, help="Relaxation time, s.")
+    v0: float = option(2.1, minimum=0.0, help="Agent potential strength, m^2/s^2.")
+    sigma: float = option(0.3, minimum=0.0, min_open=True, help="Agent potential range, m.")
     u0: float = 10.0
     r_wall: float = 0.2
     fov_weight: float = 0.5
@@ -88,7 +89,7 @@ def _norm(x: np.ndarray) -> np.ndarray:
     return np.sqrt(np.sum(x * x, axis=-1))
 
 
-def _as_state(name: str, value, shape: tuple[int, ...] | None = None) -> np.ndarray:
+def _as_state(name: str, value: ArrayLike, shape: tuple[int, ...] | None = None) -> np.ndarray:
     arr = np.asarray(value, dtype=np.float64)
     if arr.ndim != 3 or arr.shape[-1] != 2:
         raise UsageError(f"{name} must be a float array [S, N, 2], got shape {arr.shape}")
@@ -97,7 +98,18 @@ def _as_state(name: str, value, shape: tuple[int, ...] | None = None) -> np.ndar
     return arr
 
 
-def _check_inputs(pos, vel, goal, desired_speed, dt, params, walls, fixed):
+def _check_inputs(
+    pos: ArrayLike,
+    vel: ArrayLike,
+    goal: ArrayLike,
+    desired_speed: ArrayLike,
+    dt: float,
+    params: SocialForceParams,
+    walls: ArrayLike | None,
+    fixed: ArrayLike | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """The inputs as float arrays (walls and fixed: None when there are none), after checking their shapes and
+    values; a :class:`~huron_data.errors.UsageError` names the first that is wrong."""
     pos = _as_state("pos", pos)
     vel = _as_state("vel", vel, pos.shape)
     goal = _as_state("goal", goal, pos.shape)
@@ -192,7 +204,16 @@ def social_forces(
     return np.where(present[..., None], force, 0.0)
 
 
-def _step(pos, vel, goal, speed, dt, params, walls, fixed):
+def _step(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    goal: np.ndarray,
+    speed: np.ndarray,
+    dt: float,
+    params: SocialForceParams,
+    walls: np.ndarray | None,
+    fixed: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
     present = ~np.any(np.isnan(pos), axis=-1)
     force = social_forces(pos, vel, goal, speed, dt, params, walls, present)
     new_vel = vel + dt * force

@@ -23,7 +23,7 @@ import heapq
 import io
 import json
 import shutil
-from collections.abc import Callable, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -33,6 +33,7 @@ import cv2
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+from numpy.typing import ArrayLike
 
 from huron_data.errors import DatasetError, ProfileError, UsageError
 from huron_data.format.io import commit_rename, remove_leftover_temps, write_bytes_atomic
@@ -47,23 +48,30 @@ from huron_data.geometry import (
     wrap_angle,
     yaw_to_quat,
 )
-from huron_data.processors.tags.families import FAMILIES, TagFamilyError, family_name
+from huron_data.processors.tags.families import FAMILIES
 from huron_data.runner import Executor, ProgressFn, Task, make_executor, run_tasks
+from huron_data.sim.options import BagFormat, SphericalModel, SynthOptions, canonical_tag_family, is_int
 from huron_data.sim.render import BODY_BGR, DualFisheyeCamera, Figure, FisheyeCamera, LaserScanner, PanoramaRenderer
-from huron_data.sim.synth_bag import FORMATS, BagWriter
+from huron_data.sim.synth_bag import BagWriter
 from huron_data.sim.synth_sim import MODES, EpisodeSim, SynthParams, simulate_episode
 from huron_data.sim.world import (
     DEFAULT_TAG_FAMILY,
     TAG_QUIET_ZONE_CELLS,
+    Tag,
     World,
     cast_rays,
     default_world,
     line_of_sight,
 )
-from huron_data.stage import EpisodeResult, OptionError, StageOptions, StageReport, how
+from huron_data.stage import EpisodeResult, OptionError, StageReport
 
 if TYPE_CHECKING:
     from huron_data.cameras.models import CameraModel
+
+PedestrianState = tuple[int, float, float, float, float, float, float, bool]
+"""A pedestrian at one instant: (ped_id, x, y, vx, vy, heading, gait phase, standing)."""
+Marker = tuple[int, np.ndarray, np.ndarray, int]
+"""A tag detection: (tag_id, position [3] and quaternion xyzw [4] in the camera optical frame, confidence)."""
 
 T0_NS = 1_700_000_000 * 1_000_000_000  # start of day 0 (2023-11-14T22:13:20Z)
 DAY_NS = 86_400 * 1_000_000_000
@@ -74,49 +82,10 @@ CAMERAS = ("spherical", "fisheye")
 # what the spherical camera renders, and its default image size (W, H): dual_fisheye is the RICOH THETA S raw
 # image of the huron profile (two lens circles side by side, the robot's body in the back lens),
 # equirectangular a stitched panorama (as synth rendered before the dual-fisheye camera)
-SPHERICAL_MODELS: dict[str, tuple[int, int]] = {"dual_fisheye": (1280, 640), "equirectangular": (960, 480)}
-
-
-@dataclass(frozen=True)
-class SynthOptions(StageOptions):
-    """What ``huron-data synth`` writes: ``episodes`` recordings of ``minutes`` each, bag format ``fmt``."""
-
-    episodes: int = 2
-    minutes: float = 1.0
-    seed: int = 0
-    fmt: str = "ros1"
-    spherical_model: str = "dual_fisheye"
-    tag_family: str = DEFAULT_TAG_FAMILY
-    workers: int = how(1)
-
-    def validate(self) -> None:
-        if self.fmt not in FORMATS:
-            self.fail("fmt", f"must be one of {', '.join(FORMATS)}, got {self.fmt!r}")
-        if self.spherical_model not in SPHERICAL_MODELS:
-            self.fail("spherical_model", f"must be one of {', '.join(SPHERICAL_MODELS)}, got {self.spherical_model!r}")
-        object.__setattr__(self, "tag_family", _tag_family(self.tag_family, self.fail))
-        if not _is_int(self.episodes) or self.episodes < 1:
-            self.fail("episodes", f"must be a whole number of at least 1, got {self.episodes!r}")
-        if isinstance(self.minutes, bool) or not isinstance(self.minutes, (int, float)) or not self.minutes > 0:
-            self.fail("minutes", f"must be a positive number, got {self.minutes!r}")
-        if not _is_int(self.seed):
-            self.fail("seed", f"must be a whole number, got {self.seed!r}")
-        if not _is_int(self.workers) or self.workers < 1:
-            self.fail("workers", f"must be a whole number of at least 1, got {self.workers!r}")
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
-def _tag_family(name: Any, fail: Callable[[str, str], NoReturn]) -> str:
-    """The canonical name of tag family ``name`` (``tag36h11`` is ``apriltag_36h11``), else ``fail`` names it."""
-    if not isinstance(name, str):
-        fail("tag_family", f"must be a tag family name such as {DEFAULT_TAG_FAMILY}, got {name!r}")
-    try:
-        return family_name(name)
-    except TagFamilyError as err:
-        fail("tag_family", str(err))
+SPHERICAL_MODELS: dict[SphericalModel, tuple[int, int]] = {
+    SphericalModel.DUAL_FISHEYE: (1280, 640),
+    SphericalModel.EQUIRECTANGULAR: (960, 480),
+}
 
 
 @dataclass
@@ -129,6 +98,10 @@ class SynthReport(StageReport):
     def paths(self) -> list[Path]:
         """The recordings, in episode order: written now, or by an earlier run with the same options."""
         return [Path(r.value["bag"]) for r in self.results if r.status in ("done", "skipped")]
+
+    def lines(self) -> list[str]:
+        """The recordings, one a line."""
+        return [str(p) for p in self.paths]
 
 
 def run_synth(
@@ -234,9 +207,9 @@ def _synth_task(
     episode: int,
     minutes: float,
     seed: int,
-    fmt: str,
-    spherical_model: str = "dual_fisheye",
-    tag_family: str = DEFAULT_TAG_FAMILY,
+    fmt: BagFormat,
+    spherical_model: SphericalModel,
+    tag_family: str,
     progress: ProgressFn | None = None,
 ) -> dict[str, Any]:
     timings = Timings()
@@ -249,31 +222,10 @@ def _synth_task(
     }
 
 
-def synthesize(
-    out_dir: str | Path,
-    episodes: int = 2,
-    minutes: float = 1.0,
-    seed: int = 0,
-    fmt: str = "ros1",
-    workers: int = 1,
-    progress: bool = True,
-    spherical_model: str = "dual_fisheye",
-    tag_family: str = DEFAULT_TAG_FAMILY,
-) -> list[Path]:
-    """:func:`run_synth` in one call: the bag paths in episode order (a failed episode raises)."""
-    report = run_synth(
-        out_dir,
-        SynthOptions(
-            episodes=episodes,
-            minutes=minutes,
-            seed=seed,
-            fmt=fmt,
-            spherical_model=spherical_model,
-            tag_family=tag_family,
-            workers=workers,
-        ),
-        progress=progress,
-    )
+def synthesize(out_dir: str | Path, *, progress: bool = True, **fields: Any) -> list[Path]:
+    """:func:`run_synth` in one call, ``fields`` those of :class:`SynthOptions`: the bag paths in episode order
+    (a failed episode raises)."""
+    report = run_synth(out_dir, SynthOptions(**fields), progress=progress)
     report.raise_for_failures()
     return report.paths
 
@@ -299,7 +251,7 @@ class SensorConfig:
     bumper_hz: float = 10.0
     bumper_offset_s: float = 0.005
     cmd_offset_s: float = 0.002  # cmd_vel is sent at the 10 Hz controller ticks
-    spherical_model: str = "dual_fisheye"
+    spherical_model: SphericalModel = SphericalModel.DUAL_FISHEYE
     spherical_width: int = 0  # 0: the model's default (1280 x 640 dual fisheye, 960 x 480 equirectangular)
     spherical_height: int = 0
     spherical_pano_width: int = 0  # dual_fisheye: the panorama it is remapped from (0: 2 x its height)
@@ -328,9 +280,11 @@ class SensorConfig:
     tag_family: str = DEFAULT_TAG_FAMILY  # the tags on the walls (what the camera images show)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "tag_family", _tag_family(self.tag_family, self._fail))
-        if self.spherical_model not in SPHERICAL_MODELS:
-            self._fail("spherical_model", f"must be one of {', '.join(SPHERICAL_MODELS)}, got {self.spherical_model!r}")
+        object.__setattr__(self, "tag_family", canonical_tag_family(self.tag_family, self._fail))
+        try:
+            object.__setattr__(self, "spherical_model", SphericalModel.parse(self.spherical_model))
+        except ValueError as err:
+            self._fail("spherical_model", str(err))
         w0, h0 = SPHERICAL_MODELS[self.spherical_model]
         sizes = {
             "spherical_width": self.spherical_width or w0,
@@ -340,7 +294,7 @@ class SensorConfig:
         sizes["spherical_pano_width"] = self.spherical_pano_width or 2 * sizes["spherical_pano_height"]
         for name in (*sizes, "fisheye_pano_width", "fisheye_pano_height", "fisheye_width", "fisheye_height"):
             value = sizes.get(name, getattr(self, name))
-            if not _is_int(value) or value < 1:
+            if not is_int(value) or value < 1:
                 self._fail(name, f"must be a whole number of pixels of at least 1, got {value!r}")
         for name, value in sizes.items():
             object.__setattr__(self, name, int(value))
@@ -410,7 +364,7 @@ def _episode_name(i: int) -> str:
     return f"episode_{i:03d}"
 
 
-def _lighting(rng) -> dict:
+def _lighting(rng: np.random.Generator) -> dict[str, Any]:
     brightness = float(rng.uniform(0.75, 1.2))
     colour = rng.uniform(0.88, 1.12, 3)
     gain = np.clip(brightness * colour, 0.4, 1.6)
@@ -420,27 +374,27 @@ def _lighting(rng) -> dict:
 class _Sampler:
     """State of an EpisodeSim at arbitrary times (linear in x, y; shortest arc in yaw)."""
 
-    def __init__(self, sim: EpisodeSim, dt: float):
+    def __init__(self, sim: EpisodeSim, dt: float) -> None:
         self.sim, self.dt = sim, dt
 
-    def _idx(self, t_s):
+    def _idx(self, t_s: float) -> tuple[int, float]:
         f = t_s / self.dt
         k = int(np.floor(f))
         k = min(max(k, 0), len(self.sim.t_s) - 2)
         return k, float(np.clip(f - k, 0.0, 1.0))
 
-    def robot(self, t_s):
+    def robot(self, t_s: float) -> np.ndarray:
         k, w = self._idx(t_s)
         a, b = self.sim.pose[k], self.sim.pose[k + 1]
         return np.array(
             [a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1]), wrap_angle(a[2] + w * wrap_angle(b[2] - a[2]))]
         )
 
-    def pedestrians(self, t_s):
-        """List of (ped_id, x, y, vx, vy, heading, phase, standing) present at ``t_s``."""
+    def pedestrians(self, t_s: float) -> list[PedestrianState]:
+        """The pedestrians present at ``t_s``."""
         s = self.sim
         k, w = self._idx(t_s)
-        out = []
+        out: list[PedestrianState] = []
         for i in range(s.ped_id.shape[1]):
             pa_, pb = s.ped_id[k, i], s.ped_id[k + 1, i]
             if pa_ < 0 and pb < 0:
@@ -451,7 +405,7 @@ class _Sampler:
                 h = wrap_angle(s.ped_heading[k, i] + w * wrap_angle(s.ped_heading[k + 1, i] - s.ped_heading[k, i]))
                 dph = (s.ped_phase[k + 1, i] - s.ped_phase[k, i]) % (2 * np.pi)
                 ph = s.ped_phase[k, i] + w * dph
-                out.append((int(pa_), p[0], p[1], v[0], v[1], h, ph, bool(s.ped_standing[k, i])))
+                out.append((int(pa_), p[0], p[1], v[0], v[1], float(h), ph, bool(s.ped_standing[k, i])))
             else:
                 j = k if (w < 0.5 and pa_ >= 0) or pb < 0 else k + 1
                 pid = s.ped_id[j, i]
@@ -473,7 +427,7 @@ class _Sampler:
         return out
 
 
-def _figures(sim: EpisodeSim, peds) -> list[Figure]:
+def _figures(sim: EpisodeSim, peds: Iterable[PedestrianState]) -> list[Figure]:
     figs = []
     for pid, x, y, vx, vy, h, ph, _st in peds:
         a = sim.peds[pid]
@@ -524,7 +478,7 @@ def synthesize_episode(
     episode: int,
     minutes: float,
     seed: int,
-    fmt: str = "ros1",
+    fmt: BagFormat = BagFormat.ROS1,
     params: SynthParams | None = None,
     sensors: SensorConfig | None = None,
     progress: ProgressFn | None = None,
@@ -549,7 +503,7 @@ def _synthesize_episode(
     episode: int,
     minutes: float,
     seed: int,
-    fmt: str,
+    fmt: BagFormat,
     params: SynthParams | None,
     sensors: SensorConfig | None,
     progress: ProgressFn | None,
@@ -615,7 +569,7 @@ def _synthesize_episode(
     floor_marks = [tuple(o) for o in sim.obstacles]
     jpeg_args = [cv2.IMWRITE_JPEG_QUALITY, int(sensors.jpeg_quality)]
 
-    def ns(t_s):
+    def ns(t_s: float) -> int:
         return t_start_ns + int(round(t_s * 1e9))
 
     # the event list: (stamp offset s, order, kind, index)
@@ -700,7 +654,7 @@ def _synthesize_episode(
                     M("sensor_msgs/msg/CompressedImage")(header=header, format="jpeg", data=buf.reshape(-1)),
                 )
                 if kind == "fisheye":
-                    markers = _detect_tags(world, rp, peds, ext, sensors, rng_ar)
+                    markers = _detect_tags(world, rp, peds, sensors, rng_ar)
                     n_markers[0] += len(markers)
                     push("ar_detections", stamp, _markers_msg(bag, topic_of["ar_detections"], stamp, markers))
                 timings.bag += clock() - t2
@@ -878,19 +832,24 @@ def _bumper_msg(
     )
 
 
-def T_world_fisheye_optical(robot_pose, ext=None) -> np.ndarray:
+def T_world_fisheye_optical(robot_pose: ArrayLike, ext: dict[str, np.ndarray] | None = None) -> np.ndarray:
     """World pose of the fisheye optical frame for a planar robot pose (x, y, yaw)."""
     ext = ext or extrinsics()
     return se2_to_se3(np.asarray(robot_pose, dtype=float)) @ ext["T_base_link_fisheye_optical"]
 
 
-def visible_tags(world: World, robot_pose, peds=(), sensors: SensorConfig | None = None):
+def visible_tags(
+    world: World,
+    robot_pose: ArrayLike,
+    peds: Iterable[PedestrianState] = (),
+    sensors: SensorConfig | None = None,
+) -> list[tuple[Tag, np.ndarray, float, float]]:
     """Tags the fisheye detector sees from ``robot_pose``: list of (tag, T_cam_tag, distance, view angle)."""
     sensors = sensors or SensorConfig()
     T_wc = T_world_fisheye_optical(robot_pose)
     T_cw = se3_inverse(T_wc)
     cam = T_wc[:3, 3]
-    out = []
+    out: list[tuple[Tag, np.ndarray, float, float]] = []
     for tag in world.tags:
         T_ct = T_cw @ tag.T_world_tag
         p = T_ct[:3, 3]
@@ -920,8 +879,15 @@ def visible_tags(world: World, robot_pose, peds=(), sensors: SensorConfig | None
     return out
 
 
-def _detect_tags(world, robot_pose, peds, ext, sensors: SensorConfig, rng):
-    out = []
+def _detect_tags(
+    world: World,
+    robot_pose: ArrayLike,
+    peds: Iterable[PedestrianState],
+    sensors: SensorConfig,
+    rng: np.random.Generator,
+) -> list[Marker]:
+    """What the fisheye tag detector reports from ``robot_pose``: the visible tags with noisy poses."""
+    out: list[Marker] = []
     for tag, T_ct, d, view in visible_tags(world, robot_pose, peds, sensors):
         sp = sensors.ar_sigma_pos[0] + sensors.ar_sigma_pos[1] * d
         sr = np.radians(sensors.ar_sigma_rot_deg[0] + sensors.ar_sigma_rot_deg[1] * d)

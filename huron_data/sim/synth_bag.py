@@ -16,16 +16,18 @@ from rosbags.typesys.store import Typestore
 
 from huron_data.errors import UsageError
 from huron_data.readers.typestores import shipped_typestore
+from huron_data.sim.options import BagFormat
 
 # bag format -> the rosbags store its messages are serialised with
-FORMATS: dict[str, Stores] = {"ros1": Stores.ROS1_NOETIC, "ros2-mcap": Stores.ROS2_HUMBLE}
+FORMATS: dict[BagFormat, Stores] = {BagFormat.ROS1: Stores.ROS1_NOETIC, BagFormat.ROS2_MCAP: Stores.ROS2_HUMBLE}
 
 
 def typestore_for(fmt: str) -> Typestore:
     """The type store that writes (and reads) bags of format ``fmt``."""
-    if fmt not in FORMATS:
-        raise UsageError(f"fmt must be one of {', '.join(FORMATS)}, got {fmt!r}")
-    return shipped_typestore(FORMATS[fmt])
+    try:
+        return shipped_typestore(FORMATS[BagFormat.parse(fmt)])
+    except ValueError as err:
+        raise UsageError(f"fmt {err}") from None
 
 
 class BagWriter:

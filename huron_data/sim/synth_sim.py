@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from huron_data.geometry import wrap_angle
 from huron_data.sim.social_force import SocialForceParams, social_force_step
@@ -108,12 +109,20 @@ class EpisodeSim:
 class _Ped:
     __slots__ = ("pid", "kind", "waypoints", "wp", "speed", "stand_until", "age", "after_stand")
 
-    def __init__(self, pid, kind, waypoints, speed, stand_until=None, after_stand=None):
+    def __init__(
+        self,
+        pid: int,
+        kind: str,
+        waypoints: np.ndarray,
+        speed: float,
+        stand_until: float | None = None,
+        after_stand: np.ndarray | None = None,
+    ) -> None:
         self.pid, self.kind, self.waypoints, self.wp, self.speed = pid, kind, waypoints, 0, speed
         self.stand_until, self.age, self.after_stand = stand_until, 0.0, after_stand
 
 
-def _route_waypoints(world: World, s0: float, s1: float, lateral: float, step=2.0) -> np.ndarray:
+def _route_waypoints(world: World, s0: float, s1: float, lateral: float, step: float = 2.0) -> np.ndarray:
     n = max(2, int(np.ceil(abs(s1 - s0) / step)) + 1)
     s = np.linspace(s0, s1, n)
     p, h = route_point(world.route, s)
@@ -121,12 +130,18 @@ def _route_waypoints(world: World, s0: float, s1: float, lateral: float, step=2.
     return p + lateral * normal
 
 
-def _clear_of_walls(world: World, pts, margin=0.35) -> bool:
+def _clear_of_walls(world: World, pts: ArrayLike, margin: float = 0.35) -> bool:
     return all(segment_distance(p, world.walls).min() > margin for p in np.atleast_2d(pts))
 
 
 def simulate_episode(
-    world: World, minutes: float, rng_sim, rng_ped, rng_odom, params: SynthParams, busy: bool
+    world: World,
+    minutes: float,
+    rng_sim: np.random.Generator,
+    rng_ped: np.random.Generator,
+    rng_odom: np.random.Generator,
+    params: SynthParams,
+    busy: bool,
 ) -> EpisodeSim:
     """Run the robot and the pedestrians for ``minutes`` (plus one second of margin)."""
     P = params
@@ -172,7 +187,7 @@ def simulate_episode(
     peds: dict[int, dict] = {}
     next_id = [0]
 
-    def spawn(kind=None):
+    def spawn(kind: str | None = None) -> None:
         free = [i for i, p in enumerate(slots) if p is None]
         if not free:
             return
@@ -394,9 +409,9 @@ def simulate_episode(
     )
 
 
-def _contact_points(world: World, obstacles, pose, radius):
-    """(distance from the robot centre, contact point) for walls and low obstacles in reach."""
-    out = []
+def _contact_points(world: World, obstacles: np.ndarray, pose: np.ndarray, radius: float) -> list[np.ndarray]:
+    """The contact points of walls and low obstacles within ``radius`` of the robot centre."""
+    out: list[np.ndarray] = []
     a = world.walls[:, 0]
     e = world.walls[:, 1] - a
     t = np.clip(np.einsum("wi,wi->w", pose[:2] - a, e) / np.einsum("wi,wi->w", e, e), 0, 1)
@@ -411,7 +426,7 @@ def _contact_points(world: World, obstacles, pose, radius):
     return out
 
 
-def _bearing_of_contact(world, obstacles, pose, radius):
+def _bearing_of_contact(world: World, obstacles: np.ndarray, pose: np.ndarray, radius: float) -> float:
     pts = _contact_points(world, obstacles, pose, radius + 0.005)
     if not pts:
         return np.pi
@@ -419,7 +434,7 @@ def _bearing_of_contact(world, obstacles, pose, radius):
     return float(b[int(np.argmin(np.abs(b)))])
 
 
-def _contact(world, obstacles, pose, radius):
+def _contact(world: World, obstacles: np.ndarray, pose: np.ndarray, radius: float) -> tuple[bool, float]:
     """(in contact, side) with side > 0 left, < 0 right, 0 centre (front bumper split at +-0.25 rad)."""
     pts = _contact_points(world, obstacles, pose, radius)
     if not pts:
@@ -428,7 +443,20 @@ def _contact(world, obstacles, pose, radius):
     return True, (0.0 if abs(b) < 0.25 else float(np.sign(b)))
 
 
-def _step_pedestrians(world, slots, pos, vel, phase, heading, robot_pose, robot_v, dt, sf, P, robot_desired):
+def _step_pedestrians(
+    world: World,
+    slots: list[_Ped | None],
+    pos: np.ndarray,
+    vel: np.ndarray,
+    phase: np.ndarray,
+    heading: np.ndarray,
+    robot_pose: np.ndarray,
+    robot_v: float,
+    dt: float,
+    sf: SocialForceParams,
+    P: SynthParams,
+    robot_desired: np.ndarray,
+) -> list[int]:
     """Advance all pedestrians one step in place; returns the slots that left the scene."""
     n = len(slots)
     goal = np.where(np.isnan(pos), 0.0, pos).copy()
@@ -438,7 +466,7 @@ def _step_pedestrians(world, slots, pos, vel, phase, heading, robot_pose, robot_
         if p is None:
             continue
         p.age += dt
-        if p.stand_until is not None:
+        if p.stand_until is not None and p.after_stand is not None:  # a standing pedestrian, until it walks on
             if p.age >= p.stand_until:
                 p.stand_until, p.waypoints, p.wp = None, np.vstack([pos[i], p.after_stand]), 1
             else:

@@ -13,11 +13,14 @@ corridor centre line, driven counter-clockwise (1.5 m from the outer walls), and
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from huron_data.geometry import matrix_to_quat, se3_from_pose
 from huron_data.processors.tags.families import check_tag_id, family_name, marker_cells
@@ -105,15 +108,15 @@ class World:
     def route_length(self) -> float:
         return float(route_cumlen(self.route)[-1])
 
-    def route_point(self, s):
+    def route_point(self, s: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Point(s) [..., 2] and heading(s) at arc length ``s`` (wrapped) along the route loop."""
         return route_point(self.route, s)
 
-    def route_project(self, p) -> float:
+    def route_project(self, p: ArrayLike) -> float:
         """Arc length of the route point nearest to ``p``."""
         return route_project(self.route, p)
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {
             "frame": "world (REP-103: x east, y north, z up; metres)",
             "wall_height": self.wall_height,
@@ -144,15 +147,15 @@ class World:
             "tag_convention": "ar_track_alvar: tag z out of the wall surface, y up, x to the right seen from the front",
         }
 
-    def save_json(self, path) -> None:
+    def save_json(self, path: str | Path) -> None:
         """Write the world as JSON (one atomic replace: a reader never sees half of it)."""
         from huron_data.format.io import write_bytes_atomic
 
         write_bytes_atomic(Path(path), json.dumps(self.to_json(), indent=1).encode())
 
 
-def _polygon_walls(points) -> list[tuple[tuple[float, float], tuple[float, float]]]:
-    out = []
+def _polygon_walls(points: Sequence[tuple[float, float]]) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
+    out: list[tuple[tuple[float, ...], tuple[float, ...]]] = []
     n = len(points)
     for i in range(n):
         a, b = np.asarray(points[i], float), np.asarray(points[(i + 1) % n], float)
@@ -162,7 +165,9 @@ def _polygon_walls(points) -> list[tuple[tuple[float, float], tuple[float, float
     return out
 
 
-def cast_rays(origin, dirs, walls, max_range=np.inf):
+def cast_rays(
+    origin: ArrayLike, dirs: ArrayLike, walls: np.ndarray, max_range: float = np.inf
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """2D ray casting from ``origin`` [2] along unit ``dirs`` [R, 2] against segments [W, 2, 2].
 
     Returns (distance [R], wall index [R] (-1 for no hit), position along the wall [R] in metres
@@ -187,7 +192,7 @@ def cast_rays(origin, dirs, walls, max_range=np.inf):
     return dist, np.where(hit, idx, -1), np.where(hit, along, np.nan)
 
 
-def cast_fan(origin, angles, walls):
+def cast_fan(origin: ArrayLike, angles: ArrayLike, walls: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``cast_rays`` for a fan of rays at evenly spaced ``angles`` [R] (radians, a slice of a full turn).
 
     ``angles[k] = angles[0] + k * step`` with ``2*pi / |step|`` an integer (a full-turn grid, as the
@@ -257,7 +262,7 @@ def cast_fan(origin, angles, walls):
     return dist, np.where(hit, idx, -1), np.where(hit, along, np.nan)
 
 
-def segment_distance(p, walls):
+def segment_distance(p: ArrayLike, walls: np.ndarray) -> np.ndarray:
     """Distance from point ``p`` [2] to each segment [W, 2, 2]."""
     a = walls[:, 0, :]
     e = walls[:, 1, :] - a
@@ -266,7 +271,7 @@ def segment_distance(p, walls):
     return np.linalg.norm(closest - np.asarray(p), axis=1)
 
 
-def line_of_sight(p, q, walls, tolerance=0.02) -> bool:
+def line_of_sight(p: ArrayLike, q: ArrayLike, walls: np.ndarray, tolerance: float = 0.02) -> bool:
     """True when the segment p->q crosses no wall (ending within ``tolerance`` of a wall is allowed)."""
     p, q = np.asarray(p, float), np.asarray(q, float)
     dist = float(np.linalg.norm(q - p))
@@ -276,12 +281,12 @@ def line_of_sight(p, q, walls, tolerance=0.02) -> bool:
     return bool(hit[0] >= dist - tolerance)
 
 
-def route_cumlen(route) -> np.ndarray:
+def route_cumlen(route: np.ndarray) -> np.ndarray:
     closed = np.vstack([route, route[:1]])
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(closed, axis=0), axis=1))])
 
 
-def route_point(route, s):
+def route_point(route: np.ndarray, s: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     cum = route_cumlen(route)
     closed = np.vstack([route, route[:1]])
     s = np.mod(np.asarray(s, dtype=float), cum[-1])
@@ -294,7 +299,7 @@ def route_point(route, s):
     return p, heading
 
 
-def route_project(route, p) -> float:
+def route_project(route: np.ndarray, p: ArrayLike) -> float:
     cum = route_cumlen(route)
     closed = np.vstack([route, route[:1]])
     a, b = closed[:-1], closed[1:]
@@ -305,7 +310,7 @@ def route_project(route, p) -> float:
     return float(cum[i] + t[i] * np.linalg.norm(e[i]))
 
 
-def _tag_transform(hit_xy, normal_xy) -> np.ndarray:
+def _tag_transform(hit_xy: np.ndarray, normal_xy: np.ndarray) -> np.ndarray:
     z = np.array([normal_xy[0], normal_xy[1], 0.0])
     y = np.array([0.0, 0.0, 1.0])
     x = np.cross(y, z)

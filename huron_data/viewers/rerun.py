@@ -69,12 +69,12 @@ from huron_data.format.io import (
 from huron_data.format.paths import check_output_dir, check_output_file
 from huron_data.format.reader import Dataset
 from huron_data.runner import Executor, Task, make_executor, run_tasks
-from huron_data.stage import EpisodeResult, OptionError, StageOptions, StageReport, check_episodes, how
+from huron_data.stage import EpisodeResult, OptionError, StageReport, check_episodes
+from huron_data.viewers.options import Sink, ViewOptions
 from huron_data.viewers.rerun_columns import TIMELINE, EpisodeColumns
-from huron_data.viewers.scene import EpisodeScene, chain_pair, check_scene_window, is_whole, panorama_warning
+from huron_data.viewers.scene import EpisodeScene, chain_pair, panorama_warning
 
 APPLICATION_ID = "huron-data"
-SINKS = ("spawn", "save", "web")
 LOOPBACK = "127.0.0.1"
 INSTALL_HINT = "pip install 'huron-data[view]'"
 
@@ -100,65 +100,7 @@ def import_rerun() -> Any:
     return rerun
 
 
-@dataclass(frozen=True)
-class ViewOptions(StageOptions):
-    """What to show: ``episodes`` (default: the current episode of ``chain``), cut to ``[start_s, end_s)`` seconds
-    from each episode's start, ``images`` ``full`` or ``small`` (the training-size copies), pedestrian trails of
-    ``trail_s`` seconds, the chained pair ``chain``, and with ``panorama`` each dual-fisheye camera also as a 2:1
-    equirectangular panorama with its boxes mapped into it.
-
-    How: ``sink`` ``spawn`` (a desktop viewer on ``port``), ``save`` (``out``: a ``.rrd`` file for one episode,
-    a directory of ``<episode>.rrd`` for several) or ``web`` (the web viewer on ``web_port``, data on ``port``,
-    loopback only); ``workers`` episodes at once."""
-
-    episodes: tuple[str, ...] = ()
-    chain: int | None = None
-    start_s: float | None = None
-    end_s: float | None = None
-    images: str = "full"
-    trail_s: float = 2.0
-    panorama: bool = False
-    sink: str = how("save")
-    out: Path | None = how(None)
-    port: int = how(9876)
-    web_port: int = how(9090)
-    workers: int = how(1)
-
-    def __post_init__(self) -> None:
-        if isinstance(self.episodes, str):
-            object.__setattr__(self, "episodes", (self.episodes,))
-        object.__setattr__(self, "episodes", tuple(self.episodes))
-        if self.out is not None:
-            object.__setattr__(self, "out", Path(self.out))
-        super().__post_init__()
-
-    def validate(self) -> None:
-        if not all(isinstance(e, str) and e for e in self.episodes):
-            self.fail("episodes", f"must be episode ids, not {self.episodes!r}")
-        if not self.episodes and self.chain is None:
-            self.fail("episodes", "name at least one episode to view (or a chain, whose current episode is shown)")
-        check_scene_window(self)
-        if self.sink not in SINKS:
-            self.fail("sink", f"must be one of {', '.join(SINKS)}, not {self.sink!r}")
-        if self.sink == "save" and self.out is None:
-            self.fail("out", "saving needs a .rrd file (one episode) or a directory (several episodes)")
-        if self.sink == "save" and len(self.episodes) > 1 and self.out is not None and self.out.suffix == ".rrd":
-            self.fail(
-                "out",
-                f"{len(self.episodes)} episodes are saved one .rrd each into a directory; "
-                f"give a directory, not {self.out}",
-            )
-        for name in ("port", "web_port"):
-            value = getattr(self, name)
-            if not is_whole(value) or not 1 <= value <= 65535:
-                self.fail(name, f"must be a TCP port in 1..65535, not {value!r}")
-        if self.sink == "web" and self.port == self.web_port:
-            self.fail("web_port", f"must differ from port ({self.port}): one serves the page, the other the data")
-        if not is_whole(self.workers) or self.workers < 1:
-            self.fail("workers", f"must be a whole number of at least 1, not {self.workers!r}")
-
-
-def default_sink(out: Path | None, web: bool, spawn: bool) -> str:
+def default_sink(out: Path | None, web: bool, spawn: bool) -> Sink:
     """``save`` with an output, ``web`` when asked, else ``spawn`` where a display exists; one clear error else."""
     if sum([out is not None, web, spawn]) > 1:
         raise UsageError(
@@ -166,11 +108,11 @@ def default_sink(out: Path | None, web: bool, spawn: bool) -> str:
             "or open a desktop viewer (--spawn)"
         )
     if out is not None:
-        return "save"
+        return Sink.SAVE
     if web:
-        return "web"
+        return Sink.WEB
     if spawn or has_display():
-        return "spawn"
+        return Sink.SPAWN
     raise UsageError(
         "no display to open a viewer on: save a recording with -o FILE.rrd "
         "(open it with `rerun FILE.rrd`), or serve the web viewer with --web"
@@ -532,6 +474,7 @@ class ViewReport(StageReport):
 
     stage: ClassVar[str] = "view"
 
+    sink: Sink = Sink.SAVE
     files: list[Path] = field(default_factory=list)
     url: str = ""
     server: ViewerServer | None = None
@@ -540,6 +483,17 @@ class ViewReport(StageReport):
     @property
     def frames(self) -> int:
         return sum(int(r.value.get("frames", 0)) for r in self.done)
+
+    def lines(self) -> list[str]:
+        """The recordings saved, what was logged how fast, and where a desktop viewer got it."""
+        out = [f"wrote {path} (open it with `rerun {path}`)" for path in self.files] if self.sink == Sink.SAVE else []
+        out.append(
+            f"{self.summary['episodes']} episode(s), {self.frames} camera frames logged in "
+            f"{self.seconds:.1f} s ({self.summary['frames_per_s']:.0f} frames/s)"
+        )
+        if self.sink == Sink.SPAWN:
+            out.append(f"sent to the Rerun viewer at {self.url}")
+        return out
 
 
 def _check_save_path(out: Path, episodes: Sequence[str]) -> None:
@@ -587,9 +541,9 @@ def run_view(
     if not episodes:
         episodes = [chain_pair(ds, int(options.chain or 0))["current_episode_id"]]
     episodes = check_episodes(ds, episodes)
-    if options.sink == "save" and options.out is not None:
+    if options.sink == Sink.SAVE and options.out is not None:
         _check_save_path(options.out, episodes)
-    report = ViewReport(dataset=Path(ds.root))
+    report = ViewReport(dataset=Path(ds.root), sink=options.sink)
     weights: dict[str, int] = {}
     image_bytes = 0
     for eid in episodes:
@@ -617,12 +571,12 @@ def run_view(
         weights[eid] = max(1, sum(len(scene.frames(c)) for c in scene.cameras))
         image_bytes += sum(int(scene.frames(c)["length"].sum()) for c in scene.cameras)
     server = None
-    if options.sink == "save":
+    if options.sink == Sink.SAVE:
         targets = _targets(ds, episodes, options)
     else:
         limit = f"{max(1, int(np.ceil(2 * image_bytes / 2**30)))}GiB"
         server = start_viewer(
-            "web" if options.sink == "web" else "native", options.port, options.web_port, memory_limit=limit
+            "web" if options.sink == Sink.WEB else "native", options.port, options.web_port, memory_limit=limit
         )
         targets = {e: server.grpc_url for e in episodes}
     report.server = server

@@ -7,8 +7,7 @@ runs the scenarios one after another and writes what happened to ``SPEC["results
 for the test to check. The cluster is shut down whatever happens.
 
 Scenarios: the runner's contract on Ray (``runner``); every stage through the ``ray`` executor (``stages``); the
-worker node
-killed while it runs a convert task, then a pedestrians task (``kill``); an input
+worker node killed while it runs a convert task, then a pedestrians task (``kill``); an input
 in a directory a third node cannot see (``private``); a second driver on a dataset
 that a first one (the CLI, as a separate process) is writing (``two_drivers``).
 """
@@ -119,8 +118,9 @@ def runner(ctx: Context) -> dict[str, Any]:
 
 
 def stages(ctx: Context) -> dict[str, Any]:
-    """Convert, pedestrians (lidar), chain, graph (with node images), GNM export, and synth through the CLI."""
-    from huron_data.convert import convert
+    """Convert, pedestrians (lidar), chain, graph (with node images), GNM export, and synth and simulate through the
+    CLI."""
+    from huron_data.convert import ConvertOptions, run_convert
     from huron_data.exports.gnm import GnmExportOptions, run_export_gnm
     from huron_data.processors.chain import ChainOptions, run_chain
     from huron_data.processors.graph import GraphOptions, run_graph
@@ -130,7 +130,7 @@ def stages(ctx: Context) -> dict[str, Any]:
     ex = ctx.executor()
     root = ctx.work / "ray" / "ds"
     reports = {
-        "convert": convert(ctx.bags, root, executor=ex, progress=False),
+        "convert": run_convert(root, ConvertOptions(inputs=ctx.bags), executor=ex, progress=False),
         "pedestrians": run_pedestrians(root, PedestriansOptions(detector="lidar"), executor=ex, progress=False),
         "chain": run_chain(root, ChainOptions(), executor=ex, progress=False),
         "graph": run_graph(root, GraphOptions(export_dir=ctx.work / "ray" / "graph"), executor=ex, progress=False),
@@ -161,16 +161,34 @@ def stages(ctx: Context) -> dict[str, Any]:
         cwd=ctx.work,
         timeout=300,
     )
+    simulate = subprocess.run(
+        ctx.cli(
+            "simulate",
+            "-o",
+            str(ctx.work / "ray" / "sim"),
+            *ctx.spec["simulate"],
+            "--executor",
+            "ray",
+            "--ray-address",
+            ctx.cluster.address,
+            "--no-progress",
+        ),
+        capture_output=True,
+        text=True,
+        cwd=ctx.work,
+        timeout=300,
+    )
     return {
         "statuses": {name: [(r.episode_id, r.status, r.reason) for r in rep.results] for name, rep in reports.items()},
         "parallelism": ex.parallelism,
         "synth": {"rc": synth.returncode, "stderr": synth.stderr[-2000:]},
+        "simulate": {"rc": simulate.returncode, "stdout": simulate.stdout, "stderr": simulate.stderr[-2000:]},
     }
 
 
 def kill(ctx: Context) -> dict[str, Any]:
     """The worker node dies while it runs a convert task, and again (a fresh one) during a pedestrians run."""
-    from huron_data.convert import convert
+    from huron_data.convert import ConvertOptions, run_convert
     from huron_data.format.validate import validate_dataset
     from huron_data.processors.pedestrians import PedestriansOptions, run_pedestrians
 
@@ -179,7 +197,7 @@ def kill(ctx: Context) -> dict[str, Any]:
     keys = [b.stem for b in ctx.bags]
     out: dict[str, Any] = {}
     runs: list[tuple[str, Callable[[], Any]]] = [
-        ("convert", lambda: convert(ctx.bags, root, executor=ex, progress=False)),
+        ("convert", lambda: run_convert(root, ConvertOptions(inputs=ctx.bags), executor=ex, progress=False)),
         (
             "pedestrians",
             lambda: run_pedestrians(root, PedestriansOptions(detector="lidar"), executor=ex, progress=False),
@@ -244,7 +262,7 @@ def private(ctx: Context) -> dict[str, Any]:
     """A third node whose view of the private input directory is an empty tmpfs: the run is refused."""
     import ray
 
-    from huron_data.convert import convert
+    from huron_data.convert import ConvertOptions, run_convert
     from huron_data.errors import HuronError
 
     hidden = Path(ctx.spec["private"])
@@ -270,7 +288,8 @@ def private(ctx: Context) -> dict[str, Any]:
     root = ctx.work / "private_ds"  # on the shared disk: only the input is hidden
     result: dict[str, Any] = {"error": None}
     try:
-        convert(sorted(hidden.glob("*.bag")), root, executor=ctx.executor(), progress=False)
+        options = ConvertOptions(inputs=sorted(hidden.glob("*.bag")))
+        run_convert(root, options, executor=ctx.executor(), progress=False)
     except HuronError as err:
         result = {"error": str(err), "type": type(err).__name__}
     result["episodes_dir"] = sorted(p.name for p in (root / "episodes").glob("*")) if root.is_dir() else []

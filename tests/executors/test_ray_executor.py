@@ -30,6 +30,7 @@ from huron_data.stage import OptionError
 
 HELPER = Path(__file__).with_name("ray_cluster.py")
 EPISODES, MINUTES, SEED = 4, 0.3, 7
+SIMULATE = ["--scenarios", "600", "--batch-size", "200", "--seed", str(SEED)]  # three tasks
 NAMESPACE = ["unshare", "--net", "--pid", "--fork", "--mount-proc", "--kill-child"]
 TIME_KEYS = {
     "seconds",
@@ -90,6 +91,7 @@ def cluster_run(tmp_path_factory: pytest.TempPathFactory) -> ClusterRun:
         "private": str(private),
         "minutes": MINUTES,
         "seed": SEED,
+        "simulate": SIMULATE,
         "results": str(work / "results.json"),
     }
     (work / "spec.json").write_text(json.dumps(spec))
@@ -115,7 +117,8 @@ def cluster_run(tmp_path_factory: pytest.TempPathFactory) -> ClusterRun:
 
 def _local_baseline(run: Path, bags: list[Path]) -> None:
     """The same stages with the same options on the local backend (in this process)."""
-    from huron_data.convert import convert
+    from cli.main import main
+    from huron_data.convert import ConvertOptions, run_convert
     from huron_data.exports.gnm import GnmExportOptions, run_export_gnm
     from huron_data.processors.chain import ChainOptions, run_chain
     from huron_data.processors.graph import GraphOptions, run_graph
@@ -123,12 +126,15 @@ def _local_baseline(run: Path, bags: list[Path]) -> None:
     from huron_data.processors.tags import TagsOptions, run_tags
 
     root = run / "ds"
-    convert(bags, root, progress=False).raise_for_failures()
+    run_convert(root, ConvertOptions(inputs=bags), progress=False).raise_for_failures()
     run_pedestrians(root, PedestriansOptions(detector="lidar"), progress=False).raise_for_failures()
     run_chain(root, ChainOptions(), progress=False).raise_for_failures()
     run_graph(root, GraphOptions(export_dir=run / "graph"), progress=False).raise_for_failures()
     run_export_gnm(root, GnmExportOptions(out=run / "gnm", min_length=3), progress=False)
     run_tags(root, TagsOptions(camera="fisheye", tag_size=0.2, frame_step=10), progress=False).raise_for_failures()
+    with pytest.raises(SystemExit) as done:  # the command line, as on the cluster
+        main(["simulate", "-o", str(run / "sim"), *SIMULATE, "--no-progress"])
+    assert done.value.code == 0
 
 
 # ------------------------------------------------------------------------------------------------ comparing
@@ -204,6 +210,13 @@ def test_every_stage_on_ray_gives_the_local_outputs(cluster_run: ClusterRun) -> 
     for part in ("ds", "graph", "gnm"):
         assert differences(cluster_run.work / "local" / part, cluster_run.work / "ray" / part, runs) == [], part
     assert got["synth"]["rc"] == 0, got["synth"]["stderr"]
+    assert got["simulate"]["rc"] == 0, got["simulate"]["stderr"]
+    assert got["simulate"]["stdout"].startswith("simulated 600 scenarios x 80 steps: 97200 rows in ")
+    assert differences(cluster_run.work / "local" / "sim", cluster_run.work / "ray" / "sim", runs) == []
+    for name in ("social_force.parquet", "social_force.json", "social_force_examples.png"):  # byte for byte
+        assert (cluster_run.work / "local" / "sim" / name).read_bytes() == (
+            cluster_run.work / "ray" / "sim" / name
+        ).read_bytes(), name
     later = {f"episode_{i:03d}" for i in range(2, EPISODES)}
     assert (
         differences(cluster_run.work / "rec", cluster_run.work / "ray" / "synth", {}, lambda rel: rel[:11] in later)
@@ -325,7 +338,7 @@ def test_no_cluster_at_the_address_is_one_clear_error() -> None:
         RayExecutor(address="127.0.0.1:1").connect()  # loopback, where nothing listens: refused at once
 
 
-@pytest.mark.parametrize("name", ["convert", "pedestrians", "chain", "graph", "export", "synth"])
+@pytest.mark.parametrize("name", ["convert", "pedestrians", "chain", "graph", "export", "synth", "simulate"])
 def test_every_stage_command_has_the_executor_options(name: str) -> None:
     import importlib
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -180,6 +181,30 @@ def test_run_simulate_writes_and_summarizes(tmp_path, table):
     loaded, sidecar = load_simulation(tmp_path)
     assert loaded.equals(table) and sidecar == report.sidecar
     assert sidecar["format"] == "huron-sim" and sidecar["format_version"] == 1
+
+
+def test_batches_on_a_process_pool_write_the_same_bytes(tmp_path):
+    """One task per batch on the runner: two workers, or one, or another batch size, give the same files."""
+    from huron_data.runner import LocalExecutor
+
+    options = SimulateOptions(n_scenarios=50, steps=30, seed=5, batch_size=16)  # four batches
+    serial = run_simulate(tmp_path / "serial", options, progress=False)
+    pooled = run_simulate(tmp_path / "pooled", options, executor=LocalExecutor(2), progress=False)
+    one_batch = run_simulate(tmp_path / "one", replace(options, batch_size=50, workers=3), progress=False)
+    for name in ("social_force.parquet", "social_force.json", "social_force_examples.png"):
+        expected = (tmp_path / "serial" / name).read_bytes()
+        assert (tmp_path / "pooled" / name).read_bytes() == expected, name
+        assert (tmp_path / "one" / name).read_bytes() == expected or name == "social_force.json", name
+    assert pooled.table.equals(serial.table) and one_batch.table.equals(serial.table)
+    assert pooled.summary == serial.summary
+    # workers says where the batches run: not part of the key, not recorded; batch_size is recorded as before
+    assert replace(options, workers=4).key == options.key
+    assert "workers" not in serial.sidecar["generator"] and serial.sidecar["generator"]["batch_size"] == 16
+    d = serial.summary["min_distance_m"]
+    assert serial.lines() == [
+        f"simulated 50 scenarios x 30 steps: 3100 rows in {tmp_path / 'serial'}; min robot-pedestrian distance [m] "
+        f"min {d['min']:.3f} / median {d['median']:.3f} / max {d['max']:.3f}; {serial.seconds:.2f} s"
+    ]
 
 
 def test_cli_writes_files_and_summary(tmp_path):

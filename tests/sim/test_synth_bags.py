@@ -320,11 +320,11 @@ def test_cli_spherical_model_equirectangular(tmp_path):
     import cv2
     from click.testing import CliRunner
 
-    from cli import cmd_synth
     from cli.main import cli
+    from huron_data.sim.options import SphericalModel
     from huron_data.sim.synth import SPHERICAL_MODELS
 
-    assert tuple(cmd_synth.SPHERICAL_MODELS) == tuple(SPHERICAL_MODELS)
+    assert tuple(SPHERICAL_MODELS) == SphericalModel.values()  # every model the option offers renders
     out = tmp_path / "eq"
     args = ["synth", "-o", str(out), "--episodes", "1", "--minutes", "0.05", "--spherical-model", "equirectangular"]
     result = CliRunner().invoke(cli, [*args, "--no-progress"])

@@ -21,16 +21,15 @@ MINUTES = 1.0
 
 @pytest.fixture(scope="session")
 def synth_dataset(tmp_path_factory) -> Path:
-    from huron_data.convert import convert
+    from huron_data.convert import ConvertOptions, run_convert
 
     base = tmp_path_factory.mktemp("torch_synth")
     bags = synthesize(
         base / "synth", episodes=N_EPISODES, minutes=MINUTES, seed=0, fmt="ros1", workers=2, progress=False
     )
     root = base / "ds"
-    report = convert(
-        bags, root, image_sizes={"spherical": (256, 128), "fisheye": (160, 120)}, workers=2, progress=False
-    )
+    sizes = {"spherical": (256, 128), "fisheye": (160, 120)}
+    report = run_convert(root, ConvertOptions(inputs=bags, image_sizes=sizes, workers=2), progress=False)
     if not report.ok:
         raise RuntimeError(f"synthetic conversion failed: {[o.reason for o in report.failed]}")
     ds = Dataset(root)
@@ -52,12 +51,12 @@ def sim_dir(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def bare_dataset(tmp_path_factory) -> Path:
     """One short episode, converted without a pedestrians table (so also without chained pairs)."""
-    from huron_data.convert import convert
+    from huron_data.convert import ConvertOptions, run_convert
 
     base = tmp_path_factory.mktemp("torch_bare")
     bags = synthesize(base / "synth", episodes=1, minutes=0.4, seed=1, fmt="ros1", workers=1, progress=False)
     root = base / "ds"
-    report = convert(bags, root, image_sizes={"spherical": (256, 128)}, progress=False)
+    report = run_convert(root, ConvertOptions(inputs=bags, image_sizes={"spherical": (256, 128)}), progress=False)
     if not report.ok:
         raise RuntimeError(f"synthetic conversion failed: {[o.reason for o in report.failed]}")
     return root

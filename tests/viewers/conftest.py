@@ -35,15 +35,14 @@ def rerun_analytics_off() -> None:
 def converted_world(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """The synthetic recordings, converted (the huron profile: its spherical camera model, dual fisheye unless the
     profile changes); nothing processed yet. Tests read the camera model from the dataset."""
-    from huron_data.convert import convert
+    from huron_data.convert import ConvertOptions, run_convert
     from huron_data.sim.synth import synthesize
 
     base = tmp_path_factory.mktemp("viewer_world")
     bags = synthesize(base / "recordings", episodes=2, minutes=0.5, seed=0, fmt="ros1", workers=1, progress=False)
     root = base / "converted"
-    report = convert(
-        bags, str(root), image_sizes={"spherical": (256, 128), "fisheye": (160, 120)}, workers=1, progress=False
-    )
+    sizes = {"spherical": (256, 128), "fisheye": (160, 120)}
+    report = run_convert(root, ConvertOptions(inputs=bags, image_sizes=sizes, workers=1), progress=False)
     assert report.ok, report.results
     return {"converted": root, "recordings": base / "recordings", "base": base}
 
@@ -108,7 +107,7 @@ def placed_world(converted_world: dict[str, Path]):
     import numpy as np
     import pyarrow as pa
 
-    from huron_data.convert import convert
+    from huron_data.convert import ConvertOptions, run_convert
     from huron_data.format.reader import Dataset
 
     made: dict[str, dict[str, object]] = {}
@@ -118,14 +117,10 @@ def placed_world(converted_world: dict[str, Path]):
             return made[model_name]
         root = converted_world["base"] / f"placed_{model_name}"
         bag = sorted(p for p in converted_world["recordings"].rglob("*.bag"))[0]
-        report = convert(
-            [bag],
-            str(root),
-            image_sizes={"spherical": (256, 128)},
-            camera_models={"spherical": model_name},
-            workers=1,
-            progress=False,
+        options = ConvertOptions(
+            inputs=(bag,), image_sizes={"spherical": (256, 128)}, camera_models={"spherical": model_name}, workers=1
         )
+        report = run_convert(root, options, progress=False)
         assert report.ok, report.results
         ds = Dataset(root)
         ep = ds.episode_ids[0]
