@@ -139,10 +139,10 @@ def main(argv=None):
                 ds = Dataset(base)
                 scores = [evaluate_episode(ds, e, synth_dir / f"{e}.truth") for e in ds.episode_ids]
                 results[name] = {
-                    "ran": res.summary.get("tracks_from"),
+                    "ran": res.summary.tracks_from,
                     **combine(scores),
                     "camera": _camera_counts(ds, res.episodes),
-                    "summary": res.summary,
+                    "summary": res.summary.to_json(),
                 }
     for name, w in walls.items():
         results[name].update(
@@ -275,7 +275,7 @@ def _camera_counts(ds, episodes: dict) -> dict:
     out = {"frames": 0, "detected": 0, "gated_out": 0, "passes": 0, "boxes": 0, "boxes_within_5m": 0}
     for e, ep in episodes.items():
         for k in ("frames", "detected", "gated_out", "passes"):
-            out[k] += int(ep.get("camera_frames", {}).get(k, 0))
+            out[k] += getattr(ep.camera_frames, k)
         det = ds.table("detections", e, columns=["sensor", "x_base", "y_base"]).to_pydict()
         for s, x, y in zip(det["sensor"], det["x_base"], det["y_base"]):
             if s != "scan":

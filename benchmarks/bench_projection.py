@@ -586,7 +586,7 @@ def _measure_and_project(
 
     ped, ped_report = measure_stage("pedestrians", workers, ped_run, 1, lambda: None)
     ped.work_units, ped.tasks = facts["recorded_s"], int(facts["episodes"])
-    ran = "; ".join((ped_report.summary or {}).get("tracks_from") or {}) or "unknown"
+    ran = "; ".join(ped_report.summary.tracks_from) or "unknown"
     print(f"  detector that ran: {ran}", flush=True)
 
     print("[4/6] chain (the stage on the sample) ...", flush=True)
@@ -598,7 +598,9 @@ def _measure_and_project(
 
     chain, chain_report = measure_stage("chain", workers, chain_run, args.repeat, lambda: None)
     chain.work_units, chain.tasks = facts["recorded_s"], int(facts["episodes"])
-    print(f"  chain summary: {json.dumps({k: chain_report.summary.get(k) for k in ('anchors', 'matches', 'pairs')})}")
+    print(
+        f"  chain summary: {json.dumps({k: getattr(chain_report.summary, k) for k in ('anchors', 'matches', 'pairs')})}"
+    )
 
     print("[5/6] export --format gnm (fisheye, 160x120 from full size) ...", flush=True)
     gnm_out = work / "gnm_out"

@@ -224,7 +224,7 @@ def chaining(syn: _Path, ds_root: _Path) -> None:
     report.raise_for_failures()
     s = report.summary
     print(
-        f"\n3. chaining, tags stage on the fisheye: {s['frames']} frames, {s['detections']} tags posed "
+        f"\n3. chaining, tags stage on the fisheye: {s.frames} frames, {s.detections} tags posed "
         f"in {time.perf_counter() - t0:.0f} s (2 workers)"
     )
     ds = Dataset(ds_root)

@@ -30,7 +30,7 @@ def _echo_summary(report: StageReport) -> None:
     report.raise_for_failures()
     scalars = [
         f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
-        for k, v in report.summary.items()
+        for k, v in report.summary_json().items()
         if isinstance(v, (int, float, str)) and not isinstance(v, bool)
     ]
     click.echo(

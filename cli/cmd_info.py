@@ -55,9 +55,10 @@ def command(dataset: str, as_json: bool) -> None:
     """Dataset figures (the paper's Table I: hours, km, episodes, interactions), each camera's model (size, frame,
     lenses with their projection and field of view, occlusions, intrinsics) and a per-episode table."""
     from huron_data.format.reader import Dataset
-    from huron_data.format.summary import dataset_summary
+    from huron_data.format.summary import dataset_summary, pedestrians_summary
 
-    s = dataset_summary(Dataset(dataset))
+    ds = Dataset(dataset)
+    s = dataset_summary(ds)
     if as_json:
         click.echo(json.dumps(s, indent=2))
         return
@@ -79,7 +80,8 @@ def command(dataset: str, as_json: bool) -> None:
             "Table IV  "
             + "  ".join(f"{k} {v:.3f}" if isinstance(v, (int, float)) else f"{k} n/a" for k, v in m.items())
         )
-    tracks_from = (s["derived"].get("pedestrians") or {}).get("tracks_from") or {}
+    peds = pedestrians_summary(ds)
+    tracks_from = peds.tracks_from if peds is not None else {}
     if tracks_from:  # which detector produced the pedestrian tracks, and for how many episodes
         click.echo("tracks    " + "; ".join(f"{what} ({n} episode{'s' * (n != 1)})" for what, n in tracks_from.items()))
     for name, summ in s["derived"].items():

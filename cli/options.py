@@ -29,11 +29,19 @@ from huron_data.options import DeclaredOption, declared_options
 F = TypeVar("F", bound=Callable[..., Any])
 
 
+class DeclaredClickOption(click.Option):
+    """A click option made from a declaration; ``fills`` names the other fields it sets (:func:`flag_for`)."""
+
+    def __init__(self, *args: Any, fills: tuple[str, ...] = (), **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.fills = fills
+
+
 def click_option(declared: DeclaredOption, help_prefix: str = "") -> Callable[[F], F]:
     """The click option of one declared field."""
     spec = declared.spec
     names = [declared.flag, *([spec.short] if spec.short else []), declared.name]
-    kwargs: dict[str, Any] = {"help": _help(declared, help_prefix)}
+    kwargs: dict[str, Any] = {"help": _help(declared, help_prefix), "cls": DeclaredClickOption, "fills": spec.fills}
     base = declared.base_type
     default = declared.default
     if spec.takes_no_value:
@@ -53,7 +61,7 @@ def click_option(declared: DeclaredOption, help_prefix: str = "") -> Callable[[F
             kwargs["show_default"] = shown if kwargs["default"] is not None else False
         if spec.metavar:
             kwargs["metavar"] = spec.metavar
-        if default is MISSING:
+        if default is MISSING or spec.required:
             kwargs["required"] = True
     return click.option(*names, **kwargs)
 
@@ -143,6 +151,9 @@ def build(cls: type[Any], given: dict[str, Any], **fixed: Any) -> Any:
                 value = declared.spec.parse(value)
             except ValueError as err:
                 raise UsageError(str(err)) from err
+            if declared.spec.fills:  # one flag, several fields
+                values.update((k, v) for k, v in value.items() if k not in fixed)
+                continue
         elif declared.spec.multiple:
             value = tuple(value)
         values[declared.name] = value
@@ -153,7 +164,7 @@ def flag_for(command: click.Command, name: str) -> str:
     """How the command line names parameter ``name`` of ``command``: its flags (``-o/--output``), an
     argument's metavar, else the name itself. The one place an option's name becomes a flag."""
     for param in command.params:
-        if param.name == name:
+        if param.name == name or name in getattr(param, "fills", ()):
             if isinstance(param, click.Option):
                 return "/".join(sorted(param.opts, key=len))  # as click's own messages say it: -o/--output
             return param.human_readable_name

@@ -76,6 +76,11 @@ class OptionSpec:
     - ``flag_value`` with ``takes_no_value``: the flag takes no value and sets the field to ``flag_value``
       (``--small-images`` sets ``images="small"``; ``--no-average`` sets ``average=False``); a ``bool`` field
       is such a flag already (setting it True);
+    - ``required``: the command line must give it (a Python caller may leave the default and get the class's
+      own error from ``validate()``);
+    - ``fills``: other fields the same flag sets: ``parse`` then returns a mapping of field to value for this
+      field and those (``--tag-size 0.2 --tag-size 7=0.1`` gives ``tag_size`` and ``tag_sizes``), and a
+      problem with any of them is reported under this flag;
     - ``cli``: False keeps the field off the command line (a Python-only setting).
     """
 
@@ -92,6 +97,8 @@ class OptionSpec:
     parse: Callable[[Any], Any] | None = None
     flag_value: Any = None
     takes_no_value: bool = False
+    required: bool = False
+    fills: tuple[str, ...] = ()
     cli: bool = True
 
 

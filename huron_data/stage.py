@@ -24,14 +24,21 @@ from collections.abc import Callable, Mapping, Sequence
 from contextlib import closing
 from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any, ClassVar, Literal, NoReturn, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, Generic, Literal, NoReturn, TypeVar, cast
 
 from huron_data.errors import DiskFullError, ProcessingError, UsageError
 from huron_data.options import coerce_choices, option
 from huron_data.runner import Executor, Task, make_executor, run_tasks
 
+if TYPE_CHECKING:
+    from huron_data.format.meta import DerivedEntry, Record
+
 Status = Literal["done", "skipped", "failed"]
 OptionsT = TypeVar("OptionsT", bound="StageOptions")
+ValueT = TypeVar("ValueT")
+SummaryT = TypeVar("SummaryT")
+ResultT = TypeVar("ResultT")
+ReportT = TypeVar("ReportT", bound="StageReport[Any]")
 
 
 class OptionError(UsageError):
@@ -96,41 +103,54 @@ def _jsonable(obj: Any) -> Any:
     raise TypeError(f"option value of type {type(obj).__name__} is not JSON serialisable")
 
 
+def _empty_json() -> Any:
+    return {}
+
+
 @dataclass
-class EpisodeResult:
-    """What a stage did with one episode (or recording, segment set, ...)."""
+class EpisodeResult(Generic[ValueT]):
+    """What a stage did with one episode (or recording, segment set, ...).
+
+    ``value`` is what the work gave for it: a per-episode stage's result (its ``result_type``, a
+    :class:`~huron_data.format.meta.Record`; None for an episode skipped without one), or for a stage with no
+    declared type a JSON object (empty when there is none).
+    """
 
     episode_id: str
     status: Status
     reason: str = ""
     seconds: float = 0.0
-    value: dict[str, Any] = field(default_factory=dict)
+    value: ValueT = field(default_factory=_empty_json)
 
 
 @dataclass
-class StageReport:
-    """What a run of a stage did: per-episode results, a summary, warnings."""
+class StageReport(Generic[SummaryT]):
+    """What a run of a stage did: per-episode results, a summary, warnings.
+
+    ``summary`` is the stage's summary type (a per-episode stage's ``summary_type``: a report of one declares
+    the field with its type and default), or a JSON object for a stage that declares none.
+    """
 
     stage: ClassVar[str] = ""
 
     dataset: Path
-    results: list[EpisodeResult] = field(default_factory=list)
-    summary: dict[str, Any] = field(default_factory=dict)
+    results: list[EpisodeResult[Any]] = field(default_factory=list)
+    summary: SummaryT = field(default_factory=_empty_json)
     warnings: list[str] = field(default_factory=list)
 
-    def _with(self, status: Status) -> list[EpisodeResult]:
+    def _with(self, status: Status) -> list[EpisodeResult[Any]]:
         return [r for r in self.results if r.status == status]
 
     @property
-    def done(self) -> list[EpisodeResult]:
+    def done(self) -> list[EpisodeResult[Any]]:
         return self._with("done")
 
     @property
-    def skipped(self) -> list[EpisodeResult]:
+    def skipped(self) -> list[EpisodeResult[Any]]:
         return self._with("skipped")
 
     @property
-    def failed(self) -> list[EpisodeResult]:
+    def failed(self) -> list[EpisodeResult[Any]]:
         return self._with("failed")
 
     @property
@@ -143,6 +163,11 @@ class StageReport:
         return [
             f"{self.stage or 'stage'}: {len(self.done)} done, {len(self.skipped)} skipped, {len(self.failed)} failed"
         ]
+
+    def summary_json(self) -> dict[str, Any]:
+        """:attr:`summary` as the JSON object the manifest records (for code that shows any stage's summary)."""
+        summary: Any = self.summary
+        return dict(summary.to_json() if hasattr(summary, "to_json") else summary)
 
     def raise_for_failures(self) -> None:
         """One :class:`ProcessingError` naming the first failure, when any episode failed."""
@@ -164,36 +189,70 @@ def check_episodes(ds: Any, episodes: Sequence[str] | None) -> list[str]:
     return chosen
 
 
+def _count_episodes(results: Any) -> Any:
+    return {"episodes": len(results)}
+
+
 @dataclass(frozen=True)
-class EpisodeStage:
+class EpisodeStage(Generic[ResultT, SummaryT]):
     """A per-episode processor as :func:`run_episode_stage` drives it.
 
     ``work(root, episode_id, options)`` is a module-level function that processes
     one episode (writing its tables through :class:`~huron_data.Dataset`) and
-    returns a JSON object; ``is_done(ds, episode_id)`` says whether an episode's
-    outputs are present; ``summarize(results)`` pools the per-episode results;
-    ``applies(ds, episode_id, options)`` returns why an episode is skipped (or
-    None); ``reads(options)`` and ``writes(options)`` name the files the work reads
-    and the directories it writes in besides the dataset (model weights, an export
-    directory), for the executor to check where the work will run.
+    returns its result; ``is_done(ds, episode_id)`` says whether an episode's
+    outputs are present; ``summarize(results)`` pools the per-episode results (episode
+    id -> result, in id order); ``applies(ds, episode_id, options)`` returns why an
+    episode is skipped (or None); ``reads(options)`` and ``writes(options)`` name the
+    files the work reads and the directories it writes in besides the dataset (model
+    weights, an export directory), for the executor to check where the work will run.
+
+    ``result_type`` and ``summary_type`` are the :class:`~huron_data.format.meta.Record` classes of the result
+    and the summary (``derived.<name>.episodes.<id>`` and ``derived.<name>.summary`` of the manifest); a stage
+    that declares none works with JSON objects.
     """
 
     name: str
-    work: Callable[..., dict[str, Any]]
+    work: Callable[..., ResultT]
     is_done: Callable[[Any, str], bool]
-    summarize: Callable[[dict[str, dict[str, Any]]], dict[str, Any]] = lambda results: {"episodes": len(results)}
+    summarize: Callable[[dict[str, ResultT]], SummaryT] = _count_episodes
     applies: Callable[[Any, str, Any], str | None] = lambda ds, eid, options: None
     weight: Callable[[Any, str], float] = lambda ds, eid: 1.0
     unit: str = "episode"
     reads: Callable[[Any], Sequence[str | Path]] = lambda options: ()
     writes: Callable[[Any], Sequence[str | Path]] = lambda options: ()
+    result_type: type[Record] | None = None
+    summary_type: type[Record] | None = None
+
+    def results_in(self, entry: DerivedEntry) -> dict[str, ResultT]:
+        """The results ``entry`` records, episode id -> result, in id order (what :attr:`summarize` takes)."""
+        if self.result_type is None:
+            return cast("dict[str, ResultT]", dict(sorted(entry.episodes.items())))
+        return cast("dict[str, ResultT]", dict(sorted(entry.results(self.result_type).items())))
+
+    def result_in(self, entry: DerivedEntry, episode: str) -> ResultT:
+        if self.result_type is None:
+            return cast(ResultT, entry.episodes[episode])
+        return cast(ResultT, entry.result(episode, self.result_type))
+
+    def summary_in(self, entry: DerivedEntry | None) -> SummaryT:
+        """The summary ``entry`` records (with no entry: that of no episode, or for a stage without a summary
+        type an empty object)."""
+        if entry is None:
+            return self.summarize({}) if self.summary_type is not None else cast(SummaryT, {})
+        return cast(SummaryT, entry.summary_as(self.summary_type) if self.summary_type is not None else entry.summary)
+
+
+def _json_of(value: Any) -> Record | dict[str, Any]:
+    """A result or summary as :meth:`~huron_data.format.meta.DerivedEntry.put` takes it: a record, or the JSON
+    object of a stage without types."""
+    return cast("Record | dict[str, Any]", value)
 
 
 def run_episode_stage(
-    stage: EpisodeStage,
+    stage: EpisodeStage[ResultT, SummaryT],
     dataset: Any,
     options: StageOptions,
-    report: StageReport,
+    report: ReportT,
     *,
     episodes: Sequence[str] | None = None,
     force: bool = False,
@@ -201,7 +260,7 @@ def run_episode_stage(
     workers: int = 1,
     progress: bool = True,
     extra_args: tuple[Any, ...] = (),
-) -> StageReport:
+) -> ReportT:
     """Run ``stage`` over the episodes of ``dataset``; fills and returns ``report``.
 
     The run holds the dataset's writer lock (a second writer is refused at once). Episodes
@@ -209,6 +268,8 @@ def run_episode_stage(
     redone stop being listed under ``derived.<name>`` before their tables change, and each
     result is written there as it arrives, so an interrupted run keeps what finished and a
     rerun redoes what did not. A full disk stops the run with one :class:`DiskFullError`.
+    ``report.results`` hold the stage's results (None for an episode skipped without one) and
+    ``report.summary`` the summary recorded at the end.
     """
     from huron_data.format.manifest import writer_lock
     from huron_data.format.meta import Manifest
@@ -217,16 +278,17 @@ def run_episode_stage(
     ds = dataset if isinstance(dataset, Dataset) else Dataset(dataset)
     with writer_lock(ds.root, stage.name) as writer:
         ds.manifest = Manifest.load(ds.root)  # as the lock found it (and healed it)
-        return _run_episode_stage(
+        _run_episode_stage(
             stage, ds, options, report, episodes, force, executor, workers, progress, extra_args, writer.token
         )
+    return report
 
 
 def _run_episode_stage(
-    stage: EpisodeStage,
+    stage: EpisodeStage[ResultT, SummaryT],
     ds: Any,
     options: StageOptions,
-    report: StageReport,
+    report: StageReport[Any],
     episodes: Sequence[str] | None,
     force: bool,
     executor: Executor | None,
@@ -234,22 +296,21 @@ def _run_episode_stage(
     progress: bool,
     extra_args: tuple[Any, ...],
     token: str,
-) -> StageReport:
+) -> None:
     from huron_data.format.layout import MANIFEST
-    from huron_data.format.meta import DerivedEntry
+    from huron_data.format.meta import DerivedEntry, ResultStamp
 
     chosen = check_episodes(ds, episodes)
-    prev = ds.manifest.derived.get(stage.name)
-    done_before = prev.episodes if prev is not None and prev.options_key == options.key else {}
+    prev: DerivedEntry | None = ds.manifest.derived.get(stage.name)
+    same_options = prev is not None and prev.options_key == options.key
     todo: list[str] = []
     for eid in chosen:
         why = stage.applies(ds, eid, options)
         if why is not None:
-            report.results.append(EpisodeResult(eid, "skipped", why))
-        elif not force and eid in done_before and stage.is_done(ds, eid):
-            report.results.append(
-                EpisodeResult(eid, "skipped", "already processed with these options", value=done_before[eid])
-            )
+            report.results.append(EpisodeResult(eid, "skipped", why, value=None))
+        elif not force and prev is not None and same_options and eid in prev.episodes and stage.is_done(ds, eid):
+            done = stage.result_in(prev, eid)
+            report.results.append(EpisodeResult(eid, "skipped", "already processed with these options", value=done))
         else:
             todo.append(eid)
 
@@ -258,20 +319,18 @@ def _run_episode_stage(
             cur = m.derived[stage.name]
             for eid in todo:
                 cur.episodes.pop(eid, None)
-            cur.summary = stage.summarize(dict(sorted(cur.episodes.items())))  # the same whatever finished first
+            cur.put_summary(_json_of(stage.summarize(stage.results_in(cur))))  # the same whatever finished first
 
-    def record(eid: str, value: dict[str, Any] | None) -> None:
+    def record(eid: str, value: ResultT | None) -> None:
         with ds.manifest_transaction() as m:
             cur = m.derived.get(stage.name)
-            kept = cur.episodes if cur is not None and cur.options_key == options.key else {}
+            entry = DerivedEntry(options=options.to_json(), options_key=options.key)
+            if cur is not None and cur.options_key == options.key:
+                entry.episodes = cur.episodes
             if value is not None:  # ``run``: the tables written for it carry the same (format.outputs.stage_run)
-                kept[eid] = {**value, "options_key": options.key, "run": token}
-            m.derived[stage.name] = DerivedEntry(
-                options=options.to_json(),
-                options_key=options.key,
-                episodes=kept,
-                summary=stage.summarize(dict(sorted(kept.items()))),
-            )
+                entry.put(eid, _json_of(value), ResultStamp(options.key, token))
+            entry.put_summary(_json_of(stage.summarize(stage.results_in(entry))))
+            m.derived[stage.name] = entry
 
     tasks = [
         Task(
@@ -296,26 +355,24 @@ def _run_episode_stage(
             if isinstance(out.error, DiskFullError):
                 raise out.error
             if out.error is not None:
-                report.results.append(EpisodeResult(out.key, "failed", str(out.error), out.seconds))
+                report.results.append(EpisodeResult(out.key, "failed", str(out.error), out.seconds, value=None))
             else:
                 record(out.key, out.value)
                 report.results.append(EpisodeResult(out.key, "done", seconds=out.seconds, value=out.value))
-    if not todo and prev is not None and prev.options_key == options.key:
+    if not todo and same_options:
         record("", None)  # refresh the summary of what is there
-    entry = ds.manifest.derived.get(stage.name)
-    report.summary = entry.summary if entry is not None else {}
-    return report
+    report.summary = stage.summary_in(ds.manifest.derived.get(stage.name))
 
 
 def run_options_stage(
-    stage: EpisodeStage,
+    stage: EpisodeStage[ResultT, SummaryT],
     dataset: Any,
     options: StageOptions,
-    report: StageReport,
+    report: ReportT,
     *,
     executor: Executor | None = None,
     progress: bool = True,
-) -> StageReport:
+) -> ReportT:
     """:func:`run_episode_stage` with the how-fields a per-episode stage's options carry: ``episodes``,
     ``force`` and ``workers`` (when the options have them)."""
     return run_episode_stage(
@@ -338,9 +395,7 @@ def threads_per_worker(executor: Executor) -> int:
     return max(1, (os.cpu_count() or 1) // max(1, executor.parallelism))
 
 
-def guarded_stage_work(
-    stage: str, token: str, work: Callable[..., dict[str, Any]], root: str, *args: Any
-) -> dict[str, Any]:
+def guarded_stage_work(stage: str, token: str, work: Callable[..., ResultT], root: str, *args: Any) -> ResultT:
     """:func:`guarded_work`, with the tables the work writes listed as part of run ``token`` of ``stage``."""
     from huron_data.format.outputs import stage_run
 
@@ -348,7 +403,7 @@ def guarded_stage_work(
         return guarded_work(token, work, root, *args)
 
 
-def guarded_work(token: str, work: Callable[..., dict[str, Any]], root: str, *args: Any) -> dict[str, Any]:
+def guarded_work(token: str, work: Callable[..., ResultT], root: str, *args: Any) -> ResultT:
     """``work(root, *args)`` on behalf of the writer holding the lock with ``token``: refused, and every commit
     of the work refused, once that writer is gone (a worker a killed writer left running)."""
     from huron_data.format.io import commit_guard

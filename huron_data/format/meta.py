@@ -14,17 +14,25 @@ Each class converts to and from its JSON object (``to_json`` / ``from_json``);
     m.complete_ids                      # sorted ids of complete episodes
     meta = m.episodes["episode_000"]    # EpisodeMeta (or FailedEpisode)
     meta.counts.rows("scan"), meta.counts.frames, meta.cameras["fisheye"].fx
+    peds = m.derived["pedestrians"]     # DerivedEntry: what the pedestrians stage recorded
+    peds.summary_as(PedestriansSummary).metrics.box_area_px2, peds.result("episode_000", PedestriansEpisodeResult)
+
+The processors' results and summaries under ``derived`` are :class:`Record` classes too (one per stage
+result, declared here with the other keys of the manifest; each stage names its own as its result and
+summary types), read from the entry's JSON when asked for, so an entry this version does not know is kept.
 """
 
 from __future__ import annotations
 
 import json
 import time
+import types
+import typing
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, TypeVar
 
 from huron_data import __version__
 from huron_data.errors import DatasetError
@@ -372,6 +380,126 @@ class FailedEpisode:
 EpisodeEntry = EpisodeMeta | FailedEpisode
 
 
+# --------------------------------------------------------------------------- records: typed JSON objects
+
+
+RecordT = TypeVar("RecordT", bound="Record")
+
+
+@dataclass(frozen=True)
+class Record:
+    """A JSON object with declared keys: a frozen dataclass whose fields, in declaration order, are the keys
+    (as mcap's record classes, the order is written once and both directions follow it).
+
+    :meth:`to_json` writes every field (a nested record as its object, a tuple as a list, a
+    :class:`~huron_data.options.Choice` as its value); :meth:`from_json` reads them back: a key the document
+    lacks is the field's default (a document an older writer made), a key the class does not declare is
+    ignored (a newer writer's, or the stage's ``options_key`` and ``run`` beside a result), and a value of
+    another type is one :class:`DatasetError` naming the class and the key. A record whose keys depend on its
+    values (:class:`ChainEpisodeResult`) overrides both.
+
+    ``TABLE_ROWS`` says which keys of a stage's result count the rows of which of its tables
+    (``{"detections": ("detections.camera", "detections.lidar")}``); :meth:`table_rows` adds them up, and
+    ``huron-data validate`` holds them against the tables.
+    """
+
+    TABLE_ROWS: ClassVar[Mapping[str, tuple[str, ...]]] = {}
+
+    def to_json(self) -> dict[str, Any]:
+        return {f.name: _json_value(getattr(self, f.name)) for f in fields(self)}
+
+    @classmethod
+    def from_json(cls: type[RecordT], d: Any) -> RecordT:
+        return _read_record(cls, d, cls.__name__)
+
+    def table_rows(self) -> dict[str, int]:
+        """Per table of :attr:`TABLE_ROWS`, the rows this record says it has."""
+        out = {}
+        for table, keys in self.TABLE_ROWS.items():
+            total = 0
+            for key in keys:
+                value: Any = self
+                for part in key.split("."):
+                    value = getattr(value, part)
+                total += int(value)
+            out[table] = total
+        return out
+
+
+def _json_value(value: Any) -> Any:
+    if isinstance(value, Record):
+        return value.to_json()
+    if isinstance(value, (list, tuple)):
+        return [_json_value(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _json_value(v) for k, v in value.items()}
+    if isinstance(value, str):
+        return str(value)  # a Choice member as its value
+    return value
+
+
+_RECORD_TYPES: dict[type, dict[str, Any]] = {}
+
+
+def _read_record(cls: type[RecordT], d: Any, where: str) -> RecordT:
+    if not isinstance(d, Mapping):
+        raise DatasetError(f"{where}: must be a JSON object, got {d!r}")
+    if cls not in _RECORD_TYPES:
+        _RECORD_TYPES[cls] = typing.get_type_hints(cls)
+    hints = _RECORD_TYPES[cls]
+    values: dict[str, Any] = {}
+    for f in fields(cls):
+        if f.name in d:
+            values[f.name] = _read_value(hints[f.name], d[f.name], f"{where}.{f.name}")
+        elif f.default is MISSING and f.default_factory is MISSING:
+            raise DatasetError(f"{where}: the key {f.name!r} is missing")
+    return cls(**values)
+
+
+_KINDS = {bool: "true or false", int: "an integer", float: "a number", str: "a string"}
+
+
+def _read_value(tp: Any, value: Any, where: str) -> Any:
+    """``value`` of a JSON document as the declared type ``tp`` (``int``, ``float | None``, ``tuple[str, ...]``,
+    ``dict[str, int]``, a record); a value of another type is a :class:`DatasetError` naming ``where``."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if tp is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        return _read_value(inner[0], value, where) if len(inner) == 1 else value
+    if isinstance(tp, type) and issubclass(tp, Record):
+        return _read_record(tp, value, where)
+    if origin in (tuple, list):
+        if not isinstance(value, list):
+            raise DatasetError(f"{where}: must be a list, got {value!r}")
+        items = [_read_value(args[0], v, f"{where}[{i}]") for i, v in enumerate(value)]
+        return tuple(items) if origin is tuple else items
+    if origin is dict:
+        if not isinstance(value, Mapping):
+            raise DatasetError(f"{where}: must be a JSON object, got {value!r}")
+        return {str(k): _read_value(args[1], v, f"{where}.{k}") for k, v in value.items()}
+    if tp in _KINDS:
+        ok = isinstance(value, bool) if tp is bool else isinstance(value, str) if tp is str else None
+        if ok is None:  # numbers: an integer is a float too, true and false are neither
+            ok = not isinstance(value, bool) and isinstance(value, (int, float) if tp is float else int)
+        if not ok:
+            raise DatasetError(f"{where}: must be {_KINDS[tp]}, got {value!r}")
+        return tp(value)
+    return value
+
+
+@dataclass(frozen=True)
+class ResultStamp(Record):
+    """What a per-episode stage writes beside each result: the options key it was made with and the run (the
+    writer's token) whose tables hold it (:func:`huron_data.format.outputs.stage_run`)."""
+
+    options_key: str | None = None
+    run: str | None = None
+
+
 # --------------------------------------------------------------------------- derived outputs
 
 
@@ -379,9 +507,13 @@ EpisodeEntry = EpisodeMeta | FailedEpisode
 class DerivedEntry:
     """What a processor recorded: its options (and their key), per-episode results and a dataset summary.
 
-    ``episodes`` maps an episode id to that episode's result (a JSON object the
-    processor defines); ``extra`` holds processor-specific fields (e.g. the chain's
-    ``materialize`` and ``seed``).
+    ``episodes`` maps an episode id to that episode's result and ``summary`` pools them, as the JSON objects
+    the manifest holds (so an entry of a processor this version does not know, or a key a newer one added,
+    is kept as it is); a processor declares their keys as :class:`Record` classes and reads them through
+    :meth:`result`, :meth:`results` and :meth:`summary_as` (a value of another type is a :class:`DatasetError`
+    naming its key in the entry: ``episodes.run0.rows: must be an integer, got 'x'``), writes them with
+    :meth:`put` and :meth:`put_summary`. ``extra`` holds processor-specific fields (the chain's ``tables`` and ``run``,
+    the graph's ``skipped``).
     """
 
     options: dict[str, Any] = field(default_factory=dict)
@@ -389,6 +521,45 @@ class DerivedEntry:
     episodes: dict[str, dict[str, Any]] = field(default_factory=dict)
     summary: dict[str, Any] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
+
+    def result(self, episode: str, kind: type[RecordT]) -> RecordT | None:
+        """The result recorded for ``episode`` as a ``kind`` (None when the entry lists no result of it)."""
+        doc = self.episodes.get(episode)
+        return None if doc is None else _read_record(kind, doc, f"episodes.{episode}")
+
+    def results(self, kind: type[RecordT]) -> dict[str, RecordT]:
+        """Every result, episode id -> ``kind``, in the entry's order."""
+        return {eid: _read_record(kind, doc, f"episodes.{eid}") for eid, doc in self.episodes.items()}
+
+    def stamp(self, episode: str) -> ResultStamp | None:
+        """The options key and run recorded with ``episode``'s result (None when there is no result)."""
+        return self.result(episode, ResultStamp)
+
+    def summary_as(self, kind: type[RecordT]) -> RecordT:
+        return _read_record(kind, self.summary, "summary")
+
+    def run_of(self, episode: str | None) -> str | None:
+        """The run whose tables hold the result of ``episode`` (None: the entry's own, for a dataset-level result
+        such as the chain's); None when the entry names none."""
+        if episode is None:
+            run = self.extra.get("run")
+            return run if isinstance(run, str) else None
+        stamp = self.stamp(episode)
+        return stamp.run if stamp is not None else None
+
+    @property
+    def tables(self) -> list[str]:
+        """The dataset-level tables the entry lists (``extra["tables"]``, the chain's ``derived/*.parquet``)."""
+        tables = self.extra.get("tables")
+        return [str(t) for t in tables] if isinstance(tables, list) else []
+
+    def put(self, episode: str, result: Record | Mapping[str, Any], stamp: ResultStamp | None = None) -> None:
+        """Record ``result`` for ``episode`` (after the results already there), with ``stamp`` beside its keys."""
+        doc = result.to_json() if isinstance(result, Record) else dict(result)
+        self.episodes[episode] = {**doc, **(stamp.to_json() if stamp is not None else {})}
+
+    def put_summary(self, summary: Record | Mapping[str, Any]) -> None:
+        self.summary = summary.to_json() if isinstance(summary, Record) else dict(summary)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -409,6 +580,181 @@ class DerivedEntry:
             dict(d.get("summary", {})),
             {k: v for k, v in d.items() if k not in own},
         )
+
+
+# --------------------------------------------------------------------------- the processors' results
+# (``derived.<stage>`` of the built-in processors; each stage declares them as its result and summary types)
+
+
+@dataclass(frozen=True)
+class DetectionCounts(Record):
+    """Rows of an episode's ``detections`` table by sensor."""
+
+    camera: int = 0
+    lidar: int = 0
+
+
+@dataclass(frozen=True)
+class CameraFrames(Record):
+    """What the image detector did with an episode's frames: seen, run on, left out by the LiDAR gate, and the
+    network passes that took."""
+
+    frames: int = 0
+    detected: int = 0
+    gated_out: int = 0
+    passes: int = 0
+
+
+@dataclass(frozen=True)
+class PedestriansEpisodeResult(Record):
+    """``derived.pedestrians.episodes.<id>``: the tracks, Table IV sums and counts (so episodes pool exactly)
+    and means of one episode, what produced them and where."""
+
+    tracks: int = 0
+    track_seconds: float = 0.0
+    rows: int = 0
+    interactions: int = 0
+    distance_sum: float = 0.0
+    distance_n: int = 0
+    area_sum: float = 0.0
+    area_n: int = 0
+    offset_sum: float = 0.0
+    offset_n: int = 0
+    mean_distance_m: float | None = None
+    box_area_px2: float | None = None
+    center_offset_px: float | None = None
+    sources: tuple[str, ...] = ()
+    detector: str = ""
+    image_detector: str | None = None
+    tracks_from: str = ""  # what produced the tracks, in words: "fused: hog + LiDAR legs"
+    lidar_detector: bool = False
+    frame: str = ""
+    detections: DetectionCounts = field(default_factory=DetectionCounts)
+    suppressed_static_tracks: int = 0
+    camera_frames: CameraFrames = field(default_factory=CameraFrames)
+
+    TABLE_ROWS: ClassVar[Mapping[str, tuple[str, ...]]] = {
+        "pedestrians": ("rows",),
+        "detections": ("detections.camera", "detections.lidar"),
+    }
+
+
+@dataclass(frozen=True)
+class TableIVMetrics(Record):
+    """The paper's Table IV interaction metrics (None where nothing was measured)."""
+
+    mean_distance_m: float | None = None
+    box_area_px2: float | None = None
+    center_offset_px: float | None = None
+
+
+@dataclass(frozen=True)
+class PedestriansSummary(Record):
+    """``derived.pedestrians.summary``: the episodes' results pooled."""
+
+    interactions: int = 0
+    tracks: int = 0
+    track_seconds: float = 0.0
+    metrics: TableIVMetrics = field(default_factory=TableIVMetrics)
+    sources: tuple[str, ...] = ()
+    tracks_from: dict[str, int] = field(default_factory=dict)  # what produced the tracks -> episodes
+    episodes: int = 0
+
+
+@dataclass(frozen=True)
+class TagsEpisodeResult(Record):
+    """``derived.tags.episodes.<id>``: the frames searched and the tags found, posed and written in one
+    episode; ``unsized`` counts the detections of tags without a size by id, ``dropped`` those whose pose
+    missed the corners; ``base_frame``: the camera's extrinsics put the tags in ``base_link`` too."""
+
+    frames: int = 0
+    detections: int = 0
+    frames_with_tags: int = 0
+    tags: tuple[int, ...] = ()
+    second_pass: int = 0
+    unsized: dict[str, int] = field(default_factory=dict)
+    dropped: int = 0
+    median_reprojection_px: float | None = None
+    median_side_px: float | None = None
+    base_frame: bool = False
+
+    TABLE_ROWS: ClassVar[Mapping[str, tuple[str, ...]]] = {"tag_detections": ("detections",)}
+
+
+@dataclass(frozen=True)
+class TagsSummary(Record):
+    """``derived.tags.summary``: the episodes' results pooled."""
+
+    episodes: int = 0
+    frames: int = 0
+    detections: int = 0
+    tags: tuple[int, ...] = ()
+    second_pass: int = 0
+    unsized: dict[str, int] = field(default_factory=dict)
+    dropped: int = 0
+
+
+@dataclass(frozen=True)
+class GraphEpisodeResult(Record):
+    """``derived.graph.episodes.<id>``: the rows of the episode's three graph tables."""
+
+    nodes: int = 0
+    edges: int = 0
+    tags: int = 0
+
+    TABLE_ROWS: ClassVar[Mapping[str, tuple[str, ...]]] = {
+        "graph_nodes": ("nodes",),
+        "graph_edges": ("edges",),
+        "graph_tags": ("tags",),
+    }
+
+
+@dataclass(frozen=True)
+class GraphSummary(Record):
+    """``derived.graph.summary``: the episodes' results summed."""
+
+    episodes: int = 0
+    nodes: int = 0
+    edges: int = 0
+    tags: int = 0
+
+
+@dataclass(frozen=True)
+class ChainEpisodeResult(Record):
+    """``derived.chains.episodes.<id>``: ``{"anchors": n}`` for an episode the chain used, ``{"skipped": why}``
+    for one it could not (no tag detections, no such camera)."""
+
+    anchors: int | None = None
+    skipped: str | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        return {"skipped": self.skipped} if self.skipped is not None else {"anchors": self.anchors}
+
+
+@dataclass(frozen=True)
+class ChainSummary(Record):
+    """``derived.chains.summary``: the rows of the three chain tables and what the chaining left out; the
+    options' ``detections`` and the tags stage's state (:func:`~huron_data.processors.tags.table.tags_state`)
+    the anchors were made with."""
+
+    episodes: int = 0
+    anchors: int = 0
+    matches: int = 0
+    matches_with_pairs: int = 0
+    dropped_matches: int = 0
+    pairs_available: int = 0
+    pairs: int = 0
+    episodes_without_tags: tuple[str, ...] = ()
+    episodes_without_camera: tuple[str, ...] = ()
+    tags_in_one_episode: tuple[int, ...] = ()
+    detections: str = ""
+    tags_state: str = ""
+
+    TABLE_ROWS: ClassVar[Mapping[str, tuple[str, ...]]] = {
+        "chain_anchors": ("anchors",),
+        "chain_matches": ("matches",),
+        "chain_pairs": ("pairs",),
+    }
 
 
 @dataclass
@@ -586,17 +932,30 @@ def schema_problems(doc: Any) -> list[str]:
 
 
 __all__ = [
+    "CameraFrames",
     "CameraMeta",
+    "ChainEpisodeResult",
+    "ChainSummary",
     "Counts",
     "DatasetCounts",
     "DerivedEntry",
+    "DetectionCounts",
     "EpisodeEntry",
     "EpisodeMeta",
     "Extrinsics",
     "FailedEpisode",
     "FileEntry",
+    "GraphEpisodeResult",
+    "GraphSummary",
     "Manifest",
+    "PedestriansEpisodeResult",
+    "PedestriansSummary",
+    "Record",
+    "ResultStamp",
     "RoleMeta",
     "SourceDigest",
+    "TableIVMetrics",
+    "TagsEpisodeResult",
+    "TagsSummary",
     "schema_problems",
 ]

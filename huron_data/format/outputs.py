@@ -114,7 +114,7 @@ def unfinished_result(entry: OutputEntry, derived: Mapping[str, Any], episode: s
     if d is None:
         command = COMMAND_OF_STAGE.get(entry.stage, entry.stage)
         return f"`huron-data {command}` wrote it in a run that did not finish (the manifest lists no result)"
-    listed = d.extra.get("run") if episode is None else (d.episodes.get(episode) or {}).get("run")
+    listed = d.run_of(episode)
     command = COMMAND_OF_STAGE.get(entry.stage, entry.stage)
     if listed == entry.run:
         return None

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from huron_data.format.meta import CameraMeta, Counts
+from huron_data.format.meta import CameraMeta, Counts, PedestriansSummary
 from huron_data.format.reader import Dataset
 
 
@@ -27,6 +27,12 @@ def camera_summary(cam: CameraMeta) -> dict[str, Any]:
             for o in cam.occlusions
         ]
     return out
+
+
+def pedestrians_summary(ds: Dataset) -> PedestriansSummary | None:
+    """What the pedestrians stage recorded for the dataset (None before it ran)."""
+    entry = ds.manifest.derived.get("pedestrians")
+    return entry.summary_as(PedestriansSummary) if entry is not None else None
 
 
 def dataset_summary(ds: Dataset) -> dict[str, Any]:
@@ -60,7 +66,7 @@ def dataset_summary(ds: Dataset) -> dict[str, Any]:
             }
         )
     derived = ds.manifest.derived
-    ped = derived["pedestrians"].summary if "pedestrians" in derived else {}
+    ped = pedestrians_summary(ds)
     return {
         "dataset": str(ds.root),
         "format_version": ds.format_version,
@@ -69,8 +75,8 @@ def dataset_summary(ds: Dataset) -> dict[str, Any]:
         "failed": ds.failed_episodes,
         "hours": sum(r["duration_s"] for r in rows) / 3600.0,
         "km": sum(r["distance_m"] for r in rows) / 1000.0,
-        "interactions": ped.get("interactions"),
-        "interaction_metrics": ped.get("metrics"),
+        "interactions": ped.interactions if ped is not None else None,
+        "interaction_metrics": ped.metrics.to_json() if ped is not None else None,
         "frames": frames.frames,
         "cameras": cameras,
         "derived": {name: entry.summary for name, entry in derived.items()},
@@ -78,4 +84,4 @@ def dataset_summary(ds: Dataset) -> dict[str, Any]:
     }
 
 
-__all__ = ["camera_summary", "dataset_summary"]
+__all__ = ["camera_summary", "dataset_summary", "pedestrians_summary"]

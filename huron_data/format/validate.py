@@ -43,7 +43,19 @@ from huron_data.format.manifest import (
     episodes_table_bytes,
     foreign_entry,
 )
-from huron_data.format.meta import CHECKSUM_NAME, CameraMeta, EpisodeMeta, Manifest
+from huron_data.format.meta import (
+    CHECKSUM_NAME,
+    CameraMeta,
+    ChainSummary,
+    DerivedEntry,
+    EpisodeMeta,
+    GraphEpisodeResult,
+    Manifest,
+    PedestriansEpisodeResult,
+    Record,
+    ResultStamp,
+    TagsEpisodeResult,
+)
 from huron_data.format.outputs import OUTPUTS, OutputEntry, OutputInventory
 from huron_data.format.schema import schema_problems, table_spec
 
@@ -64,14 +76,13 @@ _COMMAND_OF = {
 _NOT_COMPARED = ("last_failure",)
 # what the top of a dataset holds (hidden names besides: .staging, the locks, temporary files of atomic writes)
 _TOP_LEVEL = (MANIFEST, EPISODES_TABLE, EPISODES_DIR, DERIVED_DIR)
-# per stage, the numbers its result for an episode (derived.<stage>.episodes.<id>) records of each table's rows
-_RESULT_ROWS: dict[str, dict[str, tuple[str, ...]]] = {
-    "pedestrians": {"pedestrians": ("rows",), "detections": ("detections.camera", "detections.lidar")},
-    "graph": {"graph_nodes": ("nodes",), "graph_edges": ("edges",), "graph_tags": ("tags",)},
-    "tags": {"tag_detections": ("detections",)},
+# per stage, the record of its result for an episode (derived.<stage>.episodes.<id>), which says the rows of each
+# of its tables (Record.TABLE_ROWS)
+_RESULT_TYPES: dict[str, type[Record]] = {
+    "pedestrians": PedestriansEpisodeResult,
+    "graph": GraphEpisodeResult,
+    "tags": TagsEpisodeResult,
 }
-# the chain's summary (derived.chains.summary) of each of its tables' rows
-_CHAIN_SUMMARY_ROWS = {"chain_anchors": "anchors", "chain_matches": "matches", "chain_pairs": "pairs"}
 # the created_by of a Parquet file pyarrow wrote (episodes.parquet is compared byte for byte only with one's own)
 _PYARROW_WRITER = re.compile(r"parquet-cpp-arrow version [0-9A-Za-z.+-]+")
 
@@ -241,8 +252,9 @@ def _check_manifest_doc(manifest: Manifest, taken_in: set[str]) -> list[str]:
                 "(any writing command does)"
             )
         command = _STAGE_COMMAND.get(stage, stage)
-        for eid, result in sorted(d.episodes.items()):
-            key = result.get("options_key") if isinstance(result, dict) else None
+        for eid in sorted(d.episodes):
+            stamp = _stamp(d, eid)
+            key = stamp.options_key if stamp is not None else None
             if key is not None and d.options_key and key != d.options_key:
                 problems.append(
                     f"{MANIFEST}: derived.{stage} lists episode {eid} as made with options_key {key}, the entry's "
@@ -620,17 +632,26 @@ def _json_or_none(path: Path) -> Any:
         return None
 
 
-def _result_number(result: dict[str, Any], fields: tuple[str, ...]) -> int | None:
-    """The sum of the integer fields ``fields`` (``detections.camera``) of a result; None when one is not there."""
-    total = 0
-    for name in fields:
-        value: Any = result
-        for part in name.split("."):
-            value = value.get(part) if isinstance(value, dict) else None
-        if not isinstance(value, int) or isinstance(value, bool):
-            return None
-        total += value
-    return total
+def _stamp(entry: DerivedEntry, episode: str) -> ResultStamp | None:
+    """The options key and run recorded with a result (None when they cannot be read: reported elsewhere)."""
+    try:
+        return entry.stamp(episode)
+    except DatasetError:
+        return None
+
+
+def _rows_differ(
+    result: Record, outputs: OutputInventory, run: str | None, prefix: str = ""
+) -> list[tuple[str, str, int, list[int]]]:
+    """(table, the keys that count its rows, what they say, the rows it has) for each table of ``result``'s
+    ``TABLE_ROWS`` whose inventory entries written by ``run`` list other rows than the record says (a table no
+    entry of that run lists is not that result's, and not compared)."""
+    out = []
+    for table, said in result.table_rows().items():
+        rows = sorted({e.rows for e in _same_run(outputs.entries(f"{table}.parquet"), run)})
+        if rows and said not in rows:
+            out.append((table, " + ".join(prefix + k for k in result.TABLE_ROWS[table]), said, rows))
+    return out
 
 
 def _same_run(entries: list[OutputEntry], run: Any) -> list[OutputEntry]:
@@ -643,20 +664,23 @@ def _check_results(where: str, eid: str, manifest: Manifest, outputs: OutputInve
     ``outputs.json`` lists for the tables of the same run (a table written by another run, or outside a stage, is
     not that result's)."""
     problems: list[str] = []
-    for stage, tables in _RESULT_ROWS.items():
+    for stage, kind in _RESULT_TYPES.items():
         d = manifest.derived.get(stage)
-        result = d.episodes.get(eid) if d is not None else None
-        if not isinstance(result, dict):
+        if d is None or eid not in d.episodes:
             continue
-        for table, fields in tables.items():
-            said = _result_number(result, fields)
-            same = _same_run(outputs.entries(f"{table}.parquet"), result.get("run"))
-            rows = sorted({e.rows for e in same})
-            if said is None or not same or said in rows:
-                continue
+        try:
+            result = d.result(eid, kind)
+            stamp = d.stamp(eid)
+        except DatasetError as err:
+            problems.append(f"{where}: {MANIFEST} derived.{stage}.{err} (edited?); re-run `huron-data {stage} --force`")
+            continue
+        if result is None:
+            continue
+        run = stamp.run if stamp is not None else None
+        for table, keys, said, counted in _rows_differ(result, outputs, run):
             problems.append(
-                f"{where}: {MANIFEST} derived.{stage} says {' + '.join(fields)} {said}, but {table}.parquet has "
-                f"{' or '.join(map(str, rows))} rows ({OUTPUTS}; edited?); re-run `huron-data {stage} --force`"
+                f"{where}: {MANIFEST} derived.{stage} says {keys} {said}, but {table}.parquet has "
+                f"{' or '.join(map(str, counted))} rows ({OUTPUTS}; edited?); re-run `huron-data {stage} --force`"
             )
     return problems
 
@@ -859,20 +883,21 @@ def _check_derived(root: Path, manifest: Manifest, checksums: bool) -> list[str]
         )
     chains = manifest.derived.get("chains")
     if chains is not None:  # its summary counts the rows of the tables of its run
-        for table, key in _CHAIN_SUMMARY_ROWS.items():
-            said = _result_number(chains.summary, (key,))
-            same = _same_run(outputs.entries(f"{table}.parquet"), chains.extra.get("run"))
-            counted = sorted({e.rows for e in same})
-            if said is not None and same and said not in counted:
+        try:
+            summary = chains.summary_as(ChainSummary)
+        except DatasetError as err:
+            problems.append(f"{MANIFEST}: derived.chains.{err} (edited?); re-run `huron-data chain`")
+        else:
+            for table, keys, said, counted in _rows_differ(summary, outputs, chains.run_of(None), "summary."):
                 problems.append(
-                    f"{MANIFEST}: derived.chains says summary.{key} {said}, but {DERIVED_DIR}/{table}.parquet has "
+                    f"{MANIFEST}: derived.chains says {keys} {said}, but {DERIVED_DIR}/{table}.parquet has "
                     f"{' or '.join(map(str, counted))} rows ({DERIVED_DIR}/{OUTPUTS}; edited?); "
                     "re-run `huron-data chain`"
                 )
     for stage, entry in manifest.derived.items():
-        for rel in entry.extra.get("tables", []) if isinstance(entry.extra.get("tables"), list) else []:
-            name = Path(str(rel)).name
-            if Path(str(rel)).parent.as_posix() == DERIVED_DIR and not outputs.entries(name):
+        for rel in entry.tables:
+            name = Path(rel).name
+            if Path(rel).parent.as_posix() == DERIVED_DIR and not outputs.entries(name):
                 problems.append(
                     f"derived.{stage} lists {rel}, but {DERIVED_DIR}/{OUTPUTS} does not; re-run `huron-data "
                     f"{_COMMAND_OF.get(Path(name).stem, stage)}`"

@@ -16,7 +16,7 @@ import contextlib
 import json
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -27,13 +27,14 @@ from huron_data.errors import ProcessingError, UsageError
 from huron_data.format.io import disk_full_as_error, remove_tree, replace_dir
 from huron_data.format.layout import STAGING_DIR
 from huron_data.format.manifest import ASIDE, staged_name, writer_lock
-from huron_data.format.meta import DerivedEntry
+from huron_data.format.meta import DerivedEntry, GraphEpisodeResult, GraphSummary
 from huron_data.format.reader import Dataset
 from huron_data.format.schema import table_spec
 from huron_data.geometry import flatten_se3, se2_to_se3, se3_inverse, unflatten_se3
+from huron_data.options import episodes_field, force_field, option, workers_field
 from huron_data.processors.chain.anchors import episode_anchors, nearest_index
 from huron_data.processors.chain.options import ChainOptions
-from huron_data.processors.tags.table import check_source, episode_tag_detections
+from huron_data.processors.tags.table import Detections, detections_field, episode_tag_detections
 from huron_data.runner import Executor
 from huron_data.stage import EpisodeStage, StageOptions, StageReport, how, run_options_stage
 
@@ -188,7 +189,7 @@ def episode_graph(
     camera: str = "spherical",
     options: ChainOptions | None = None,
     tolerance_s: float = 0.5,
-    detections: str | None = None,
+    detections: Detections | None = None,
 ) -> EpisodeGraph:
     """The topological graph of one episode of ``ds`` (anchors by the chaining's pass logic and ``options``)."""
     cams = ds.episode_meta(episode).cameras
@@ -271,21 +272,26 @@ class GraphOptions(StageOptions):
     is a how-field like ``episodes``, ``force`` and ``workers``.
     """
 
-    fps: float = 0.5
-    camera: str = "spherical"
-    # which tag detections (as ChainOptions.detections): recorded, image (huron-data tags), both, or auto
-    detections: str = "auto"
-    episodes: tuple[str, ...] = how(())
-    force: bool = how(False)
-    export_dir: str | None = how(None)
-    workers: int = how(1)
+    fps: float = option(0.5, minimum=0.0, min_open=True, help="Node rate, frames per second.")
+    camera: str = option("spherical", help="Camera of the node images.")
+    detections: Detections = detections_field()  # as ChainOptions.detections
+    episodes: tuple[str, ...] = episodes_field()
+    force: bool = force_field()
+    export_dir: str | None = how(
+        None,
+        flag="--export-images",
+        metavar="DIRECTORY",
+        help="Also write DIR/<episode>/<node>.jpg and DIR/<episode>/graph.json for deployment tools.",
+    )
+    workers: int = workers_field()
 
     def validate(self) -> None:
         if not self.fps > 0:
             self.fail("fps", f"must be > 0 nodes per second, got {self.fps}")
         if not self.camera:
             self.fail("camera", "must name a camera (e.g. spherical)")
-        check_source(self.detections, self)
+        if self.export_dir is not None and Path(self.export_dir).exists() and not Path(self.export_dir).is_dir():
+            self.fail("export_dir", f"{self.export_dir} is a file, not a directory")
         if self.workers < 1:
             self.fail("workers", f"must be >= 1, got {self.workers}")
 
@@ -299,20 +305,42 @@ class GraphOptions(StageOptions):
 
 
 @dataclass
-class GraphReport(StageReport):
-    """Per episode ``done`` / ``skipped`` (no such camera, or already built) with ``{nodes, edges, tags}``."""
+class GraphReport(StageReport[GraphSummary]):
+    """Per episode ``done`` / ``skipped`` (no such camera: value None; or already built) with its
+    :class:`GraphEpisodeResult`; ``summary`` as recorded under ``derived.graph``; ``export_dir`` where the node
+    images went (None: not exported)."""
 
     stage: ClassVar[str] = "graph"
 
+    summary: GraphSummary = field(default_factory=GraphSummary)
+    export_dir: str | None = None
 
-def graph_episode_task(root: str, episode: str, options: GraphOptions) -> dict[str, Any]:
+    @property
+    def episodes(self) -> dict[str, GraphEpisodeResult]:
+        """Episode id -> its result, for the episodes built or skipped as already built in this run."""
+        return {r.episode_id: r.value for r in self.results if isinstance(r.value, GraphEpisodeResult)}
+
+    def notes(self) -> list[str]:
+        """The episodes left out, one line each (the command line prints them on stderr)."""
+        return [f"episode {r.episode_id}: {r.reason}, skipped" for r in self.skipped if r.value is None]
+
+    def lines(self) -> list[str]:
+        out = [
+            f"{eid}: {g.nodes} nodes, {g.edges} edges, {g.tags} tag associations" for eid, g in self.episodes.items()
+        ]
+        if self.export_dir:
+            out.append(f"node images and graph.json under {self.export_dir}")
+        return out
+
+
+def graph_episode_task(root: str, episode: str, options: GraphOptions) -> GraphEpisodeResult:
     """One task of the graph stage: build and store the graph of ``episode`` (and export it when asked)."""
     ds = Dataset(root)
     g = episode_graph(ds, episode, fps=options.fps, camera=options.camera, detections=options.detections)
     write_graph(ds, g)
     if options.export_dir is not None:
         export_graph(ds, g, options.export_dir)
-    return {"nodes": g.nodes.num_rows, "edges": g.edges.num_rows, "tags": g.tags.num_rows}
+    return GraphEpisodeResult(nodes=g.nodes.num_rows, edges=g.edges.num_rows, tags=g.tags.num_rows)
 
 
 def _graph_done(ds: Dataset, episode: str) -> bool:
@@ -323,11 +351,14 @@ def _without_camera(ds: Dataset, episode: str, options: GraphOptions) -> str | N
     return None if options.camera in ds.episode_meta(episode).cameras else f"no camera {options.camera!r}"
 
 
-def _graph_summary(episodes: dict[str, dict[str, Any]]) -> dict[str, Any]:
-    return {
-        "episodes": len(episodes),
-        **{k: int(sum(e.get(k, 0) for e in episodes.values())) for k in ("nodes", "edges", "tags")},
-    }
+def _graph_summary(episodes: Mapping[str, GraphEpisodeResult]) -> GraphSummary:
+    eps = list(episodes.values())
+    return GraphSummary(
+        episodes=len(eps),
+        nodes=int(sum(e.nodes for e in eps)),
+        edges=int(sum(e.edges for e in eps)),
+        tags=int(sum(e.tags for e in eps)),
+    )
 
 
 GRAPH_STAGE = EpisodeStage(
@@ -337,6 +368,8 @@ GRAPH_STAGE = EpisodeStage(
     summarize=_graph_summary,
     applies=_without_camera,
     writes=lambda options: [options.export_dir] if options.export_dir is not None else [],
+    result_type=GraphEpisodeResult,
+    summary_type=GraphSummary,
 )
 
 
@@ -361,18 +394,19 @@ def run_graph(
 
 
 def _run_graph(ds: Dataset, options: GraphOptions, executor: Executor | None, progress: bool) -> GraphReport:
-    report = GraphReport(ds.root)
+    report = GraphReport(ds.root, export_dir=options.export_dir)
     run_options_stage(GRAPH_STAGE, ds, options, report, executor=executor, progress=progress)
-    without_camera = {r.episode_id: r.reason for r in report.skipped if not r.value}
+    without_camera = {r.episode_id: r.reason for r in report.skipped if r.value is None}
     if options.export_dir is not None:
         for r in report.skipped:
-            if r.value:
+            if r.value is not None:
                 export_graph(ds, stored_graph(ds, r.episode_id, options.camera, options.fps), options.export_dir)
     with ds.manifest_transaction() as m:
         entry = m.derived.get(GRAPH_STAGE.name)
         if entry is None:  # every chosen episode was skipped for its camera
-            entry = DerivedEntry(options=options.to_json(), options_key=options.key, summary=_graph_summary({}))
+            entry = DerivedEntry(options=options.to_json(), options_key=options.key)
+            entry.put_summary(_graph_summary({}))
             m.derived[GRAPH_STAGE.name] = entry
         entry.extra["skipped"] = without_camera
-    report.summary = m.derived[GRAPH_STAGE.name].summary
+    report.summary = entry.summary_as(GraphSummary)
     return report

@@ -165,6 +165,16 @@ DERIVED_EDITS = {
         r"manifest\.json: derived\.graph lists episode run0 as made with options_key 0123456789abcdef, the "
         r"entry's options are \w+ \(edited\?\); re-run `huron-data graph --force`",
     ),
+    "a result of another type": (
+        lambda d: d["derived"]["graph"]["episodes"]["run0"].update(nodes="seven"),
+        r"episode run0: manifest\.json derived\.graph\.episodes\.run0\.nodes: must be an integer, got 'seven' "
+        r"\(edited\?\); re-run `huron-data graph --force`",
+    ),
+    "a summary of another type": (
+        lambda d: d["derived"]["chains"]["summary"].update(episodes_without_tags="run1"),
+        r"manifest\.json: derived\.chains\.summary\.episodes_without_tags: must be a list, got 'run1' \(edited\?\); "
+        r"re-run `huron-data chain`",
+    ),
     "an episode that is not there": (
         lambda d: d["derived"]["graph"]["episodes"].update(run7={"nodes": 1, "edges": 0, "tags": 0}),
         r"manifest\.json: derived\.graph lists results of run7, not a complete episode of the dataset \(edited, "

@@ -12,6 +12,7 @@ from click.testing import CliRunner
 
 from cli.main import cli
 from huron_data.errors import ProcessingError, UsageError
+from huron_data.format.meta import ChainEpisodeResult, ChainSummary
 from huron_data.format.reader import Dataset
 from huron_data.format.schema import schema_problems
 from huron_data.geometry import se2_relative, se2_to_se3, se3_inverse, se3_to_se2, wrap_angle
@@ -82,11 +83,19 @@ def test_no_pair_has_its_subgoal_behind(world):
 
 def test_episode_without_ar_tags_is_reported_and_skipped(world):
     ds = world["ds"]
-    assert world["summary"]["episodes_without_tags"] == [NO_TAGS_EPISODE]
-    assert ds.manifest.derived["chains"].summary["episodes_without_tags"] == [NO_TAGS_EPISODE]
+    assert world["summary"].episodes_without_tags == (NO_TAGS_EPISODE,)
+    entry = ds.manifest.derived["chains"]
+    assert entry.summary_as(ChainSummary) == world["summary"]
+    assert entry.summary["episodes_without_tags"] == [NO_TAGS_EPISODE]  # the manifest's JSON
+    assert entry.result(NO_TAGS_EPISODE, ChainEpisodeResult) == ChainEpisodeResult(skipped="no AR tag detections")
+    assert entry.episodes[NO_TAGS_EPISODE] == {"skipped": "no AR tag detections"}
     report = world["report"]
     assert [(r.episode_id, r.reason) for r in report.skipped] == [(NO_TAGS_EPISODE, "no AR tag detections")]
-    assert len(report.done) == 2 and all(r.value["anchors"] > 0 for r in report.done) and report.ok
+    assert len(report.done) == 2 and all(r.value.anchors > 0 for r in report.done) and report.ok
+    assert {eid: entry.episodes[eid] for eid in entry.episodes if eid != NO_TAGS_EPISODE} == {
+        r.episode_id: {"anchors": r.value.anchors} for r in report.done
+    }
+    assert report.notes()[0] == f"episode {NO_TAGS_EPISODE}: no AR tag detections, skipped"
     anchors = ds.derived_table("chain_anchors")
     assert NO_TAGS_EPISODE not in set(anchors["episode_id"].to_pylist())
     assert len(set(anchors["episode_id"].to_pylist())) == 2
@@ -101,7 +110,7 @@ def test_tag_seen_in_one_episode_only_gives_no_match_and_no_error(world):
     ds = world["ds"]
     anchors = ds.derived_table("chain_anchors")
     matches = ds.derived_table("chain_matches")
-    lonely = world["summary"]["tags_in_one_episode"]
+    lonely = world["summary"].tags_in_one_episode
     assert lonely, "the synthetic world should have a tag seen by one episode only"
     assert not set(lonely) & set(matches["tag_id"].to_pylist())
     one = anchors.filter(pc.equal(anchors["episode_id"], "episode_000"))
@@ -122,8 +131,11 @@ def test_stored_tables_match_their_declared_schemas(world):
     assert np.allclose(T, se2_to_se3(xyyaw))
     entry = ds.manifest.derived["chains"]
     assert entry.options == OPTIONS.to_json() and entry.options_key == OPTIONS.key
-    assert entry.summary["pairs"] == p.num_rows
-    assert entry.summary["anchors"] == ds.derived_table("chain_anchors").num_rows
+    summary = entry.summary_as(ChainSummary)
+    assert summary.pairs == p.num_rows and summary.anchors == ds.derived_table("chain_anchors").num_rows
+    assert summary.table_rows() == {
+        t: ds.derived_table(t).num_rows for t in ("chain_anchors", "chain_matches", "chain_pairs")
+    }
     assert list(entry.episodes) == ds.episode_ids
     assert entry.extra["tables"] == [f"derived/{t}.parquet" for t in ("chain_anchors", "chain_matches", "chain_pairs")]
 
@@ -172,7 +184,7 @@ def test_stored_and_in_memory_chains_agree(world):
     fresh = compute_chain(ds, ChainOptions())
     assert fresh.anchors.equals(ds.derived_table("chain_anchors"))
     assert fresh.matches.equals(ds.derived_table("chain_matches"))
-    assert isinstance(fresh.index, ChainIndex) and len(fresh.index) == world["summary"]["pairs_available"]
+    assert isinstance(fresh.index, ChainIndex) and len(fresh.index) == world["summary"].pairs_available
     pooled = compute_chain(ds, ChainOptions(), executor=LocalExecutor(2))  # anchors on two spawned workers
     assert pooled.anchors.equals(fresh.anchors) and pooled.matches.equals(fresh.matches)
     other = ChainIndex.from_dataset(ds, nm=10)  # different options: computed in memory

@@ -10,6 +10,7 @@ from click.testing import CliRunner
 
 from cli.main import cli
 from huron_data.errors import ProcessingError
+from huron_data.format.meta import GraphEpisodeResult, GraphSummary, ResultStamp
 from huron_data.format.reader import Dataset
 from huron_data.format.schema import schema_problems
 from huron_data.processors.graph import GraphOptions, episode_graph, run_graph, write_graph
@@ -73,7 +74,12 @@ def test_cli_exports_node_images_and_graph_json(ds, tmp_path):
     assert len(doc["edges"]) == len(doc["nodes"]) - 1
     for n in doc["nodes"]:
         assert (out / "episode_000" / f"{n['node']}.jpg").read_bytes()[:2] == b"\xff\xd8"
-    assert Dataset(ds.root).manifest.derived["graph"].episodes["episode_000"]["nodes"] == len(doc["nodes"])
+    recorded = Dataset(ds.root).manifest.derived["graph"].result("episode_000", GraphEpisodeResult)
+    assert recorded is not None and recorded.nodes == len(doc["nodes"]) and recorded.edges == len(doc["edges"])
+    assert result.output.splitlines() == [
+        f"episode_000: {recorded.nodes} nodes, {recorded.edges} edges, {recorded.tags} tag associations",
+        f"node images and graph.json under {out}",
+    ]
 
 
 def test_missing_camera_is_a_processing_error(ds):
@@ -86,17 +92,25 @@ def test_run_graph_skips_episodes_without_the_camera_and_those_already_built(ds,
     first = run_graph(ds.root, options, progress=False)
     assert first.ok and {r.episode_id for r in first.results} == set(options.episodes)
     counts = {r.episode_id: r.value for r in first.results}
-    runs = {eid: e["run"] for eid, e in Dataset(ds.root).manifest.derived["graph"].episodes.items()}
+    recorded = Dataset(ds.root).manifest.derived["graph"]
+    runs = {eid: recorded.run_of(eid) for eid in recorded.episodes}
     for eid, c in counts.items():
-        assert c["nodes"] == ds.table("graph_nodes", eid).num_rows == c["edges"] + 1
+        assert c.nodes == ds.table("graph_nodes", eid).num_rows == c.edges + 1
+        assert c.table_rows() == {t: ds.table(t, eid).num_rows for t in ("graph_nodes", "graph_edges", "graph_tags")}
+        assert recorded.episodes[eid] == {**c.to_json(), "options_key": options.key, "run": runs[eid]}
     again = run_graph(ds.root, options, progress=False)
-    assert not again.done and {r.episode_id: r.value for r in again.skipped} == {
-        eid: {**c, "options_key": options.key, "run": runs[eid]} for eid, c in counts.items()
-    }
+    assert not again.done and {r.episode_id: r.value for r in again.skipped} == counts
     entry = Dataset(ds.root).manifest.derived["graph"]
     assert entry.options == {"fps": 0.5, "camera": "spherical", "detections": "auto"}
     assert entry.options_key == options.key
-    assert entry.summary["nodes"] == sum(e["nodes"] for e in entry.episodes.values())
+    assert {eid: entry.stamp(eid) for eid in entry.episodes} == {
+        eid: ResultStamp(options.key, runs[eid]) for eid in counts
+    }
+    summary = entry.summary_as(GraphSummary)
+    assert summary == again.summary and summary.episodes == len(counts)
+    assert summary.nodes == sum(c.nodes for c in counts.values()) and summary.tags == sum(
+        c.tags for c in counts.values()
+    )
     out = tmp_path / "export"  # exporting still works for episodes already built
     run_graph(ds.root, GraphOptions(episodes=("episode_001",), export_dir=str(out)), progress=False)
     assert (out / "episode_001" / "graph.json").is_file()

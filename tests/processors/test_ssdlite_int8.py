@@ -17,6 +17,7 @@ import huron_data.processors.pedestrians as pedestrians_package
 from cli.main import main
 from huron_data.convert import ConvertOptions, run_convert
 from huron_data.errors import ProcessingError, UsageError
+from huron_data.format.meta import PedestriansSummary
 from huron_data.format.reader import Dataset
 from huron_data.processors.pedestrians import PedestriansOptions, run_pedestrians
 from huron_data.processors.pedestrians.calibrate_int8 import (
@@ -201,10 +202,11 @@ def test_the_stage_records_the_precision_and_reruns_when_it_changes(real_frame_d
     assert first.ok and len(first.done) == 1 and again.ok and len(again.done) == 1  # redone, not skipped
     e = Dataset(root).episode_ids[0]
     what = f"ssdlite: ssdlite int8 (onnxruntime {onnxruntime.__version__})"
-    assert again.episodes[e]["tracks_from"] == what and again.episodes[e]["image_detector"] == "ssdlite"
+    assert again.episodes[e].tracks_from == what and again.episodes[e].image_detector == "ssdlite"
     entry = Dataset(root).manifest.derived["pedestrians"]
-    assert entry.options["ssdlite_precision"] == "int8" and entry.summary["tracks_from"] == {what: 1}
-    assert first.episodes[e]["tracks_from"] == f"ssdlite: ssdlite (onnxruntime {onnxruntime.__version__})"
+    assert entry.options["ssdlite_precision"] == "int8" and again.summary.tracks_from == {what: 1}
+    assert entry.summary_as(PedestriansSummary) == again.summary
+    assert first.episodes[e].tracks_from == f"ssdlite: ssdlite (onnxruntime {onnxruntime.__version__})"
     assert run_pedestrians(root, int8_opts, progress=False).skipped  # the same precision: nothing to redo
     # int8 finds the person behind the robot where float does (bearing -177.6 degrees)
     bearings = [math.degrees(b) for b in Dataset(root).table("detections", e).to_pydict()["bearing"]]

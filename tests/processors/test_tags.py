@@ -20,6 +20,7 @@ import pytest
 
 from huron_data.cameras.models import DualFisheye, Equidistant, Lens, Pinhole, model_from_params
 from huron_data.errors import UsageError
+from huron_data.format.meta import TagsEpisodeResult, TagsSummary
 from huron_data.format.reader import Dataset
 from huron_data.processors.tags.detect import TagDetector
 from huron_data.processors.tags.families import TagFamilyError, family_name, marker_cells
@@ -320,7 +321,10 @@ def test_tags_from_a_real_bag_match_aruco_detects_published_poses(aruco_dataset,
     code, _, err = _cli("tags", aruco_dataset, "--family", "aruco_5x5_1000", "--tag-size", "0.14", capsys=capsys)
     assert code == 0 and "already processed with these options" in err
     entry = Dataset(aruco_dataset).manifest.derived["tags"]
-    assert entry.summary["detections"] == 7 and entry.options["family"] == "aruco_5x5_1000"
+    assert entry.summary_as(TagsSummary).detections == 7 and entry.options["family"] == "aruco_5x5_1000"
+    recorded = entry.result("aruco_images", TagsEpisodeResult)
+    assert recorded is not None and recorded.detections == 7 and recorded.tags == (100, 103, 106, 107, 110, 111, 112)
+    assert recorded.table_rows() == {"tag_detections": 7} and recorded.base_frame is True
     code, out, err = _cli("info", aruco_dataset, capsys=capsys)
     assert code == 0, err
     assert "pinhole 1280x960" in out and "distortion plumb_bob 0.157 -0.2863" in out
@@ -349,7 +353,8 @@ def test_tags_without_a_size_are_counted_not_written(aruco_dataset, capsys):
     assert report.ok
     t = Dataset(aruco_dataset).table("tag_detections", "aruco_images")
     assert t["tag_id"].to_pylist() == [110]
-    assert report.summary["unsized"] == {str(i): 1 for i in (100, 103, 106, 107, 111, 112)}
+    assert report.summary.unsized == {str(i): 1 for i in (100, 103, 106, 107, 111, 112)}
+    assert report.episodes["aruco_images"].unsized == report.summary.unsized and report.summary.detections == 1
     assert any("tags without a size" in w and "--tag-size" in w for w in report.warnings)
     assert isinstance(t.schema.field("corners").type, pa.FixedSizeListType)
 

@@ -7,6 +7,7 @@ import shutil
 import numpy as np
 import pytest
 
+from huron_data.format.meta import ChainSummary
 from huron_data.format.reader import Dataset
 from huron_data.geometry import wrap_angle
 from huron_data.processors.chain import ChainOptions, run_chain
@@ -43,12 +44,13 @@ def _errors(world, detections):
     )
     pos = np.hypot(est[:, 0] - true[:, 0], est[:, 1] - true[:, 1])
     yaw = np.degrees(np.abs(wrap_angle(est[:, 2] - true[:, 2])))
-    return pos, yaw, ds.manifest.derived["chains"].summary
+    return pos, yaw, ds.manifest.derived["chains"].summary_as(ChainSummary)
 
 
 def test_tags_are_found_in_every_episode_even_without_a_detection_topic(world):
     s = world["report"].summary
-    assert s["episodes"] == 3 and s["detections"] >= 40 and not s["unsized"]
+    assert s.episodes == 3 and s.detections >= 40 and not s.unsized
+    assert s.detections == sum(e.detections for e in world["report"].episodes.values())
     ds = Dataset(world["root"])
     assert ds.table("ar_detections", NO_TAGS_EPISODE).num_rows == 0  # its topic was removed from the bag
     found = episode_tag_detections(ds, NO_TAGS_EPISODE)  # auto: the images'
@@ -61,8 +63,8 @@ def test_tags_are_found_in_every_episode_even_without_a_detection_topic(world):
 def test_chaining_from_image_found_tags_is_as_good_as_from_the_published_ones(world):
     pos_r, yaw_r, _ = _errors(world, "recorded")
     pos_i, yaw_i, summary = _errors(world, "image")
-    assert summary["detections"] == "image" and len(pos_i) >= 50
-    assert summary["episodes_without_tags"] == []  # the episode without the topic chains from its images
+    assert summary.detections == "image" and len(pos_i) >= 50
+    assert summary.episodes_without_tags == ()  # the episode without the topic chains from its images
     print(
         f"recorded: {np.median(pos_r):.3f} m {np.median(yaw_r):.2f} deg; "
         f"image: {np.median(pos_i):.3f} m {np.median(yaw_i):.2f} deg"

@@ -19,6 +19,7 @@ import pyarrow.compute as pc
 
 from huron_data.errors import HuronError, UsageError
 from huron_data.format.layout import MANIFEST
+from huron_data.format.meta import ChainSummary
 from huron_data.format.reader import Dataset
 from huron_data.processors.chain.anchors import ANCHOR_COLUMNS, anchors_table, camera_frames, episode_anchors
 from huron_data.processors.chain.matches import MatchResult, match_anchors
@@ -154,7 +155,7 @@ def stored_chain(ds: Dataset, options: ChainOptions) -> tuple[pa.Table, pa.Table
         return None
     if list(entry.episodes) != ds.episode_ids:
         return None
-    if options.detections != "recorded" and entry.summary.get("tags_state", "") != tags_state(ds):
+    if options.detections != "recorded" and entry.summary_as(ChainSummary).tags_state != tags_state(ds):
         return None  # the image-found tags changed since
     if not all(ds.has_table(name) for name in TABLES[:2]):
         return None

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from huron_data.processors.tags.table import check_source
-from huron_data.stage import StageOptions, how
+from huron_data.options import option, workers_field
+from huron_data.processors.tags.table import Detections, detections_field
+from huron_data.stage import StageOptions
 
 PAIR_FIELDS = ("materialize", "seed")
 """Options that only change ``chain_pairs``: anchors and matches stored with other values are still valid."""
@@ -15,30 +16,48 @@ PAIR_FIELDS = ("materialize", "seed")
 class ChainOptions(StageOptions):
     """Every tunable of ``huron-data chain``; two runs with equal options give equal tables."""
 
-    nm: int = 18  # N_m: largest offset n_cr, n_gr in frames at ``rate``
-    rate: float = 3.0  # frames per second at which offsets are counted
-    camera: str = "spherical"  # camera whose frame indices the anchors and pairs refer to
-    # which tag detections: "recorded" (the ar_detections topic), "image" (found by `huron-data tags`), "both",
-    # or "auto" (the image-found ones of the episodes the tags stage processed, the recorded ones elsewhere)
-    detections: str = "auto"
-    laps: bool = False  # also match passes of one tag within one episode (laps)
+    nm: int = option(18, minimum=0, maximum=1000, help="N_m: largest offset n_cr, n_gr in frames.")  # at ``rate``
+    rate: float = option(
+        3.0,
+        minimum=0.0,
+        min_open=True,
+        help="Frames per second at which offsets are counted (frames are picked by time).",
+    )
+    camera: str = option("spherical", help="Camera whose frame indices anchors and pairs refer to.")
+    detections: Detections = detections_field()
+    laps: bool = option(False, help="Also match passes of one tag within one episode (laps).")
     pass_gap_s: float = 3.0  # detections of one tag further apart than this start a new pass
     min_range_m: float = 0.3  # detections closer than this (camera to tag) are not used
-    max_range_m: float = 6.0  # ... nor farther than this
+    max_range_m: float = option(
+        6.0,
+        flag="--max-range",
+        minimum=0.0,
+        min_open=True,
+        help="Ignore detections farther than this from the camera, m.",
+    )
     max_view_angle_deg: float = 70.0  # angle between the tag normal and the direction to the camera
     min_detections: int = 3  # usable detections a pass needs to give an anchor
     # a detection whose implied tag position (odom frame) is farther from the pass median is an outlier
     outlier_position_m: float = 0.30
     outlier_angle_deg: float = 15.0  # ... or whose tag orientation differs more from the pass medoid
-    average: bool = True  # anchor on the score-weighted mean of the inliers (odom frame) rather than the best one
-    max_tilt_deg: float = 8.0  # matches whose relative pose tilts more are dropped
+    # anchor on the score-weighted mean of the inliers (odom frame) rather than the best one
+    average: bool = option(
+        True,
+        flag="--no-average",
+        takes_no_value=True,
+        flag_value=False,
+        help="Anchor on the best detection instead of the mean of the consistent ones.",
+    )
+    max_tilt_deg: float = option(
+        8.0, flag="--max-tilt", minimum=0.0, help="Drop matches whose relative pose tilts more than this, degrees."
+    )
     max_dz_m: float = 0.20  # ... or whose relative pose has a larger z offset
     frame_tolerance_s: float = 0.0  # nearest frame must lie this close to the wanted time; 0 means 0.5 / rate
     pose_tolerance_s: float = 0.5  # no odometry interpolation across gaps longer than this
     min_ahead_m: float = 0.0  # a pair is kept when the subgoal's x in the current frame exceeds this
-    materialize: int = 1  # pairs written per match to derived/chain_pairs.parquet
-    seed: int = 0  # seed of the materialized pairs
-    workers: int = how(1)  # processes computing the per-episode anchors
+    materialize: int = option(1, minimum=0, help="Pairs written per match to derived/chain_pairs.parquet.")
+    seed: int = option(0, help="Seed of the materialized pairs.")
+    workers: int = workers_field()  # processes computing the per-episode anchors
 
     def validate(self) -> None:
         if self.nm < 0:
@@ -47,7 +66,6 @@ class ChainOptions(StageOptions):
             self.fail("rate", f"must be > 0 frames/s, got {self.rate}")
         if not self.camera:
             self.fail("camera", "must name a camera (e.g. spherical)")
-        check_source(self.detections, self)
         if not self.min_range_m >= 0:
             self.fail("min_range_m", f"must be >= 0 m, got {self.min_range_m}")
         if not self.max_range_m > self.min_range_m:

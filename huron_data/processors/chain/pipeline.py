@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -11,7 +12,7 @@ import pyarrow as pa
 
 from huron_data.errors import DiskFullError, ProcessingError
 from huron_data.format.manifest import writer_lock
-from huron_data.format.meta import DerivedEntry, Manifest
+from huron_data.format.meta import ChainEpisodeResult, ChainSummary, DerivedEntry, Manifest
 from huron_data.format.outputs import stage_run
 from huron_data.format.reader import Dataset
 from huron_data.format.schema import table_spec
@@ -93,11 +94,33 @@ def pairs_table(index: ChainIndex, k: int, rng: np.random.Generator | int | None
 
 
 @dataclass
-class ChainReport(StageReport):
-    """What ``run_chain`` did: per episode ``done`` (value ``{"anchors": n}``), ``skipped`` (no AR detections, no
-    camera) or ``failed``; ``summary`` as recorded under ``derived.chains``."""
+class ChainReport(StageReport[ChainSummary]):
+    """What ``run_chain`` did: per episode ``done`` (value a :class:`ChainEpisodeResult` with its anchors),
+    ``skipped`` (no AR detections, no camera) or ``failed``; ``summary`` as recorded under ``derived.chains``;
+    ``seconds`` the run's wall time."""
 
     stage: ClassVar[str] = "chain"
+
+    summary: ChainSummary = field(default_factory=ChainSummary)
+    seconds: float = 0.0
+
+    def notes(self) -> list[str]:
+        """What the chaining left out, one line each (the command line prints them on stderr)."""
+        s = self.summary
+        why = {r.episode_id: r.reason for r in self.skipped}
+        out = [f"episode {eid}: {why[eid]}, skipped" for eid in (*s.episodes_without_tags, *s.episodes_without_camera)]
+        if s.tags_in_one_episode:
+            out.append(f"tags seen in one episode only (no match): {', '.join(map(str, s.tags_in_one_episode))}")
+        return out
+
+    def lines(self) -> list[str]:
+        s = self.summary
+        return [
+            f"chain: {s.episodes} episodes, {s.anchors} anchors, {s.matches} matches "
+            f"({s.dropped_matches} dropped by the tilt/z check, {s.matches_with_pairs} with pairs), "
+            f"{s.pairs_available} chained pairs available, {s.pairs} materialized in {self.dataset}/derived; "
+            f"{self.seconds:.2f} s"
+        ]
 
 
 def run_chain(
@@ -110,10 +133,13 @@ def run_chain(
     The run holds the dataset's writer lock; ``derived.chains`` is removed before the tables are replaced
     and written again after them, so a killed run leaves no entry describing tables it did not finish.
     """
+    start = time.perf_counter()
     ds = dataset if isinstance(dataset, Dataset) else Dataset(dataset)
     with writer_lock(ds.root, "chain") as writer:
         ds.manifest = Manifest.load(ds.root)
-        return _run_chain(ds, options, executor, progress, writer.token)
+        report = _run_chain(ds, options, executor, progress, writer.token)
+    report.seconds = time.perf_counter() - start
+    return report
 
 
 def _run_chain(ds: Dataset, options: ChainOptions, executor: Executor | None, progress: bool, run: str) -> ChainReport:
@@ -123,13 +149,14 @@ def _run_chain(ds: Dataset, options: ChainOptions, executor: Executor | None, pr
     parts = compute_parts(ds, options, executor=executor or make_executor("local", options.workers), progress=progress)
     for eid in ds.episode_ids:
         if eid in parts.failed:
-            report.results.append(EpisodeResult(eid, "failed", str(parts.failed[eid])))
+            report.results.append(EpisodeResult(eid, "failed", str(parts.failed[eid]), value=None))
             continue
         got = parts.per_episode[eid]
         if got.skipped is not None:
-            report.results.append(EpisodeResult(eid, "skipped", got.skipped))
+            report.results.append(EpisodeResult(eid, "skipped", got.skipped, value=None))
         else:
-            report.results.append(EpisodeResult(eid, "done", value={"anchors": len(got.columns["episode_id"])}))
+            anchors = ChainEpisodeResult(anchors=len(got.columns["episode_id"]))
+            report.results.append(EpisodeResult(eid, "done", value=anchors))
     disk_full = [e for e in parts.failed.values() if isinstance(e, DiskFullError)]
     if disk_full:
         raise disk_full[0]
@@ -150,28 +177,28 @@ def _run_chain(ds: Dataset, options: ChainOptions, executor: Executor | None, pr
             ("chain_pairs", pairs),
         ):
             ds.write_table(name, table)
-    report.summary = {
-        "episodes": len(ds.episode_ids),
-        "anchors": result.anchors.num_rows,
-        "matches": result.matches.num_rows,
-        "matches_with_pairs": index.n_matches,
-        "dropped_matches": result.dropped_matches,
-        "pairs_available": len(index),
-        "pairs": pairs.num_rows,
-        "episodes_without_tags": result.episodes_without_tags,
-        "episodes_without_camera": result.episodes_without_camera,
-        "tags_in_one_episode": _tags_in_one_episode(result.anchors),
-        "detections": options.detections,
-        "tags_state": tags_state(ds),
-    }
-    per_episode = {r.episode_id: r.value if r.status == "done" else {"skipped": r.reason} for r in report.results}
+    report.summary = ChainSummary(
+        episodes=len(ds.episode_ids),
+        anchors=result.anchors.num_rows,
+        matches=result.matches.num_rows,
+        matches_with_pairs=index.n_matches,
+        dropped_matches=result.dropped_matches,
+        pairs_available=len(index),
+        pairs=pairs.num_rows,
+        episodes_without_tags=tuple(result.episodes_without_tags),
+        episodes_without_camera=tuple(result.episodes_without_camera),
+        tags_in_one_episode=tuple(_tags_in_one_episode(result.anchors)),
+        detections=str(options.detections),
+        tags_state=tags_state(ds),
+    )
     entry = DerivedEntry(
         options=options.to_json(),
         options_key=options.key,
-        episodes=per_episode,
-        summary=report.summary,
         extra={"tables": [f"derived/{t}.parquet" for t in TABLES], "run": run},
     )
+    for r in report.results:
+        entry.put(r.episode_id, r.value if r.status == "done" else ChainEpisodeResult(skipped=r.reason))
+    entry.put_summary(report.summary)
     with ds.manifest_transaction() as m:
         m.derived[MANIFEST_KEY] = entry
     return report

@@ -10,6 +10,7 @@ The dataset run is :mod:`.pipeline`.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from typing import Any, cast
 
 import numpy as np
@@ -17,6 +18,7 @@ import pyarrow as pa
 
 from huron_data.cameras.models import CameraModel, DualFisheye, Equirectangular
 from huron_data.errors import DatasetError, ProcessingError
+from huron_data.format.meta import CameraFrames, DetectionCounts, PedestriansEpisodeResult
 from huron_data.format.reader import Dataset
 from huron_data.format.schema import table_spec
 from huron_data.geometry import interpolate_poses, se3_to_se2, transform_points_2d, wrap_angle
@@ -107,10 +109,19 @@ def tracks_from(options: PedestriansOptions, detector: Detector | None, lidar: b
     return f"{options.detector}: {' + '.join(parts) or 'nothing'}"
 
 
+@dataclass(frozen=True)
+class ExtractedEpisode:
+    """One episode's pedestrians: its two tables and the result the stage records for it."""
+
+    pedestrians: pa.Table
+    detections: pa.Table
+    result: PedestriansEpisodeResult
+
+
 def extract_episode(
     ds: Dataset, episode: str, options: PedestriansOptions, detector: Detector | None = None
-) -> dict[str, Any]:
-    """Run detection and tracking on one episode; returns {"pedestrians", "detections": Table, "summary": dict}."""
+) -> ExtractedEpisode:
+    """Run detection and tracking on one episode: its ``pedestrians`` and ``detections`` tables and result."""
     src = episode_sources(ds, episode, options)
     use_lidar_det = options.uses_lidar_detections and src["scan"]
     if not src["cameras"] and not use_lidar_det:
@@ -312,24 +323,22 @@ def extract_episode(
     ped_table = _table("pedestrians", ped)
     det_table = _table("detections", det_rows)
     sources = list(src["cameras"]) + (["scan"] if src["scan"] else []) + (["odometry"] if src["odometry"] else [])
-    summary = episode_metrics(ped_table, kept, cam_geoms, options)
-    summary.update(
-        {
-            "sources": sources,
-            "detector": options.detector,
-            "image_detector": camera_detector.name if src["cameras"] else None,
-            "tracks_from": tracks_from(options, camera_detector if src["cameras"] else None, use_lidar_det),
-            "lidar_detector": use_lidar_det,
-            "frame": "odom" if src["odometry"] else "base_link (no odometry: positions are relative to the robot)",
-            "detections": {
-                "camera": int(sum(1 for s in det_rows["sensor"] if s != "scan")),
-                "lidar": int(sum(1 for s in det_rows["sensor"] if s == "scan")),
-            },
-            "suppressed_static_tracks": suppressed,
-            "camera_frames": {**cam_frames, "passes": getattr(detector, "passes", 0) - passes0},
-        }
+    result = replace(
+        episode_metrics(ped_table, kept, cam_geoms, options),
+        sources=tuple(sources),
+        detector=str(options.detector),
+        image_detector=camera_detector.name if src["cameras"] else None,
+        tracks_from=tracks_from(options, camera_detector if src["cameras"] else None, use_lidar_det),
+        lidar_detector=bool(use_lidar_det),
+        frame="odom" if src["odometry"] else "base_link (no odometry: positions are relative to the robot)",
+        detections=DetectionCounts(
+            camera=int(sum(1 for s in det_rows["sensor"] if s != "scan")),
+            lidar=int(sum(1 for s in det_rows["sensor"] if s == "scan")),
+        ),
+        suppressed_static_tracks=suppressed,
+        camera_frames=CameraFrames(**cam_frames, passes=getattr(detector, "passes", 0) - passes0),
     )
-    return {"pedestrians": ped_table, "detections": det_table, "summary": summary}
+    return ExtractedEpisode(ped_table, det_table, result)
 
 
 def center_offset(model: CameraModel, u: float, v: float) -> float:
@@ -359,8 +368,9 @@ def episode_metrics(
     kept: list[tuple[Track, np.ndarray]],
     cam_geoms: Mapping[str, CameraGeometry],
     options: PedestriansOptions,
-) -> dict[str, Any]:
-    """Table IV metrics and the interaction count of one episode (sums and counts, so episodes pool exactly)."""
+) -> PedestriansEpisodeResult:
+    """Table IV metrics and the interaction count of one episode (sums and counts, so episodes pool exactly): the
+    result's measured fields, the rest at their defaults."""
     d = ped.to_pydict()
     t = np.asarray(d["t_ns"], dtype=np.int64)
     dist = np.asarray(d["distance"], dtype=float)
@@ -401,18 +411,18 @@ def episode_metrics(
                 run_start = None
         interactions += int(best >= options.interaction_min_s)
     durations = [(tr.history[-1][0] - tr.history[0][0]) * 1e-9 for tr, _ in kept]
-    return {
-        "tracks": len(kept),
-        "track_seconds": float(sum(durations)),
-        "rows": int(ped.num_rows),
-        "interactions": interactions,
-        "distance_sum": float(sum(nearest.values())),
-        "distance_n": len(nearest),
-        "area_sum": float(sum(areas)),
-        "area_n": len(areas),
-        "offset_sum": float(sum(offsets)),
-        "offset_n": len(offsets),
-        "mean_distance_m": float(np.mean(list(nearest.values()))) if nearest else None,
-        "box_area_px2": float(np.mean(areas)) if areas else None,
-        "center_offset_px": float(np.mean(offsets)) if offsets else None,
-    }
+    return PedestriansEpisodeResult(
+        tracks=len(kept),
+        track_seconds=float(sum(durations)),
+        rows=int(ped.num_rows),
+        interactions=interactions,
+        distance_sum=float(sum(nearest.values())),
+        distance_n=len(nearest),
+        area_sum=float(sum(areas)),
+        area_n=len(areas),
+        offset_sum=float(sum(offsets)),
+        offset_n=len(offsets),
+        mean_distance_m=float(np.mean(list(nearest.values()))) if nearest else None,
+        box_area_px2=float(np.mean(areas)) if areas else None,
+        center_offset_px=float(np.mean(offsets)) if offsets else None,
+    )

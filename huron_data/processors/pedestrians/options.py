@@ -186,7 +186,9 @@ def resolve_detector(options: PedestriansOptions, needs_camera: bool = True) -> 
                 "using the OpenCV HOG people detector instead"
             )
         options = (
-            replace(options, camera_detector=name) if field == "camera_detector" else replace(options, detector=name)
+            replace(options, camera_detector=CameraDetector(name))
+            if field == "camera_detector"
+            else replace(options, detector=Detector(name))
         )
     if name == "ssdlite" and needs_camera:
         if not ssdlite_available():

@@ -10,10 +10,11 @@ processed with the same options are skipped unless ``options.force``.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import ClassVar
 
+from huron_data.format.meta import PedestriansEpisodeResult, PedestriansSummary, TableIVMetrics
 from huron_data.format.reader import Dataset
 from huron_data.processors.pedestrians.detectors import Detector
 from huron_data.processors.pedestrians.extract import detector_for, episode_sources, extract_episode
@@ -25,36 +26,35 @@ STAGE_NAME = "pedestrians"
 TABLES = ("pedestrians", "detections")
 
 
-def dataset_summary(episodes: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+def dataset_summary(episodes: Mapping[str, PedestriansEpisodeResult]) -> PedestriansSummary:
     """Pooled summary over the episodes of ``derived.pedestrians``."""
     eps = list(episodes.values())
 
-    def pooled(s: str, n: str) -> float | None:
-        tot = sum(e.get(n, 0) for e in eps)
-        return sum(e.get(s, 0.0) for e in eps) / tot if tot else None
+    def pooled(total: float, n: int) -> float | None:
+        return total / n if n else None
 
     sources: list[str] = []
     for e in eps:
-        for s in e.get("sources", []):
+        for s in e.sources:
             if s not in sources:
                 sources.append(s)
     tracks_from: dict[str, int] = {}  # what produced the tracks -> episodes
     for e in eps:
-        what = e.get("tracks_from") or f"{e.get('detector')}: {e.get('image_detector') or 'LiDAR legs'}"
+        what = e.tracks_from or f"{e.detector}: {e.image_detector or 'LiDAR legs'}"
         tracks_from[what] = tracks_from.get(what, 0) + 1
-    return {
-        "interactions": int(sum(e.get("interactions", 0) for e in eps)),
-        "tracks": int(sum(e.get("tracks", 0) for e in eps)),
-        "track_seconds": float(sum(e.get("track_seconds", 0.0) for e in eps)),
-        "metrics": {
-            "mean_distance_m": pooled("distance_sum", "distance_n"),
-            "box_area_px2": pooled("area_sum", "area_n"),
-            "center_offset_px": pooled("offset_sum", "offset_n"),
-        },
-        "sources": sources,
-        "tracks_from": tracks_from,
-        "episodes": len(eps),
-    }
+    return PedestriansSummary(
+        interactions=int(sum(e.interactions for e in eps)),
+        tracks=int(sum(e.tracks for e in eps)),
+        track_seconds=float(sum(e.track_seconds for e in eps)),
+        metrics=TableIVMetrics(
+            mean_distance_m=pooled(sum(e.distance_sum for e in eps), sum(e.distance_n for e in eps)),
+            box_area_px2=pooled(sum(e.area_sum for e in eps), sum(e.area_n for e in eps)),
+            center_offset_px=pooled(sum(e.offset_sum for e in eps), sum(e.offset_n for e in eps)),
+        ),
+        sources=tuple(sources),
+        tracks_from=tracks_from,
+        episodes=len(eps),
+    )
 
 
 _DETECTORS: dict[tuple, Detector] = {}  # per process: a model is loaded once for all its episodes
@@ -68,17 +68,17 @@ def _detector(options: PedestriansOptions) -> Detector:
     return det
 
 
-def pedestrians_episode_task(root: str, episode: str, options: PedestriansOptions) -> dict[str, Any]:
-    """One task of the stage: extract the pedestrians of ``episode`` and write its two tables; returns the summary."""
+def pedestrians_episode_task(root: str, episode: str, options: PedestriansOptions) -> PedestriansEpisodeResult:
+    """One task of the stage: extract the pedestrians of ``episode`` and write its two tables; returns its result."""
     import cv2
 
     cv2.setNumThreads(max(1, options.threads or 1))
     ds = Dataset(root)
     det = _detector(options) if options.image_detector and episode_sources(ds, episode, options)["cameras"] else None
     out = extract_episode(ds, episode, options, detector=det)
-    ds.write_table("pedestrians", out["pedestrians"], episode)
-    ds.write_table("detections", out["detections"], episode)
-    return out["summary"]
+    ds.write_table("pedestrians", out.pedestrians, episode)
+    ds.write_table("detections", out.detections, episode)
+    return out.result
 
 
 def _tables_present(ds: Dataset, episode: str) -> bool:
@@ -91,33 +91,37 @@ PEDESTRIANS_STAGE = EpisodeStage(
     is_done=_tables_present,
     summarize=dataset_summary,
     reads=lambda options: [p for p in (options.weights, options.onnx) if p],
+    result_type=PedestriansEpisodeResult,
+    summary_type=PedestriansSummary,
 )
 
 
 @dataclass
-class PedestriansReport(StageReport):
-    """Per episode ``done`` / ``skipped`` (already processed) / ``failed``, each ``value`` that episode's summary;
+class PedestriansReport(StageReport[PedestriansSummary]):
+    """Per episode ``done`` / ``skipped`` (already processed) / ``failed``, each ``value`` that episode's result;
     ``summary`` the pooled one recorded under ``derived.pedestrians``; ``warnings`` e.g. the ssdlite fallback."""
 
     stage: ClassVar[str] = STAGE_NAME
 
+    summary: PedestriansSummary = field(default_factory=PedestriansSummary)
+
     @property
-    def episodes(self) -> dict[str, dict[str, Any]]:
-        """Episode id -> its summary, for the episodes done or skipped as already processed in this run."""
-        return {r.episode_id: r.value for r in self.results if r.value}
+    def episodes(self) -> dict[str, PedestriansEpisodeResult]:
+        """Episode id -> its result, for the episodes done or skipped as already processed in this run."""
+        return {r.episode_id: r.value for r in self.results if isinstance(r.value, PedestriansEpisodeResult)}
 
     def lines(self) -> list[str]:
         s = self.summary
-        m = s.get("metrics", {})
+        m = s.metrics
 
         def fmt(v: float | None, spec: str) -> str:
             return "n/a" if v is None else format(v, spec)
 
         return [
-            f"episodes {s.get('episodes', 0)}  tracks {s.get('tracks', 0)}  "
-            f"interactions {s.get('interactions', 0)}  sources {', '.join(s.get('sources', [])) or 'none'}",
-            f"Table IV  distance {fmt(m.get('mean_distance_m'), '.2f')} m  "
-            f"area {fmt(m.get('box_area_px2'), '.0f')} px^2  offset {fmt(m.get('center_offset_px'), '.1f')} px",
+            f"episodes {s.episodes}  tracks {s.tracks}  interactions {s.interactions}  "
+            f"sources {', '.join(s.sources) or 'none'}",
+            f"Table IV  distance {fmt(m.mean_distance_m, '.2f')} m  "
+            f"area {fmt(m.box_area_px2, '.0f')} px^2  offset {fmt(m.center_offset_px, '.1f')} px",
         ]
 
 

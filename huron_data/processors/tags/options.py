@@ -4,11 +4,40 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
+from huron_data.options import episodes_field, force_field, option, workers_field
 from huron_data.processors.tags.families import TagFamilyError, family_name, family_size
 from huron_data.stage import StageOptions, how
 
 DEFAULT_FAMILY = "apriltag_36h11"
+
+
+def parse_tag_sizes(values: tuple[str, ...] | list[str]) -> tuple[float | None, tuple[tuple[int, float], ...]]:
+    """``--tag-size`` values: ``METRES`` (the default edge) or ``ID=METRES``; a bad value is a one-line error."""
+    from huron_data.errors import UsageError
+
+    default: float | None = None
+    per_id: list[tuple[int, float]] = []
+    for raw in values:
+        text = str(raw).strip()
+        key, sep, value = text.partition("=")
+        try:
+            if sep:
+                per_id.append((int(key), float(value)))
+            elif default is None:
+                default = float(text)
+            else:
+                raise UsageError(f"--tag-size {text}: a default edge is already given ({default}); use ID=METRES")
+        except ValueError:
+            raise UsageError(f"--tag-size {text!r}: give METRES (e.g. 0.2) or ID=METRES (e.g. 7=0.1)") from None
+    return default, tuple(per_id)
+
+
+def tag_size_fields(values: tuple[str, ...] | list[str]) -> dict[str, Any]:
+    """The ``tag_size`` and ``tag_sizes`` fields that the ``--tag-size`` values give (:func:`parse_tag_sizes`)."""
+    default, per_id = parse_tag_sizes(values)
+    return {"tag_size": default, "tag_sizes": per_id}
 
 
 @dataclass(frozen=True)
@@ -17,17 +46,43 @@ class TagsOptions(StageOptions):
     say how to run. Each tag's edge (the black square, metres) is ``tag_sizes[id]`` when given, else
     ``tag_size``; a tag with neither is counted in the summary (``unsized``) and not written."""
 
-    camera: str = "fisheye"
-    family: str = DEFAULT_FAMILY
-    tag_size: float | None = None  # edge of the tags without their own size (m)
+    camera: str = option("fisheye", help="Camera role whose images are searched.")
+    family: str = option(
+        DEFAULT_FAMILY,
+        help="Tag family: apriltag_16h5, apriltag_25h9, apriltag_36h10, apriltag_36h11, "
+        "aruco_<4-7>x<4-7>_<50|100|250|1000> (e.g. aruco_5x5_1000, aruco_detect's default), aruco_original, "
+        "aruco_mip_36h12.",
+    )
+    # edge of the tags without their own size (m); the command line's --tag-size values give it and tag_sizes
+    # (ID=METRES)
+    tag_size: float | None = option(
+        None,
+        flag="--tag-size",
+        multiple=True,
+        required=True,
+        parse=tag_size_fields,
+        fills=("tag_sizes",),
+        help="Edge of the tags' black square in metres (e.g. 0.2); ID=METRES for a tag of another size (repeatable).",
+    )
     tag_sizes: tuple[tuple[int, float], ...] = ()  # (id, edge in m) of the tags of other sizes
-    frame_step: int = 1  # search every n-th frame
-    upsample: int = 1  # also search the image enlarged this many times (tags under ~3 px per cell; ~n^2 work)
+    frame_step: int = option(1, minimum=1, help="Search every n-th frame.")
+    upsample: int = option(
+        1,
+        minimum=1,
+        maximum=4,
+        help="Also search each image enlarged this many times: finds tags of 2-3 pixels per cell, costs ~n^2 time.",
+    )
     second_pass: bool = True  # decode the quads OpenCV's detector rejected
-    max_reprojection_px: float = 3.0  # a tag whose posed corners miss the found ones by more (RMS) is dropped
-    episodes: tuple[str, ...] = how(())
-    force: bool = how(False)
-    workers: int = how(1)
+    max_reprojection_px: float = option(
+        3.0,
+        flag="--max-reprojection",
+        minimum=0.0,
+        min_open=True,
+        help="Drop a tag whose posed corners miss the found ones by more than this (RMS pixels).",
+    )
+    episodes: tuple[str, ...] = episodes_field()
+    force: bool = force_field()
+    workers: int = workers_field()
     threads: int | None = how(None)  # OpenCV threads per process (default: CPUs / workers)
 
     def validate(self) -> None:
@@ -75,25 +130,4 @@ class TagsOptions(StageOptions):
         return self.tag_size
 
 
-def parse_tag_sizes(values: tuple[str, ...] | list[str]) -> tuple[float | None, tuple[tuple[int, float], ...]]:
-    """``--tag-size`` values: ``METRES`` (the default edge) or ``ID=METRES``; a bad value is a one-line error."""
-    from huron_data.errors import UsageError
-
-    default: float | None = None
-    per_id: list[tuple[int, float]] = []
-    for raw in values:
-        text = str(raw).strip()
-        key, sep, value = text.partition("=")
-        try:
-            if sep:
-                per_id.append((int(key), float(value)))
-            elif default is None:
-                default = float(text)
-            else:
-                raise UsageError(f"--tag-size {text}: a default edge is already given ({default}); use ID=METRES")
-        except ValueError:
-            raise UsageError(f"--tag-size {text!r}: give METRES (e.g. 0.2) or ID=METRES (e.g. 7=0.1)") from None
-    return default, tuple(per_id)
-
-
-__all__ = ["DEFAULT_FAMILY", "TagsOptions", "parse_tag_sizes"]
+__all__ = ["DEFAULT_FAMILY", "TagsOptions", "parse_tag_sizes", "tag_size_fields"]

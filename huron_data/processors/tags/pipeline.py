@@ -10,7 +10,8 @@ episodes already processed with the same options are skipped unless ``options.fo
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -18,6 +19,7 @@ import numpy as np
 import pyarrow as pa
 
 from huron_data.errors import DatasetError, UsageError
+from huron_data.format.meta import TagsEpisodeResult, TagsSummary
 from huron_data.format.reader import Dataset
 from huron_data.format.schema import table_spec
 from huron_data.geometry import matrix_to_quat
@@ -45,9 +47,9 @@ def _camera_geometry(ds: Dataset, episode: str, camera: str) -> Any:
         ) from None
 
 
-def tags_episode_task(root: str, episode: str, options: TagsOptions) -> dict[str, Any]:
+def tags_episode_task(root: str, episode: str, options: TagsOptions) -> TagsEpisodeResult:
     """One task of the stage: the tags of ``episode``'s images, written as its ``tag_detections``; returns the
-    episode's summary."""
+    episode's result."""
     import cv2
 
     from huron_data.processors.tags.detect import TagDetector
@@ -117,35 +119,35 @@ def tags_episode_task(root: str, episode: str, options: TagsOptions) -> dict[str
     schema = table_spec(TABLE).arrow_schema()
     ds.write_table(TABLE, pa.table(cols, schema=schema), episode)
     reproj = cols["reprojection_px"]
-    return {
-        "frames": searched,
-        "detections": len(cols["tag_id"]),
-        "frames_with_tags": len(set(cols["frame_index"])),
-        "tags": sorted(set(cols["tag_id"])),
-        "second_pass": int(sum(cols["second_pass"])),
-        "unsized": {str(k): v for k, v in sorted(unsized.items())},
-        "dropped": dropped,
-        "median_reprojection_px": float(np.median(reproj)) if reproj else None,
-        "median_side_px": float(np.median(sizes_px)) if sizes_px else None,
-        "base_frame": T_base_cam is not None,
-    }
+    return TagsEpisodeResult(
+        frames=searched,
+        detections=len(cols["tag_id"]),
+        frames_with_tags=len(set(cols["frame_index"])),
+        tags=tuple(sorted(set(cols["tag_id"]))),
+        second_pass=int(sum(cols["second_pass"])),
+        unsized={str(k): v for k, v in sorted(unsized.items())},
+        dropped=dropped,
+        median_reprojection_px=float(np.median(reproj)) if reproj else None,
+        median_side_px=float(np.median(sizes_px)) if sizes_px else None,
+        base_frame=T_base_cam is not None,
+    )
 
 
-def dataset_summary(episodes: dict[str, dict[str, Any]]) -> dict[str, Any]:
+def dataset_summary(episodes: Mapping[str, TagsEpisodeResult]) -> TagsSummary:
     """Pooled summary over the episodes of ``derived.tags``."""
     eps = list(episodes.values())
     unsized: Counter[str] = Counter()
     for e in eps:
-        unsized.update(e.get("unsized", {}))
-    return {
-        "episodes": len(eps),
-        "frames": int(sum(e.get("frames", 0) for e in eps)),
-        "detections": int(sum(e.get("detections", 0) for e in eps)),
-        "tags": sorted({t for e in eps for t in e.get("tags", [])}),
-        "second_pass": int(sum(e.get("second_pass", 0) for e in eps)),
-        "unsized": dict(sorted(unsized.items())),
-        "dropped": int(sum(e.get("dropped", 0) for e in eps)),
-    }
+        unsized.update(e.unsized)
+    return TagsSummary(
+        episodes=len(eps),
+        frames=int(sum(e.frames for e in eps)),
+        detections=int(sum(e.detections for e in eps)),
+        tags=tuple(sorted({t for e in eps for t in e.tags})),
+        second_pass=int(sum(e.second_pass for e in eps)),
+        unsized=dict(sorted(unsized.items())),
+        dropped=int(sum(e.dropped for e in eps)),
+    )
 
 
 def _applies(ds: Dataset, episode: str, options: TagsOptions) -> str | None:
@@ -161,19 +163,29 @@ TAGS_STAGE = EpisodeStage(
     summarize=dataset_summary,
     applies=_applies,
     weight=lambda ds, eid: float(max(1, sum(ds.episode_meta(eid).counts.frames.values()))),
+    result_type=TagsEpisodeResult,
+    summary_type=TagsSummary,
 )
 
 
 @dataclass
-class TagsReport(StageReport):
-    """Per episode ``done`` / ``skipped`` / ``failed``, each ``value`` that episode's summary; ``summary`` the
+class TagsReport(StageReport[TagsSummary]):
+    """Per episode ``done`` / ``skipped`` / ``failed``, each ``value`` that episode's result; ``summary`` the
     pooled one recorded under ``derived.tags``; ``warnings`` e.g. the tags found without a size."""
 
     stage: ClassVar[str] = STAGE_NAME
 
+    summary: TagsSummary = field(default_factory=TagsSummary)
+
     @property
-    def episodes(self) -> dict[str, dict[str, Any]]:
-        return {r.episode_id: r.value for r in self.results if r.value}
+    def episodes(self) -> dict[str, TagsEpisodeResult]:
+        """Episode id -> its result, for the episodes done or skipped as already processed in this run."""
+        return {r.episode_id: r.value for r in self.results if isinstance(r.value, TagsEpisodeResult)}
+
+    def lines(self) -> list[str]:
+        s = self.summary
+        tags = ", ".join(str(t) for t in s.tags) or "none"
+        return [f"episodes {s.episodes}  frames {s.frames}  detections {s.detections}  tags {tags}"]
 
 
 def run_tags(
@@ -205,7 +217,7 @@ def run_tags(
     if options.threads is None:
         options = replace(options, threads=threads_per_worker(executor))
     run_options_stage(TAGS_STAGE, ds, options, report, executor=executor, progress=progress)
-    unsized = report.summary.get("unsized") or {}
+    unsized = report.summary.unsized
     if unsized:
         ids = ", ".join(f"{k} ({v}x)" for k, v in unsized.items())
         report.warnings.append(

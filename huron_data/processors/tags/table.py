@@ -14,9 +14,33 @@ from typing import Any
 import pyarrow as pa
 
 from huron_data.errors import UsageError
+from huron_data.options import Choice, option
 
-SOURCES = ("auto", "recorded", "image", "both")
+
+class Detections(Choice):
+    """Which tag detections chaining and the graph read: the recorded ones (the ``ar_detections`` topic), the
+    ones ``huron-data tags`` found in the images, both, or ``auto``: the image-found ones of the episodes the
+    tags stage processed, the recorded ones elsewhere."""
+
+    AUTO = "auto"
+    RECORDED = "recorded"
+    IMAGE = "image"
+    BOTH = "both"
+
+
+SOURCES = Detections.values()
 STAGE = "tags"
+
+
+def detections_field() -> Any:
+    """The ``detections`` field the chaining and the graph share (``--detections``, default ``auto``)."""
+    return option(
+        Detections.AUTO,
+        help="Tag detections to use: recorded (the ar_detections topic), image (found by `huron-data tags`), "
+        "both, or auto (image where `tags` processed the episode, else recorded).",
+    )
+
+
 _AR_COLUMNS = (
     "t_ns",
     "stamp_ns",
@@ -26,14 +50,6 @@ _AR_COLUMNS = (
     *("sx", "sy", "sz", "sqx", "sqy", "sqz", "sqw"),
     *("bx", "by", "bz", "bqx", "bqy", "bqz", "bqw"),
 )
-
-
-def check_source(source: str, owner: Any = None) -> None:
-    if source not in SOURCES:
-        problem = f"must be one of {', '.join(SOURCES)}, got {source!r}"
-        if owner is not None:
-            owner.fail("detections", problem)
-        raise UsageError(f"detections {problem}")
 
 
 def tags_processed(ds: Any, episode: str) -> bool:
@@ -51,9 +67,12 @@ def tags_state(ds: Any) -> str:
     return f"{entry.options_key}:{','.join(sorted(entry.episodes))}"
 
 
-def episode_tag_detections(ds: Any, episode: str, source: str = "auto") -> pa.Table:
-    """The tag detections of ``episode`` by ``source`` (:data:`SOURCES`), in time order, with ``source``."""
-    check_source(source)
+def episode_tag_detections(ds: Any, episode: str, source: Detections | str = Detections.AUTO) -> pa.Table:
+    """The tag detections of ``episode`` by ``source`` (:class:`Detections`), in time order, with ``source``."""
+    try:
+        source = Detections.parse(source)
+    except ValueError as err:
+        raise UsageError(f"detections {err}") from None
     parts = []
     image = source in ("image", "both") or (source == "auto" and tags_processed(ds, episode))
     if source in ("recorded", "both") or (source == "auto" and not image):
@@ -69,4 +88,4 @@ def episode_tag_detections(ds: Any, episode: str, source: str = "auto") -> pa.Ta
     return out
 
 
-__all__ = ["SOURCES", "check_source", "episode_tag_detections", "tags_processed", "tags_state"]
+__all__ = ["SOURCES", "Detections", "detections_field", "episode_tag_detections", "tags_processed", "tags_state"]
