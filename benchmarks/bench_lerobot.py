@@ -1,17 +1,22 @@
-"""LeRobot v3.0 export frames/s against LeRobot's own writer on the same frames, in one run.
+"""LeRobot v3.0 export frames/s against LeRobot's own writer on the same frames, in one run; and convert's
+frames/s from the LeRobot v3.0 dataset LeRobot wrote (H.264) into a dataset.
 
-    python benchmarks/bench_lerobot.py [--episodes 10] [--steps 100]
+    python benchmarks/bench_lerobot.py [--episodes 10] [--steps 100] [--repeat 3]
 
 The peers venv (.venv-peers, made by .ci/setup) writes the frames twice: as an RLDS dataset (TFDS; converted
 to a huron-data dataset, untimed) and through LeRobot's writer (``LeRobotDataset.create`` / ``add_frame`` /
 ``save_episode``, timed, with its default AV1 and with H.264). Then ``run_export_lerobot`` exports the
-converted dataset (timed). Both write the same generated 160x120 frames, states and actions.
+converted dataset (timed). Both write the same generated 160x120 frames, states and actions. Last, ``convert``
+reads the H.264 dataset LeRobot wrote back (profile ``lerobot_sac_son``: every frame decoded from the video and
+stored as JPEG; one worker, no fsync), ``--repeat`` times into a fresh dataset; the best run is reported, in
+frames per second and per CPU second of this process.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -35,10 +40,31 @@ def peer(script: str, *args: str, cwd: Path) -> dict:
     return json.loads(out.read_text())
 
 
+def convert_frames_per_s(source: Path, work: Path, repeat: int) -> tuple[int, float, float]:
+    """(frames, best frames/s, best frames per CPU second) of ``convert`` from the LeRobot dataset at ``source``."""
+    from huron_data.convert import convert
+
+    best = best_cpu = 0.0
+    frames = 0
+    for i in range(repeat):
+        out = work / f"converted_{i}"
+        cpu = time.process_time()  # this process, every thread: what the run cost, whatever else the machine ran
+        started = time.perf_counter()
+        report = convert([source], out, profile="lerobot_sac_son", fsync=False, progress=False)
+        seconds = time.perf_counter() - started
+        cpu = time.process_time() - cpu
+        assert report.ok, [r.reason for r in report.failed]
+        frames = int(report.summary["frames"]["fisheye"])
+        best, best_cpu = max(best, frames / seconds), max(best_cpu, frames / cpu)
+        shutil.rmtree(out)
+    return frames, best, best_cpu
+
+
 def main() -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--steps", type=int, default=100)
+    parser.add_argument("--repeat", type=int, default=3, help="convert runs (the best is reported)")
     args = parser.parse_args()
     if not PEERS.exists():
         sys.exit(f"{PEERS} is missing: run bash .ci/setup")
@@ -67,9 +93,12 @@ def main() -> int:
             )
             theirs = theirs_run["frames"] / theirs_run["seconds"]
             rows.append((codec, report.frames, ours, theirs))
+        converted, convert_rate, convert_cpu = convert_frames_per_s(work / "theirs_h264", work, args.repeat)
     print(f"{'codec':<6} {'frames':>7} {'huron-data f/s':>15} {'LeRobot f/s':>12} {'ratio':>6}")
     for codec, frames, ours, theirs in rows:
         print(f"{codec:<6} {frames:>7} {ours:>15.0f} {theirs:>12.0f} {ours / theirs:>6.1f}x")
+    print(f"convert LeRobot v3.0 (H.264, {converted} frames) -> dataset: {convert_rate:.0f} frames/s", end="")
+    print(f", {convert_cpu:.0f} frames per CPU second, best of {args.repeat}")
     return 0
 
 

@@ -1,12 +1,16 @@
-"""RLDS read steps/s against TFDS's own reader on the same shards, in one run, and the reader's memory.
+"""RLDS read steps/s against TFDS's own reader on the same shards, in one run, the reader's memory, and
+convert's steps/s from the same shards into a dataset.
 
-    python benchmarks/bench_rlds.py [--episodes 40] [--steps 80]
+    python benchmarks/bench_rlds.py [--episodes 40] [--steps 80] [--repeat 3]
 
 The peers venv (.venv-peers, made by .ci/setup) writes an RLDS dataset with TFDS's builder (feature spec of
 berkeley_gnm_sac_son), then reads every step with ``tfds.builder_from_directory(...).as_dataset`` (images
 left encoded: ``SkipDecoding``). huron-data reads the same shards with :func:`huron_data.readers.rlds.iter_episodes`
 (both CRCs checked, every feature decoded to arrays). Peak memory is measured in a fresh process per size,
-for the dataset and for the dataset written twice over (flat: it does not grow with the data).
+for the dataset and for the dataset written twice over (flat: it does not grow with the data). ``convert``
+(profile ``oxe_sac_son``, one worker, no fsync: scratch output) is timed into a fresh dataset ``--repeat``
+times; the best run is reported, in steps per second and per CPU second of this process (every thread: what
+the run costs, which other work on a shared machine changes less than it changes the wall clock).
 """
 
 from __future__ import annotations
@@ -51,10 +55,31 @@ def ours(root: Path) -> tuple[int, float]:
     return steps, time.perf_counter() - started
 
 
+def convert_steps_per_s(root: Path, work: Path, repeat: int) -> tuple[int, float, float]:
+    """(steps, best steps/s, best steps per CPU second) of ``convert`` from the RLDS dataset at ``root``."""
+    from huron_data.convert import convert
+
+    best = best_cpu = 0.0
+    frames = 0
+    for i in range(repeat):
+        out = work / f"converted_{i}"
+        cpu = time.process_time()  # this process, every thread: what the run cost, whatever else the machine ran
+        started = time.perf_counter()
+        report = convert([root], out, profile="oxe_sac_son", fsync=False, progress=False)
+        seconds = time.perf_counter() - started
+        cpu = time.process_time() - cpu
+        assert report.ok, [r.reason for r in report.failed]
+        frames = int(report.summary["frames"]["fisheye"])
+        best, best_cpu = max(best, frames / seconds), max(best_cpu, frames / cpu)
+        shutil.rmtree(out)
+    return frames, best, best_cpu
+
+
 def main() -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--episodes", type=int, default=40)
     parser.add_argument("--steps", type=int, default=80)
+    parser.add_argument("--repeat", type=int, default=3, help="convert runs (the best is reported)")
     parser.add_argument("--memory-of", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.memory_of:  # child: read everything, report the peak RSS
@@ -92,6 +117,8 @@ def main() -> int:
         )
         steps, seconds = ours(root)
         assert steps == theirs["steps"]
+        converted, convert_rate, convert_cpu = convert_steps_per_s(root, work, args.repeat)
+        assert converted == steps
         double = work / "double"
         shutil.copytree(root, double)
         info = json.loads((double / "dataset_info.json").read_text())
@@ -112,6 +139,10 @@ def main() -> int:
     print(f"{steps} steps in {args.episodes} episodes, {size / 1e6:.1f} MB of shards")
     print(f"huron-data  {steps / seconds:>9.0f} steps/s")
     print(f"TFDS        {theirs['steps'] / theirs['seconds']:>9.0f} steps/s   ratio {theirs['seconds'] / seconds:.1f}x")
+    print(
+        f"huron-data convert {convert_rate:>9.0f} steps/s   {convert_cpu:.0f} steps per CPU second "
+        f"(RLDS -> dataset, best of {args.repeat})"
+    )
     print(f"peak RSS of the huron-data reader: {peaks[0]:.0f} MB for the shards, {peaks[1]:.0f} MB for twice the data")
     return 0
 

@@ -53,14 +53,14 @@ def main(argv=None) -> None:
     decl = load_profile("huron").cameras["spherical"]
     mask = np.loadtxt(THETA / "mask_360view.csv", delimiter=",")
     print("## 1. mask and lens circles")
-    print(f"declared model vs released mask (256x128): IoU {mask_iou(model_from_params(decl), mask):.4f}")
+    print(f"declared model vs released mask (256x128): IoU {mask_iou(decl.geometry(), mask):.4f}")
     fitted, rep = fit_dual_fisheye([cv2.imread(str(THETA / f)) for f in [*FRAMES, "sample_goal.png"]])
     for lens in fitted.lenses:
         print(f"fitted {lens.name}: cx {lens.cx:.4f} cy {lens.cy:.4f} rx {lens.rx:.4f} ry {lens.ry:.4f}")
     print(f"fitted model vs released mask: IoU {mask_iou(fitted, mask):.4f}; fit rms {json.dumps(rep['lenses'])}")
 
     det = make_detector("ssdlite", threads=1)
-    model = model_from_params(decl, 1280, 640)
+    model = decl.geometry(1280, 640)
     d = json.loads((THETA / "sample.json").read_text())
     px, pz = d["ped_traj"][:8], d["ped_traj"][8:]
     print("\n## 2. the real frame's person (truth: the released ped_traj, REP-103 bearing atan2(-x_cam, z_cam))")

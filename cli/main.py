@@ -15,10 +15,10 @@ from typing import Any, NoReturn
 
 import click
 
-from cli.options import flag_for
+from cli.options import flag_for, say
 from huron_data import __version__
 from huron_data._lazy import skip_pandas_probe
-from huron_data.errors import HuronError, UsageError
+from huron_data.errors import HuronError, Message, UsageError, message_of
 from huron_data.stage import OptionError
 
 # command name -> module defining a click command called ``command``
@@ -60,7 +60,12 @@ class LazyGroup(click.Group):
         except OptionError as err:
             command = self._invoked(ctx)
             flag = flag_for(command, err.option) if command is not None else err.option
-            raise UsageError(f"{flag}: {err.problem}") from err
+            raise UsageError(f"{flag}: {say(err.problem, command)}") from err
+        except HuronError as err:
+            message = message_of(err)
+            if isinstance(message, Message):  # the option hints of the message, as this command's flags
+                err.args = (say(message, self._invoked(ctx)),)
+            raise
 
     def _invoked(self, ctx: click.Context) -> click.Command | None:
         name = ctx.invoked_subcommand or (ctx.protected_args[0] if getattr(ctx, "protected_args", None) else None)

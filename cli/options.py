@@ -99,8 +99,8 @@ def _int(bound: float | None) -> int | None:
 
 def _help(declared: DeclaredOption, prefix: str) -> str:
     text = declared.spec.help
-    if prefix:
-        text = prefix + text[:1].lower() + text[1:]
+    if prefix:  # "gnm: " + "image size", but "foxglove: " + "MCAP chunk compression"
+        text = prefix + (text if text[:2].isupper() else text[:1].lower() + text[1:])
     if declared.spec.default_help and (declared.default is None or declared.spec.parse is not None):
         text += f" [default: {declared.spec.default_help}]"
     return text
@@ -110,10 +110,11 @@ def stage_options(
     *classes: type,
     only: Iterable[str] | None = None,
     exclude: Iterable[str] = (),
-    help_prefix: str = "",
+    help_prefix: str | Callable[[str], str] = "",
 ) -> Callable[[F], F]:
     """Add the declared options of ``classes`` to a command (``only`` / ``exclude`` pick fields by name; a field
-    two classes share is added once); the command gets each as a keyword named after the field."""
+    two classes share is added once, as the first declares it); the command gets each as a keyword named after
+    the field. ``help_prefix`` starts each help text, or gives it per field name (``"gnm: "``)."""
     wanted = set(only) if only is not None else None
     dropped = set(exclude)
     chosen: list[DeclaredOption] = []
@@ -129,7 +130,8 @@ def stage_options(
 
     def decorate(f: F) -> F:
         for declared in reversed(chosen):
-            f = click_option(declared, help_prefix)(f)
+            prefix = help_prefix(declared.name) if callable(help_prefix) else help_prefix
+            f = click_option(declared, prefix)(f)
         return f
 
     return decorate
@@ -171,9 +173,32 @@ def flag_for(command: click.Command, name: str) -> str:
     return name
 
 
+def say(text: str, command: click.Command | None = None) -> str:
+    """A library message as the command line says it: each option hint of a
+    :class:`~huron_data.errors.Message` (``pass recover=True``) written with ``command``'s flag (``pass
+    --recover``; default: the command being run); a hint to a field the command has no flag for keeps its Python
+    form, and plain text stays as it is."""
+    from huron_data.errors import Message
+
+    if not isinstance(text, Message):
+        return str(text)
+    if command is None:
+        ctx = click.get_current_context(silent=True)
+        command = ctx.command if ctx is not None else None
+    params = command.params if command is not None else []
+
+    def long_flag(name: str) -> str | None:
+        for param in params:
+            if isinstance(param, click.Option) and (param.name == name or name in getattr(param, "fills", ())):
+                return max(param.opts, key=len)
+        return None
+
+    return text.render(long_flag)
+
+
 def defaults_of(command: click.Command) -> Mapping[str, Any]:
     """What each parameter of ``command`` defaults to (for tests that check the command and the class agree)."""
     return {p.name: p.default for p in command.params if p.name}
 
 
-__all__ = ["build", "click_option", "defaults_of", "flag_for", "stage_options"]
+__all__ = ["DeclaredClickOption", "build", "click_option", "defaults_of", "flag_for", "say", "stage_options"]

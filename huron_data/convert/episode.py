@@ -122,6 +122,8 @@ def write_episode(
 def _read_messages(rec: Recording, writers: list[RoleWriter], progress: FractionFn | None) -> dict[str, _StreamState]:
     """Feed every message of the writers' topics to its writer, once; returns the per-topic bookkeeping."""
     by_topic = {w.binding.topic: w for w in writers}
+    if rec.decoded:
+        return _read_values(rec, by_topic, progress)
     states: dict[str, _StreamState] = {}
     span = max(1, rec.end_ns - rec.start_ns)
     last_progress = 0.0
@@ -144,9 +146,32 @@ def _read_messages(rec: Recording, writers: list[RoleWriter], progress: Fraction
     return states
 
 
+def _read_values(
+    rec: Recording, by_topic: dict[str, RoleWriter], progress: FractionFn | None
+) -> dict[str, _StreamState]:
+    """Hand every value of a decoded recording (an episode dataset's steps) to its writer: one per step and
+    topic, so none is a duplicate of another; stamps are still counted when they go backwards."""
+    states: dict[str, _StreamState] = {}
+    span = max(1, rec.end_ns - rec.start_ns)
+    last_progress = 0.0
+    count = 0
+    for t_ns, topic, value in rec.iter_values(list(by_topic)):
+        st = states.get(topic)
+        if st is None:
+            st = states[topic] = _StreamState()
+        count += 1
+        if progress is not None and count % 256 == 0:
+            frac = (t_ns - rec.start_ns) / span
+            if frac - last_progress > 0.01:
+                progress(frac)
+                last_progress = frac
+        st.note_stamp(by_topic[topic].add_value(t_ns, value))
+    return states
+
+
 def _extrinsics(static_edges: list[dict[str, Any]], profile: Profile) -> tuple[str, TransformTree]:
     """The episode's static transforms: ``/tf_static`` wins, the profile fills in what it lacks."""
-    profile_edges = list(profile.extrinsics or [])
+    profile_edges = [e.edge() for e in profile.extrinsics]
     if not static_edges:
         return "profile", TransformTree(profile_edges)
     have = {(e["parent"].lstrip("/"), e["child"].lstrip("/")) for e in static_edges}

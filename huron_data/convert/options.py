@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Union
 
-from huron_data.errors import HuronError
+from huron_data.options import key_values, option, workers_field
 from huron_data.stage import StageOptions, how
 
 # the sides of a training-size copy (``image_sizes``): beyond these, the resize cannot allocate or means nothing
@@ -15,6 +16,21 @@ MIN_IMAGE_SIDE = 8
 MAX_IMAGE_SIDE = 8192
 
 Inputs = Union[Sequence[Union[str, "os.PathLike[str]"]], str, "os.PathLike[str]"]
+_SIZE = re.compile(r"^(\d+)x(\d+)$")
+
+
+def parse_image_sizes(items: Iterable[str] | None) -> dict[str, tuple[int, int]]:
+    """``--image-size`` values (``CAM=WxH``, several joined by commas) as ``image_sizes``; a ValueError names the
+    flag and the part it cannot read."""
+    sizes = {}
+    for item in items or ():
+        for part in item.split(","):
+            cam, _, size = part.partition("=")
+            m = _SIZE.match(size.strip())
+            if not cam or not m:
+                raise ValueError(f"--image-size expects CAMERA=WxH[,CAMERA=WxH], e.g. spherical=256x128, got {part!r}")
+            sizes[cam.strip()] = (int(m.group(1)), int(m.group(2)))
+    return sizes
 
 
 @dataclass(frozen=True)
@@ -30,23 +46,74 @@ class ConvertOptions(StageOptions):
     """
 
     inputs: tuple[str, ...] = ()  # files, directories (searched) and globs; a path or a list is kept as a tuple
-    profile: str = "huron"  # built-in name or a YAML file
-    topics: Mapping[str, str] = field(default_factory=dict)  # role -> topic, overriding the profile
-    labels: Mapping[str, str] = field(default_factory=dict)  # labels of every episode (beside any sidecar's)
-    image_sizes: Mapping[str, tuple[int, int]] = field(default_factory=dict)  # camera -> (W, H) training copies
-    camera_models: Mapping[str, str] = field(default_factory=dict)  # camera -> model, overriding the profile
+    profile: str = option("huron", help="Topic profile: built-in name or YAML file.")
+    topics: Mapping[str, str] = option(
+        default_factory=dict,
+        flag="--topic",
+        multiple=True,
+        parse=key_values("--topic"),
+        metavar="ROLE=/name",
+        help="Bind a role to a topic, overriding the profile.",
+    )
+    # labels of every episode (beside any sidecar's)
+    labels: Mapping[str, str] = option(
+        default_factory=dict,
+        flag="--label",
+        multiple=True,
+        parse=key_values("--label"),
+        metavar="KEY=VALUE",
+        help="Label every episode (e.g. environment=hall, subset=naive).",
+    )
+    # camera -> (W, H) training copies
+    image_sizes: Mapping[str, tuple[int, int]] = option(
+        default_factory=dict,
+        flag="--image-size",
+        multiple=True,
+        parse=parse_image_sizes,
+        metavar="CAM=WxH",
+        help="Also store training-size copies, e.g. spherical=256x128,fisheye=160x120.",
+    )
+    camera_models: Mapping[str, str] = option(
+        default_factory=dict,
+        flag="--camera-model",
+        multiple=True,
+        parse=key_values("--camera-model"),
+        metavar="CAM=MODEL",
+        help="Override a camera's model, e.g. spherical=equirectangular for stitched panoramas "
+        "(dual_fisheye, equirectangular; docs/CAMERAS.md).",
+    )
     jpeg_quality: int = 90  # raw Image messages stored as JPEG
     # the training-size copies: at 256x128 the JPEG artefacts of quality 90 are half of what separates the sacson
     # tensors from the released preprocessing of the real THETA frame (docs/TORCH.md), 95 costs ~30 % more bytes
     copy_jpeg_quality: int = 95
     pose_tolerance_ns: int = 500_000_000  # no pose interpolation across odometry gaps longer than this
     scan_tolerance_ns: int = 150_000_000  # nearest scan must be this close to a frame
-    recover: bool = False  # read ROS 1 bags with a non-standard index by scanning their chunks
-    keep_going: bool = False  # record a failed recording and go on (else stop at the first failure)
-    group_splits: bool = True  # join <name>_<N>.bag files that follow each other into one recording
-    fsync: bool = how(True)  # durable against power loss; atomic against crashes either way
-    source_sha256: bool = how(True)  # provenance digest of the sources (identity uses xxh3-128 regardless)
-    workers: int = how(1)
+    recover: bool = option(False, help="Read ROS 1 bags with a broken index by scanning their chunks.")
+    # (else stop at the first failure)
+    keep_going: bool = option(False, help="Record a bad recording as a failed episode and go on.")
+    group_splits: bool = option(
+        True,
+        flag="--no-group-splits",
+        takes_no_value=True,
+        flag_value=False,
+        help="Do not join <name>_<N>.bag files into one recording.",
+    )
+    # durable against power loss; atomic against crashes either way
+    fsync: bool = how(
+        True,
+        flag="--no-fsync",
+        takes_no_value=True,
+        flag_value=False,
+        help="Skip fsync (scratch outputs): still atomic against crashes, not against power loss.",
+    )
+    source_sha256: bool = how(
+        True,
+        flag="--no-sha256",
+        takes_no_value=True,
+        flag_value=False,
+        help="Skip the sha256 provenance digest of the sources (resuming still checks their bytes, by xxh3-128).",
+    )
+    workers: int = workers_field()
 
     def __post_init__(self) -> None:
         if isinstance(self.inputs, (str, os.PathLike, Iterable)) and not isinstance(self.inputs, Mapping):
@@ -62,47 +129,21 @@ class ConvertOptions(StageOptions):
         object.__setattr__(self, "image_sizes", {cam: (int(w), int(h)) for cam, (w, h) in self.image_sizes.items()})
 
     def validate(self) -> None:
+        """The values themselves (no I/O): what they mean for the profile is checked when the run is planned
+        (:func:`huron_data.convert.plan.plan_convert`), with the profile loaded once."""
         if not isinstance(self.inputs, tuple) or not self.inputs:
             self.fail("inputs", "give at least one recording: a file, a directory or a glob")
+        if not isinstance(self.profile, (str, os.PathLike)) or not str(self.profile):
+            self.fail("profile", f"must be a built-in profile's name or a YAML file's path, got {self.profile!r}")
         for name in ("topics", "labels", "image_sizes", "camera_models"):
             if not isinstance(getattr(self, name), Mapping):
                 self.fail(name, f"must be a mapping, not {type(getattr(self, name)).__name__}")
-        from huron_data.convert.roles.registry import camera_roles
-        from huron_data.readers import load_profile
-
-        try:
-            profile = load_profile(self.profile)
-        except HuronError as err:
-            self.fail("profile", str(err))
-        unknown = sorted(set(self.topics) - set(profile.roles))
-        if unknown:
-            self.fail(
-                "topics",
-                f"unknown role {unknown[0]!r}; roles of profile {self.profile!r}: {', '.join(sorted(profile.roles))}",
-            )
-        cameras = camera_roles(profile)
         from huron_data.cameras.models import MODELS
 
         for cam, model in self.camera_models.items():
-            if cam not in cameras:
-                self.fail(
-                    "camera_models",
-                    f"unknown camera {cam!r}; cameras of profile {self.profile!r}: {', '.join(cameras) or 'none'}",
-                )
             if model not in MODELS:
                 self.fail("camera_models", f"the model of {cam!r} must be one of {', '.join(MODELS)}, got {model!r}")
-            if model in ("equidistant", "pinhole") and profile.cameras.get(cam, {}).get("model") != model:
-                self.fail(
-                    "camera_models",
-                    f"{cam!r} as {model!r} needs intrinsics in pixels (fx, cx, cy): declare them in a profile "
-                    "(--profile FILE, docs/CAMERAS.md) instead",
-                )
         for cam, size in self.image_sizes.items():
-            if cam not in cameras:
-                self.fail(
-                    "image_sizes",
-                    f"unknown camera {cam!r}; cameras of profile {self.profile!r}: {', '.join(cameras) or 'none'}",
-                )
             if not (isinstance(size, (tuple, list)) and len(size) == 2 and all(_positive_int(v) for v in size)):
                 self.fail("image_sizes", f"the size of {cam!r} must be (width, height) in pixels, got {size!r}")
             if not all(MIN_IMAGE_SIDE <= v <= MAX_IMAGE_SIDE for v in size):

@@ -1,27 +1,28 @@
 """The convert stage: raw recordings into the indexed MCAP + Parquet dataset.
 
 Each recording becomes one episode through an independent
-:class:`~huron_data.convert.task.EpisodeTask`. :func:`run_convert` finds the
-recordings, skips the ones already converted from the same bytes with the same
-options, runs the rest on the one runner (:mod:`huron_data.runner`), and records
-each outcome in the manifest as soon as it is known, so an interrupted run loses
-nothing that finished.
+:class:`~huron_data.convert.task.EpisodeTask`. :func:`run_convert` plans the run
+(:func:`~huron_data.convert.plan.plan_convert`: the recordings found once, the profile
+loaded once and the options checked against it, before anything is written), skips the
+recordings already converted from the same bytes with the same options, runs the rest on
+the one runner (:mod:`huron_data.runner`), and records each outcome in the manifest as soon
+as it is known, so an interrupted run loses nothing that finished.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
 import time
 from contextlib import closing
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, ClassVar
 
-from huron_data.convert.inputs import find_recordings, recording_name, sidecar_labels, source_mtime_ns, source_size
+from huron_data.convert.inputs import RecordingRef, sidecar_labels
 from huron_data.convert.options import ConvertOptions, Inputs, as_inputs
-from huron_data.convert.task import EpisodeTask, StagedEpisode, file_digest, run_episode_task
-from huron_data.errors import DatasetBusyError, DatasetError, DiskFullError, UsageError
+from huron_data.convert.plan import ConvertPlan, plan_convert
+from huron_data.convert.task import EpisodeTask, StagedEpisode, run_episode_task
+from huron_data.errors import DatasetBusyError, DatasetError, DiskFullError, UsageError, message_of
 from huron_data.format.io import (
     commit_rename,
     disk_full_as_error,
@@ -69,7 +70,8 @@ def convert(
     executor: Executor | None = None,
     **option_fields: Any,
 ) -> ConvertReport:
-    """Convert recordings into the dataset ``output``: ``run_convert(output, ConvertOptions(inputs=inputs, ...))``."""
+    """``run_convert(output, ConvertOptions(inputs=inputs, **option_fields))`` in one call, for the tests and
+    one-line scripts; programs build the options (the stage signature every stage has, docs/ARCHITECTURE.md)."""
     return run_convert(
         output, ConvertOptions(inputs=as_inputs(inputs), **option_fields), executor=executor, progress=progress
     )
@@ -84,84 +86,39 @@ def run_convert(
     each episode is committed by this process as its task finishes (:func:`commit_episode`).
     """
     root = dataset.root if isinstance(dataset, Dataset) else Path(dataset)
-    recordings = find_recordings(options.inputs, group_splits=options.group_splits)
-    options, note = profile_for_inputs(options, recordings)
+    plan = plan_convert(options)
     check_output(root)
     with writer_lock(root, "convert") as writer:
-        report = _convert(root, recordings, options, writer.token, executor, progress)
-    if note:
-        report.warnings.insert(0, note)
+        report = _convert(root, plan, writer.token, executor, progress)
+    report.warnings[:0] = plan.notes
     return report
 
 
-def profile_for_inputs(options: ConvertOptions, recordings: list[list[Path]]) -> tuple[ConvertOptions, str | None]:
-    """``options`` with the built-in profile the inputs' own metadata names, when the profile asked for cannot
-    read them (it has no steps section) and every input is an episode of one known RLDS or LeRobot dataset
-    (``berkeley_gnm_sac_son``: ``oxe_sac_son`` / ``lerobot_sac_son``); and the note that says so. A profile with
-    a steps section (``--profile``) is always kept."""
-    from huron_data.readers.episodic import parse_address
-    from huron_data.readers.profile import load_profile, profile_for_dataset
-
-    if not recordings or load_profile(options.profile).steps is not None:
-        return options, None
-    addresses = [parse_address(r[0]) if len(r) == 1 else None for r in recordings]
-    if any(a is None for a in addresses):
-        return options, None
-    datasets = {(a.kind, a.directory) for a in addresses if a is not None}
-    picks = {profile_for_dataset(kind, _dataset_name(kind, directory)) for kind, directory in datasets}
-    if len(picks) != 1 or None in picks:
-        return options, None
-    (pick,) = picks
-    names = ", ".join(sorted({_dataset_name(k, d) for k, d in datasets}))
-    note = f"profile {pick!r} picked by the inputs' own metadata ({names}); --profile overrides it"
-    return replace(options, profile=str(pick)), note
-
-
-def _dataset_name(kind: str, directory: Path) -> str:
-    """An episode dataset's own name: dataset_info.json's for RLDS, the directory's (the hub repository's) for
-    LeRobot, or the repo_id its info.json may carry."""
-    meta = Path(directory) / ("dataset_info.json" if kind == "rlds" else "meta/info.json")
-    try:
-        info = json.loads(meta.read_text())
-    except (OSError, ValueError):
-        info = {}
-    if not isinstance(info, dict):  # the reader names what is wrong with it; here only a name is wanted
-        info = {}
-    if kind == "rlds":
-        return str(info.get("name") or Path(directory).parent.name)
-    return str(info.get("repo_id", "")).rsplit("/", 1)[-1] or Path(directory).name
-
-
-def _convert(
-    root: Path,
-    recordings: list[list[Path]],
-    options: ConvertOptions,
-    token: str,
-    executor: Executor | None,
-    progress: bool,
-) -> ConvertReport:
+def _convert(root: Path, plan: ConvertPlan, token: str, executor: Executor | None, progress: bool) -> ConvertReport:
+    options = plan.options
     with dataset_lock(root):
         manifest = Manifest.load(root) if (root / MANIFEST).is_file() else Manifest()
-        manifest.profile = options.profile
+        manifest.profile = str(options.profile)
         manifest.options = {**options.episode_options(), "topics": dict(options.topics)}
         manifest.write(root)
-    ids = _assign_ids(recordings, manifest)
+    ids = _assign_ids(plan.recordings, manifest)
 
     report = ConvertReport(root)
     tasks: dict[str, EpisodeTask] = {}
-    for eid, files in zip(ids, recordings):
+    for eid, recording in zip(ids, plan.recordings):
         task = EpisodeTask(
             eid,
-            [str(p) for p in files],
+            recording,
             str(root),
             options,
-            {**sidecar_labels(files), **options.labels},
+            plan.profile,
+            {**sidecar_labels(recording), **options.labels},
             writer_token=token,
         )
         existing = manifest.episodes.get(eid)
         if (
             isinstance(existing, EpisodeMeta)
-            and _may_be_unchanged(existing, files)
+            and _may_be_unchanged(existing, recording)
             and (root / EPISODES_DIR / eid).is_dir()
         ):
             # same paths, sizes and mtimes: hash to be sure the bytes are the same
@@ -173,7 +130,7 @@ def _convert(
                         eid,
                         "skipped",
                         "already converted from the same bytes",
-                        value={"sources": task.sources, "bytes": source_size(files)},
+                        value={"sources": task.sources, "bytes": recording.size},
                     )
                 )
                 continue
@@ -183,8 +140,7 @@ def _convert(
         tasks[eid] = task
 
     runner_tasks = [
-        Task(eid, run_episode_task, (t,), weight=source_size(t.sources), reports_progress=True)
-        for eid, t in tasks.items()
+        Task(eid, run_episode_task, (t,), weight=t.recording.size, reports_progress=True) for eid, t in tasks.items()
     ]
     executor = executor or make_executor("local", options.workers)
     # leaving the loop (a break, or an error raised here) closes the runner's iterator, which cancels
@@ -202,7 +158,7 @@ def _convert(
     with closing(runs) as it:
         for out in it:
             task = tasks[out.key]
-            value: dict[str, Any] = {"sources": task.sources, "bytes": source_size(task.sources)}
+            value: dict[str, Any] = {"sources": task.sources, "bytes": task.recording.size}
             if out.error is None:
                 staged: StagedEpisode = out.value
                 commit_episode(root, staged)
@@ -211,8 +167,9 @@ def _convert(
             elif isinstance(out.error, (DiskFullError, DatasetBusyError)):
                 raise out.error  # not the recording's fault: stop, and record nothing against it
             else:
-                _record_failure(root, task, str(out.error))
-                report.results.append(EpisodeResult(out.key, "failed", str(out.error), out.seconds, value))
+                reason = message_of(out.error)
+                _record_failure(root, task, reason)
+                report.results.append(EpisodeResult(out.key, "failed", reason, out.seconds, value))
                 if not options.keep_going:
                     break
     report.summary = Manifest.load(root).counts.to_json()
@@ -302,18 +259,18 @@ def _uninstall(staging: Path, final: Path, aside: Path, old: Path | None) -> Non
     remove_tree(staging)
 
 
-def _assign_ids(recordings: list[list[Path]], manifest: Manifest) -> list[str]:
+def _assign_ids(recordings: tuple[RecordingRef, ...], manifest: Manifest) -> list[str]:
     """A recording keeps the id it had (same source paths); a new one gets its name, made unique."""
     by_source = {tuple(s.path for s in entry.sources): eid for eid, entry in manifest.episodes.items()}
     taken = set(manifest.episodes)
     ids = []
     used: set[str] = set()
-    for files in recordings:
-        key = tuple(str(p.resolve()) for p in files)
+    for recording in recordings:
+        key = tuple(str(p.resolve()) for p in recording.files)
         if key in by_source:
             eid = by_source[key]
         else:
-            eid = sanitize_episode_id(recording_name(files))
+            eid = sanitize_episode_id(recording.name)
             if eid in taken or eid in used:
                 eid = f"{eid}-{hashlib.sha256('|'.join(key).encode()).hexdigest()[:8]}"
         used.add(eid)
@@ -321,11 +278,11 @@ def _assign_ids(recordings: list[list[Path]], manifest: Manifest) -> list[str]:
     return ids
 
 
-def _may_be_unchanged(entry: EpisodeMeta, files: list[Path]) -> bool:
-    if len(entry.sources) != len(files):
+def _may_be_unchanged(entry: EpisodeMeta, recording: RecordingRef) -> bool:
+    if len(entry.sources) != len(recording.sources):
         return False
-    for rec, p in zip(entry.sources, files):
-        if rec.path != str(p.resolve()) or rec.size != source_size([p]) or rec.mtime_ns != source_mtime_ns(p):
+    for rec, source in zip(entry.sources, recording.sources):
+        if rec.path != str(source.path.resolve()) or rec.size != source.size or rec.mtime_ns != source.mtime_ns:
             return False
     return True
 
@@ -360,7 +317,7 @@ def _tree_size(path: Path) -> int:
 def _failed_episode(task: EpisodeTask, reason: str) -> FailedEpisode:
     if not task.source_digests:
         try:
-            task.source_digests = [file_digest(Path(p), sha256=False) for p in task.sources]
+            task.source_digests = task.digest_sources(sha256=False)
         except OSError:
             task.source_digests = []
     return FailedEpisode(task.episode_id, reason, task.source_digests, task.key(), time.time_ns())

@@ -1,7 +1,7 @@
 """One unit of convert work: :class:`EpisodeTask` (source bytes + options -> episode directory).
 
-A task is self-contained (source paths, options, profile reference), so it runs
-in this process, a worker process or elsewhere. It writes the episode into its own
+A task is self-contained (its recording's reference, options, the loaded profile), so it
+runs in this process, a worker process or elsewhere. It writes the episode into its own
 directory under the dataset's ``.staging/`` and returns it there
 (:class:`StagedEpisode`); the writer's driver, which holds the writer lock, commits
 it (:func:`huron_data.convert.run.commit_episode`), so a worker left running by a
@@ -23,16 +23,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from huron_data.convert.episode import FractionFn, write_episode
-from huron_data.convert.inputs import source_size
+from huron_data.convert.inputs import RecordingRef
 from huron_data.convert.options import ConvertOptions
 from huron_data.errors import ConvertError, DiskFullError, HuronError
-from huron_data.format.images import file_checksum, file_hasher
+from huron_data.format.images import file_checksum
 from huron_data.format.io import disk_full_error, durability, fsync_dir, is_disk_full, remove_tree
 from huron_data.format.layout import EPISODE_META, IMAGES_DIR, STAGING_DIR
 from huron_data.format.manifest import check_writer, staged_name
 from huron_data.format.meta import EpisodeMeta, FileEntry, SourceDigest
 from huron_data.format.versions import DATASET
-from huron_data.readers.episodic import episode_digest, parse_address
+from huron_data.readers.profile import Profile
 from huron_data.runner import ProgressFn
 
 # what a bad input may raise from deep inside the readers or decoders: reported as a ConvertError naming the sources
@@ -41,15 +41,22 @@ _INPUT_ERRORS = (OSError, ValueError, KeyError, IndexError, TypeError, Attribute
 
 @dataclass
 class EpisodeTask:
-    """Convert ``sources`` (one recording) into episode ``episode_id`` of the dataset at ``dataset_root``."""
+    """Convert ``recording`` into episode ``episode_id`` of the dataset at ``dataset_root``, read with ``profile``
+    (loaded once by the run's plan)."""
 
     episode_id: str
-    sources: list[str]
+    recording: RecordingRef
     dataset_root: str
     options: ConvertOptions
+    profile: Profile
     labels: dict[str, str] = field(default_factory=dict)  # the run's labels over the recording's sidecar
     source_digests: list[SourceDigest] = field(default_factory=list)
     writer_token: str = ""  # the writer lock this task works for (checked before it writes anything)
+
+    @property
+    def sources(self) -> list[str]:
+        """The recording's sources, as the report and the messages name them."""
+        return self.recording.paths
 
     def key(self) -> str:
         """Identity of the work: source bytes, episode options, profile, topic overrides, labels, format version.
@@ -60,7 +67,7 @@ class EpisodeTask:
         payload = {
             "sources": [d.xxh3_128 for d in self.source_digests],
             "options": self.options.episode_options(),
-            "profile": profile_digest(self.options.profile),
+            "profile": self.profile.sha256,
             "overrides": dict(sorted(self.options.topics.items())),
             "labels": dict(sorted(self.labels.items())),
             "format_version": DATASET.current,
@@ -68,54 +75,7 @@ class EpisodeTask:
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
     def digest_sources(self, sha256: bool) -> list[SourceDigest]:
-        return [file_digest(Path(s), sha256=sha256) for s in self.sources]
-
-
-def profile_digest(profile: str) -> str:
-    """sha256 of the profile file (a built-in name or a path)."""
-    from huron_data.resources import profile_path
-
-    return hashlib.sha256(profile_path(profile).read_bytes()).hexdigest()
-
-
-_DIGEST_BLOCK = 4 * 1024 * 1024
-
-
-def file_digest(path: Path, sha256: bool = True) -> SourceDigest:
-    """Size, mtime, xxh3-128 and (by default) sha256 of a source file, or of every file of a ROS 2 bag directory.
-
-    xxh3-128 identifies the bytes for resuming (it costs nothing next to reading);
-    sha256 is the provenance digest people publish and compare.
-    """
-    path = Path(path)
-    episode = parse_address(path)
-    if episode is not None:  # one episode of an RLDS / LeRobot dataset: the digests of its own bytes
-        size, mtime_ns, xxh3, sha = episode_digest(episode, sha256)
-        return SourceDigest(str(path.resolve()), path.name, size, mtime_ns, xxh3, sha)
-    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
-    fast = file_hasher()
-    slow = hashlib.sha256() if sha256 else None
-    size = 0
-    buf = bytearray(_DIGEST_BLOCK)  # one buffer, refilled: no fresh 8 MB allocation (page faults) per read
-    view = memoryview(buf)
-    for p in files:
-        with open(p, "rb", buffering=0) as f:
-            with contextlib.suppress(AttributeError, OSError):  # a hint only (not on every platform)
-                os.posix_fadvise(f.fileno(), 0, 0, os.POSIX_FADV_SEQUENTIAL)
-            while n := f.readinto(buf):
-                part = view[:n]
-                fast.update(part)
-                if slow is not None:
-                    slow.update(part)
-                size += n
-    return SourceDigest(
-        str(path.resolve()),
-        path.name,
-        size,
-        path.stat().st_mtime_ns,
-        fast.hexdigest(),
-        slow.hexdigest() if slow is not None else None,
-    )
+        return self.recording.digest(sha256)
 
 
 def inventory(directory: Path, known: dict[str, str] | None = None) -> dict[str, FileEntry]:
@@ -148,7 +108,7 @@ def run_episode_task(task: EpisodeTask, progress: ProgressFn | None = None) -> S
     directory is removed on any failure.
     """
     with durability(task.options.fsync), _short_gil_turns():
-        return _run(task, _byte_progress(progress, task.sources))
+        return _run(task, _byte_progress(progress, task.recording.size))
 
 
 # How long a thread may hold the GIL while another waits for it, during a conversion (Python's default is 5 ms).
@@ -170,10 +130,10 @@ def _short_gil_turns() -> Iterator[None]:
         sys.setswitchinterval(before)
 
 
-def _byte_progress(progress: ProgressFn | None, sources: list[str]) -> FractionFn | None:
+def _byte_progress(progress: ProgressFn | None, size_bytes: int) -> FractionFn | None:
     if progress is None:
         return None
-    size = source_size(sources)
+    size = size_bytes
     reported = 0
 
     def fraction(frac: float) -> None:
@@ -187,7 +147,7 @@ def _byte_progress(progress: ProgressFn | None, sources: list[str]) -> FractionF
 
 
 def _run(task: EpisodeTask, progress: FractionFn | None) -> StagedEpisode:
-    from huron_data.readers import load_profile, open_recording, resolve_roles
+    from huron_data.readers import resolve_roles
 
     read = [0.0]  # how far through the sources: sizes a full disk's message
 
@@ -210,8 +170,8 @@ def _run(task: EpisodeTask, progress: FractionFn | None) -> StagedEpisode:
     try:
         staging.mkdir(parents=True)
         (staging / IMAGES_DIR).mkdir()
-        profile = load_profile(task.options.profile)
-        with open_recording([Path(s) for s in task.sources], recover=task.options.recover, profile=profile) as rec:
+        profile = task.profile
+        with task.recording.open(recover=task.options.recover, profile=profile) as rec:
             bindings = resolve_roles(rec, profile, dict(task.options.topics) or None)
             meta, checksums = write_episode(
                 staging, task.episode_id, rec, profile, bindings, task.options, task.labels, tracked
@@ -249,7 +209,7 @@ def _disk_full(task: EpisodeTask, staging: Path, read: float) -> DiskFullError:
     sources it had read says so (with a tenth to spare)."""
     written = _tree_size(staging)
     remove_tree(staging)
-    needed = max(source_size(task.sources), int(written / max(read, 0.01))) * 11 // 10
+    needed = max(task.recording.size, int(written / max(read, 0.01))) * 11 // 10
     return disk_full_error(task.dataset_root, needed, what=f"episode {task.episode_id}")
 
 
@@ -260,4 +220,4 @@ def _tree_size(path: Path) -> int:
         return 0
 
 
-__all__ = ["EpisodeTask", "StagedEpisode", "file_digest", "inventory", "profile_digest", "run_episode_task"]
+__all__ = ["EpisodeTask", "StagedEpisode", "inventory", "run_episode_task"]

@@ -18,6 +18,10 @@ from __future__ import annotations
 from huron_data._lazy import lazy_exports
 
 _LAZY = {
+    "DecodedMessage": "huron_data.readers.recording",
+    "EPISODE_FORMATS": "huron_data.readers.episodic",
+    "EpisodeReader": "huron_data.readers.episodic",
+    "Extrinsic": "huron_data.readers.profile",
     "Message": "huron_data.readers.recording",
     "Profile": "huron_data.readers.profile",
     "Recording": "huron_data.readers.recording",

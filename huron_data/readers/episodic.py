@@ -2,15 +2,15 @@
 
 These datasets hold many episodes per directory and steps instead of topics. Convert addresses one
 episode as ``DIR#SELECTOR`` (RLDS ``DIR#train:17``, LeRobot ``DIR#17``), and the episode opens as a
-:class:`~huron_data.readers.recording.Recording` whose messages are synthesized from its steps, so
-the role writers of convert work on them unchanged:
+:class:`~huron_data.readers.recording.Recording` whose topics are made from its steps. Its source hands
+the role writers of convert decoded values (:mod:`huron_data.readers.values`), not serialized messages:
 
 =========  =====================================  ==========================================
-as         topic (default ``/<feature>``)           message (ROS 1 encoding)
+as         topic (default ``/<feature>``)           value (the message type it stands for)
 =========  =====================================  ==========================================
-image      a camera role                           sensor_msgs/CompressedImage (JPEG / PNG)
-pose2d     odometry                                nav_msgs/Odometry (x, y, yaw; twist NaN)
-action     ``/actions`` (all action features)      std_msgs/Float64MultiArray, one dim per feature
+image      a camera role                           Encoded (CompressedImage) or Rgb (Image)
+pose2d     odometry                                Pose (nav_msgs/Odometry: x, y, yaw; twist NaN)
+action     ``/actions`` (all action features)      Actions (std_msgs/Float64MultiArray)
 task       (none)                                  the episode's label ``task``
 =========  =====================================  ==========================================
 
@@ -18,30 +18,36 @@ What each feature becomes, and the step rate, are the ``steps`` section of the p
 (``schemas/profiles/oxe_sac_son.yaml``); the copies carry no time stamps, so ``t_ns`` is the step
 index over the rate (LeRobot: its per-frame ``timestamp``) and the episode records
 ``times_derived_hz``.
+
+The formats are a table (:data:`EPISODE_FORMATS`): kind -> the reader class (``module:Class``, imported
+when a dataset of that kind is read) and the files that identify its directory. A third format is one
+:class:`EpisodeReader` subclass and one line there.
 """
 
 from __future__ import annotations
 
-import math
 import re
-import struct
+from abc import ABC, abstractmethod
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
+from functools import cache
+from importlib import import_module
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
-from huron_data.errors import ReaderError
-from huron_data.format.ros1_image import Ros1CompressedImage
+from huron_data.errors import Hint, Message, Placeholder, ReaderError, UsageError
 from huron_data.readers.sources import Conn, Source, _KeyCounter
+from huron_data.readers.values import Value
 
 AS_KINDS = ("image", "pose2d", "action", "task")
 ACTIONS_TOPIC = "/actions"
-ODOM_FRAME, BASE_FRAME = "odom", "base_link"
 IMAGE_TYPE = "sensor_msgs/msg/CompressedImage"
+RAW_IMAGE_TYPE = "sensor_msgs/msg/Image"
 ODOMETRY_TYPE = "nav_msgs/msg/Odometry"
 ACTIONS_TYPE = "std_msgs/msg/Float64MultiArray"
+DECODED = "decoded"  # the encoding of an episode source's connections: its data are values, not bytes
 _ADDRESS = re.compile(r"^(?P<dir>.+)#(?P<selector>[A-Za-z0-9_.:-]+)$")
 
 
@@ -155,35 +161,111 @@ class EpisodeAddress:
     """One episode of an episode dataset: its directory, the dataset's kind and the episode's selector."""
 
     directory: Path
-    kind: str  # rlds | lerobot
+    kind: str  # a key of EPISODE_FORMATS: rlds | lerobot
     selector: str
 
     def __str__(self) -> str:
         return f"{self.directory}#{self.selector}"
 
+    @property
+    def reader(self) -> EpisodeReader:
+        return episode_reader(self.kind)
+
+
+# --------------------------------------------------------------------------- the formats
+
+
+@dataclass(frozen=True)
+class EpisodeFormat:
+    """An episode dataset format: its reader (``module:Class``, imported when a dataset of it is read) and the
+    files, relative to a dataset directory, that together identify one (found without importing the reader)."""
+
+    reader: str
+    markers: tuple[str, ...]
+    nested: bool = False  # also found up to two levels below a directory (TFDS's DATA_DIR/<name>/<version>)
+
+
+EPISODE_FORMATS: dict[str, EpisodeFormat] = {
+    "rlds": EpisodeFormat("huron_data.readers.rlds:RldsReader", ("dataset_info.json", "features.json"), nested=True),
+    "lerobot": EpisodeFormat("huron_data.readers.lerobot:LeRobotReader", ("meta/info.json",)),
+}
+"""Episode dataset kind -> its format, tried in this order. A format is one :class:`EpisodeReader` and one line."""
+
+
+class EpisodeReader(ABC):
+    """What convert needs of an episode dataset format: its episodes, what identifies each (name, size,
+    modification time, digests) and each episode opened as a source of decoded values."""
+
+    kind: ClassVar[str]  # its key in EPISODE_FORMATS
+    title: ClassVar[str]  # "an RLDS dataset": how messages name a dataset of this kind
+    builtin_profile: ClassVar[str]  # the shipped profile with a steps section for it
+
+    @abstractmethod
+    def load(self, directory: Path) -> object:
+        """The dataset's metadata, checked (a :class:`MetadataError` when it is damaged or hostile)."""
+
+    @abstractmethod
+    def addresses(self, root: Path) -> list[EpisodeAddress]:
+        """Every episode, in the dataset's order; a dataset with bad metadata is one episode ``DIR#metadata``."""
+
+    @abstractmethod
+    def dataset_name(self, directory: Path) -> str:
+        """The dataset's own name (what a profile's ``datasets.names`` lists), from its metadata or directory."""
+
+    @abstractmethod
+    def episode_name(self, address: EpisodeAddress) -> str:
+        """The name an episode id is made from (``berkeley_gnm_sac_son_train_000017``)."""
+
+    @abstractmethod
+    def episode_size(self, address: EpisodeAddress) -> int:
+        """The episode's bytes (never raises: a damaged episode fails when it is read)."""
+
+    @abstractmethod
+    def episode_mtime_ns(self, address: EpisodeAddress) -> int:
+        """The newest modification time of the files the episode is read from."""
+
+    @abstractmethod
+    def episode_digest(self, address: EpisodeAddress, sha256: bool) -> tuple[int, int, str, str | None]:
+        """(size, mtime_ns, xxh3-128, sha256) of the episode's own bytes."""
+
+    @abstractmethod
+    def open_episode(self, address: EpisodeAddress, steps: StepsSpec, keys: _KeyCounter) -> EpisodeSource:
+        """The episode as a source of decoded values, as the profile's ``steps`` section maps its features."""
+
+
+@cache
+def episode_reader(kind: str) -> EpisodeReader:
+    """The reader of episode datasets of ``kind`` (its module imported on first use)."""
+    found = EPISODE_FORMATS.get(kind)
+    if found is None:
+        raise UsageError(f"unknown episode dataset kind {kind!r}; kinds: {', '.join(EPISODE_FORMATS)}")
+    module, _, name = found.reader.partition(":")
+    reader: EpisodeReader = getattr(import_module(module), name)()
+    return reader
+
 
 def dataset_kind(directory: Path) -> str | None:
-    """``rlds`` | ``lerobot`` for an episode dataset directory, else None."""
+    """The kind of the episode dataset at ``directory`` (a key of :data:`EPISODE_FORMATS`), else None."""
     directory = Path(directory)
     if not directory.is_dir():
         return None
-    if (directory / "dataset_info.json").is_file() and (directory / "features.json").is_file():
-        return "rlds"
-    if (directory / "meta" / "info.json").is_file():
-        return "lerobot"
+    for kind, fmt in EPISODE_FORMATS.items():
+        if all((directory / marker).is_file() for marker in fmt.markers):
+            return kind
     return None
 
 
 def dataset_root(directory: Path) -> Path | None:
-    """The episode dataset at ``directory``, or the one RLDS dataset below it as TFDS lays out its data
-    directory (``DATA_DIR/berkeley_gnm_sac_son/0.1.0``, up to two levels down)."""
+    """The episode dataset at ``directory``, or the one dataset of a nested format below it as TFDS lays out its
+    data directory (``DATA_DIR/berkeley_gnm_sac_son/0.1.0``, up to two levels down)."""
     directory = Path(directory)
     if dataset_kind(directory):
         return directory
+    nested = {kind for kind, fmt in EPISODE_FORMATS.items() if fmt.nested}
     level = [directory]
     for _ in range(2):
         level = [p for d in level if d.is_dir() for p in d.iterdir() if p.is_dir() and not p.name.startswith(".")]
-        found = [p for p in level if dataset_kind(p) == "rlds"]
+        found = [p for p in level if dataset_kind(p) in nested]
         if len(found) == 1:
             return found[0]
         if found:
@@ -202,144 +284,90 @@ def parse_address(path: str | Path) -> EpisodeAddress | None:
     return EpisodeAddress(directory, kind, m["selector"]) if kind else None
 
 
-def _reader(kind: str) -> Any:
-    if kind == "rlds":
-        from huron_data.readers import rlds
-
-        return rlds
-    from huron_data.readers import lerobot
-
-    return lerobot
-
-
-def episode_addresses(directory: Path) -> list[Path] | None:
-    """Every episode of the episode dataset at ``directory`` as an address path (None: not such a dataset)."""
+def episode_addresses(directory: Path) -> list[EpisodeAddress] | None:
+    """Every episode of the episode dataset at (or, TFDS's layout, below) ``directory``; None: not such a dataset."""
     root = dataset_root(directory)
-    if root is None:
+    kind = dataset_kind(root) if root is not None else None
+    if root is None or kind is None:
         return None
-    kind = dataset_kind(root)
-    if kind is None:
-        return None
-    return [Path(str(a)) for a in _reader(kind).addresses(root)]
+    return episode_reader(kind).addresses(root)
 
 
-def episode_name(address: EpisodeAddress) -> str:
-    """The name an episode id is made from (``berkeley_gnm_sac_son_train_000017``)."""
-    return str(_reader(address.kind).episode_name(address))
-
-
-def episode_size(address: EpisodeAddress) -> int:
-    """The bytes of the episode (RLDS: its record; LeRobot: its share of the data and video files)."""
-    return int(_reader(address.kind).episode_size(address))
-
-
-def episode_mtime_ns(address: EpisodeAddress) -> int:
-    """The newest modification time of the files the episode is read from."""
-    return int(_reader(address.kind).episode_mtime_ns(address))
-
-
-def episode_digest(address: EpisodeAddress, sha256: bool) -> tuple[int, int, str, str | None]:
-    """(size, mtime_ns, xxh3-128, sha256) of the episode's own bytes."""
-    return _reader(address.kind).episode_digest(address, sha256)
-
-
-# --------------------------------------------------------------------------- synthetic ROS 1 messages
-
-_U32 = struct.Struct("<I")
-_HEADER = struct.Struct("<III")
-_POSE = struct.Struct("<7d")
-_COV = struct.Struct("<36d").pack(*([0.0] * 36))
-_TWIST_NAN = struct.Struct("<6d").pack(*([math.nan] * 6))
-
-
-def _string(text: str) -> bytes:
-    raw = text.encode()
-    return _U32.pack(len(raw)) + raw
-
-
-def _header(seq: int, t_ns: int, frame_id: str) -> bytes:
-    sec, nsec = divmod(int(t_ns), 1_000_000_000)
-    return _HEADER.pack(seq & 0xFFFFFFFF, sec, nsec) + _string(frame_id)
-
-
-def odometry_message(seq: int, t_ns: int, x: float, y: float, yaw: float) -> bytes:
-    """A ROS 1 ``nav_msgs/Odometry``: the planar pose; the twist is NaN (it was not measured)."""
-    pose = _POSE.pack(float(x), float(y), 0.0, 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
-    return _header(seq, t_ns, ODOM_FRAME) + _string(BASE_FRAME) + pose + _COV + _TWIST_NAN + _COV
-
-
-def image_message(seq: int, t_ns: int, frame_id: str, fmt: str, data: bytes | memoryview) -> bytes:
-    """A ROS 1 ``sensor_msgs/CompressedImage``."""
-    return Ros1CompressedImage.write(t_ns, frame_id, fmt, data, seq)[0]
-
-
-def actions_message(parts: Sequence[tuple[str, np.ndarray]]) -> bytes:
-    """A ROS 1 ``std_msgs/Float64MultiArray``: the action features concatenated, one labelled dim each."""
-    dims = b"".join(_string(name) + _U32.pack(len(v)) + _U32.pack(len(v)) for name, v in parts)
-    data = np.concatenate([np.asarray(v, dtype="<f8").ravel() for _, v in parts]) if parts else np.zeros(0)
-    return _U32.pack(len(parts)) + dims + _U32.pack(0) + _U32.pack(len(data)) + data.astype("<f8").tobytes()
+# --------------------------------------------------------------------------- an episode as a source
 
 
 @dataclass
 class EpisodeSteps:
-    """What a reader makes of one source episode: per-topic messages at derived times, labels, warnings."""
+    """What a reader makes of one source episode: per-topic values at derived times, labels, warnings."""
 
     times_ns: np.ndarray  # int64, one per step
     rate_hz: float
-    topics: dict[str, str]  # topic -> msgtype
-    messages: Iterator[tuple[int, str, bytes]]  # (t_ns, topic, ros1 bytes), in time order
+    topics: dict[str, str]  # topic -> the message type its values stand for
+    values: Iterator[tuple[int, str, Value]]  # (t_ns, topic, value), in time order
     labels: dict[str, str] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
 
 
 class EpisodeSource(Source):
-    """A :class:`~huron_data.readers.sources.Source` over one episode's synthesized messages."""
+    """A :class:`~huron_data.readers.sources.Source` over one episode's steps: it yields decoded values
+    (:meth:`iter_values`), its connections have the encoding ``decoded``."""
 
-    def __init__(self, path: Path, keys: _KeyCounter, steps: EpisodeSteps, counts: dict[str, int]) -> None:
+    def __init__(self, path: Path, keys: _KeyCounter, steps: EpisodeSteps) -> None:
         self.path = path
         self.warnings = list(steps.warnings)
         self.labels = dict(steps.labels)
         self.rate_hz = steps.rate_hz
+        steps_n = len(steps.times_ns)
         self.conns = [
-            Conn(keys.take(), topic, msgtype, counts.get(topic, 0), "none", "", "ros1", None)
+            Conn(keys.take(), topic, msgtype, steps_n, "none", "", DECODED, None)
             for topic, msgtype in steps.topics.items()
         ]
         times = steps.times_ns
         self.start_ns = int(times[0]) if len(times) else None
         self.end_ns = int(times[-1]) if len(times) else None
         self.message_count = sum(c.count for c in self.conns)
-        self._messages: Iterator[tuple[int, str, bytes]] | None = steps.messages
+        self._values: Iterator[tuple[int, str, Value]] | None = steps.values
 
-    def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes]]:
-        if self._messages is None:
+    def iter_values(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, Value]]:
+        """(t_ns, connection key, value) of ``conns``, in time order; once per opening."""
+        if self._values is None:
             raise ReaderError(f"{self.path}: an episode's steps are read once per opening; open it again")
-        messages, self._messages = self._messages, None
+        values, self._values = self._values, None
         keys = {c.topic: c.key for c in conns}
-        for t_ns, topic, raw in messages:
+        for t_ns, topic, value in values:
             key = keys.get(topic)
             if key is not None:
-                yield t_ns, key, raw
+                yield t_ns, key, value
+
+    def iter_raw(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, bytes | memoryview]]:
+        raise ReaderError(
+            f"{self.path}: an episode's steps are decoded values, not serialized messages; read them with "
+            "Recording.iter_messages (each message's value) or Recording.deserialize"
+        )
 
     def close(self) -> None:
-        self._messages = None
+        self._values = None
 
 
 def open_episode(address: EpisodeAddress, steps: StepsSpec | None, keys: _KeyCounter) -> EpisodeSource:
     """The episode at ``address`` as a source; ``steps`` is the profile's steps section (required)."""
+    reader = address.reader
     if address.selector == WHOLE_DATASET:  # a dataset with bad metadata: its error, whatever the profile
-        _reader(address.kind).load(address.directory)
+        reader.load(address.directory)
         raise ReaderError(
             f"{address}: the dataset's metadata reads now; convert {address.directory} itself to list its episodes"
         )
     if steps is None:
-        dataset = "an RLDS dataset" if address.kind == "rlds" else "a LeRobot dataset"
-        builtin = "oxe_sac_son" if address.kind == "rlds" else "lerobot_sac_son"
         raise ReaderError(
-            f"{address.directory} is {dataset}: its episodes have steps, not topics, and carry no time stamps, so "
-            f"convert needs a profile with a steps section that maps its features to roles and states the step "
-            f"rate: use the built-in profile {builtin!r} or your own (docs/INTEROP.md): pass profile=FILE"
+            Message(
+                f"{address.directory} is {reader.title}: its episodes have steps, not topics, and carry no time "
+                "stamps, so convert needs a profile with a steps section that maps its features to roles and states "
+                f"the step rate: use the built-in profile {reader.builtin_profile!r} or your own (docs/INTEROP.md): "
+                "pass ",
+                Hint("profile", Placeholder("FILE")),
+            )
         )
-    return _reader(address.kind).open_episode(address, steps, keys)
+    return reader.open_episode(address, steps, keys)
 
 
 def pose_indices(role: FeatureRole, names: Sequence[str] | None = None) -> tuple[int, int, int]:
@@ -361,27 +389,29 @@ def newest_mtime_ns(paths: Iterable[Path]) -> int:
 
 
 __all__ = [
-    "newest_mtime_ns",
     "ACTIONS_TOPIC",
+    "ACTIONS_TYPE",
+    "DECODED",
+    "EPISODE_FORMATS",
+    "IMAGE_TYPE",
+    "ODOMETRY_TYPE",
+    "RAW_IMAGE_TYPE",
     "WHOLE_DATASET",
     "EpisodeAddress",
+    "EpisodeFormat",
+    "EpisodeReader",
     "EpisodeSource",
     "EpisodeSteps",
     "FeatureRole",
     "MetadataError",
     "StepsSpec",
-    "actions_message",
     "check_steps",
     "dataset_kind",
     "dataset_root",
     "episode_addresses",
-    "episode_digest",
-    "episode_mtime_ns",
-    "episode_name",
-    "episode_size",
-    "image_message",
+    "episode_reader",
     "inside",
-    "odometry_message",
+    "newest_mtime_ns",
     "one_line",
     "open_episode",
     "parse_address",

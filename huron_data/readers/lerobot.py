@@ -17,7 +17,6 @@ import io
 import json
 import re
 import string
-import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -35,26 +34,24 @@ from huron_data.readers.episodic import (
     ACTIONS_TOPIC,
     ACTIONS_TYPE,
     ODOMETRY_TYPE,
+    RAW_IMAGE_TYPE,
     WHOLE_DATASET,
     EpisodeAddress,
+    EpisodeReader,
     EpisodeSource,
     EpisodeSteps,
     MetadataError,
     StepsSpec,
-    actions_message,
     inside,
     newest_mtime_ns,
-    odometry_message,
     one_line,
     pose_indices,
     show,
 )
 from huron_data.readers.sources import _KeyCounter
+from huron_data.readers.values import Actions, Pose, Rgb, Value
 
-RAW_IMAGE_TYPE = "sensor_msgs/msg/Image"
 VERSIONS = ("v2.1", "v3.0")
-_U32 = struct.Struct("<I")
-_HEADER = struct.Struct("<III")
 
 
 def _av() -> Any:
@@ -623,29 +620,6 @@ def episode_digest(address: EpisodeAddress, sha256: bool) -> tuple[int, int, str
 # --------------------------------------------------------------------------- decoding an episode
 
 
-def raw_image_message(seq: int, t_ns: int, frame_id: str, rgb: np.ndarray) -> bytes:
-    """A ROS 1 ``sensor_msgs/Image`` (rgb8)."""
-    h, w = rgb.shape[:2]
-    sec, nsec = divmod(int(t_ns), 1_000_000_000)
-    fid, enc = frame_id.encode(), b"rgb8"
-    data = np.ascontiguousarray(rgb, dtype=np.uint8).tobytes()
-    return b"".join(
-        [
-            _HEADER.pack(seq & 0xFFFFFFFF, sec, nsec),
-            _U32.pack(len(fid)),
-            fid,
-            _U32.pack(h),
-            _U32.pack(w),
-            _U32.pack(len(enc)),
-            enc,
-            b"\x00",
-            _U32.pack(3 * w),
-            _U32.pack(len(data)),
-            data,
-        ]
-    )
-
-
 def iter_video_frames(path: Path, times_s: np.ndarray, offset_s: float, tolerance_s: float) -> Iterator[np.ndarray]:
     """RGB frames of ``path`` at ``offset_s + times_s`` (non-decreasing), each the decoded frame nearest in time.
 
@@ -711,7 +685,7 @@ def _column(table: pa.Table, name: str, where: Path) -> np.ndarray:
 
 
 def open_episode(address: EpisodeAddress, spec: StepsSpec, keys: _KeyCounter) -> EpisodeSource:
-    """One LeRobot episode as a source of synthesized messages (see :mod:`huron_data.readers.episodic`)."""
+    """One LeRobot episode as a source of decoded values (see :mod:`huron_data.readers.episodic`)."""
     ds, ep = _episode(address)
     table = _data_rows(ds, ep)
     where = f"{address.directory} episode {ep.index}"
@@ -776,22 +750,68 @@ def open_episode(address: EpisodeAddress, spec: StepsSpec, keys: _KeyCounter) ->
             actions.append((name, _column(table, name, ep.data_file).astype(np.float64).reshape(n, -1)))
             topics[ACTIONS_TOPIC] = ACTIONS_TYPE
 
-    def messages() -> Iterator[tuple[int, str, bytes]]:
+    def step_values() -> Iterator[tuple[int, str, Value]]:
+        cameras = [(topic, topic.strip("/"), frames) for topic, frames in videos]
         for k in range(n):
             t = int(times[k])
-            for topic, frames in videos:
-                yield t, topic, raw_image_message(k, t, topic.strip("/"), next(frames))
+            for topic, frame_id, frames in cameras:
+                yield t, topic, Rgb(t, frame_id, next(frames))
             for topic, xs, ys, yaws in poses:
-                yield t, topic, odometry_message(k, t, xs[k], ys[k], yaws[k])
+                yield t, topic, Pose.planar(t, xs[k], ys[k], yaws[k])
             if actions:
-                yield t, ACTIONS_TOPIC, actions_message([(name, v[k]) for name, v in actions])
+                yield t, ACTIONS_TOPIC, Actions(tuple((name, v[k]) for name, v in actions))
 
-    return EpisodeSource(
-        Path(str(address)),
-        keys,
-        EpisodeSteps(times, ds.fps, topics, messages(), labels, warnings),
-        dict.fromkeys(topics, n),
-    )
+    return EpisodeSource(Path(str(address)), keys, EpisodeSteps(times, ds.fps, topics, step_values(), labels, warnings))
 
 
-__all__ = ["LeRobotDataset", "addresses", "iter_video_frames", "load", "open_episode", "raw_image_message"]
+def dataset_name(directory: Path) -> str:
+    """The repo_id meta/info.json may carry (its last part), else the directory's name (the hub repository's)."""
+    try:
+        info = json.loads((Path(directory) / "meta" / "info.json").read_text())
+    except (OSError, ValueError):
+        info = {}
+    repo = info.get("repo_id", "") if isinstance(info, dict) else ""  # the reader says what is wrong with the file
+    return str(repo).rsplit("/", 1)[-1] or Path(directory).name
+
+
+class LeRobotReader(EpisodeReader):
+    """LeRobot datasets, v3.0 and v2.1 (the episode dataset kind ``lerobot``)."""
+
+    kind = "lerobot"
+    title = "a LeRobot dataset"
+    builtin_profile = "lerobot_sac_son"
+
+    def load(self, directory: Path) -> LeRobotDataset:
+        return load(directory)
+
+    def addresses(self, root: Path) -> list[EpisodeAddress]:
+        return addresses(root)
+
+    def dataset_name(self, directory: Path) -> str:
+        return dataset_name(directory)
+
+    def episode_name(self, address: EpisodeAddress) -> str:
+        return episode_name(address)
+
+    def episode_size(self, address: EpisodeAddress) -> int:
+        return episode_size(address)
+
+    def episode_mtime_ns(self, address: EpisodeAddress) -> int:
+        return episode_mtime_ns(address)
+
+    def episode_digest(self, address: EpisodeAddress, sha256: bool) -> tuple[int, int, str, str | None]:
+        return episode_digest(address, sha256)
+
+    def open_episode(self, address: EpisodeAddress, steps: StepsSpec, keys: _KeyCounter) -> EpisodeSource:
+        return open_episode(address, steps, keys)
+
+
+__all__ = [
+    "LeRobotDataset",
+    "LeRobotReader",
+    "addresses",
+    "dataset_name",
+    "iter_video_frames",
+    "load",
+    "open_episode",
+]

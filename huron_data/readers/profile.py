@@ -7,6 +7,8 @@ per role, candidate topic names in preference order and the accepted message typ
 
 from __future__ import annotations
 
+import hashlib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -14,15 +16,17 @@ from typing import Any
 
 import yaml
 
-from huron_data.errors import ProfileError
-from huron_data.readers.episodic import StepsSpec, check_steps
+from huron_data.cameras.models import MODELS, CameraModelError
+from huron_data.cameras.spec import CameraSpec
+from huron_data.errors import Hint, Message, Placeholder, ProfileError
+from huron_data.format.extrinsics import rpy_to_quat
+from huron_data.readers.episodic import EPISODE_FORMATS, StepsSpec, check_steps
 from huron_data.readers.recording import Recording
 from huron_data.readers.ros1scan import normalize_msgtype
 from huron_data.resources import profile_path
 
 # ``other``: a role that only an extension's role writer knows (see huron_data.convert.roles)
 ROLE_KINDS = ("camera", "camera_info", "scan", "odometry", "bumper", "ar_detections", "twist", "tf", "other")
-CAMERA_MODELS = ("dual_fisheye", "equirectangular", "equidistant", "pinhole")  # huron_data.cameras.models.MODELS
 _TOP_KEYS = {
     "name",
     "description",
@@ -65,15 +69,39 @@ class RoleBinding:
     how: str
 
 
+@dataclass(frozen=True)
+class Extrinsic:
+    """A static transform of the profile: the pose of frame ``child`` in frame ``parent`` (T_parent_child),
+    ``translation`` in metres and ``rotation`` a quaternion (x, y, z, w; from the profile's ``rpy`` when it gave
+    angles). Frame names have no leading ``/``."""
+
+    parent: str
+    child: str
+    translation: tuple[float, float, float]
+    rotation: tuple[float, float, float, float]
+
+    @classmethod
+    def from_profile(cls, item: Mapping[str, Any]) -> Extrinsic:
+        """From a checked ``extrinsics`` entry: parent, child, xyz and rpy (radians) or quat."""
+        rotation = item["quat"] if "quat" in item else rpy_to_quat(*[float(v) for v in item["rpy"]])
+        x, y, z = (float(v) for v in item["xyz"])
+        qx, qy, qz, qw = (float(v) for v in rotation)
+        return cls(str(item["parent"]).lstrip("/"), str(item["child"]).lstrip("/"), (x, y, z), (qx, qy, qz, qw))
+
+    def edge(self) -> dict[str, Any]:
+        """The transform as an edge of :class:`~huron_data.format.extrinsics.TransformTree` and episode.json."""
+        return {"parent": self.parent, "child": self.child, "xyz": list(self.translation), "quat": list(self.rotation)}
+
+
 @dataclass(slots=True, frozen=True)
 class Profile:
-    """A loaded, validated profile."""
+    """A loaded, validated profile; ``sha256`` is its file's (part of each converted episode's identity)."""
 
     name: str
     roles: dict[str, RoleSpec]
     require_any: list[str]
-    cameras: dict[str, dict[str, Any]] = field(default_factory=dict)
-    extrinsics: list[dict[str, Any]] = field(default_factory=list)
+    cameras: dict[str, CameraSpec] = field(default_factory=dict)
+    extrinsics: list[Extrinsic] = field(default_factory=list)
     ar_detections: dict[str, Any] = field(default_factory=dict)
     description: str = ""
     path: Path | None = None
@@ -82,6 +110,7 @@ class Profile:
     odometry: dict[str, Any] = field(default_factory=dict)
     # the episode datasets this profile reads by itself: {"format": "rlds" | "lerobot", "names": [...]}
     datasets: dict[str, Any] = field(default_factory=dict)
+    sha256: str = ""
 
 
 def _numbers(value: Any, n: int) -> bool:
@@ -92,9 +121,13 @@ def _numbers(value: Any, n: int) -> bool:
     )
 
 
-def topics_hint(role: str, topic: str) -> str:
-    """How a message names a topic override: the ``topics`` option (``topics={'scan': '/base_scan'}``)."""
-    return f"topics={{{role!r}: {topic!r}}}"
+def topics_hint(role: str, topic: str) -> Hint:
+    """How a message names a topic override: the ``topics`` option (``topics={'scan': '/base_scan'}``, on the
+    command line ``--topic scan=/base_scan``)."""
+    return Hint("topics", {role: topic})
+
+
+PROFILE_HINT = Hint("profile", Placeholder("FILE"))  # "or profile=FILE": a profile of one's own
 
 
 def _check_roles(raw: Any, problems: list[str]) -> dict[str, RoleSpec]:
@@ -152,7 +185,7 @@ def _check_roles(raw: Any, problems: list[str]) -> dict[str, RoleSpec]:
     return roles
 
 
-def _check_extrinsics(raw: Any, problems: list[str]) -> list[dict[str, Any]]:
+def _check_extrinsics(raw: Any, problems: list[str]) -> list[Extrinsic]:
     if raw is None:
         return []
     if not isinstance(raw, list):
@@ -164,6 +197,7 @@ def _check_extrinsics(raw: Any, problems: list[str]) -> list[dict[str, Any]]:
         if not isinstance(item, dict):
             problems.append(f"{where} must be a mapping")
             continue
+        before = len(problems)
         for key in sorted(set(item) - _EXTRINSIC_KEYS):
             problems.append(f"{where}.{key} is not a known key (known: {', '.join(sorted(_EXTRINSIC_KEYS))})")
         for key in ("parent", "child"):
@@ -178,7 +212,8 @@ def _check_extrinsics(raw: Any, problems: list[str]) -> list[dict[str, Any]]:
             problems.append(f"{where}.rpy must be a list of 3 numbers (radians)")
         elif has_quat and not _numbers(item["quat"], 4):
             problems.append(f"{where}.quat must be a list of 4 numbers (x, y, z, w)")
-        out.append(dict(item))
+        if len(problems) == before:
+            out.append(Extrinsic.from_profile(item))
     return out
 
 
@@ -201,7 +236,8 @@ def load_profile(name_or_path: str | Path) -> Profile:
 @lru_cache(maxsize=32)
 def _load_profile(path: Path, _mtime_ns: int, _size: int) -> Profile:
     try:
-        doc = yaml.load(path.read_text(encoding="utf-8"), Loader=_YAML_LOADER)
+        raw = path.read_bytes()
+        doc = yaml.load(raw.decode("utf-8"), Loader=_YAML_LOADER)
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
         raise ProfileError(f"profile {path} could not be read as YAML ({err}); fix the file") from err
     if not isinstance(doc, dict):
@@ -223,23 +259,25 @@ def _load_profile(path: Path, _mtime_ns: int, _size: int) -> Profile:
         camera = role[: -len("_info")] if role.endswith("_info") else None
         if spec.kind == "camera_info" and (not camera or (camera in roles and roles[camera].kind != "camera")):
             problems.append(f"roles.{role}: a camera_info role is named <camera role>_info (e.g. fisheye_info)")
-    cameras = doc.get("cameras") or {}
-    if not isinstance(cameras, dict):
+    raw_cameras = doc.get("cameras") or {}
+    if not isinstance(raw_cameras, dict):
         problems.append("cameras must be a mapping of camera role -> intrinsics")
-        cameras = {}
-    for role, cam in cameras.items():
+        raw_cameras = {}
+    cameras: dict[str, CameraSpec] = {}
+    for role, cam in raw_cameras.items():
         if roles and (role not in roles or roles[role].kind != "camera"):
             problems.append(f"cameras.{role} is not a role of kind camera")
-        if not isinstance(cam, dict) or cam.get("model") not in CAMERA_MODELS:
-            problems.append(f"cameras.{role}.model must be one of {', '.join(CAMERA_MODELS)}")
+        if not isinstance(cam, dict) or cam.get("model") not in MODELS:
+            problems.append(f"cameras.{role}.model must be one of {', '.join(MODELS)}")
         elif not all(isinstance(cam.get(k), int) and cam[k] > 0 for k in ("width", "height")):
             problems.append(f"cameras.{role} needs positive integer width and height")
         elif not isinstance(cam.get("frame_id"), str):
             problems.append(f"cameras.{role}.frame_id is missing")
         else:
-            problem = camera_model_problem(cam)
-            if problem:
-                problems.append(f"cameras.{role}: {problem}")
+            try:
+                cameras[str(role)] = CameraSpec.from_declaration(str(role), cam)
+            except CameraModelError as err:  # lens keys, projections, polygons
+                problems.append(f"cameras.{role}: {err}")
     extrinsics = _check_extrinsics(doc.get("extrinsics"), problems)
     steps = check_steps(doc.get("steps"), problems)
     ar_detections = doc.get("ar_detections") or {}
@@ -257,11 +295,11 @@ def _load_profile(path: Path, _mtime_ns: int, _size: int) -> Profile:
     if not (
         isinstance(datasets, dict)
         and set(datasets) <= {"format", "names"}
-        and datasets.get("format", "rlds") in ("rlds", "lerobot")
+        and datasets.get("format", "rlds") in EPISODE_FORMATS
         and isinstance(datasets.get("names", []), list)
         and all(isinstance(n, str) for n in datasets.get("names", []))
     ):
-        problems.append("datasets must be {format: rlds | lerobot, names: [dataset names]}")
+        problems.append(f"datasets must be {{format: {' | '.join(EPISODE_FORMATS)}, names: [dataset names]}}")
         datasets = {}
     name = doc.get("name", path.stem)
     if not isinstance(name, str):
@@ -272,7 +310,7 @@ def _load_profile(path: Path, _mtime_ns: int, _size: int) -> Profile:
         name,
         roles,
         list(require_any),
-        dict(cameras),
+        cameras,
         extrinsics,
         dict(ar_detections),
         str(doc.get("description", "")),
@@ -280,6 +318,7 @@ def _load_profile(path: Path, _mtime_ns: int, _size: int) -> Profile:
         steps,
         odometry=dict(odometry),
         datasets=dict(datasets),
+        sha256=hashlib.sha256(raw).hexdigest(),
     )
 
 
@@ -306,14 +345,17 @@ def resolve_roles(rec: Recording, profile: Profile, overrides: dict[str, str] | 
         given = topics_hint(role, topic)
         if spec is None:
             raise ProfileError(
-                f"{given}: profile {profile.name} has no role {role!r}; roles are {', '.join(profile.roles)}"
+                Message(given, f": profile {profile.name} has no role {role!r}; roles are {', '.join(profile.roles)}")
             )
         info = rec.topics.get(topic)
         if info is None:
-            raise ProfileError(f"{given}: {file} has no topic {topic}; it has {_listing(rec)}")
+            raise ProfileError(Message(given, f": {file} has no topic {topic}; it has {_listing(rec)}"))
         if info.msgtype not in spec.types:
             raise ProfileError(
-                f"{given}: topic {topic} in {file} has type {info.msgtype}; role {role} accepts {', '.join(spec.types)}"
+                Message(
+                    given,
+                    f": topic {topic} in {file} has type {info.msgtype}; role {role} accepts {', '.join(spec.types)}",
+                )
             )
         bindings[role] = RoleBinding(role, topic, info.msgtype, "override")
 
@@ -326,8 +368,13 @@ def resolve_roles(rec: Recording, profile: Profile, overrides: dict[str, str] | 
                 continue
             if info.msgtype not in spec.types:
                 raise ProfileError(
-                    f"topic {topic} in {file} has type {info.msgtype}; role {role} accepts {', '.join(spec.types)}; "
-                    f"pass {topics_hint(role, '/other')} or profile=FILE"
+                    Message(
+                        f"topic {topic} in {file} has type {info.msgtype}; role {role} accepts "
+                        f"{', '.join(spec.types)}; pass ",
+                        topics_hint(role, "/other"),
+                        " or ",
+                        PROFILE_HINT,
+                    )
                 )
             bindings[role] = RoleBinding(role, topic, info.msgtype, "name")
             break
@@ -353,7 +400,7 @@ def resolve_roles(rec: Recording, profile: Profile, overrides: dict[str, str] | 
         if len(found) > 1:
             listed = ", ".join(f"{n} ({rec.topics[n].msgtype}, {rec.topics[n].count} msgs)" for n in found)
             raise ProfileError(
-                f"role {role} is ambiguous in {file}: {listed}; choose with {topics_hint(role, found[0])}"
+                Message(f"role {role} is ambiguous in {file}: {listed}; choose with ", topics_hint(role, found[0]))
             )
         if found:
             by_type[role] = found
@@ -362,10 +409,15 @@ def resolve_roles(rec: Recording, profile: Profile, overrides: dict[str, str] | 
         claimed.setdefault(found[0], []).append(role)
     for topic, roles in claimed.items():
         if len(roles) > 1:
-            choices = " or ".join(topics_hint(r, topic) for r in roles)
+            choices: list[str | Hint] = []
+            for r in roles:
+                choices += [" or ", topics_hint(r, topic)] if choices else [topics_hint(r, topic)]
             raise ProfileError(
-                f"topic {topic} in {file} could fill roles {', '.join(roles)} (by type {rec.topics[topic].msgtype}); "
-                f"choose with {choices}"
+                Message(
+                    f"topic {topic} in {file} could fill roles {', '.join(roles)} (by type "
+                    f"{rec.topics[topic].msgtype}); choose with ",
+                    *choices,
+                )
             )
         bindings[roles[0]] = RoleBinding(roles[0], topic, rec.topics[topic].msgtype, "type")
 
@@ -373,39 +425,39 @@ def resolve_roles(rec: Recording, profile: Profile, overrides: dict[str, str] | 
         if spec.required and role not in bindings:
             names = ", ".join(spec.topics) or "(none)"
             raise ProfileError(
-                f"required role {role} ({', '.join(spec.types)}; names tried: {names}) is not in {file}; "
-                f"it has {_listing(rec)}; pass {topics_hint(role, '/name')} or profile=FILE"
+                Message(
+                    f"required role {role} ({', '.join(spec.types)}; names tried: {names}) is not in {file}; "
+                    f"it has {_listing(rec)}; pass ",
+                    topics_hint(role, "/name"),
+                    " or ",
+                    PROFILE_HINT,
+                )
             )
     # roles bound on request (``topics``) count: the user said what the recording is for
     if profile.require_any and not overrides and not any(r in bindings for r in profile.require_any):
         raise ProfileError(
-            f"{file} has none of the roles {', '.join(profile.require_any)} of profile {profile.name}; "
-            f"it has {_listing(rec)}; pass {topics_hint('ROLE', '/name')} or profile=FILE"
+            Message(
+                f"{file} has none of the roles {', '.join(profile.require_any)} of profile {profile.name}; "
+                f"it has {_listing(rec)}; pass ",
+                topics_hint("ROLE", "/name"),
+                " or ",
+                PROFILE_HINT,
+            )
         )
     return {role: bindings[role] for role in profile.roles if role in bindings}
 
 
-def camera_model_problem(cam: dict[str, Any]) -> str | None:
-    """Why a camera declaration cannot be built into a model (lens keys, projections, polygons), or None."""
-    from huron_data.cameras.models import CameraModelError, model_from_params
-
-    try:
-        model_from_params(cam)
-    except CameraModelError as e:
-        return str(e)
-    return None
-
-
-def with_camera_model(cam: dict[str, Any], model: str) -> dict[str, Any]:
-    """A camera declaration switched to ``model`` (``--camera-model spherical=equirectangular``): the
-    other model's parameters are dropped, the frame and mount height kept; a switch to ``dual_fisheye``
-    without lenses takes the RICOH THETA S lenses of the huron profile."""
+def with_camera_model(cam: Mapping[str, Any], model: str) -> dict[str, Any]:
+    """A camera declaration (a :meth:`CameraSpec.params`, or ``{}`` for a camera the profile does not declare)
+    switched to ``model`` (``camera_models={'spherical': 'equirectangular'}``): the other model's parameters are
+    dropped, the frame and mount height kept; a switch to ``dual_fisheye`` takes the RICOH THETA S lenses of the
+    huron profile."""
     if model == cam.get("model"):
         return dict(cam)
     out: dict[str, Any] = {k: cam[k] for k in ("width", "height", "frame_id", "mount_height_m") if k in cam}
     out["model"] = model
     if model == "dual_fisheye":
-        theta = load_profile("huron").cameras["spherical"]
+        theta = load_profile("huron").cameras["spherical"].params()
         out.update({k: theta[k] for k in ("lenses", "occlusions") if k in theta})
     return out
 

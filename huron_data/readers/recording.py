@@ -20,9 +20,10 @@ from rosbags.rosbag1 import ReaderError as Rosbag1ReaderError
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError
 
-from huron_data.errors import ReaderError, UsageError
+from huron_data.errors import Hint, Placeholder, ReaderError, UsageError
+from huron_data.errors import Message as Text
 from huron_data.readers import ros1scan
-from huron_data.readers.episodic import EpisodeAddress, open_episode, parse_address
+from huron_data.readers.episodic import DECODED, EpisodeAddress, EpisodeSource, open_episode, parse_address
 from huron_data.readers.sources import (
     LIBRARY_ERRORS,
     Conn,
@@ -38,6 +39,7 @@ from huron_data.readers.typestores import TypeResolver, ros2_store_for, types_fr
 
 if TYPE_CHECKING:
     from huron_data.readers.profile import Profile
+    from huron_data.readers.values import Value
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 SQLITE_MAGIC = b"SQLite format 3\x00"
@@ -52,12 +54,21 @@ class Message:
     msgtype: str
     t_ns: int
     rawdata: bytes | memoryview
-    encoding: str  # "ros1" | "cdr"
+    encoding: str  # "ros1" | "cdr" | "decoded" (a DecodedMessage)
+
+
+@dataclass(slots=True, frozen=True)
+class DecodedMessage(Message):
+    """A message of a source that has values, not bytes (an episode dataset's step): ``value`` is what
+    :meth:`Recording.deserialize` gives (:mod:`huron_data.readers.values`); ``rawdata`` is empty."""
+
+    value: Value | None = None
 
 
 @dataclass(slots=True, frozen=True)
 class TopicInfo:
-    """A topic of a recording; ``definition_source`` is embedded | shipped | typestore | unknown."""
+    """A topic of a recording; ``definition_source`` is embedded | shipped | typestore | unknown, or decoded for
+    a source that hands over values (an episode dataset's steps)."""
 
     name: str
     msgtype: str
@@ -147,8 +158,12 @@ class Recording:
                     )
                 except ReaderError as err:
                     self.warnings.append(
-                        f"{err}; it was ignored: the type comes from the shipped .msg files or the ROS type store "
-                        "(if neither has it, pass its .msg with msg_paths=[DIR])"
+                        Text(
+                            f"{err}; it was ignored: the type comes from the shipped .msg files or the ROS type store "
+                            "(if neither has it, pass its .msg with ",
+                            Hint("msg_paths", [Placeholder("DIR")]),
+                            ")",
+                        )
                     )
                     continue
                 if conn.msgtype in typs:
@@ -170,6 +185,8 @@ class Recording:
         self.message_count = sum(s.message_count for s in sources)
         self.labels: dict[str, str] = {}  # labels the recording itself carries (episode datasets: task, source)
         self.times_derived_hz: float | None = None  # episode datasets: times are step index / this rate
+        # episode datasets: the messages are DecodedMessage values (no bytes, never duplicates of each other)
+        self.decoded = any(isinstance(s, EpisodeSource) for s in sources)
 
     def _summarize_topics(self) -> dict[str, TopicInfo]:
         by_topic: dict[str, list[Conn]] = {}
@@ -186,7 +203,9 @@ class Recording:
                     f"it is listed as {msgtype}"
                 )
             resolver = self._resolvers.get(conns[0].encoding)
-            if resolver is None:
+            if conns[0].encoding == DECODED:
+                source = DECODED
+            elif resolver is None:
                 source = "unknown"
             else:
                 source = resolver.source_of(msgtype, embedded=any(c.key in self._embedded_ok for c in conns))
@@ -216,20 +235,37 @@ class Recording:
             raise UsageError(f"recording {self.paths[0]} is closed; open it again with open_recording()")
 
     def iter_messages(self, topics: Iterable[str] | None = None) -> Iterator[Message]:
-        """Raw messages of the given topics (all if None), in non-decreasing ``t_ns`` across files and topics."""
+        """Raw messages of the given topics (all if None), in non-decreasing ``t_ns`` across files and topics;
+        for a decoded recording, :class:`DecodedMessage` values."""
+        wanted = self._wanted(topics)
+        if self.decoded:
+            return (
+                DecodedMessage(topic, self.topics[topic].msgtype, t_ns, b"", DECODED, value)
+                for t_ns, topic, value in self._iter_values(wanted)
+            )
+        return self._iter(wanted)
+
+    def iter_values(self, topics: Iterable[str] | None = None) -> Iterator[tuple[int, str, Value]]:
+        """(t_ns, topic, value) of a decoded recording (:attr:`decoded`: an episode dataset's steps) for the given
+        topics (all if None), in time order; the values are those of :mod:`huron_data.readers.values`."""
+        if not self.decoded:
+            raise UsageError(
+                f"recording {self.paths[0]} holds serialized messages: read them with iter_messages and deserialize"
+            )
+        return self._iter_values(self._wanted(topics))
+
+    def _wanted(self, topics: Iterable[str] | None) -> list[Conn]:
         self._check_open()
         if topics is None:
-            wanted = list(self._conns.values())
-        else:
-            names = list(topics)
-            unknown = sorted(set(names) - set(self.topics))
-            if unknown:
-                raise UsageError(
-                    f"topics {', '.join(unknown)} are not in {self.paths[0]}; it has: {', '.join(self.topics)}"
-                )
-            keep = set(names)
-            wanted = [c for c in self._conns.values() if c.topic in keep]
-        return self._iter(wanted)
+            return list(self._conns.values())
+        names = list(topics)
+        unknown = sorted(set(names) - set(self.topics))
+        if unknown:
+            raise UsageError(
+                f"topics {', '.join(unknown)} are not in {self.paths[0]}; it has: {', '.join(self.topics)}"
+            )
+        keep = set(names)
+        return [c for c in self._conns.values() if c.topic in keep]
 
     def _iter(self, wanted: list[Conn]) -> Iterator[Message]:
         streams = []
@@ -249,10 +285,24 @@ class Recording:
         for source, n in zip(self._sources, noted):
             self.warnings.extend(source.warnings[n:])
 
+    def _iter_values(self, wanted: list[Conn]) -> Iterator[tuple[int, str, Value]]:
+        keys = {c.key for c in wanted}
+        conns = self._conns
+        for source in self._sources:  # an episode recording has one source: no merge
+            mine = [c for c in source.conns if c.key in keys]
+            if mine and isinstance(source, EpisodeSource):
+                noted = len(source.warnings)
+                for t_ns, key, value in source.iter_values(mine):
+                    yield t_ns, conns[key].topic, value
+                self.warnings.extend(source.warnings[noted:])
+
     def deserialize(self, msg: Message) -> object:
-        """The rosbags message object (dataclass; numeric arrays as numpy) of a raw message."""
+        """The rosbags message object (dataclass; numeric arrays as numpy) of a raw message; a
+        :class:`DecodedMessage`'s value."""
         resolver = self._resolvers.get(msg.encoding)
         if resolver is None:
+            if isinstance(msg, DecodedMessage):
+                return msg.value
             raise ReaderError(
                 f"topic {msg.topic} in {self.paths[0]} uses encoding {msg.encoding!r}; only ros1 and cdr can be decoded"
             )
@@ -324,8 +374,12 @@ def _open_ros1(path: Path, keys: _KeyCounter, recover: bool) -> Source:
     except LIBRARY_ERRORS as err:
         if not recover:
             raise ReaderError(
-                f"{path} has a non-standard index that rosbags cannot read ({type(err).__name__} in the index data); "
-                "pass recover=True to read it by scanning the chunks instead"
+                Text(
+                    f"{path} has a non-standard index that rosbags cannot read ({type(err).__name__} in the index "
+                    "data); pass ",
+                    Hint("recover", True),
+                    " to read it by scanning the chunks instead",
+                )
             ) from err
         return Ros1ScannedSource(
             path, keys, f"has a non-standard index ({type(err).__name__}); it was read by scanning the chunks instead"
@@ -336,8 +390,12 @@ def _open_ros1(path: Path, keys: _KeyCounter, recover: bool) -> Source:
     source.close()
     if not recover:
         raise ReaderError(
-            f"{path} has an index that does not match its chunks ({problem}); reading it through the index would "
-            "drop or repeat messages: pass recover=True to read it by scanning the chunks instead"
+            Text(
+                f"{path} has an index that does not match its chunks ({problem}); reading it through the index would "
+                "drop or repeat messages: pass ",
+                Hint("recover", True),
+                " to read it by scanning the chunks instead",
+            )
         )
     return Ros1ScannedSource(
         path, keys, f"has an index that does not match its chunks ({problem}); it was read by scanning the chunks"
@@ -400,7 +458,7 @@ def open_recording(
     items = [paths] if isinstance(paths, (str, PurePath)) else list(paths)
     episode = parse_address(items[0]) if len(items) == 1 and isinstance(items[0], (str, PurePath)) else None
     if episode is not None:
-        return _open_episode(episode, profile, [Path(p) for p in msg_paths])
+        return open_episode_recording(episode, profile)
     inputs = _as_paths(paths)
     extra = [Path(p) for p in msg_paths]
     stack = ExitStack()
@@ -434,13 +492,14 @@ def open_recording(
         raise
 
 
-def _open_episode(address: EpisodeAddress, profile: Profile | None, msg_paths: list[Path]) -> Recording:
-    """One episode of an episode dataset as a recording of synthesized ROS 1 messages."""
+def open_episode_recording(address: EpisodeAddress, profile: Profile | None) -> Recording:
+    """One episode of an episode dataset as a recording of decoded values, made from its steps as ``profile``'s
+    ``steps`` section says (required: the error says so)."""
     keys = _KeyCounter()
     source = open_episode(address, profile.steps if profile is not None else None, keys)
     stack = ExitStack()
     stack.callback(source.close)
-    rec = Recording([Path(str(address))], address.kind, [source], stack, Stores.LATEST, msg_paths, [])
+    rec = Recording([Path(str(address))], address.kind, [source], stack, Stores.LATEST, (), [])
     rec.labels = dict(source.labels)
     rec.times_derived_hz = source.rate_hz
     return rec

@@ -34,15 +34,13 @@ from huron_data.readers.episodic import (
     ODOMETRY_TYPE,
     WHOLE_DATASET,
     EpisodeAddress,
+    EpisodeReader,
     EpisodeSource,
     EpisodeSteps,
     MetadataError,
     StepsSpec,
-    actions_message,
-    image_message,
     inside,
     newest_mtime_ns,
-    odometry_message,
     one_line,
     pose_indices,
     show,
@@ -58,6 +56,8 @@ from huron_data.readers.tfrecord import (
     parse_example,
     read_record,
 )
+from huron_data.readers.values import Actions, Encoded, Pose
+from huron_data.readers.values import Value as StepValue
 
 STEPS = "steps"
 _FLOATS = {"float16", "float32", "float64", "bfloat16"}
@@ -556,7 +556,7 @@ def _text(values: Any) -> list[str]:
 
 
 def open_episode(address: EpisodeAddress, spec: StepsSpec, keys: _KeyCounter) -> EpisodeSource:
-    """One RLDS episode as a source of synthesized messages (see :mod:`huron_data.readers.episodic`)."""
+    """One RLDS episode as a source of decoded values (see :mod:`huron_data.readers.episodic`)."""
     ds = load(address.directory)  # a dataset with bad metadata raises its MetadataError here, in its own task
     if address.selector == WHOLE_DATASET:
         raise ReaderError(
@@ -615,22 +615,21 @@ def open_episode(address: EpisodeAddress, spec: StepsSpec, keys: _KeyCounter) ->
                     f"{flag} is set at steps {list(marks)[:5]}, not only at step {at}: episode bounds differ"
                 )
 
-    def messages() -> Iterator[tuple[int, str, bytes]]:
+    def step_values() -> Iterator[tuple[int, str, StepValue]]:
+        frames = [(topic, topic.strip("/"), data, fmt) for topic, data, fmt in images]
         for k in range(n):
             t = int(times[k])
-            for topic, values, fmt in images:
-                yield t, topic, image_message(k, t, topic.strip("/"), fmt, values[k])
+            for topic, frame_id, data, fmt in frames:
+                yield t, topic, Encoded(t, frame_id, fmt, data[k])
             for topic, xs, ys, yaws in poses:
-                yield t, topic, odometry_message(k, t, xs[k], ys[k], yaws[k])
+                yield t, topic, Pose.planar(t, xs[k], ys[k], yaws[k])
             if actions:
-                yield t, ACTIONS_TOPIC, actions_message([(name, v[k]) for name, v in actions])
+                yield t, ACTIONS_TOPIC, Actions(tuple((name, v[k]) for name, v in actions))
 
-    counts = dict.fromkeys(topics, n)
     return EpisodeSource(
         Path(str(address)),
         keys,
-        EpisodeSteps(times, spec.rate_hz or 1e9 / period, topics, messages(), labels, warnings),
-        counts,
+        EpisodeSteps(times, spec.rate_hz or 1e9 / period, topics, step_values(), labels, warnings),
     )
 
 
@@ -648,4 +647,56 @@ def iter_episodes(root: Path, split: str = "train") -> Iterator[tuple[int, dict[
             index += 1
 
 
-__all__ = ["Leaf", "RldsDataset", "addresses", "decode_episode", "iter_episodes", "load", "open_episode"]
+def dataset_name(directory: Path) -> str:
+    """dataset_info.json's name, else the directory above the version directory (TFDS's DATA_DIR/<name>/<version>)."""
+    try:
+        info = json.loads((Path(directory) / "dataset_info.json").read_text())
+    except (OSError, ValueError):
+        info = {}
+    name = info.get("name") if isinstance(info, dict) else None  # the reader says what is wrong with the file
+    return str(name or Path(directory).parent.name)
+
+
+class RldsReader(EpisodeReader):
+    """RLDS datasets as TFDS writes them (the episode dataset kind ``rlds``)."""
+
+    kind = "rlds"
+    title = "an RLDS dataset"
+    builtin_profile = "oxe_sac_son"
+
+    def load(self, directory: Path) -> RldsDataset:
+        return load(directory)
+
+    def addresses(self, root: Path) -> list[EpisodeAddress]:
+        return addresses(root)
+
+    def dataset_name(self, directory: Path) -> str:
+        return dataset_name(directory)
+
+    def episode_name(self, address: EpisodeAddress) -> str:
+        return episode_name(address)
+
+    def episode_size(self, address: EpisodeAddress) -> int:
+        return episode_size(address)
+
+    def episode_mtime_ns(self, address: EpisodeAddress) -> int:
+        return episode_mtime_ns(address)
+
+    def episode_digest(self, address: EpisodeAddress, sha256: bool) -> tuple[int, int, str, str | None]:
+        return episode_digest(address, sha256)
+
+    def open_episode(self, address: EpisodeAddress, steps: StepsSpec, keys: _KeyCounter) -> EpisodeSource:
+        return open_episode(address, steps, keys)
+
+
+__all__ = [
+    "Leaf",
+    "RldsDataset",
+    "RldsReader",
+    "addresses",
+    "dataset_name",
+    "decode_episode",
+    "iter_episodes",
+    "load",
+    "open_episode",
+]

@@ -30,8 +30,10 @@ from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag1 import Reader as Rosbag1Reader
 from rosbags.rosbag1 import ReaderError as Rosbag1ReaderError
 
-from huron_data.errors import ReaderError
+from huron_data.errors import Hint, Message, ReaderError
 from huron_data.readers import ros1scan
+
+RECOVER = Hint("recover", True)  # the option that reads a damaged recording by scanning it
 
 # What the libraries raise on damaged input besides their own error classes.
 LIBRARY_ERRORS = (AssertionError, KeyError, IndexError, ValueError, struct.error, EOFError, OSError, RuntimeError)
@@ -140,14 +142,16 @@ class Ros1IndexedSource(Source):
         except (Rosbag1ReaderError, ros1scan.BagDamaged, *LIBRARY_ERRORS) as err:
             after = f" after t={last_t}" if last_t is not None else ""
             if self._recover:
-                remedy = (
-                    "the bag is damaged inside a chunk its index points at, which recover=True cannot repair "
-                    "(it rebuilds a missing or damaged index only); cut the bag before that chunk or leave it out"
+                remedy = Message(
+                    "the bag is damaged inside a chunk its index points at, which ",
+                    RECOVER,
+                    " cannot repair (it rebuilds a missing or damaged index only); cut the bag before that chunk "
+                    "or leave it out",
                 )
             else:
-                remedy = "the bag is corrupt, try recover=True"
+                remedy = Message("the bag is corrupt, try ", RECOVER)
             raise ReaderError(
-                f"{self.path}: a chunk could not be read{after} ({type(err).__name__}: {err}); {remedy}"
+                Message(f"{self.path}: a chunk could not be read{after} ({type(err).__name__}: {err}); ", remedy)
             ) from err
 
     def _indexed_messages(self, conns: Sequence[Conn]) -> Iterator[tuple[int, int, memoryview]]:
@@ -600,8 +604,11 @@ class McapSource(Source):
                             yield message.log_time, key, message.data
                 except _MCAP_ERRORS as err:
                     raise ReaderError(
-                        f"{self.path}: MCAP messages could not be read ({type(err).__name__}: {err}); "
-                        "the file is corrupt" + ("" if self._recover else ", try recover=True")
+                        Message(
+                            f"{self.path}: MCAP messages could not be read ({type(err).__name__}: {err}); "
+                            "the file is corrupt",
+                            *(() if self._recover else (", try ", RECOVER)),
+                        )
                     ) from err
         self._check_counts([c for c in conns if read[c.native] != c.count], read)
 
@@ -620,7 +627,7 @@ class McapSource(Source):
             f"were read ({per_topic}): the file is damaged inside its chunks"
         )
         if not self._recover:
-            raise ReaderError(f"{text}; pass recover=True to keep what could be read")
+            raise ReaderError(Message(f"{text}; pass ", RECOVER, " to keep what could be read"))
         self.warnings.append(
             f"{text}; kept the messages whose records are intact (recover); without chunk CRCs, damage inside a "
             "message's data cannot be seen"

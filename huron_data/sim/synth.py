@@ -314,7 +314,7 @@ def _profile_topics() -> tuple[tuple[str, tuple[str, str]], ...]:
 
     profile = load_profile("huron")
     missing = [r for r in ROLES if r not in profile.roles]
-    missing += [f"cameras.{c}.frame_id" for c in CAMERAS if "frame_id" not in profile.cameras.get(c, {})]
+    missing += [f"cameras.{c}" for c in CAMERAS if c not in profile.cameras]
     if missing:
         raise ProfileError(f"profile huron lacks {', '.join(missing)}; restore schemas/profiles/huron.yaml")
     return tuple((r, (profile.roles[r].topics[0], profile.roles[r].types[0])) for r in ROLES)
@@ -326,7 +326,7 @@ def _camera_frames() -> dict[str, str]:
 
     _profile_topics()  # checks the profile
     cameras = load_profile("huron").cameras
-    return {c: str(cameras[c]["frame_id"]) for c in CAMERAS}
+    return {c: cameras[c].frame_id for c in CAMERAS}
 
 
 def extrinsics() -> dict[str, np.ndarray]:
@@ -340,7 +340,7 @@ def _profile_extrinsics() -> dict[str, np.ndarray]:
     from huron_data.format.extrinsics import TransformTree
     from huron_data.readers import load_profile
 
-    tree = TransformTree(load_profile("huron").extrinsics)
+    tree = TransformTree([e.edge() for e in load_profile("huron").extrinsics])
     pairs = [(parent, child) for parent, child, _ in _TF_EDGES] + [("base_link", "fisheye_optical")]
     found = {f"T_{parent}_{child}": tree.lookup(parent, child) for parent, child in pairs}
     out = {k: v for k, v in found.items() if v is not None}
@@ -928,7 +928,7 @@ def _profile_spherical() -> dict[str, Any]:
     from huron_data.readers import load_profile
 
     _profile_topics()  # checks the profile
-    cam = dict(load_profile("huron").cameras["spherical"])
+    cam = load_profile("huron").cameras["spherical"].params()
     if cam.get("model") != "dual_fisheye" or not cam.get("lenses"):
         raise ProfileError(
             "profile huron must declare the spherical camera as model dual_fisheye with its lenses "

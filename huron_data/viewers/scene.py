@@ -675,43 +675,9 @@ __all__ = [
     "Track",
     "chain_pair",
     "chain_view",
-    "check_scene_window",
     "panorama_warning",
     "track_color",
 ]
-
-IMAGE_SIZES = ("full", "small")  # the stored image copies a viewer shows: full size or the training size
-
-
-def is_whole(value: Any) -> bool:
-    """An ``int`` that is not a ``bool``."""
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
-def check_scene_window(options: Any) -> None:
-    """The checks both viewers' options share: the chained pair, the time window, the image size, the trail and
-    the panorama switch.
-
-    ``options`` is a :class:`~huron_data.stage.StageOptions` with ``chain``, ``start_s``, ``end_s``, ``images``,
-    ``trail_s`` and ``panorama`` fields; a bad value raises its ``OptionError``.
-    """
-    o = options
-    if o.chain is not None and (not is_whole(o.chain) or o.chain < 0):
-        o.fail("chain", f"must be a pair id >= 0 of derived/chain_pairs, not {o.chain!r}")
-    if o.start_s is not None and (not _number(o.start_s) or not o.start_s >= 0):
-        o.fail("start_s", f"must be >= 0 s from the episode start, not {o.start_s!r}")
-    if o.end_s is not None and (not _number(o.end_s) or not o.end_s > (o.start_s or 0.0)):
-        o.fail("end_s", f"must be after the start ({o.start_s or 0:g} s), not {o.end_s!r}")
-    if o.images not in IMAGE_SIZES:
-        o.fail("images", f"must be one of {', '.join(IMAGE_SIZES)}, not {o.images!r}")
-    if not _number(o.trail_s) or not o.trail_s >= 0:
-        o.fail("trail_s", f"must be >= 0 s, not {o.trail_s!r}")
-    if not isinstance(o.panorama, bool):
-        o.fail("panorama", f"must be True or False, not {o.panorama!r}")
 
 
 def panorama_warning(scene: EpisodeScene) -> str | None:

@@ -30,7 +30,7 @@ FRAMES = ["sample_cur.png"] + [f"sample_past{k}.png" for k in range(1, 7)] + ["s
 
 
 def theta(width: int = 1280, height: int = 640) -> DualFisheye:
-    m = model_from_params(load_profile("huron").cameras["spherical"], width, height)
+    m = load_profile("huron").cameras["spherical"].geometry(width, height)
     assert isinstance(m, DualFisheye)
     return m
 
@@ -194,7 +194,7 @@ def test_profile_with_a_bad_lens_is_refused_with_its_key(tmp_path):
 
 
 def test_camera_meta_keeps_the_lenses():
-    cam = {**load_profile("huron").cameras["spherical"], "topic": "/theta/image/compressed", "file": "images/s.mcap"}
+    cam = {**load_profile("huron").cameras["spherical"].params(), "topic": "/theta/image/compressed", "file": "x.mcap"}
     meta = CameraMeta.from_json(cam)
     assert meta.lenses is not None and len(meta.lenses) == 2 and meta.occlusions
     again = CameraMeta.from_json(meta.to_json())

@@ -37,7 +37,7 @@ def marked_panorama(width: int = 1280) -> np.ndarray:
 
 
 def dual_fisheye_frame(width: int = 640) -> np.ndarray:
-    params = dict(load_profile("huron").cameras["spherical"])
+    params = load_profile("huron").cameras["spherical"].params()
     model = model_from_params(params, width, width // 2)
     return from_equirectangular(marked_panorama(), model)
 
@@ -209,6 +209,6 @@ def test_a_front_view_of_an_equirectangular_panorama_and_of_a_turned_camera():
     assert ahead.shape == (120, 160, 3) and np.abs(centre(ahead) - RED).max() < 60
     left = render(pano, model, ImageView("front", yaw=np.pi / 2), (160, 120))
     assert np.abs(centre(left) - GREEN).max() < 60 and colour_share(left, RED) == 0.0
-    dual = model_from_params(dict(load_profile("huron").cameras["spherical"]), 640, 320)
+    dual = load_profile("huron").cameras["spherical"].geometry(640, 320)
     behind = render(dual_fisheye_frame(), dual, ImageView("front", yaw=np.pi), (160, 120))
     assert np.abs(centre(behind) - BLUE).max() < 60

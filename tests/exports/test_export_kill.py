@@ -1,17 +1,20 @@
-"""Kill -9 at every commit point of the LeRobot export and of ``view -o`` (a ``.rrd`` file, a directory of them),
-then check that the output is the old one, the new one, or says it is incomplete, and that a rerun heals.
+"""Kill -9 at every commit point of the exports (LeRobot, GNM, Foxglove) and of ``view -o`` (a ``.rrd`` file, a
+directory of them), then check that the output is the old one, the new one, or says it is incomplete, and that a
+rerun heals, reusing exactly the episodes the killed run's marker lists (and no other).
 
 As in ``tests/test_kill.py``: each writer runs once with ``HURON_DATA_FAULT=log:...`` to count its commit
 renames (N), then for every K = 1..N again, in a fresh copy of the old output, with ``HURON_DATA_FAULT=rename:K``
 (SIGKILL right before the K-th rename). What the kill left must read as the old output or the new one (the
 LeRobot export: its marker ``complete`` over the old or the new files, or ``incomplete`` over parts each of which
-is whole, old or new; a recording: the old file byte for byte, or the new recording), and a rerun must give what
-a clean run gives (files equal; the marker apart from times; recordings by their content) and leave no temporary
-file or staging behind.
+is whole, old or new; GNM and Foxglove: every episode the marker lists has its new files; a recording: the old
+file byte for byte, or the new recording), and a rerun must give what a clean run gives (files equal; the marker
+apart from times; recordings by their content), skip as unchanged the episodes the killed run had listed, and
+leave no temporary file or staging behind.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import multiprocessing
@@ -24,7 +27,9 @@ from typing import Any
 import pyarrow as pa
 import pytest
 
+from huron_data.exports.gnm import GNM, GnmExportOptions, GnmExportReport, run_export_gnm
 from huron_data.exports.lerobot import LeRobotExportOptions, run_export_lerobot
+from huron_data.exports.target import run_export
 from huron_data.format.io import FAULT_ENV, held_temp_beside, is_leftover_temp, remove_dead_temps
 from tests.conftest import DATA
 from tests.snapshots import leftovers, snapshot
@@ -47,6 +52,18 @@ def run_writer(writer: str, source: str, out: str) -> Any:
         return run_export_lerobot(source, LeRobotExportOptions(out=Path(out)), progress=False)
     if writer == "lerobot_old":  # an earlier export with other options: the old state of "over" runs
         return run_export_lerobot(source, LeRobotExportOptions(out=Path(out), fps=5), progress=False)
+    if writer in ("gnm", "gnm_old", "gnm_listed"):  # the old one samples at 2 Hz
+        options = GnmExportOptions(out=Path(out), min_length=5, rate=2.0 if writer == "gnm_old" else None)
+        if writer == "gnm_listed":  # each episode listed as it is done, not once 64 MB of them are
+            target = dataclasses.replace(GNM, flush_bytes=0)
+            return run_export(target, source, options, GnmExportReport(Path()), progress=False)
+        return run_export_gnm(source, options, progress=False)
+    if writer in ("foxglove", "foxglove_old"):  # the old one draws shorter trails
+        from huron_data.exports.foxglove import FoxgloveExportOptions, run_export_foxglove
+
+        trail = 1.0 if writer == "foxglove_old" else 2.0
+        options = FoxgloveExportOptions(out=Path(out), end_s=3.0, trail_s=trail)
+        return run_export_foxglove(source, options, progress=False)
     from huron_data.viewers.rerun import ViewOptions, run_view
 
     if writer in ("view_file", "view_dir"):
@@ -163,6 +180,15 @@ def check_lerobot_old_or_new(out: Path, old: dict[str, Any], new: dict[str, Any]
     return "incomplete"
 
 
+def listed(out: Path, options_key: str) -> list[str]:
+    """The episodes the marker at ``out`` lists as written with the options of key ``options_key``."""
+    marker = out / "huron_export.json"
+    if not marker.is_file():
+        return []
+    doc = json.loads(marker.read_text())
+    return sorted(e for e, entry in doc.get("episodes", {}).items() if entry.get("options_key") == options_key)
+
+
 @pytest.mark.parametrize("start", ["new", "over"])
 def test_lerobot_export_killed_at_every_commit_then_rerun(start, lerobot_source, lerobot_old, tmp_path):
     out = tmp_path / "out"
@@ -176,20 +202,26 @@ def test_lerobot_export_killed_at_every_commit_then_rerun(start, lerobot_source,
     old = snapshot(out)
     points = commits("lerobot", lerobot_source, out, tmp_path / "commits.log")
     new = snapshot(out)
+    key = new["huron_export.json"]["options_key"]
     assert new != old and not leftovers(out)
-    # the marker, the three staged episodes, meta, data, videos, the card, the marker
-    assert len(points) == 9, points
+    # the marker; per episode its piece (.cache/<episode>) and the marker listing it; meta, data, videos, the
+    # card; the marker
+    assert len(points) == 12, points
     assert points[0] == points[-1] == str(out / "huron_export.json")
-    assert [Path(p).name for p in points[4:8]] == ["meta", "data", "videos", "README.md"], points
+    assert [Path(p).parent.name for p in points[1:7:2]] == [".cache"] * 3, points
+    assert points[2:8:2] == [str(out / "huron_export.json")] * 3, points
+    assert [Path(p).name for p in points[7:11]] == ["meta", "data", "videos", "README.md"], points
 
     seen = []
     for k in range(1, len(points) + 1):
         prepare()
         assert run_with_fault("lerobot", lerobot_source, out, f"rename:{k}") == -signal.SIGKILL, f"no commit {k}"
         seen.append(check_lerobot_old_or_new(out, old, new))
-        staged_before = sum("/.staging/episodes/" in p for p in points[: k - 1])
+        kept = listed(out, key)
+        assert len(kept) == sum(2 * j + 3 <= k - 1 for j in range(3)), (k, kept)  # a marker commit each
         report = run_writer("lerobot", str(lerobot_source), str(out))
-        assert report.reused == staged_before, f"kill at commit {k}: the staged episodes are not reused"
+        assert sorted(r.episode_id for r in report.unchanged) == kept, f"kill at commit {k}"
+        assert report.reused == len(kept) and len(report.done) == 3 - len(kept)
         got = snapshot(out)
         assert got == new, f"the rerun after a kill at commit {k} of {len(points)} differs: " + ", ".join(
             sorted(r for r in got.keys() | new.keys() if got.get(r) != new.get(r))
@@ -208,6 +240,80 @@ def test_a_killed_marker_write_does_not_make_the_rerun_refuse_the_directory(lero
     report = run_writer("lerobot", str(lerobot_source), str(out))
     assert report.summary["episodes"] == 3 and not leftovers(out)
     assert json.loads((out / "huron_export.json").read_text())["status"] == "complete"
+
+
+# --------------------------------------------------------------------------- GNM and Foxglove: resume after a kill
+
+
+def episode_files(writer: str, state: dict[str, Any], marker: dict[str, Any], episode: str) -> dict[str, Any]:
+    """The files of ``episode`` in a snapshot, as ``marker`` lists them (GNM: its segment folders, Foxglove: its
+    MCAP)."""
+    if writer == "foxglove":
+        return {k: v for k, v in state.items() if k == f"{episode}.mcap"}
+    folders = marker["episodes"][episode]["segments"]
+    return {k: v for k, v in state.items() if k.split("/")[0] in folders}
+
+
+def check_listed_are_new(writer: str, out: Path, old: dict[str, Any], new: dict[str, Any], key: str) -> str:
+    """What a kill left: no marker (a new export killed at its first commit), a complete marker over the old or the
+    new export, or an incomplete one whose listed episodes have their new files; which."""
+    now = snapshot(out)
+    if not (out / "huron_export.json").is_file():
+        assert now == {} and old == {}, sorted(now)
+        return "nothing yet"
+    marker = json.loads((out / "huron_export.json").read_text())
+    if marker["status"] == "complete":
+        assert now in (old, new), "a marker that says complete over neither the old export nor the new one"
+        return "old" if now == old else "new"
+    for episode in listed(out, key):
+        assert episode_files(writer, now, marker, episode) == episode_files(writer, new, marker, episode), episode
+    return "incomplete"
+
+
+@pytest.mark.parametrize("start", ["new", "over"])
+@pytest.mark.parametrize("writer", ["gnm", "gnm_listed", "foxglove"])
+def test_export_killed_at_every_commit_then_rerun_reuses_what_the_marker_lists(writer, start, view_source, tmp_path):
+    """``gnm`` lists its (small) episodes in the final marker only (they are durable once the finish flushed
+    them); ``gnm_listed`` and Foxglove list each episode as soon as it is done."""
+    if writer == "foxglove":
+        pytest.importorskip("foxglove", reason="the foxglove export needs the [foxglove] extra")
+    out = tmp_path / "out"
+    old_export = tmp_path / "old"
+    if start == "over":
+        run_writer(f"{writer.split('_')[0]}_old", str(view_source), str(old_export))
+
+    def prepare() -> None:
+        shutil.rmtree(out, ignore_errors=True)
+        if start == "over":
+            shutil.copytree(old_export, out)
+
+    prepare()
+    old = snapshot(out)
+    points = commits(writer, view_source, out, tmp_path / "commits.log")
+    new = snapshot(out)
+    key = new["huron_export.json"]["options_key"]
+    marker_commits = [i for i, p in enumerate(points, 1) if p == str(out / "huron_export.json")]
+    assert new != old and not leftovers(out) and marker_commits[0] == 1 and marker_commits[-1] == len(points)
+    listed_mid_run = 0 if writer == "gnm" else len(EPISODES)  # one marker an episode, besides the first and last
+    assert len(marker_commits) == 2 + listed_mid_run, points
+
+    seen = []
+    for k in range(1, len(points) + 1):
+        prepare()
+        assert run_with_fault(writer, view_source, out, f"rename:{k}") == -signal.SIGKILL, f"no commit {k}"
+        seen.append(check_listed_are_new(writer, out, old, new, key))
+        kept = listed(out, key)
+        assert len(kept) == sum(1 for c in marker_commits[1:-1] if c < k), (k, kept)
+        report = run_writer(writer, str(view_source), str(out))
+        assert sorted(r.episode_id for r in report.unchanged) == kept, f"{writer}: kill at commit {k}"
+        assert sorted(r.episode_id for r in report.done) == sorted(set(EPISODES) - set(kept))
+        got = snapshot(out)
+        assert got == new, f"{writer}: the rerun after a kill at commit {k} of {len(points)} differs: " + ", ".join(
+            sorted(r for r in got.keys() | new.keys() if got.get(r) != new.get(r))
+        )
+        assert not leftovers(out), f"{writer}: kill at commit {k}: {leftovers(out)}"
+    first = "old" if start == "over" else "nothing yet"
+    assert seen == [first] + ["incomplete"] * (len(points) - 1), seen
 
 
 # --------------------------------------------------------------------------- view -o

@@ -45,7 +45,7 @@ def _wrap_deg(a: float) -> float:
 
 
 def _theta_model(width: int, height: int) -> DualFisheye:
-    model = model_from_params(load_profile("huron").cameras["spherical"], width, height)
+    model = load_profile("huron").cameras["spherical"].geometry(width, height)
     assert isinstance(model, DualFisheye)
     return model
 

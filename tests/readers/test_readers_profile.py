@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import pytest
 
 from huron_data.errors import ProfileError
@@ -34,12 +32,23 @@ def test_huron_profile_contents():
     assert not p.roles["tf"].by_type and not p.roles["tf_static"].by_type
     assert p.roles["odometry"].topics[0] == "/odometry" and "/encoder" in p.roles["odometry"].topics
     sph = p.cameras["spherical"]  # the RICOH THETA S raw image (docs/CAMERAS.md)
-    assert sph["model"] == "dual_fisheye" and [lens["yaw_deg"] for lens in sph["lenses"]] == [0.0, 180.0]
-    assert sph["occlusions"][0]["lens"] == "back" and sph["mount_height_m"] == 0.35
+    assert sph.model == "dual_fisheye" and [lens.yaw_deg for lens in sph.lenses] == [0.0, 180.0]
+    assert sph.occlusions[0].lens == "back" and sph.mount_height_m == 0.35 and sph.intrinsics is None
+    assert (sph.width, sph.height, sph.frame_id) == (1280, 640, "theta_link")
     assert p.roles["fisheye_info"].kind == "camera_info" and not p.roles["fisheye_info"].by_type
-    assert p.cameras["fisheye"]["fx"] == 155.0 and p.cameras["fisheye"]["frame_id"] == "fisheye_optical"
-    optical = next(e for e in p.extrinsics if e["child"] == "fisheye_optical")
-    assert optical["rpy"] == pytest.approx([-math.pi / 2, 0.0, -math.pi / 2])
+    fisheye = p.cameras["fisheye"]
+    assert fisheye.model == "equidistant" and fisheye.frame_id == "fisheye_optical" and fisheye.fov_deg == 170
+    assert fisheye.intrinsics is not None and (fisheye.intrinsics.fx, fisheye.intrinsics.cx) == (155.0, 320.0)
+    optical = next(e for e in p.extrinsics if e.child == "fisheye_optical")
+    assert optical.parent == "fisheye_link" and optical.translation == (0.0, 0.0, 0.0)
+    # rpy (-pi/2, 0, -pi/2): the optical frame's z along the link's x, its x along the link's -y
+    assert optical.rotation == pytest.approx((-0.5, 0.5, -0.5, 0.5))
+    assert optical.edge() == {
+        "parent": "fisheye_link",
+        "child": "fisheye_optical",
+        "xyz": [0.0, 0.0, 0.0],
+        "quat": list(optical.rotation),
+    }
     assert p.ar_detections["frame_id"] == "fisheye_optical"
     assert p.roles["ar_detections"].kind == "ar_detections"
 
@@ -213,13 +222,15 @@ def test_episode_datasets_pick_their_profile(tmp_path, capsys):
         assert report.ok and len(report.done) == 3
         assert (
             report.warnings[0] == f"profile {picked!r} picked by the inputs' own metadata (berkeley_gnm_sac_son); "
-            "--profile overrides it"
+            "profile=NAME overrides it"
         )
         assert Dataset(out).manifest.profile == picked
     with pytest.raises(SystemExit) as done:
         main(["convert", str(data / "rlds"), "-o", str(tmp_path / "cli"), "-q"])
     assert done.value.code in (0, None)
-    assert "note: profile 'oxe_sac_son' picked by the inputs' own metadata" in capsys.readouterr().err
+    assert (
+        "note: profile 'oxe_sac_son' picked by the inputs' own metadata (berkeley_gnm_sac_son); --profile overrides it"
+    ) in capsys.readouterr().err
     bag = write_ros1(tmp_path / "a.bag", {"/odom": ODOM}, 3)
     report = run_convert(tmp_path / "bag", ConvertOptions(inputs=(str(bag),)), progress=False)
     assert report.ok and not report.warnings and Dataset(tmp_path / "bag").manifest.profile == "huron"

@@ -253,7 +253,7 @@ def test_truth_uses_profile_names_and_version(episode0):
 
     sph = doc["camera_models"]["spherical"]
     assert sph["model"] == "dual_fisheye" and sph["mount_height_m"] == pytest.approx(0.35)
-    profile = load_profile("huron").cameras["spherical"]
+    profile = load_profile("huron").cameras["spherical"].params()
     assert sph["lenses"] == profile["lenses"] and sph["occlusions"] == profile["occlusions"]
     assert model_from_params(sph) == model_from_params(profile, 1280, 640) == spherical_geometry()
 

@@ -246,7 +246,7 @@ def test_default_spherical_camera_is_the_profiles_dual_fisheye(theta):
     s = SensorConfig()
     assert (s.spherical_model, s.spherical_width, s.spherical_height) == ("dual_fisheye", 1280, 640)
     assert (s.spherical_pano_width, s.spherical_pano_height) == (1280, 640)
-    model = model_from_params(load_profile("huron").cameras["spherical"], 1280, 640)
+    model = load_profile("huron").cameras["spherical"].geometry(1280, 640)
     assert isinstance(model, DualFisheye) and theta.model == model == spherical_geometry(s)
     # the pixels that see the scene are the model's mask: two circles minus the robot's body in the back lens
     assert np.array_equal(theta.valid, model.valid_mask())

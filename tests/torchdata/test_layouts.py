@@ -29,7 +29,7 @@ THETA = Path(__file__).resolve().parent.parent / "data" / "theta"
 
 def huron_spherical(**changes) -> CameraMeta:
     """The huron profile's spherical camera (dual fisheye, 1280x640 recorded, 256x128 copies) as an episode has it."""
-    decl = dict(load_profile("huron").cameras["spherical"])
+    decl = load_profile("huron").cameras["spherical"].params()
     decl.update({"topic": "/theta/image/compressed", "file": "images/spherical.mcap", "small_size": [256, 128]})
     decl.update(changes)
     return CameraMeta.from_json(decl)

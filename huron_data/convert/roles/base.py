@@ -5,9 +5,12 @@ A :class:`RoleWriter` is made per episode for a role the recording has (its
 (:meth:`RoleWriter.add`), and at the end writes out what it collected
 (:meth:`RoleWriter.finish`): its declared table's rows, counted in the episode's
 ``counts.tables``, and whatever else it adds to the :class:`EpisodeParts` (camera
-metadata, frame streams, warnings). Writers are registered by role name in
-:data:`huron_data.convert.roles.registry.ROLE_WRITERS`; a new role is one module
-with one writer class and one line there (or :func:`register_role_writer`).
+metadata, frame streams, warnings). A recording that has decoded values instead of
+serialized messages (an episode dataset's steps, :mod:`huron_data.readers.values`) hands
+them to :meth:`RoleWriter.add_value`: the value a writer would decode a message into.
+Writers are registered by role name in :data:`huron_data.convert.roles.registry.ROLE_WRITERS`;
+a new role is one module with one writer class and one line there (or
+:func:`register_role_writer`).
 
 ::
 
@@ -28,6 +31,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from huron_data.convert.frames import FrameStream
+from huron_data.errors import ConvertError
 from huron_data.format.extrinsics import TransformTree
 from huron_data.format.meta import CameraMeta, Counts
 from huron_data.format.tables import TableWriter
@@ -36,6 +40,7 @@ from huron_data.readers.recording import Message, Recording
 
 if TYPE_CHECKING:
     from huron_data.convert.options import ConvertOptions
+    from huron_data.readers.values import Value
 
 BASE_FRAME = "base_link"
 
@@ -120,6 +125,14 @@ class RoleWriter(ABC):
     @abstractmethod
     def add(self, msg: Message) -> int | None:
         """Handle one message; return its header stamp (ns) to have stamps that go backwards counted, else None."""
+
+    def add_value(self, t_ns: int, value: Value) -> int | None:
+        """Handle one decoded value logged at ``t_ns`` (:mod:`huron_data.readers.values`), as :meth:`add` does a
+        message; the writers of the roles an episode dataset fills take them (odometry, cameras, actions)."""
+        raise ConvertError(
+            f"{self.binding.topic}: role {self.role} takes messages, not {type(value).__name__} values; "
+            "bind it to a topic of a recording"
+        )
 
     def finish(self, parts: EpisodeParts) -> None:
         """Write out what was collected and add it to ``parts`` (by default: close the table, count its rows)."""

@@ -1,12 +1,18 @@
 """Camera roles (``spherical``, ``fisheye``): images into ``images/<camera>.mcap``, one frame stream each.
 
 ROS 1 CompressedImage messages are copied byte for byte (parsed, not deserialized);
-other encodings are deserialized, raw ``Image`` messages encoded as JPEG. With
-``image_sizes`` a training-size copy is made of every frame on the episode's threads.
-The frames themselves become rows of the ``frames`` table once every role is written.
+other encodings are deserialized, raw ``Image`` messages encoded as JPEG. An episode
+dataset's images come as values: :class:`~huron_data.readers.values.Encoded` ones are
+stored as a CompressedImage of their own header, :class:`~huron_data.readers.values.Rgb`
+ones encoded as JPEG like a raw ``Image``. With ``image_sizes`` a training-size copy is
+made of every frame on the episode's threads. The frames themselves become rows of the
+``frames`` table once every role is written. The camera's model starts from the profile's
+:class:`~huron_data.cameras.spec.CameraSpec` (switched by ``camera_models``).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -21,6 +27,7 @@ from huron_data.format.meta import CameraMeta
 from huron_data.format.ros1_image import Ros1CompressedImage
 from huron_data.readers.profile import RoleBinding, with_camera_model
 from huron_data.readers.recording import Message
+from huron_data.readers.values import Encoded, Rgb, Value
 
 UNKNOWN_MODEL = "unknown"  # a camera the profile has no model for
 # models declared without pixel units: the profile's width/height are nominal, the recorded images' size is stored
@@ -31,11 +38,13 @@ class CameraWriter(RoleWriter):
     def __init__(self, ctx: EpisodeContext, binding: RoleBinding) -> None:
         super().__init__(ctx, binding)
         cam, topic = self.role, binding.topic
-        self.model = dict(ctx.profile.cameras.get(cam) or {})
+        spec = ctx.profile.cameras.get(cam)
+        # the declaration this episode's camera metadata starts from ({} for a camera the profile does not declare)
+        self.model: dict[str, Any] = spec.params() if spec is not None else {}
         override = ctx.options.camera_models.get(cam)
         if override:
             self.model = with_camera_model(self.model, override)
-        self.frame_id = self.model.get("frame_id", cam)
+        self.frame_id = str(self.model.get("frame_id", cam))
         self.stream = FrameStream(cam, f"{IMAGES_DIR}/{cam}.mcap")
         self.images = ImageFileWriter(ctx.staging / self.stream.file, topic, self.frame_id)
         self.small_size = ctx.options.image_sizes.get(cam)
@@ -66,19 +75,50 @@ class CameraWriter(RoleWriter):
             if msg.msgtype.endswith("CompressedImage"):
                 payload, fmt = np.asarray(decoded.data, dtype=np.uint8).tobytes(), image_format(decoded.format)
             else:
-                import cv2  # only raw Image messages need OpenCV here (30 ms to import)
-
-                quality = [cv2.IMWRITE_JPEG_QUALITY, self.ctx.options.jpeg_quality]
-                ok, enc = cv2.imencode(".jpg", raw_image_to_bgr(decoded), quality)
-                if not ok:
-                    raise ConvertError(f"{msg.topic}: JPEG encoding of a raw image failed")
-                payload, fmt = enc.tobytes(), "jpeg"
+                payload, fmt = self._jpeg(raw_image_to_bgr(decoded)), "jpeg"
             self.images.add(msg.t_ns, stamp, fmt, payload)
         if self.first_size is None:
-            self.first_size = self._size(fmt, payload, msg)
+            self.first_size = self._size(fmt, payload)
         if self.copies is not None:
             self.copies.add(msg.t_ns, stamp, payload)
         self.stream.t_ns.append(msg.t_ns)
+        self.stream.stamp_ns.append(stamp)
+        self.stream.formats.append(fmt)
+        return stamp
+
+    def add_value(self, t_ns: int, value: Value) -> int | None:
+        payload: bytes | memoryview
+        if isinstance(value, Encoded):
+            # stored as the CompressedImage it stands for, with its own header (as a recorded one is copied)
+            fmt, payload = image_format(value.format), value.data
+            seq = len(self.stream)
+            raw, offset = Ros1CompressedImage.write(value.stamp_ns, value.frame_id, value.format, payload, seq)
+            self.images.add_raw_ros1(t_ns, value.stamp_ns, raw, offset, len(payload))
+        elif isinstance(value, Rgb):
+            fmt, payload = "jpeg", self._jpeg(value.pixels[:, :, ::-1])
+            self.images.add(t_ns, value.stamp_ns, fmt, payload)
+        else:
+            return super().add_value(t_ns, value)
+        return self._frame(t_ns, value.stamp_ns, fmt, payload)
+
+    def _jpeg(self, bgr: np.ndarray) -> bytes:
+        """A raw image (BGR or grey) as JPEG of the ``jpeg_quality`` option."""
+        import cv2  # only raw images need OpenCV here (30 ms to import)
+
+        ok, enc = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, self.ctx.options.jpeg_quality])
+        if not ok:
+            raise ConvertError(f"{self.binding.topic}: JPEG encoding of a raw image failed")
+        data: bytes = enc.tobytes()
+        return data
+
+    def _frame(self, t_ns: int, stamp: int, fmt: str, payload: bytes | memoryview) -> int:
+        """Count a stored frame: its size (the first), its training-size copy, its row of the frames table (as
+        :meth:`add` does inline: the ROS path spends no call on it)."""
+        if self.first_size is None:
+            self.first_size = self._size(fmt, payload)
+        if self.copies is not None:
+            self.copies.add(t_ns, stamp, payload)
+        self.stream.t_ns.append(t_ns)
         self.stream.stamp_ns.append(stamp)
         self.stream.formats.append(fmt)
         return stamp
@@ -110,7 +150,7 @@ class CameraWriter(RoleWriter):
             }
         )
 
-    def _size(self, fmt: str, payload: bytes | memoryview, msg: Message) -> tuple[int, int] | None:
+    def _size(self, fmt: str, payload: bytes | memoryview) -> tuple[int, int] | None:
         """(W, H) of the first image: the JPEG header, else one decode (PNG, raw)."""
         if fmt == "jpeg":
             return jpeg_size(payload)

@@ -10,13 +10,14 @@ velocity labels are derived from the poses either way. The episode's ``roles.odo
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from huron_data.convert.roles.base import EpisodeContext, EpisodeParts, RoleWriter, stamp_ns
 from huron_data.errors import ConvertError
 from huron_data.readers.profile import RoleBinding
 from huron_data.readers.recording import Message
-
-_NO_TWIST = (math.nan, math.nan, math.nan)  # poses without a measured twist
+from huron_data.readers.values import NO_TWIST as _NO_TWIST
+from huron_data.readers.values import Pose, Value
 
 
 def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
@@ -56,11 +57,23 @@ class OdometryWriter(RoleWriter):
                 stamp = self._xyzq(msg.t_ns, stamp_ns(tf.header), (t.x, t.y, t.z), (r.x, r.y, r.z, r.w), _NO_TWIST)
         return stamp
 
-    def _pose(self, t_ns: int, stamp: int, pose, twist: tuple[float, float, float]) -> int | None:
+    def add_value(self, t_ns: int, value: Value) -> int | None:
+        if not isinstance(value, Pose):
+            return super().add_value(t_ns, value)
+        return self._xyzq(t_ns, value.stamp_ns, value.position, value.orientation, value.twist)
+
+    def _pose(self, t_ns: int, stamp: int, pose: Any, twist: tuple[float, float, float]) -> int | None:
         p, q = pose.position, pose.orientation
         return self._xyzq(t_ns, stamp, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w), twist)
 
-    def _xyzq(self, t_ns: int, stamp: int, xyz, quat, twist: tuple[float, float, float]) -> int | None:
+    def _xyzq(
+        self,
+        t_ns: int,
+        stamp: int,
+        xyz: tuple[float, float, float],
+        quat: tuple[float, float, float, float],
+        twist: tuple[float, float, float],
+    ) -> int | None:
         if not all(math.isfinite(v) for v in (*xyz[:2], *quat)):
             self.nonfinite += 1
             return None

@@ -14,9 +14,11 @@ Their ``ViNT_Dataset`` reads, unmodified, the tree this package writes::
       splits/<name>/train/traj_names.txt   segment folder names, one a line (split by episode)
       splits/<name>/test/traj_names.txt
 
-``plan`` samples and cuts (pure), ``write`` writes segment folders and the files
-around them, ``export`` is the stage (:func:`run_export_gnm` with
-:class:`GnmExportOptions`)::
+``plan`` samples and cuts (pure), ``view`` says what an image of a 360 degree camera is, ``write`` writes
+segment folders and the files around them, ``options`` is :class:`GnmExportOptions`, and ``export`` is the
+format's :class:`~huron_data.exports.target.ExportTarget` (:data:`GNM`) and its stage :func:`run_export_gnm`
+(the export stage every format shares: resumable per episode, a failed episode recorded and the others
+exported)::
 
     from huron_data.exports.gnm import GnmExportOptions, run_export_gnm
     report = run_export_gnm("DATASET", GnmExportOptions(out="OUT", rate=4.0, workers=4))
@@ -27,6 +29,7 @@ from __future__ import annotations
 from huron_data._lazy import lazy_exports
 
 _LAZY = {
+    "GNM": "huron_data.exports.gnm.export",
     "GnmExportOptions": "huron_data.exports.gnm.export",
     "GnmExportReport": "huron_data.exports.gnm.export",
     "SegmentInfo": "huron_data.exports.gnm.export",
@@ -42,7 +45,7 @@ _LAZY = {
     "split_episodes": "huron_data.exports.gnm.plan",
     "waypoint_spacing": "huron_data.exports.gnm.plan",
     "JPEG_QUALITY": "huron_data.exports.gnm.write",
-    "MARKER": "huron_data.exports.gnm.write",
+    "MARKER": "huron_data.exports.target",
     "export_image": "huron_data.exports.gnm.write",
     "read_traj_data": "huron_data.exports.gnm.write",
     "traj_data_bytes": "huron_data.exports.gnm.write",

@@ -28,8 +28,19 @@ from typing import Any
 import numpy as np
 
 from huron_data.errors import DatasetError, ProcessingError, UsageError
+from huron_data.options import Choice
 
-VIEWS = ("auto", "raw", "front", "front_lens")
+
+class View(Choice):
+    """What each exported image of a camera is (see the module docstring)."""
+
+    AUTO = "auto"
+    RAW = "raw"
+    FRONT = "front"
+    FRONT_LENS = "front_lens"
+
+
+VIEWS = View.values()
 VIEW_MODELS = {"front": ("dual_fisheye", "equirectangular"), "front_lens": ("dual_fisheye",)}
 DEFAULT_VIEW_SIZES = {"front": (160, 120), "front_lens": (128, 128)}
 DEFAULT_HFOV_DEG = 120.0
@@ -61,13 +72,13 @@ class ImageView:
         return {"kind": self.kind}
 
 
-def resolve_view(ds: Any, camera: str, view: str) -> str:
+def resolve_view(ds: Any, camera: str, view: str) -> View:
     """``view`` for the camera of this dataset: ``auto`` is ``front`` when any episode's camera is dual fisheye
     (so one export holds one kind of image), else ``raw``; ``front`` / ``front_lens`` on a camera whose model
     cannot give them is one :class:`UsageError`."""
     models = {ds.episode_meta(e).cameras[camera].model for e in ds.episode_ids if camera in ds.episode_meta(e).cameras}
-    if view == "auto":
-        return "front" if "dual_fisheye" in models else "raw"
+    if view == View.AUTO:
+        return View.FRONT if "dual_fisheye" in models else View.RAW
     if view in VIEW_MODELS:
         wrong = sorted(models - set(VIEW_MODELS[view]))
         if wrong:
@@ -75,7 +86,7 @@ def resolve_view(ds: Any, camera: str, view: str) -> str:
                 f"view {view!r} needs a {' or '.join(VIEW_MODELS[view])} camera; camera {camera!r} is "
                 f"{', '.join(wrong)} in some episodes; export it with view raw"
             )
-    return view
+    return View.parse(view)
 
 
 def forward_in_camera(ds: Any, episode: str, frame_id: str) -> tuple[np.ndarray, bool]:
@@ -166,6 +177,7 @@ __all__ = [
     "DEFAULT_HFOV_DEG",
     "DEFAULT_VIEW_SIZES",
     "VIEWS",
+    "View",
     "ImageView",
     "episode_view",
     "forward_in_camera",

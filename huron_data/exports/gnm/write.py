@@ -1,15 +1,16 @@
 """Writing a GNM export: segment folders (JPEGs + ``traj_data.pkl``), splits, provenance and config files.
 
 Every segment folder is written under ``.staging/`` and moved into place in one step
-(:func:`~huron_data.format.io.install_dir`); file data is flushed once (``os.sync``) by
-the caller before the splits and the marker's ``complete`` status, which are written
-last. A full disk is one :class:`~huron_data.errors.DiskFullError` naming the folder.
+(:func:`~huron_data.format.io.install_dir`) without an fsync per file: the export flushes the
+file system before its marker lists finished episodes (once per 64 MB of them,
+:attr:`~huron_data.exports.target.ExportTarget.flush_bytes`), and once more before the splits
+and the marker's ``complete`` status, which are written last. A full disk is one
+:class:`~huron_data.errors.DiskFullError` naming the folder.
 """
 
 from __future__ import annotations
 
 import io
-import json
 import os
 import pickle
 from pathlib import Path
@@ -19,7 +20,7 @@ import numpy as np
 import pyarrow as pa
 
 from huron_data import __version__
-from huron_data.errors import DatasetError, HuronError, ProcessingError, UsageError
+from huron_data.errors import DatasetError, HuronError, ProcessingError
 from huron_data.exports.gnm.plan import SegmentPlan
 from huron_data.exports.gnm.view import ImageView, render
 from huron_data.format.io import (
@@ -27,21 +28,17 @@ from huron_data.format.io import (
     disk_full_error,
     fsync_dir,
     is_disk_full,
-    is_leftover_temp,
     remove_tree,
     replace_dir,
     write_bytes_atomic,
-    write_parquet_atomic,
 )
 from huron_data.format.layout import STAGING_DIR
-from huron_data.format.manifest import ASIDE, LOCK_FILE, WRITER_LOCK_FILE, staged_name
-from huron_data.format.versions import EXPORT
+from huron_data.format.manifest import ASIDE, staged_name
 
 if TYPE_CHECKING:
     from huron_data.exports.gnm.export import GnmExportReport
     from huron_data.format.reader import Dataset
 
-MARKER = "huron_export.json"
 SPLITS_DIR = "splits"
 TRAJ_DATA = "traj_data.pkl"
 JPEG_QUALITY = 95
@@ -152,12 +149,10 @@ def _dataset(root: str) -> Dataset:
 
 
 def write_segment(
-    dataset: str, out: str, plan: SegmentPlan, camera: str, image_size: tuple[int, int], quality: int
+    out: str, dataset: str, plan: SegmentPlan, camera: str, image_size: tuple[int, int], quality: int
 ) -> dict[str, Any]:
-    """Write one segment folder under staging, then rename it into ``out`` (a task of the runner).
-
-    Returns ``{name, frames, copied, bytes}``.
-    """
+    """Write one segment folder under staging, then rename it into ``out`` (a piece of the export: a task of the
+    runner). Returns ``{name, frames, copied, bytes}``."""
     root = Path(out)
     name = plan.name
     staging = root / STAGING_DIR / staged_name(name, str(os.getpid()))
@@ -203,38 +198,13 @@ def write_segment(
     return {"name": name, "frames": len(plan.frame_index), "copied": copied, "bytes": nbytes}
 
 
-def check_output(out: Path) -> dict[str, Any] | None:
-    """The marker of an earlier gnm export at ``out`` (or None when ``out`` is new or empty); anything else
-    (a file, a non-empty directory that is not an export of ours) is refused."""
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"output {out} exists and is not a directory; choose a new or empty directory")
-    if not out.is_dir():
-        return None
-    # what a killed export leaves beside the marker is ours too: the locks, staging, temporary files
-    ours = (LOCK_FILE, WRITER_LOCK_FILE, STAGING_DIR)
-    entries = sorted(p.name for p in out.iterdir() if p.name not in ours and not is_leftover_temp(p.name))
-    if not entries:
-        return None
-    marker = out / MARKER
-    if marker.is_file():
-        try:
-            previous = json.loads(marker.read_text())
-        except (OSError, ValueError) as err:
-            raise UsageError(
-                f"output {out}: {MARKER} is unreadable ({err}); remove {out} or choose another directory"
-            ) from err
-        if isinstance(previous, dict) and previous.get("format") == EXPORT.name:
-            EXPORT.check(previous, marker)
-            if previous.get("export_format") != "gnm":
-                raise UsageError(
-                    f"output {out} holds a {previous.get('export_format')!r} export, not gnm; choose another directory"
-                )
-            return previous
-    shown = ", ".join(entries[:5]) + (" ..." if len(entries) > 5 else "")
-    raise UsageError(
-        f"output {out} is not empty and not a huron-data export (no {MARKER}; holds {shown}); "
-        "choose a new or empty directory"
-    )
+def write_samples(out: Path, plans: list[SegmentPlan], *, durable: bool = True) -> None:
+    """Write ``samples.parquet`` (:func:`samples_table`, zstd) atomically."""
+    import pyarrow.parquet as pq
+
+    sink = pa.BufferOutputStream()
+    pq.write_table(samples_table(plans), sink, compression="zstd")
+    write_bytes_atomic(out / "samples.parquet", sink.getvalue().to_pybytes(), durable=durable)
 
 
 def remove_stale_segments(out: Path, keep: set[str]) -> None:
@@ -244,9 +214,10 @@ def remove_stale_segments(out: Path, keep: set[str]) -> None:
             remove_tree(child)
 
 
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename (fsynced)."""
-    write_bytes_atomic(path, text.encode(), durable=True)
+def write_text_atomic(path: Path, text: str, *, durable: bool = True) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename (fsynced unless not ``durable``: the
+    caller then flushes the file system before it commits what depends on the file)."""
+    write_bytes_atomic(path, text.encode(), durable=durable)
 
 
 def write_splits(out: Path, name: str, train: list[str], test: list[str]) -> None:
@@ -267,11 +238,16 @@ def write_splits(out: Path, name: str, train: list[str], test: list[str]) -> Non
         remove_tree(tmp)
 
 
-def write_samples(out: Path, plans: list[SegmentPlan]) -> None:
+def samples_table(plans: list[SegmentPlan]) -> pa.Table:
     """``samples.parquet``, the provenance: which dataset frame each exported image is."""
     names: list[str] = []
     eps: list[str] = []
-    idx, fr, ts, xs, ys, yaws = [], [], [], [], [], []
+    idx: list[np.ndarray] = [np.zeros(0, np.int32)]
+    fr: list[np.ndarray] = [np.zeros(0, np.int32)]
+    ts: list[np.ndarray] = [np.zeros(0, np.int64)]
+    xs: list[np.ndarray] = [np.zeros(0)]
+    ys: list[np.ndarray] = [np.zeros(0)]
+    yaws: list[np.ndarray] = [np.zeros(0)]
     for p in plans:
         n = len(p.frame_index)
         names += [p.name] * n
@@ -282,7 +258,7 @@ def write_samples(out: Path, plans: list[SegmentPlan]) -> None:
         xs.append(p.position[:, 0])
         ys.append(p.position[:, 1])
         yaws.append(p.yaw)
-    table = pa.table(
+    return pa.table(
         {
             "segment": pa.array(names, pa.string()),
             "index": pa.array(np.concatenate(idx)),
@@ -294,7 +270,6 @@ def write_samples(out: Path, plans: list[SegmentPlan]) -> None:
             "yaw": pa.array(np.concatenate(yaws)),
         }
     )
-    write_parquet_atomic(out / "samples.parquet", table, compression="zstd")
 
 
 def data_config_text(name: str, spacing: float) -> str:

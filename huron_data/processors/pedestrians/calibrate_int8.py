@@ -94,11 +94,10 @@ def gate_interval(box: Xyxy) -> tuple[float, float]:
 
 def theta_camera() -> tuple[CameraModel, float]:
     """The THETA S of the huron profile at :data:`THETA_SIZE`, and its height above the floor (m)."""
-    from huron_data.cameras.models import model_from_params
     from huron_data.readers.profile import load_profile
 
-    params = load_profile("huron").cameras["spherical"]
-    return model_from_params(params, *THETA_SIZE), float(params["mount_height_m"])
+    spec = load_profile("huron").cameras["spherical"]
+    return spec.geometry(*THETA_SIZE), float(spec.mount_height_m or 0.0)
 
 
 def theta_frames(theta_dir: Path) -> dict[str, tuple[np.ndarray, tuple[float, float] | None]]:
