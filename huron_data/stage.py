@@ -20,15 +20,22 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from collections.abc import Callable, Mapping, Sequence
 from contextlib import closing
 from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar, Generic, Literal, NoReturn, TypeVar, cast
+from typing import TYPE_CHECKING, Any, ClassVar, Generic, Literal, NoReturn, TypeAlias, TypeVar, Union, cast
 
 from huron_data.errors import DiskFullError, ProcessingError, UsageError
 from huron_data.options import coerce_choices, option
 from huron_data.runner import Executor, Task, make_executor, run_tasks
+
+if TYPE_CHECKING:
+    from huron_data.format.reader import Dataset
+
+DatasetLike: TypeAlias = Union["Dataset", str, Path]
+"""What a stage takes as its dataset: an open :class:`~huron_data.format.reader.Dataset` or where one is."""
 
 if TYPE_CHECKING:
     from huron_data.format.meta import DerivedEntry, Record
@@ -179,7 +186,7 @@ class StageReport(Generic[SummaryT]):
             )
 
 
-def check_episodes(ds: Any, episodes: Sequence[str] | None) -> list[str]:
+def check_episodes(ds: Dataset, episodes: Sequence[str] | None) -> list[str]:
     """``episodes`` (default: every complete one) after checking each exists; the error lists what does."""
     chosen = list(episodes) if episodes else list(ds.episode_ids)
     unknown = [e for e in chosen if e not in ds.episode_ids]
@@ -250,7 +257,7 @@ def _json_of(value: Any) -> Record | dict[str, Any]:
 
 def run_episode_stage(
     stage: EpisodeStage[ResultT, SummaryT],
-    dataset: Any,
+    dataset: DatasetLike,
     options: StageOptions,
     report: ReportT,
     *,
@@ -286,7 +293,7 @@ def run_episode_stage(
 
 def _run_episode_stage(
     stage: EpisodeStage[ResultT, SummaryT],
-    ds: Any,
+    ds: Dataset,
     options: StageOptions,
     report: StageReport[Any],
     episodes: Sequence[str] | None,
@@ -366,7 +373,7 @@ def _run_episode_stage(
 
 def run_options_stage(
     stage: EpisodeStage[ResultT, SummaryT],
-    dataset: Any,
+    dataset: DatasetLike,
     options: StageOptions,
     report: ReportT,
     *,
@@ -390,7 +397,6 @@ def run_options_stage(
 
 def threads_per_worker(executor: Executor) -> int:
     """The CPUs of this machine shared out over the executor's parallel workers (at least one each)."""
-    import os
 
     return max(1, (os.cpu_count() or 1) // max(1, executor.parallelism))
 

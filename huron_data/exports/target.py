@@ -66,6 +66,7 @@ from huron_data.stage import EpisodeResult, StageReport
 
 if TYPE_CHECKING:
     from huron_data.format.reader import Dataset
+    from huron_data.stage import DatasetLike
 
 MARKER = "huron_export.json"
 CACHE_DIR = ".cache"  # OUT/.cache/<episode>: per-episode pieces a format keeps between runs (LeRobot's)
@@ -411,7 +412,7 @@ class ExportTarget(Generic[OptionsT, ReportT, StateT]):
 
 def run_export(
     target: ExportTarget[OptionsT, ReportT, StateT],
-    dataset: Any,
+    dataset: DatasetLike,
     options: OptionsT,
     report: ReportT,
     *,

@@ -49,7 +49,7 @@ from collections.abc import Callable, Sequence
 from contextlib import closing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 from urllib.parse import quote
 
 import numpy as np
@@ -75,6 +75,9 @@ from huron_data.viewers.rerun_columns import TIMELINE, EpisodeColumns
 from huron_data.viewers.scene import EpisodeScene, chain_pair, panorama_warning
 
 APPLICATION_ID = "huron-data"
+
+if TYPE_CHECKING:
+    from huron_data.stage import DatasetLike
 LOOPBACK = "127.0.0.1"
 INSTALL_HINT = "pip install 'huron-data[view]'"
 
@@ -529,7 +532,7 @@ def _targets(ds: Dataset, episodes: Sequence[str], options: ViewOptions) -> dict
 
 
 def run_view(
-    dataset: Any, options: ViewOptions, *, executor: Executor | None = None, progress: bool = True
+    dataset: DatasetLike, options: ViewOptions, *, executor: Executor | None = None, progress: bool = True
 ) -> ViewReport:
     """Log the chosen episodes of ``dataset`` (a path or a :class:`~huron_data.Dataset`) as Rerun recordings to
     ``options.sink``; see the module docstring. Usage errors (unknown episode, chain, window) come before any

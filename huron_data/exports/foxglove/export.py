@@ -38,6 +38,7 @@ from huron_data.viewers.scene import panorama_warning
 
 if TYPE_CHECKING:
     from huron_data.format.reader import Dataset
+    from huron_data.stage import DatasetLike
 
 
 @dataclass
@@ -198,7 +199,7 @@ FOXGLOVE: ExportTarget[FoxgloveExportOptions, FoxgloveExportReport, list[str]] =
 
 
 def run_export_foxglove(
-    dataset: Any, options: FoxgloveExportOptions, *, executor: Executor | None = None, progress: bool = True
+    dataset: DatasetLike, options: FoxgloveExportOptions, *, executor: Executor | None = None, progress: bool = True
 ) -> FoxgloveExportReport:
     """Export the episodes of ``dataset`` (a path or a :class:`~huron_data.Dataset`) as Foxglove MCAPs into
     ``options.out``; see :mod:`huron_data.exports.foxglove`. Usage errors come before anything is written."""

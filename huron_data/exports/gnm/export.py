@@ -62,6 +62,7 @@ from huron_data.stage import EpisodeResult
 
 if TYPE_CHECKING:
     from huron_data.format.reader import Dataset
+    from huron_data.stage import DatasetLike
 
 
 @dataclass
@@ -143,7 +144,7 @@ def equivalent_command(dataset_root: str | Path, options: GnmExportOptions) -> s
     return " ".join(shlex.quote(p) for p in parts)
 
 
-def camera_rate(ds: Any, camera: str) -> float:
+def camera_rate(ds: Dataset, camera: str) -> float:
     """The default sampling rate: the frame rate of ``camera`` over the dataset (from the median frame
     interval, rounded down to 0.01 Hz unless within 0.001 Hz of the next step), at most
     :data:`DEFAULT_MAX_RATE`.
@@ -343,7 +344,7 @@ def _finish(f: Finish[GnmExportOptions, GnmExportReport, GnmState]) -> dict[str,
     }
 
 
-def image_description(ds: Any, options: GnmExportOptions, report: GnmExportReport) -> dict[str, Any]:
+def image_description(ds: Dataset, options: GnmExportOptions, report: GnmExportReport) -> dict[str, Any]:
     """What the exported images are, for the marker: the camera, its model, the view (per episode) and size."""
     camera = options.camera
     models = sorted(
@@ -377,7 +378,7 @@ GNM: ExportTarget[GnmExportOptions, GnmExportReport, GnmState] = ExportTarget(
 
 
 def run_export_gnm(
-    dataset: Any, options: GnmExportOptions, *, executor: Executor | None = None, progress: bool = True
+    dataset: DatasetLike, options: GnmExportOptions, *, executor: Executor | None = None, progress: bool = True
 ) -> GnmExportReport:
     """Export ``dataset`` (a path or a :class:`~huron_data.Dataset`) to the visualnav-transformer layout at
     ``options.out``; see the module docstring and docs/EXPORT_GNM.md."""

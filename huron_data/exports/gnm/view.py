@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -41,6 +41,9 @@ class View(Choice):
 
 
 VIEWS = View.values()
+
+if TYPE_CHECKING:
+    from huron_data.format.reader import Dataset
 VIEW_MODELS = {"front": ("dual_fisheye", "equirectangular"), "front_lens": ("dual_fisheye",)}
 DEFAULT_VIEW_SIZES = {"front": (160, 120), "front_lens": (128, 128)}
 DEFAULT_HFOV_DEG = 120.0
@@ -72,7 +75,7 @@ class ImageView:
         return {"kind": self.kind}
 
 
-def resolve_view(ds: Any, camera: str, view: str) -> View:
+def resolve_view(ds: Dataset, camera: str, view: str) -> View:
     """``view`` for the camera of this dataset: ``auto`` is ``front`` when any episode's camera is dual fisheye
     (so one export holds one kind of image), else ``raw``; ``front`` / ``front_lens`` on a camera whose model
     cannot give them is one :class:`UsageError`."""
@@ -89,7 +92,7 @@ def resolve_view(ds: Any, camera: str, view: str) -> View:
     return View.parse(view)
 
 
-def forward_in_camera(ds: Any, episode: str, frame_id: str) -> tuple[np.ndarray, bool]:
+def forward_in_camera(ds: Dataset, episode: str, frame_id: str) -> tuple[np.ndarray, bool]:
     """base_link's +x in the camera frame (unit), and whether the extrinsics gave it (else the camera's +x)."""
     meta = ds.episode_meta(episode)
     try:
@@ -100,7 +103,7 @@ def forward_in_camera(ds: Any, episode: str, frame_id: str) -> tuple[np.ndarray,
     return fwd / np.linalg.norm(fwd), True
 
 
-def episode_view(ds: Any, episode: str, camera: str, kind: str, hfov_deg: float) -> tuple[ImageView, str | None]:
+def episode_view(ds: Dataset, episode: str, camera: str, kind: str, hfov_deg: float) -> tuple[ImageView, str | None]:
     """The :class:`ImageView` of ``camera`` in ``episode`` and a warning (or None)."""
     if kind == "raw":
         return ImageView("raw"), None

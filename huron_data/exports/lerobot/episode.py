@@ -13,7 +13,7 @@ import os
 from collections.abc import Iterator
 from fractions import Fraction
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -27,6 +27,9 @@ from huron_data.exports.target import CACHE_DIR
 from huron_data.format.io import caused_by_disk_full, disk_full_error, fsync_dir, fsync_tree, remove_tree, replace_dir
 from huron_data.format.layout import STAGING_DIR
 from huron_data.format.manifest import ASIDE, staged_name
+
+if TYPE_CHECKING:
+    from huron_data.format.reader import Dataset
 
 DATA = "data.parquet"
 IMAGE_MOMENTS = "images.npz"
@@ -100,7 +103,7 @@ def _write_videos(
     save_moments(work / IMAGE_MOMENTS, moments)
 
 
-def _frames(ds: Any, plan: EpisodePlan, cam: CameraPlan, images: Moments) -> Iterator[np.ndarray]:
+def _frames(ds: Dataset, plan: EpisodePlan, cam: CameraPlan, images: Moments) -> Iterator[np.ndarray]:
     """The episode's frames of ``cam`` at its export size (RGB), each added to ``images`` as it goes."""
     import cv2
 

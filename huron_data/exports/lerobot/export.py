@@ -47,6 +47,7 @@ from huron_data.stage import EpisodeResult, check_episodes
 
 if TYPE_CHECKING:
     from huron_data.format.reader import Dataset
+    from huron_data.stage import DatasetLike
 
 
 @dataclass
@@ -205,7 +206,7 @@ LEROBOT: ExportTarget[LeRobotExportOptions, LeRobotExportReport, LeRobotState] =
 
 
 def run_export_lerobot(
-    dataset: Any, options: LeRobotExportOptions, *, executor: Executor | None = None, progress: bool = True
+    dataset: DatasetLike, options: LeRobotExportOptions, *, executor: Executor | None = None, progress: bool = True
 ) -> LeRobotExportReport:
     """Export ``dataset`` (a path or a :class:`~huron_data.Dataset`) as a LeRobot v3.0 dataset at ``options.out``."""
     return run_export(LEROBOT, dataset, options, LeRobotExportReport(Path()), executor=executor, progress=progress)

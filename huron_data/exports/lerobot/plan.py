@@ -6,10 +6,13 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
+
+if TYPE_CHECKING:
+    from huron_data.format.reader import Dataset
 
 
 @dataclass
@@ -82,7 +85,7 @@ def _declaration(cam: Any) -> dict[str, Any]:
     return {k: v for k, v in cam.to_json().items() if k not in drop}
 
 
-def plan_cameras(ds: Any, episodes: list[str], cameras: list[str], warnings: list[str]) -> list[CameraPlan]:
+def plan_cameras(ds: Dataset, episodes: list[str], cameras: list[str], warnings: list[str]) -> list[CameraPlan]:
     """Per camera the image size exported (the training-size copy when every episode has one of one size, else
     the recorded frames) and its model (the first episode's; a warning where the episodes declare it
     differently)."""
@@ -107,7 +110,7 @@ def plan_cameras(ds: Any, episodes: list[str], cameras: list[str], warnings: lis
     return plans
 
 
-def scan_beams(ds: Any, episodes: list[str], warnings: list[str]) -> int | None:
+def scan_beams(ds: Dataset, episodes: list[str], warnings: list[str]) -> int | None:
     """The beams of ``observation.scan``: None (and a warning) unless every episode has a scan of one beam count."""
     beams = set()
     for eid in episodes:
@@ -136,7 +139,7 @@ def _column(table: pa.Table, name: str) -> np.ndarray:
     return np.asarray(table[name].to_numpy(zero_copy_only=False), dtype=np.float64)
 
 
-def default_fps(ds: Any, episodes: list[str], camera: str) -> int:
+def default_fps(ds: Dataset, episodes: list[str], camera: str) -> int:
     """The first episode's frame rate: the rate its times were derived at, else its median frame interval's."""
     meta = ds.episode_meta(episodes[0])
     if meta.times_derived_hz:
@@ -147,7 +150,7 @@ def default_fps(ds: Any, episodes: list[str], camera: str) -> int:
     return max(1, int(round(1e9 / float(np.median(np.diff(t))))))
 
 
-def plan_episode(ds: Any, eid: str, cameras: list[str], fps: int, scan_beams: int | None) -> dict[str, Any] | str:
+def plan_episode(ds: Dataset, eid: str, cameras: list[str], fps: int, scan_beams: int | None) -> dict[str, Any] | str:
     """The grid and sources of one episode (``t_ns``, ``frame_of``, ``state``, ``scan_rows``, ``task``), or why it
     is skipped."""
     meta = ds.episode_meta(eid)

@@ -9,7 +9,7 @@ imports this without OpenCV.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pyarrow as pa
 
@@ -29,6 +29,9 @@ class Detections(Choice):
 
 
 SOURCES = Detections.values()
+
+if TYPE_CHECKING:
+    from huron_data.format.reader import Dataset
 STAGE = "tags"
 
 
@@ -52,13 +55,13 @@ _AR_COLUMNS = (
 )
 
 
-def tags_processed(ds: Any, episode: str) -> bool:
+def tags_processed(ds: Dataset, episode: str) -> bool:
     """Whether ``huron-data tags`` has written this episode's ``tag_detections``."""
     entry = ds.manifest.derived.get(STAGE)
     return entry is not None and episode in entry.episodes and ds.has_table("tag_detections", episode)
 
 
-def tags_state(ds: Any) -> str:
+def tags_state(ds: Dataset) -> str:
     """What the tags stage has done to the dataset (its options and episodes): stored chains made with image-found
     tags are stale when this changes."""
     entry = ds.manifest.derived.get(STAGE)
@@ -67,7 +70,7 @@ def tags_state(ds: Any) -> str:
     return f"{entry.options_key}:{','.join(sorted(entry.episodes))}"
 
 
-def episode_tag_detections(ds: Any, episode: str, source: Detections | str = Detections.AUTO) -> pa.Table:
+def episode_tag_detections(ds: Dataset, episode: str, source: Detections | str = Detections.AUTO) -> pa.Table:
     """The tag detections of ``episode`` by ``source`` (:class:`Detections`), in time order, with ``source``."""
     try:
         source = Detections.parse(source)
