@@ -543,7 +543,9 @@ class McapSource(Source):
         f.seek(0)
         return StreamReader(f, record_size_limit=1 << 31).records
 
-    def _count_by_streaming(self):
+    def _count_by_streaming(
+        self,
+    ) -> tuple[dict[int, Schema], dict[int, Channel], dict[int, int], int | None, int | None]:
         schemas: dict[int, Schema] = {}
         channels: dict[int, Channel] = {}
         counts: dict[int, int] = {}

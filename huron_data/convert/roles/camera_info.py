@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from huron_data.convert.roles.base import EpisodeParts, RoleWriter
+from huron_data.convert.roles.base import EpisodeContext, EpisodeParts, RoleWriter
+from huron_data.readers.profile import RoleBinding
 from huron_data.readers.recording import Message
 
 INFO_SUFFIX = "_info"
@@ -24,7 +25,7 @@ DISTORTION_MODELS = {"plumb_bob": "pinhole", "rational_polynomial": "pinhole", "
 class CameraInfoWriter(RoleWriter):
     """Collects a camera's CameraInfo; writes no table."""
 
-    def __init__(self, ctx, binding) -> None:
+    def __init__(self, ctx: EpisodeContext, binding: RoleBinding) -> None:
         super().__init__(ctx, binding)
         self.first: dict[str, Any] | None = None
         self.changed = 0

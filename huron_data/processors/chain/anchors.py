@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 import pyarrow as pa
+from numpy.typing import DTypeLike
 
 from huron_data.geometry import (
     average_transforms,
@@ -53,7 +54,7 @@ ANCHOR_COLUMNS = (
 )
 
 
-def nearest_index(t_sorted: np.ndarray, query, tolerance_ns: int) -> np.ndarray:
+def nearest_index(t_sorted: np.ndarray, query: np.ndarray, tolerance_ns: int) -> np.ndarray:
     """Index of the element of sorted ``t_sorted`` nearest to each query, -1 where none lies within the tolerance."""
     t_sorted = np.asarray(t_sorted, dtype=np.int64)
     query = np.asarray(query, dtype=np.int64)
@@ -77,7 +78,7 @@ def camera_frames(frames: pa.Table) -> dict[str, np.ndarray]:
     return {"frame_index": fi[order], "t_ns": t[order], "pose": pose[order].reshape(-1, 3)}
 
 
-def _col(table: pa.Table, name: str, dtype=float) -> np.ndarray:
+def _col(table: pa.Table, name: str, dtype: DTypeLike = float) -> np.ndarray:
     return np.asarray(table[name].to_numpy(zero_copy_only=False), dtype=dtype)
 
 
@@ -88,7 +89,7 @@ def detection_geometry(ar: pa.Table, odometry: pa.Table, options: ChainOptions) 
     for c in ("bx", "by", "bz", "bqx", "bqy", "bqz", "bqw"):
         base_ok &= np.asarray(ar[c].is_valid())
 
-    def filled(c):
+    def filled(c: str) -> np.ndarray:
         return np.nan_to_num(np.asarray(ar[c].to_numpy(zero_copy_only=False), dtype=float), nan=0.0)
 
     bpos = np.stack([filled(c) for c in ("bx", "by", "bz")], axis=-1)
@@ -150,7 +151,9 @@ def split_passes(tag_id: np.ndarray, t_ns: np.ndarray, gap_ns: int) -> tuple[np.
     return order, np.split(order, starts[1:]) if len(order) else []
 
 
-def _score_pass(g: dict, rows: np.ndarray, options: ChainOptions):
+def _score_pass(
+    g: dict[str, np.ndarray], rows: np.ndarray, options: ChainOptions
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Inlier mask and scores of one pass's usable rows (a robust median/medoid consensus)."""
     pos = g["T_odom_tag"][rows, :3, 3]
     rot = g["T_odom_tag"][rows, :3, :3]

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pyarrow as pa
+from numpy.typing import DTypeLike
 
 from huron_data.geometry import se3_inverse, se3_to_se2, unflatten_se3
 from huron_data.processors.chain.options import ChainOptions
@@ -47,7 +48,7 @@ def match_anchors(anchors: pa.Table, environments: dict[str, str], options: Chai
     a = anchor_arrays(anchors)
     n = len(a["anchor_id"])
     env = np.asarray([environments.get(e, "") or "" for e in a["episode_id"]], dtype=object)
-    cols: dict[str, list] = {k: [] for k in ("ci", "gi", "pose", "tilt", "dz")}
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in ("ci", "gi", "pose", "tilt", "dz")}
     dropped = 0
     if n:
         keys = np.asarray([f"{e}\x00{t}" for e, t in zip(env, a["tag_id"])], dtype=object)
@@ -75,7 +76,7 @@ def match_anchors(anchors: pa.Table, environments: dict[str, str], options: Chai
             for k, v in (("ci", ci[ok]), ("gi", gi[ok]), ("pose", pose[ok]), ("tilt", tilt[ok]), ("dz", dz[ok])):
                 cols[k].append(v)
 
-    def cat(k, shape=(0,), dtype=float):
+    def cat(k: str, shape: tuple[int, ...] = (0,), dtype: DTypeLike = float) -> np.ndarray:
         return np.concatenate(cols[k]) if cols[k] else np.zeros(shape, dtype=dtype)
 
     ci, gi = cat("ci", dtype=np.int64), cat("gi", dtype=np.int64)

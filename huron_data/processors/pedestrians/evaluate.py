@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -21,8 +22,12 @@ from scipy.optimize import linear_sum_assignment
 from huron_data.errors import UsageError
 from huron_data.geometry import interpolate_poses, points_to_frame_2d
 
+if TYPE_CHECKING:
+    from huron_data.format.reader import Dataset
+    from huron_data.sim.world import World
 
-def _world_of(truth_dir: Path):
+
+def _world_of(truth_dir: Path) -> tuple[np.ndarray, type[World]] | None:
     from huron_data.sim.world import World
 
     wj = truth_dir.parent / "world.json"
@@ -36,13 +41,13 @@ def _world_of(truth_dir: Path):
 
 
 def evaluate_episode(
-    ds,
+    ds: Dataset,
     episode: str,
-    truth_dir,
+    truth_dir: str | Path,
     max_range: float = 5.0,
     match_distance: float = 0.5,
     time_tolerance_ns: int = 70_000_000,
-) -> dict:
+) -> dict[str, float | int | None]:
     """Position RMSE [m], recall and precision within ``max_range``, identity switches, track-seconds."""
     from huron_data.sim.synth import load_truth
     from huron_data.sim.world import line_of_sight

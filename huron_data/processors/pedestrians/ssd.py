@@ -9,12 +9,19 @@ sigmoid scores).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 ASPECTS = (1.0, 2.0, 0.5, 3.0, 1.0 / 3.0)
 
 
-def ssd_anchors(feature_sizes, min_scale=0.2, max_scale=0.95, aspects=ASPECTS) -> np.ndarray:
+def ssd_anchors(
+    feature_sizes: Sequence[int],
+    min_scale: float = 0.2,
+    max_scale: float = 0.95,
+    aspects: Sequence[float] = ASPECTS,
+) -> np.ndarray:
     """Anchors [N, 4] (ycenter, xcenter, h, w) in normalised image units, in the graph's (y, x, anchor) order."""
     k = len(feature_sizes)
     scales = [min_scale + (max_scale - min_scale) * i / (k - 1) for i in range(k)] + [1.0]
@@ -39,7 +46,9 @@ def ssd_anchors(feature_sizes, min_scale=0.2, max_scale=0.95, aspects=ASPECTS) -
     return np.concatenate(out, axis=0)
 
 
-def decode_boxes(encodings: np.ndarray, anchors: np.ndarray, scales=(10.0, 10.0, 5.0, 5.0)) -> np.ndarray:
+def decode_boxes(
+    encodings: np.ndarray, anchors: np.ndarray, scales: Sequence[float] = (10.0, 10.0, 5.0, 5.0)
+) -> np.ndarray:
     """Box encodings [N, 4] (ty, tx, th, tw) to boxes [N, 4] (ymin, xmin, ymax, xmax)."""
     ty, tx, th, tw = (encodings[:, i] / scales[i] for i in range(4))
     ya, xa, ha, wa = anchors.T

@@ -14,9 +14,12 @@ from __future__ import annotations
 import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeAlias, TypedDict, cast
 
 from huron_data.errors import ProcessingError
+
+if TYPE_CHECKING:
+    import numpy as np
 
 DTYPES = {
     1: "DT_FLOAT",
@@ -68,12 +71,14 @@ def iter_fields(buf: bytes) -> Iterator[tuple[int, int, Any]]:
         yield num, wt, val
 
 
-def _packed_varints(val, wt) -> list[int]:
+def _packed_varints(val: int | bytes, wt: int) -> list[int]:
+    """The varints of a field: one (wire type 0, ``val`` an int) or packed (``val`` bytes)."""
     if wt == 0:
-        return [val]
+        return [cast(int, val)]
+    buf = cast(bytes, val)
     out, pos = [], 0
-    while pos < len(val):
-        v, pos = _varint(val, pos)
+    while pos < len(buf):
+        v, pos = _varint(buf, pos)
         out.append(v)
     return out
 
@@ -82,10 +87,26 @@ def _signed(v: int) -> int:
     return v - (1 << 64) if v >= 1 << 63 else v
 
 
-def _packed_floats(val, wt) -> list[float]:
+def _packed_floats(val: bytes, wt: int) -> list[float]:
     if wt == 5:
         return [struct.unpack("<f", val)[0]]
     return list(struct.unpack(f"<{len(val) // 4}f", val))
+
+
+class AttrList(TypedDict):
+    """The value of a ``list`` attribute, by kind."""
+
+    s: list[bytes]
+    i: list[int]
+    f: list[float]
+    b: list[bool]
+    type: list[int]
+    shape: list[list[int] | None]
+
+
+AttrData: TypeAlias = bytes | int | float | bool | list[int] | None | AttrList
+"""An attribute's value: bytes (``s``, ``tensor``), int (``i``, ``type``), float, bool, a shape (None: unknown
+rank) or an :class:`AttrList` (``list``)."""
 
 
 @dataclass
@@ -110,10 +131,10 @@ def _shape(buf: bytes) -> list[int] | None:
     return None if unknown else dims
 
 
-def _attr_value(buf: bytes) -> Any:
+def _attr_value(buf: bytes) -> tuple[str, AttrData]:
     for num, _, val in iter_fields(buf):
         if num == 1:
-            lst: dict[str, list[Any]] = {"s": [], "i": [], "f": [], "b": [], "type": [], "shape": []}
+            lst: AttrList = {"s": [], "i": [], "f": [], "b": [], "type": [], "shape": []}
             for n2, w2, v2 in iter_fields(val):
                 if n2 == 2:
                     lst["s"].append(bytes(v2))
@@ -177,11 +198,14 @@ def parse_graph_def(data: bytes, where: str = "graph") -> list[Node]:
     return nodes
 
 
-def tensor_values(buf: bytes) -> Any:
+def tensor_values(buf: bytes) -> tuple[int, list[int], np.ndarray | None]:
     """(dtype, shape, values) of a serialized TensorProto (float and int tensors only)."""
     import numpy as np
 
-    dtype, shape, content, fvals, ivals = 1, [], b"", [], []
+    dtype, content = 1, b""
+    shape: list[int] = []
+    fvals: list[float] = []
+    ivals: list[int] = []
     for num, wt, val in iter_fields(buf):
         if num == 1:
             dtype = val
@@ -206,29 +230,30 @@ def tensor_values(buf: bytes) -> Any:
     return dtype, shape, arr.reshape(shape) if arr.size == count else arr
 
 
-def _text_attr(key: str, kind: str, value) -> str | None:
+def _text_attr(key: str, kind: str, value: AttrData) -> str | None:
     def q(b: bytes) -> str:
         return '"' + b.decode("latin-1").replace("\\", "\\\\").replace('"', '\\"') + '"'
 
     if kind == "s":
-        body = f"s: {q(value)}"
+        body = f"s: {q(cast(bytes, value))}"
     elif kind == "i":
-        body = f"i: {value}"
+        body = f"i: {cast(int, value)}"
     elif kind == "f":
         body = f"f: {value!r}"
     elif kind == "b":
         body = f"b: {'true' if value else 'false'}"
     elif kind == "type":
-        body = f"type: {DTYPES.get(value, 'DT_FLOAT')}"
+        body = f"type: {DTYPES.get(cast(int, value), 'DT_FLOAT')}"
     elif kind == "shape":
         if value is None:
             body = "shape { unknown_rank: true }"
         else:
-            body = "shape { " + " ".join(f"dim {{ size: {d} }}" for d in value) + " }"
+            body = "shape { " + " ".join(f"dim {{ size: {d} }}" for d in cast(list[int], value)) + " }"
     elif kind == "list":
-        parts = [f"s: {q(s)}" for s in value["s"]] + [f"i: {i}" for i in value["i"]]
-        parts += [f"f: {f!r}" for f in value["f"]] + [f"b: {'true' if b else 'false'}" for b in value["b"]]
-        parts += [f"type: {DTYPES.get(t, 'DT_FLOAT')}" for t in value["type"]]
+        lst = cast(AttrList, value)
+        parts = [f"s: {q(s)}" for s in lst["s"]] + [f"i: {i}" for i in lst["i"]]
+        parts += [f"f: {f!r}" for f in lst["f"]] + [f"b: {'true' if b else 'false'}" for b in lst["b"]]
+        parts += [f"type: {DTYPES.get(t, 'DT_FLOAT')}" for t in lst["type"]]
         body = "list { " + " ".join(parts) + " }"
     else:
         return None

@@ -9,12 +9,17 @@ occlusions), and Rauch-Tung-Striebel smoothing of every finished track.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TypeAlias
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 CHI2_2DOF_99 = 9.21
+
+HistoryEntry: TypeAlias = tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, str, int]
+"""One step of a track: (t_ns, x_pred, P_pred, x_filt, P_filt, F, source, ref)."""
 
 
 @dataclass(frozen=True)
@@ -53,10 +58,10 @@ class Track:
     first_ns: int = 0
     last_hit_ns: int = 0
     camera_hits: int = 0
-    history: list = field(default_factory=list)  # (t_ns, x_pred, P_pred, x_filt, P_filt, F, source, ref)
+    history: list[HistoryEntry] = field(default_factory=list)  # (t_ns, x_pred, P_pred, x_filt, P_filt, F, source, ref)
 
 
-def _F_Q(dt: float, q: float):
+def _F_Q(dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
     F = np.eye(4)
     F[0, 2] = F[1, 3] = dt
     g = np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]]) * q * q
@@ -72,14 +77,14 @@ H = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
 class MultiTracker:
     """Feed time-ordered measurement sets with :meth:`step`; :meth:`finish` returns all tracks."""
 
-    def __init__(self, params: TrackerOptions = TrackerOptions()):
+    def __init__(self, params: TrackerOptions = TrackerOptions()) -> None:
         self.p = params
         self.active: list[Track] = []
         self.done: list[Track] = []
         self._next_tentative = -1
         self._next_id = 0
 
-    def _predict(self, tr: Track, t_ns: int):
+    def _predict(self, tr: Track, t_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         dt = max((t_ns - tr.t_ns) * 1e-9, 0.0)
         F, Q = _F_Q(dt, self.p.accel_sigma)
         return F, F @ tr.x, F @ tr.P @ F.T + Q
@@ -172,7 +177,7 @@ class MultiTracker:
         return sorted(self.done, key=lambda t: t.track_id)
 
 
-def rts_smooth(history: list[tuple]) -> tuple[np.ndarray, np.ndarray]:
+def rts_smooth(history: Sequence[HistoryEntry]) -> tuple[np.ndarray, np.ndarray]:
     """Rauch-Tung-Striebel smoothed states [K, 4] and covariances [K, 4, 4] of one track's history."""
     k = len(history)
     xs = np.array([h[3] for h in history])

@@ -11,10 +11,14 @@ around it not): what a printer, or the synthetic world's renderer, draws.
 from __future__ import annotations
 
 from functools import cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from huron_data.errors import UsageError
+
+if TYPE_CHECKING:
+    import cv2
 
 _ARUCO_SIZES = (4, 5, 6, 7)
 _ARUCO_COUNTS = (50, 100, 250, 1000)
@@ -50,7 +54,7 @@ def family_name(name: str) -> str:
 
 
 @cache
-def dictionary(name: str):
+def dictionary(name: str) -> cv2.aruco.Dictionary:
     """The ``cv2.aruco.Dictionary`` of family ``name``."""
     import cv2
 
