@@ -44,7 +44,6 @@ def main(argv=None) -> None:
 
     cv2.setNumThreads(1)
     from huron_data.cameras.calibrate import fit_dual_fisheye, mask_iou
-    from huron_data.cameras.models import model_from_params
     from huron_data.processors.pedestrians.detectors import make_detector
     from huron_data.processors.pedestrians.views import detect_in_views, gated_views, min_view_fov_deg, sphere_views
     from huron_data.readers.profile import load_profile

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 import pytest
 
-from huron_data.cameras.models import DualFisheye, model_from_params
+from huron_data.cameras.models import DualFisheye
 from huron_data.cameras.reproject import PerspectiveView, reproject
 from huron_data.convert import ConvertOptions, run_convert
 from huron_data.format.reader import Dataset

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from huron_data.cameras.models import DualFisheye, model_from_params
+from huron_data.cameras.models import DualFisheye
 from huron_data.geometry import se3_inverse
 from huron_data.readers.profile import load_profile
 from huron_data.sim.render import (
