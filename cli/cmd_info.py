@@ -7,6 +7,8 @@ from typing import Any
 
 import click
 
+from cli.storage import with_storage_options
+
 
 def _fmt_counts(counts: dict[str, Any]) -> str:
     """``odometry=120 scan=60 ... spherical=18``: the stream tables with rows, then the frames of every camera."""
@@ -51,13 +53,17 @@ def describe_camera(c: dict[str, Any]) -> str:
 @click.command("info")
 @click.argument("dataset", type=click.Path())
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def command(dataset: str, as_json: bool) -> None:
+@with_storage_options
+def command(dataset: str, as_json: bool, storage_options: dict[str, str] | None) -> None:
     """Dataset figures (the paper's Table I: hours, km, episodes, interactions), each camera's model (size, frame,
-    lenses with their projection and field of view, occlusions, intrinsics) and a per-episode table."""
+    lenses with their projection and field of view, occlusions, intrinsics) and a per-episode table.
+
+    DATASET is a directory or a URL (s3://bucket/prefix, gs://...): there, the manifest and each episode.json are
+    read (one GET each), no table or image."""
     from huron_data.format.reader import Dataset
     from huron_data.format.summary import dataset_summary, pedestrians_summary
 
-    ds = Dataset(dataset)
+    ds = Dataset(dataset, storage_options=storage_options)
     s = dataset_summary(ds)
     if as_json:
         click.echo(json.dumps(s, indent=2))

@@ -5,7 +5,7 @@
     DATASET/
       manifest.json                 format version, tool, profile, options, sources, episode status
       episodes.parquet              one row per complete episode
-      episodes/<episode_id>/
+      episodes/<episode_id>/        (or the directory the manifest's entry names: its ``dir``)
         episode.json                per-episode metadata: sources, counts, extrinsics, cameras, warnings
         odometry.parquet  scan.parquet  bumper.parquet  ar_detections.parquet  cmd_vel.parquet
         frames.parquet              one row per camera frame (pose, v, omega, scan, bumper, image location)
@@ -22,6 +22,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from huron_data.errors import DatasetError
+
 MANIFEST = "manifest.json"
 EPISODES_TABLE = "episodes.parquet"
 EPISODES_DIR = "episodes"
@@ -31,6 +33,10 @@ EPISODE_META = "episode.json"
 IMAGES_DIR = "images"
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
+# what an episode entry's ``dir`` may be: a directory below episodes/, no . or .. segment (the manifest's schema,
+# schemas/manifest.schema.json, declares the same pattern; a test keeps the two equal)
+EPISODE_DIR_PATTERN = r"^episodes(/(?!\.\.?(/|$))[A-Za-z0-9._-]+)+$"
+_EPISODE_DIR = re.compile(EPISODE_DIR_PATTERN)
 
 
 def sanitize_episode_id(name: str) -> str:
@@ -42,6 +48,20 @@ def sanitize_episode_id(name: str) -> str:
 def episode_dir(root: Path, episode_id: str) -> Path:
     """``root/episodes/<episode_id>``."""
     return Path(root) / EPISODES_DIR / episode_id
+
+
+def episode_rel_dir(episode_id: str, directory: str | None = None) -> str:
+    """The directory of an episode relative to the dataset root: ``directory`` when the episode's manifest entry
+    names one (``dir``: on object storage, which has no rename, a re-conversion is written beside the old one and
+    the manifest switched to it in one write), else ``episodes/<episode_id>``."""
+    if directory is None:
+        return f"{EPISODES_DIR}/{episode_id}"
+    if not _EPISODE_DIR.match(directory):
+        raise DatasetError(
+            f"episode {episode_id!r}: its directory {directory!r} (dir in the manifest) is not below {EPISODES_DIR}/; "
+            "the manifest was edited: restore it, or re-run `huron-data convert`"
+        )
+    return directory
 
 
 def table_path(root: Path, name: str, episode_id: str | None = None) -> Path:

@@ -39,6 +39,7 @@ from huron_data.errors import DatasetError
 from huron_data.format.io import json_text, write_bytes_atomic, write_json_atomic
 from huron_data.format.layout import MANIFEST
 from huron_data.format.versions import DATASET
+from huron_data.storage.location import Location, is_url, resolve
 
 if TYPE_CHECKING:
     from huron_data.cameras.models import CameraModel
@@ -267,6 +268,9 @@ class EpisodeMeta:
     last_failure: str | None = None  # a later failed attempt at this episode (the complete one stays)
     # set when the source had no time stamps (RLDS, LeRobot copies): times are derived, step index / this rate
     times_derived_hz: float | None = None
+    # the episode's directory relative to the dataset root, when it is not ``episodes/<episode_id>``: on object
+    # storage (no rename) a re-conversion is written beside the old one and the manifest switched to it
+    dir: str | None = None
 
     status: ClassVar[Literal["complete"]] = "complete"
 
@@ -301,6 +305,8 @@ class EpisodeMeta:
             out["last_failure"] = self.last_failure
         if self.times_derived_hz is not None:
             out["times_derived_hz"] = self.times_derived_hz
+        if self.dir is not None:
+            out["dir"] = self.dir
         return out
 
     @classmethod
@@ -326,19 +332,40 @@ class EpisodeMeta:
             tool_version=str(d.get("tool_version", "")),
             last_failure=d.get("last_failure"),
             times_derived_hz=float(d["times_derived_hz"]) if d.get("times_derived_hz") is not None else None,
+            dir=str(d["dir"]) if d.get("dir") is not None else None,
         )
 
     @classmethod
-    def load(cls, path: Path) -> EpisodeMeta:
-        """Read an ``episode.json``; a missing or malformed file is a :class:`DatasetError` naming it."""
+    def load(cls, path: Path | Location) -> EpisodeMeta:
+        """Read an ``episode.json`` (a file, or an object on object storage: one GET); a missing or malformed one
+        is a :class:`DatasetError` naming it."""
+        if isinstance(path, Location) and not path.is_local:
+            from huron_data.storage.access import read_object
+
+            data = read_object(path)
+            if data is None:
+                raise cls._unreadable(path.url, FileNotFoundError(f"no object {path.url}"))
+            return cls.parse(data, path.url)
+        path = Path(path)
         try:
-            doc = json.loads(Path(path).read_text())
-            return cls.from_json(doc)
-        except (OSError, ValueError, KeyError, TypeError) as err:
-            raise DatasetError(
-                f"{path} is missing or unreadable ({type(err).__name__}: {err}); "
-                "run `huron-data validate` on the dataset"
-            ) from err
+            text = path.read_text()
+        except OSError as err:
+            raise cls._unreadable(path, err) from err
+        return cls.parse(text, path)
+
+    @classmethod
+    def parse(cls, text: str | bytes, where: Path | str) -> EpisodeMeta:
+        """An ``episode.json`` from its bytes (read from a file or an object at ``where``, which errors name)."""
+        try:
+            return cls.from_json(json.loads(text))
+        except (ValueError, KeyError, TypeError) as err:
+            raise cls._unreadable(where, err) from err
+
+    @staticmethod
+    def _unreadable(where: Path | str, err: Exception) -> DatasetError:
+        return DatasetError(
+            f"{where} is missing or unreadable ({type(err).__name__}: {err}); run `huron-data validate` on the dataset"
+        )
 
     def write(self, path: Path) -> None:
         write_json_atomic(path, self.to_json())
@@ -868,8 +895,18 @@ class Manifest:
         )
 
     @classmethod
-    def load(cls, root: Path | str) -> Manifest:
-        """Read and check ``root/manifest.json``; every error names the directory and says what to do."""
+    def load(cls, root: Path | str | Location) -> Manifest:
+        """Read and check ``root/manifest.json``; every error names the directory and says what to do.
+
+        ``root`` may be a location on object storage (a :class:`~huron_data.storage.location.Location`, or its URL
+        with the environment's credentials): one GET of the manifest; a bucket that does not exist, a prefix that
+        holds no dataset, an endpoint that does not answer and refused credentials are each one line naming the
+        URL (:class:`~huron_data.storage.access.StorageError`)."""
+        if isinstance(root, Location) or is_url(root):
+            where = resolve(root)
+            if not where.is_local:
+                return cls._load_remote(where)
+            root = where.path
         root = Path(root)
         path = root / MANIFEST
         if not root.exists():
@@ -881,18 +918,41 @@ class Manifest:
             )
         try:
             text = path.read_text()
+        except OSError as err:
+            raise _not_json(path, err) from err
+        return cls.parse(text, path, root)
+
+    @classmethod
+    def _load_remote(cls, root: Location) -> Manifest:
+        from huron_data.storage.access import StorageError, bucket_exists, missing_bucket, read_object
+
+        where = root.join(MANIFEST)
+        data = read_object(where)
+        if data is None:
+            if root.is_object_store and not bucket_exists(root):
+                raise missing_bucket(root)
+            raise StorageError(
+                f"{root.url} is not a huron-data dataset (no {MANIFEST} there): check the URL; a dataset gets there "
+                "by converting locally and uploading the directory (docs/CLUSTER.md)"
+            )
+        return cls.parse(data, where.url, root.url)
+
+    @classmethod
+    def parse(cls, text: str | bytes, where: Path | str, root: Path | str) -> Manifest:
+        """A manifest from its text, read from ``where`` (a file, or an object's URL) of the dataset ``root``: the
+        JSON, the format version and the schema are checked as :meth:`load` checks them."""
+        try:
+            text = text.decode() if isinstance(text, bytes) else text
             doc = json.loads(text)
-        except (OSError, ValueError) as err:
-            raise DatasetError(
-                f"{path} is unreadable or not JSON ({err}); restore it or re-run `huron-data convert`"
-            ) from err
+        except ValueError as err:
+            raise _not_json(where, err) from err
         DATASET.check(doc, root)
-        problems = [] if _CHECKED.get(str(path)) == text else schema_problems(doc)
+        problems = [] if _CHECKED.get(str(where)) == text else schema_problems(doc)
         if not problems:
-            _CHECKED[str(path)] = text
+            _CHECKED[str(where)] = text
         if problems:
             shown = "; ".join(problems[:3]) + (f" (and {len(problems) - 3} more)" if len(problems) > 3 else "")
-            raise DatasetError(f"{path} does not match the manifest schema: {shown}; re-run `huron-data convert`")
+            raise DatasetError(f"{where} does not match the manifest schema: {shown}; re-run `huron-data convert`")
         return cls.from_json(doc)
 
     def write(self, root: Path | str) -> None:
@@ -905,7 +965,11 @@ class Manifest:
         _CHECKED[str(path)] = text
 
 
-# manifest path -> the text last written or schema-checked there by this process: a load of the same bytes is
+def _not_json(where: Path | str, err: Exception) -> DatasetError:
+    return DatasetError(f"{where} is unreadable or not JSON ({err}); restore it or re-run `huron-data convert`")
+
+
+# manifest path (or URL) -> the text last written or schema-checked there by this process: a load of the same bytes is
 # not checked again (the check imports jsonschema and walks the whole document, on every commit of a convert);
 # any other bytes, an edit by hand or another writer's manifest, are checked as before
 _CHECKED: dict[str, str] = {}

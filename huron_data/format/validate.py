@@ -7,16 +7,28 @@ missing, of another size, failing its checksum, unreadable, of the wrong schema 
 count, or in no inventory at all, is one problem. Every problem is collected and reported
 at once, one line each, naming the file and what to do; nothing that a damaged file makes
 a library raise escapes as a traceback.
+
+A dataset on object storage (``validate_dataset("s3://bucket/ds", storage_options=...)``) is
+checked the same way through what it can read: the manifest and ``episodes.parquet``, each
+episode's ``episode.json`` and ``outputs.json`` against the manifest, a listing of its
+directory for missing, resized and unlisted objects, table footers, schemas and rows,
+frames and camera models, and with ``checksums`` every object read whole; every problem
+names the object's URL. Not there: the MCAP message index of each frame (read from local
+files), the per-frame length and JPEG checks of an image object whose checksum matched
+(its bytes are the ones written), and the writer and layout checks of the dataset's top
+(on object storage the manifest alone says what belongs to the dataset).
 """
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
 import re
 import struct
-from collections.abc import Callable
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -25,14 +37,14 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from huron_data.errors import DatasetError, HuronError
-from huron_data.format.images import file_checksum, message_data_offsets
+from huron_data.format.images import file_checksum, file_hasher, message_data_offsets
 from huron_data.format.layout import (
     DERIVED_DIR,
     EPISODE_META,
     EPISODES_DIR,
     EPISODES_TABLE,
     MANIFEST,
-    episode_dir,
+    episode_rel_dir,
 )
 from huron_data.format.manifest import (
     active_writer,
@@ -58,6 +70,10 @@ from huron_data.format.meta import (
 )
 from huron_data.format.outputs import OUTPUTS, OutputEntry, OutputInventory
 from huron_data.format.schema import schema_problems, table_spec
+from huron_data.format.versions import DATASET
+from huron_data.storage.access import StorageError, list_objects, read_object
+from huron_data.storage.location import Location, resolve
+from huron_data.storage.ranged import CHUNK, SMALL_OBJECT, RemoteFile
 
 # the per-episode tables of each processor's manifest entry (``derived.<stage>.episodes`` lists the episodes done)
 STAGE_TABLES = {
@@ -113,16 +129,23 @@ def _differences(a: Any, b: Any, where: str) -> list[str]:
 
 
 def validate_dataset(
-    root: Path | str, checksums: bool = True, progress: Callable[[str], None] | None = None
+    root: Path | str | Location,
+    checksums: bool = True,
+    progress: Callable[[str], None] | None = None,
+    storage_options: Mapping[str, str] | None = None,
 ) -> list[str]:
-    """All problems found in the dataset at ``root``, one line each (empty when it is sound).
+    """All problems found in the dataset at ``root`` (a directory, or a URL on object storage with its
+    ``storage_options``), one line each (empty when it is sound).
 
     The manifest and ``episodes.parquet`` are read together under the dataset's shared lock, so they come from
     one commit even while a writer runs (and so are the names in the dataset's top and in ``episodes/``). When
     problems are found while a writer holds the dataset, the check is repeated if the writer committed
     meanwhile; problems that remain are preceded by one line naming the writer.
     """
-    root = Path(root)
+    location = resolve(root, storage_options)
+    if not location.is_local:
+        return _validate_remote(location, checksums, progress)
+    root = Path(location.path if isinstance(root, Location) else root)
     problems: list[str] = []
     for _attempt in range(3):
         try:
@@ -136,11 +159,12 @@ def validate_dataset(
         problems = []
         raw = _raw_episodes(manifest_bytes)
         for entry in manifest.iter_complete():
-            problems.extend(_check_episode(root, entry, manifest, checksums, raw.get(entry.episode_id)))
+            tree = _LocalTree(root / episode_rel_dir(entry.episode_id, entry.dir))
+            problems.extend(_check_episode(tree, entry, manifest, checksums, raw.get(entry.episode_id)))
             if progress is not None:
                 progress(entry.episode_id)
-        problems.extend(_check_episodes_table(root, manifest, episodes_bytes))
-        problems.extend(_check_derived(root, manifest, checksums))
+        problems.extend(_check_episodes_table(manifest, episodes_bytes))
+        problems.extend(_check_derived(_LocalTree(root / DERIVED_DIR), manifest, checksums))
         layout, taken_in = _check_layout(root, manifest, top, present)
         problems.extend(_check_manifest_doc(manifest, taken_in))
         problems.extend(layout)
@@ -155,6 +179,31 @@ def validate_dataset(
                 "validate again when it finishes",
                 *problems,
             ]
+    return problems
+
+
+def _validate_remote(root: Location, checksums: bool, progress: Callable[[str], None] | None) -> list[str]:
+    """:func:`validate_dataset` of a dataset on object storage (see the module's docstring for what it reads)."""
+    try:
+        where = root.join(MANIFEST)
+        manifest_bytes = read_object(where)
+        manifest = (
+            Manifest.parse(manifest_bytes, where.url, root.url) if manifest_bytes is not None else Manifest.load(root)
+        )
+        episodes_bytes = read_object(root.join(EPISODES_TABLE))
+        problems: list[str] = []
+        raw = _raw_episodes(manifest_bytes)
+        for entry in manifest.iter_complete():
+            with _RemoteTree(root.join(episode_rel_dir(entry.episode_id, entry.dir))) as tree:
+                problems.extend(_check_episode(tree, entry, manifest, checksums, raw.get(entry.episode_id)))
+            if progress is not None:
+                progress(entry.episode_id)
+        problems.extend(_check_episodes_table(manifest, episodes_bytes))
+        with _RemoteTree(root.join(DERIVED_DIR)) as tree:
+            problems.extend(_check_derived(tree, manifest, checksums))
+        problems.extend(_check_manifest_doc(manifest, set()))
+    except DatasetError as err:  # the store cannot be reached, refuses access, or holds no dataset there
+        return [str(err)]
     return problems
 
 
@@ -189,8 +238,10 @@ def _check_layout(root: Path, manifest: Manifest, top: list[str], present: list[
         )
     episodes_dir = root / EPISODES_DIR
     taken_in: set[str] = set()
+    # the directories complete episodes live in when their entries name one (dir: episodes/<name>[/...])
+    named = {e.dir.split("/")[1] for e in manifest.complete.values() if e.dir is not None}
     for name in present:
-        if name.startswith(".") or name in manifest.complete:
+        if name.startswith(".") or name in manifest.complete or name in named:
             continue
         path, rel = episodes_dir / name, f"{EPISODES_DIR}/{name}"
         why = foreign_entry(path)
@@ -299,31 +350,220 @@ def _values_differ(raw: Any, canonical: Any, where: str) -> list[tuple[str, Any,
 # --------------------------------------------------------------------------- files against inventories
 
 
-class _Files:
-    """Checks files of one directory against inventory entries; remembers the ones found broken."""
+class _Tree(ABC):
+    """The files of one directory of a dataset (an episode's, ``derived/``) as validate reads them: on a local disk
+    (:class:`_LocalTree`) or on object storage (:class:`_RemoteTree`). ``shown`` names it in problems."""
 
-    def __init__(self, directory: Path, where: str, checksums: bool, problems: list[str]) -> None:
-        self.directory = directory
+    shown: str
+    remote: bool = False
+
+    @abstractmethod
+    def exists(self) -> bool:
+        """Whether the directory is there (on object storage: holds any object)."""
+
+    @abstractmethod
+    def size(self, rel: str) -> int | None:
+        """The size of file ``rel`` (None: there is none)."""
+
+    @abstractmethod
+    def files(self) -> list[str]:
+        """Every file below the directory, relative and ``/``-separated, sorted."""
+
+    @abstractmethod
+    def read(self, rel: str) -> bytes | None:
+        """File ``rel`` whole (None: there is none)."""
+
+    @abstractmethod
+    def load_meta(self) -> EpisodeMeta:
+        """``episode.json``; a :class:`DatasetError` whose cause says why it cannot be read."""
+
+    @abstractmethod
+    def outputs(self) -> OutputInventory:
+        """``outputs.json`` (empty when there is none); a :class:`DatasetError` when it is damaged."""
+
+    @abstractmethod
+    def parquet(self, rel: str) -> Any:
+        """What ``pyarrow.parquet`` opens file ``rel`` from."""
+
+    @abstractmethod
+    def read_table(self, rel: str, columns: list[str] | None = None, pages: bool = False) -> pa.Table:
+        """Table ``rel`` (``pages``: with the page checksums verified)."""
+
+    @abstractmethod
+    def checksum(self, rel: str) -> str:
+        """The xxh3-128 of file ``rel``."""
+
+    @abstractmethod
+    def open(self, rel: str) -> BinaryIO:
+        """File ``rel`` for ``seek`` and ``read``."""
+
+    @abstractmethod
+    def read_range(self, rel: str, offset: int, n: int) -> bytes:
+        """``n`` bytes of file ``rel`` at ``offset``."""
+
+    @abstractmethod
+    def message_offsets(self, rel: str) -> list[int] | None:
+        """The message data offsets of an image file's one channel from its MCAP indexes (None: not read here)."""
+
+
+class _LocalTree(_Tree):
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.shown = str(path)
+
+    def exists(self) -> bool:
+        return self.path.is_dir()
+
+    def size(self, rel: str) -> int | None:
+        p = self.path / rel
+        return p.stat().st_size if p.is_file() else None
+
+    def files(self) -> list[str]:
+        return [p.relative_to(self.path).as_posix() for p in sorted(self.path.rglob("*")) if p.is_file()]
+
+    def read(self, rel: str) -> bytes | None:
+        return _read_or_none(self.path / rel)
+
+    def load_meta(self) -> EpisodeMeta:
+        return EpisodeMeta.load(self.path / EPISODE_META)
+
+    def outputs(self) -> OutputInventory:
+        return OutputInventory.load(self.path)
+
+    def parquet(self, rel: str) -> Any:
+        return self.path / rel
+
+    def read_table(self, rel: str, columns: list[str] | None = None, pages: bool = False) -> pa.Table:
+        return pq.read_table(self.path / rel, columns=columns, page_checksum_verification=pages)
+
+    def checksum(self, rel: str) -> str:
+        return file_checksum(self.path / rel)
+
+    def open(self, rel: str) -> BinaryIO:
+        return open(self.path / rel, "rb")
+
+    def read_range(self, rel: str, offset: int, n: int) -> bytes:
+        with open(self.path / rel, "rb") as f:
+            f.seek(offset)
+            return f.read(n)
+
+    def message_offsets(self, rel: str) -> list[int] | None:
+        return message_data_offsets(self.path / rel, 1)
+
+
+class _RemoteTree(_Tree):
+    """A directory on object storage: one listing gives what is there and every size; reads are ranged GETs (a
+    whole object's, for a checksum, in :data:`~huron_data.storage.ranged.CHUNK` pieces)."""
+
+    remote = True
+
+    def __init__(self, location: Location) -> None:
+        self.location = location
+        self.shown = location.url
+        self._listing: dict[str, int] | None = None
+        self._open: dict[str, RemoteFile] = {}
+
+    @property
+    def listing(self) -> dict[str, int]:
+        if self._listing is None:
+            self._listing = list_objects(self.location)
+        return self._listing
+
+    def _file(self, rel: str) -> RemoteFile:
+        remote = self._open.get(rel)
+        if remote is None:
+            remote = self._open[rel] = RemoteFile(self.location.join(rel), self.listing.get(rel))
+        return remote
+
+    def exists(self) -> bool:
+        return bool(self.listing)
+
+    def size(self, rel: str) -> int | None:
+        return self.listing.get(rel)
+
+    def files(self) -> list[str]:
+        return sorted(self.listing)
+
+    def read(self, rel: str) -> bytes | None:
+        return read_object(self.location.join(rel)) if rel in self.listing else None
+
+    def load_meta(self) -> EpisodeMeta:
+        where = self.location.join(EPISODE_META)
+        data = self.read(EPISODE_META)
+        if data is None:
+            raise DatasetError(f"{where.url} is missing") from FileNotFoundError(f"no object {where.url}")
+        return EpisodeMeta.parse(data, where.url)
+
+    def outputs(self) -> OutputInventory:
+        return parse_inventory(self.read(OUTPUTS), self.location.join(OUTPUTS).url)
+
+    def parquet(self, rel: str) -> Any:
+        remote = self._file(rel)
+        return pa.BufferReader(remote.read_all()) if remote.size <= SMALL_OBJECT else remote.as_file()
+
+    def read_table(self, rel: str, columns: list[str] | None = None, pages: bool = False) -> pa.Table:
+        return pq.ParquetFile(self.parquet(rel), page_checksum_verification=pages).read(columns=columns)
+
+    def checksum(self, rel: str) -> str:
+        h = file_hasher()
+        for chunk in self._file(rel).iter_chunks():
+            h.update(chunk)
+        return h.hexdigest()
+
+    def open(self, rel: str) -> BinaryIO:
+        return io.BufferedReader(self._file(rel).as_file(), buffer_size=CHUNK)
+
+    def read_range(self, rel: str, offset: int, n: int) -> bytes:
+        return self._file(rel).pread(n, offset)
+
+    def message_offsets(self, rel: str) -> list[int] | None:
+        return None  # read from a local file only (huron_data.format.images)
+
+    def __enter__(self) -> _RemoteTree:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for remote in self._open.values():
+            remote.close()
+        self._open.clear()
+
+
+def _why(err: BaseException) -> str:
+    """What went wrong reading a file, shortly (an OSError's strerror, else the message on one line)."""
+    return err.strerror if isinstance(err, OSError) and err.strerror else one_line(err)
+
+
+class _Files:
+    """Checks files of one directory against inventory entries; remembers the ones found broken, and those whose
+    checksum matched (``verified``: their bytes are the ones written)."""
+
+    def __init__(self, tree: _Tree, where: str, checksums: bool, problems: list[str]) -> None:
+        self.tree = tree
         self.where = where
         self.checksums = checksums
         self.problems = problems
         self.broken: set[str] = set()  # reported: missing, of another size, failing its checksum
         self.missing: set[str] = set()
+        self.verified: set[str] = set()
 
     def check(self, rel: str, versions: Versions, listed: str, remedy: str) -> None:
-        path = self.directory / rel
         try:
-            size = path.stat().st_size if path.is_file() else None
+            size = self.tree.size(rel)
             if size is None:
                 self.missing.add(rel)
                 self._broken(rel, f"{rel} is missing ({listed} lists it); {remedy}")
             elif size not in {s for s, _ in versions}:
                 expected = " or ".join(str(s) for s, _ in versions)
                 self._broken(rel, f"file {rel} has {size} bytes, expected {expected} (truncated or modified); {remedy}")
-            elif self.checksums and file_checksum(path) not in {c for _, c in versions}:
-                self._broken(rel, f"file {rel} fails its {CHECKSUM_NAME} checksum (corrupted or modified); {remedy}")
-        except OSError as err:
-            self._broken(rel, f"file {rel} cannot be read ({err.strerror}); {remedy}")
+            elif self.checksums:
+                if self.tree.checksum(rel) not in {c for _, c in versions}:
+                    self._broken(
+                        rel, f"file {rel} fails its {CHECKSUM_NAME} checksum (corrupted or modified); {remedy}"
+                    )
+                else:
+                    self.verified.add(rel)
+        except (OSError, StorageError) as err:
+            self._broken(rel, f"file {rel} cannot be read ({_why(err)}); {remedy}")
 
     def _broken(self, rel: str, problem: str) -> None:
         self.broken.add(rel)
@@ -333,16 +573,33 @@ class _Files:
         """Every file below the directory that no inventory lists (hidden temp files of a writer excepted)."""
         return [
             rel
-            for p in sorted(self.directory.rglob("*"))
-            if p.is_file()
-            and (rel := p.relative_to(self.directory).as_posix()) not in listed
-            and not any(part.startswith(".") for part in Path(rel).parts)
+            for rel in self.tree.files()
+            if rel not in listed and not any(part.startswith(".") for part in Path(rel).parts)
         ]
 
 
-def _load_outputs(directory: Path, where: str, problems: list[str]) -> OutputInventory:
+def parse_inventory(data: bytes | None, where: str) -> OutputInventory:
+    """An ``outputs.json`` from its bytes (read from an object at ``where``; None: there is none), checked as
+    :meth:`OutputInventory.load` checks a file."""
+    if data is None:
+        return OutputInventory()
     try:
-        return OutputInventory.load(directory)
+        doc = json.loads(data)
+        DATASET.check(doc, where)
+        return OutputInventory(
+            {str(k): OutputEntry.from_json(v) for k, v in doc["files"].items()},
+            {str(k): OutputEntry.from_json(v) for k, v in doc.get("pending", {}).items()},
+        )
+    except (ValueError, KeyError, TypeError, AttributeError) as err:
+        raise DatasetError(
+            f"{where} is damaged ({type(err).__name__}: {err}); re-run the processors whose tables it lists "
+            "with --force"
+        ) from err
+
+
+def _load_outputs(tree: _Tree, where: str, problems: list[str]) -> OutputInventory:
+    try:
+        return tree.outputs()
     except DatasetError as err:
         problems.append(f"{where}: {err}")
         return OutputInventory()
@@ -354,7 +611,15 @@ def _rerun(table: str) -> str:
 
 
 def _check_table_file(
-    path: Path, name: str, rows: set[int] | None, where: str, listed: str, remedy: str, reported: bool, deep: bool
+    tree: _Tree,
+    rel: str,
+    name: str,
+    rows: set[int] | None,
+    where: str,
+    listed: str,
+    remedy: str,
+    reported: bool,
+    deep: bool,
 ) -> list[str]:
     """Footer, schema and row count of one Parquet file, and with ``deep`` its data pages (their CRCs).
 
@@ -362,13 +627,14 @@ def _check_table_file(
     """
     try:
         table_spec(name)
-        pf = pq.ParquetFile(path, page_checksum_verification=True)
+        pf = pq.ParquetFile(tree.parquet(rel), page_checksum_verification=True)
         problems = schema_problems(pf.schema_arrow, name, where)
         n = pf.metadata.num_rows
         if deep:
             pf.read()
     except (OSError, ValueError, pa.ArrowException, HuronError) as err:
-        return [] if reported else [f"{where}: {path.name} cannot be read as table {name} ({one_line(err)}); {remedy}"]
+        shown = Path(rel).name
+        return [] if reported else [f"{where}: {shown} cannot be read as table {name} ({one_line(err)}); {remedy}"]
     if rows is not None and n not in rows:
         shown = " or ".join(map(str, sorted(rows)))
         problems.append(f"{where}: {name} has {n} rows, {listed} says {shown}; {remedy}")
@@ -385,22 +651,27 @@ def one_line(err: BaseException) -> str:
 
 
 def _check_episode(
-    root: Path, entry: EpisodeMeta, manifest: Manifest, checksums: bool, raw_entry: Any = None
+    tree: _Tree, entry: EpisodeMeta, manifest: Manifest, checksums: bool, raw_entry: Any = None
 ) -> list[str]:
     """One complete episode: its ``episode.json`` against the manifest's entry (and both, as their documents hold
     them, ``raw_entry`` for the manifest's, against what huron-data reads: ``duration_s`` is derived), its files
     against their inventories, its tables, image files, cameras and processor results."""
     eid = entry.episode_id
-    edir = episode_dir(root, eid)
-    where = f"episode {eid}"
-    reconvert = f"delete {edir} and re-run `huron-data convert` on its sources"
+    edir = tree.shown
+    where = f"episode {eid} at {edir}" if tree.remote else f"episode {eid}"
+    reconvert = (
+        f"re-convert it on the local copy (delete the episode's directory there, re-run `huron-data convert`) "
+        f"and upload it to {edir} again"
+        if tree.remote
+        else f"delete {edir} and re-run `huron-data convert` on its sources"
+    )
     deep = not checksums  # without checksums, read the tables' data pages (their CRCs) instead
-    if not edir.is_dir():
+    if not tree.exists():
         return [f"{where}: listed complete but {edir} is missing; re-run `huron-data convert`"]
     problems: list[str] = []
     meta: EpisodeMeta | None = None
     try:
-        meta = EpisodeMeta.load(edir / EPISODE_META)
+        meta = tree.load_meta()
     except DatasetError as err:
         cause = err.__cause__ or err
         problems.append(
@@ -422,24 +693,24 @@ def _check_episode(
             else:  # the same as read: a field huron-data derives (duration_s) may still be edited in either
                 problems.extend(
                     f"{where}: {EPISODE_META} {said}; restore it, or {reconvert}"
-                    for said in _not_as_written(_json_or_none(edir / EPISODE_META), meta.to_json())
+                    for said in _not_as_written(_json_or_none(tree.read(EPISODE_META)), meta.to_json())
                 )
                 problems.extend(
                     f"{MANIFEST}: the entry of episode {eid} {said}; {_REWRITE_MANIFEST}"
                     for said in _not_as_written(raw_entry, entry.to_json())
                 )
     # the manifest's entry is the authority on what the episode holds
-    files = _Files(edir, where, checksums, problems)
+    files = _Files(tree, where, checksums, problems)
     for rel, info in entry.files.items():
         files.check(rel, [(info.size, info.xxh3_128)], EPISODE_META, reconvert)
     try:
-        outputs, unreadable = OutputInventory.load(edir), None
+        outputs, unreadable = tree.outputs(), None
     except DatasetError as err:
         outputs, unreadable = OutputInventory(), err
     for rel in sorted(set(outputs.files) | set(outputs.pending)):
         versions = outputs.entries(rel)
         files.check(rel, [(e.size, e.xxh3_128) for e in versions], OUTPUTS, _rerun(versions[0].table))
-    problems.extend(_check_inventoried(edir, where, entry, manifest, outputs, unreadable, files))
+    problems.extend(_check_inventoried(tree, where, entry, manifest, outputs, unreadable, files))
     if unreadable is None:
         problems.extend(_check_results(where, eid, manifest, outputs))
     for table in entry.tables:
@@ -449,9 +720,7 @@ def _check_episode(
         elif rel not in files.missing:
             expected = sum(entry.counts.frames.values()) if table == "frames" else entry.counts.rows(table)
             reported = rel in files.broken
-            problems.extend(
-                _check_table_file(edir / rel, table, {expected}, where, MANIFEST, reconvert, reported, deep)
-            )
+            problems.extend(_check_table_file(tree, rel, table, {expected}, where, MANIFEST, reconvert, reported, deep))
     for rel in sorted(set(outputs.files) | set(outputs.pending)):
         versions = outputs.entries(rel)
         if rel not in files.missing:
@@ -459,11 +728,11 @@ def _check_episode(
             remedy = _rerun(versions[0].table)
             reported = rel in files.broken
             problems.extend(
-                _check_table_file(edir / rel, versions[0].table, rows, where, OUTPUTS, remedy, reported, deep)
+                _check_table_file(tree, rel, versions[0].table, rows, where, OUTPUTS, remedy, reported, deep)
             )
     if "frames.parquet" in entry.files and "frames.parquet" not in files.missing:
-        problems.extend(_check_frames(edir, entry, where, files.broken, reconvert))
-    problems.extend(_check_cameras(edir, entry, meta, where, files))
+        problems.extend(_check_frames(tree, entry, where, files, reconvert))
+    problems.extend(_check_cameras(tree, entry, meta, where, files))
     return problems
 
 
@@ -480,23 +749,23 @@ _FIX_PROFILE = (
 )
 
 
-def _check_cameras(edir: Path, entry: EpisodeMeta, meta: EpisodeMeta | None, where: str, files: _Files) -> list[str]:
+def _check_cameras(tree: _Tree, entry: EpisodeMeta, meta: EpisodeMeta | None, where: str, files: _Files) -> list[str]:
     """Every camera's model, in the manifest's entry (the authority) and, where it differs, in ``episode.json``:
     it builds, its lens circles lie in the image, its validity mask is not empty, its frame is in the extrinsics,
     and its stored size is the first frame's."""
-    firsts = _first_frames(edir, files)
+    firsts = _first_frames(tree, files)
     problems: list[str] = []
     for cam, cm in entry.cameras.items():
-        problems.extend(_camera_problems(edir, cam, cm, entry, f"{where}: camera {cam}", firsts.get(cam)))
+        problems.extend(_camera_problems(tree, cam, cm, entry, f"{where}: camera {cam}", firsts.get(cam)))
     if meta is not None:
         for cam, cm in meta.cameras.items():
             if cam in entry.cameras and cm.to_json() != entry.cameras[cam].to_json():
-                problems.extend(_camera_problems(edir, cam, cm, meta, f"{where}: camera {cam} ({EPISODE_META})", None))
+                problems.extend(_camera_problems(tree, cam, cm, meta, f"{where}: camera {cam} ({EPISODE_META})", None))
     return problems
 
 
 def _camera_problems(
-    edir: Path,
+    tree: _Tree,
     cam: str,
     cm: CameraMeta,
     meta: EpisodeMeta,
@@ -506,6 +775,7 @@ def _camera_problems(
     from huron_data.cameras.models import CameraModelError, DualFisheye
     from huron_data.format.extrinsics import TransformTree
 
+    edir = tree.shown
     fix = _FIX_PROFILE.format(cam=cam, edir=edir)
     out: list[str] = []
     if cm.model != UNKNOWN_MODEL:
@@ -549,16 +819,17 @@ def _camera_problems(
                 f"extrinsics, or set frame_id, and re-convert: delete {edir} and re-run `huron-data convert`"
             )
     if first is not None:
-        out.extend(_size_problems(edir, cam, cm, where, first, fix))
+        out.extend(_size_problems(tree, cam, cm, where, first, fix))
     return out
 
 
 def _size_problems(
-    edir: Path, cam: str, cm: CameraMeta, where: str, first: dict[str, tuple[str, int, int]], fix: str
+    tree: _Tree, cam: str, cm: CameraMeta, where: str, first: dict[str, tuple[str, int, int]], fix: str
 ) -> list[str]:
     """The stored size against the first frame (decoded: one per camera), and the copies' size against theirs."""
     import cv2
 
+    edir = tree.shown
     out: list[str] = []
     for kind, size in (("image", (cm.width, cm.height)), ("small", cm.small_size)):
         loc = first.get(kind)
@@ -567,10 +838,8 @@ def _size_problems(
         w0, h0 = size
         rel, offset, length = loc
         try:
-            with open(edir / rel, "rb") as f:
-                f.seek(offset)
-                data = f.read(length)
-        except OSError:
+            data = tree.read_range(rel, offset, length)
+        except (OSError, StorageError):
             continue  # the image file's own check says what is wrong with it
         img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED) if len(data) == length else None
         if img is None:
@@ -601,7 +870,7 @@ def _size_problems(
     return out
 
 
-def _first_frames(edir: Path, files: _Files) -> dict[str, dict[str, tuple[str, int, int]]]:
+def _first_frames(tree: _Tree, files: _Files) -> dict[str, dict[str, tuple[str, int, int]]]:
     """Per camera, where its first frame's bytes are (``image``, and ``small`` for the training copy), leaving out
     files found broken (reported already)."""
     if "frames.parquet" in files.broken or "frames.parquet" in files.missing:
@@ -609,8 +878,8 @@ def _first_frames(edir: Path, files: _Files) -> dict[str, dict[str, tuple[str, i
     cols = ["camera", "frame_index", "image_file", "image_offset", "image_length"]
     cols += ["small_file", "small_offset", "small_length"]
     try:
-        t = pq.read_table(edir / "frames.parquet", columns=cols)
-    except (OSError, ValueError, pa.ArrowException):
+        t = tree.read_table("frames.parquet", columns=cols)
+    except (OSError, ValueError, pa.ArrowException, StorageError):
         return {}  # reported by the table check
     out: dict[str, dict[str, tuple[str, int, int]]] = {}
     for row in sorted(t.to_pylist(), key=lambda r: (r["camera"], r["frame_index"])):
@@ -625,10 +894,10 @@ def _first_frames(edir: Path, files: _Files) -> dict[str, dict[str, tuple[str, i
     return out
 
 
-def _json_or_none(path: Path) -> Any:
+def _json_or_none(data: bytes | None) -> Any:
     try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
+        return json.loads(data) if data is not None else None
+    except ValueError:
         return None
 
 
@@ -686,7 +955,7 @@ def _check_results(where: str, eid: str, manifest: Manifest, outputs: OutputInve
 
 
 def _check_inventoried(
-    edir: Path,
+    tree: _Tree,
     where: str,
     entry: EpisodeMeta,
     manifest: Manifest,
@@ -707,7 +976,7 @@ def _check_inventoried(
             if absent:
                 missing[stage] = absent
     processor_files = [rel for rel in unlisted if Path(rel).stem in _COMMAND_OF]
-    if unreadable is not None or (not (edir / OUTPUTS).is_file() and (processor_files or missing)):
+    if unreadable is not None or (tree.size(OUTPUTS) is None and (processor_files or missing)):
         stages = sorted({*missing, *(_COMMAND_OF[Path(rel).stem] for rel in processor_files)})
         found = ", ".join(processor_files) or "none of them"
         commands = " and ".join(f"`huron-data {stage} --force`" for stage in stages) or "the processors"
@@ -729,20 +998,24 @@ def _check_inventoried(
     return problems
 
 
-def _indexed_starts(path: Path, where: str, problems: list[str], remedy: str) -> list[int] | None:
-    """Message data offsets of the image file's one channel, from its own MCAP indexes."""
+def _indexed_starts(tree: _Tree, rel: str, where: str, problems: list[str], remedy: str) -> list[int] | None:
+    """Message data offsets of the image file's one channel, from its own MCAP indexes (None: not read)."""
     try:
-        return message_data_offsets(path, 1)
+        return tree.message_offsets(rel)
     except (DatasetError, OSError) as err:
-        problems.append(f"{where}: {path.name}: MCAP indexes unreadable ({one_line(err)}); {remedy}")
+        problems.append(f"{where}: {Path(rel).name}: MCAP indexes unreadable ({one_line(err)}); {remedy}")
         return None
 
 
-def _check_frames(edir: Path, meta: EpisodeMeta, where: str, broken: set[str], remedy: str) -> list[str]:
+def _check_frames(tree: _Tree, meta: EpisodeMeta, where: str, checked: _Files, remedy: str) -> list[str]:
+    """Every frame row against its image file: it lies inside the file and inside its own MCAP message, is preceded
+    by its serialized length and, for JPEG, is complete. On object storage a file whose checksum matched is not read
+    again for it (its bytes are the ones written); others are read in :data:`CHUNK` pieces."""
     problems: list[str] = []
+    broken = checked.broken
     try:
-        frames = pq.read_table(edir / "frames.parquet", page_checksum_verification=True)
-    except (OSError, ValueError, pa.ArrowException):
+        frames = tree.read_table("frames.parquet", pages=True)
+    except (OSError, ValueError, pa.ArrowException, StorageError):
         return problems  # reported by the table check
     cameras = frames["camera"].to_pylist()
     for cam in meta.cameras:
@@ -762,21 +1035,22 @@ def _check_frames(edir: Path, meta: EpisodeMeta, where: str, broken: set[str], r
             for i, (rel, off, ln, fmt) in enumerate(zip(files, offs, lens, fmts)):
                 if rel is None or rel in broken:
                     continue
-                p = edir / rel
                 if rel not in sizes:
-                    if not p.is_file():
+                    size = tree.size(rel)
+                    if size is None:
                         problems.append(f"{where}: image file {rel} is missing; {remedy}")
                         sizes[rel] = -1
                         continue
-                    sizes[rel] = p.stat().st_size
-                    handles[rel] = open(p, "rb")
+                    sizes[rel] = size
+                    if not (tree.remote and rel in checked.verified):
+                        handles[rel] = tree.open(rel)
                 if sizes[rel] < 0:
                     continue
                 if off < 0 or off + ln > sizes[rel]:
                     problems.append(f"{where}: frame row {i} points past the end of {rel}")
                     continue
                 if rel not in indexed:
-                    indexed[rel] = _indexed_starts(p, where, problems, remedy)
+                    indexed[rel] = _indexed_starts(tree, rel, where, problems, remedy)
                 starts = indexed[rel]
                 k = index_pos.get(rel, 0)
                 index_pos[rel] = k + 1
@@ -786,7 +1060,9 @@ def _check_frames(edir: Path, meta: EpisodeMeta, where: str, broken: set[str], r
                     problems.append(
                         f"{where}: frame row {i} does not lie in message {k} of {rel} per the MCAP message index"
                     )
-                f = handles[rel]
+                f = handles.get(rel)
+                if f is None:
+                    continue
                 f.seek(off - 4)
                 head = f.read(6)
                 f.seek(off + ln - 2)
@@ -795,7 +1071,7 @@ def _check_frames(edir: Path, meta: EpisodeMeta, where: str, broken: set[str], r
                     problems.append(f"{where}: frame row {i} in {rel} at {off} is not the data of an image message")
                 elif fmt == "jpeg" and (head[4:] != b"\xff\xd8" or tail != b"\xff\xd9"):
                     problems.append(f"{where}: frame row {i} in {rel} at {off} is not a complete JPEG")
-    except OSError as err:
+    except (OSError, StorageError) as err:
         problems.append(f"{where}: image files cannot be read ({err}); {remedy}")
     finally:
         for f in handles.values():
@@ -806,7 +1082,7 @@ def _check_frames(edir: Path, meta: EpisodeMeta, where: str, broken: set[str], r
 # --------------------------------------------------------------------------- dataset-level files
 
 
-def _check_episodes_table(root: Path, manifest: Manifest, data: bytes | None) -> list[str]:
+def _check_episodes_table(manifest: Manifest, data: bytes | None) -> list[str]:
     """``episodes.parquet`` (its bytes ``data``, read with the manifest) is derived from the manifest: it must be
     readable and agree with it, row by row."""
     complete = manifest.complete
@@ -856,13 +1132,14 @@ def _written_as(data: bytes, canonical: bytes) -> bool:
     return theirs != ours and isinstance(theirs, str) and _PYARROW_WRITER.fullmatch(theirs) is not None
 
 
-def _check_derived(root: Path, manifest: Manifest, checksums: bool) -> list[str]:
+def _check_derived(tree: _Tree, manifest: Manifest, checksums: bool) -> list[str]:
+    """``derived/`` (the directory ``tree``): its tables against its ``outputs.json``, and the manifest's results."""
     problems: list[str] = []
-    directory = root / DERIVED_DIR
-    where = DERIVED_DIR
+    where = tree.shown if tree.remote else DERIVED_DIR
     deep = not checksums
-    outputs = _load_outputs(directory, where, problems) if directory.is_dir() else OutputInventory()
-    files = _Files(directory, where, checksums, problems)
+    present = tree.exists()
+    outputs = _load_outputs(tree, where, problems) if present else OutputInventory()
+    files = _Files(tree, where, checksums, problems)
     for rel in sorted(set(outputs.files) | set(outputs.pending)):
         versions = outputs.entries(rel)
         files.check(
@@ -874,9 +1151,9 @@ def _check_derived(root: Path, manifest: Manifest, checksums: bool) -> list[str]
             remedy = _rerun(versions[0].table)
             reported = rel in files.broken
             problems.extend(
-                _check_table_file(directory / rel, versions[0].table, rows, where, listed, remedy, reported, deep)
+                _check_table_file(tree, rel, versions[0].table, rows, where, listed, remedy, reported, deep)
             )
-    if directory.is_dir():
+    if present:
         problems.extend(
             f"{where}: {rel} is in no inventory (added by hand?); {_rerun(Path(rel).stem)} to record it, or remove it"
             for rel in files.unlisted({*outputs.files, *outputs.pending, OUTPUTS})
@@ -905,4 +1182,4 @@ def _check_derived(root: Path, manifest: Manifest, checksums: bool) -> list[str]
     return problems
 
 
-__all__ = ["STAGE_TABLES", "episode_differences", "one_line", "validate_dataset"]
+__all__ = ["STAGE_TABLES", "episode_differences", "one_line", "parse_inventory", "validate_dataset"]

@@ -8,6 +8,10 @@
   the building blocks of a commit without rename.
 - :mod:`~huron_data.storage.lease`: the writer lock of a dataset on object storage, a lease object
   taken with a conditional write, with its holder's identity and an expiry.
+- :mod:`~huron_data.storage.access`: whole objects, sizes and listings, and what a failure to reach
+  them means (:class:`StorageError`: no endpoint, refused credentials, no bucket), as one line.
+- :mod:`~huron_data.storage.ranged`: byte ranges of objects, one ranged GET each
+  (:class:`RemoteFile`), and the bounded local cache of them (:class:`RangeCache`).
 """
 
 from __future__ import annotations
@@ -26,6 +30,9 @@ _LAZY = {
     "Lease": "huron_data.storage.lease",
     "LeaseLost": "huron_data.storage.lease",
     "LeaseRecord": "huron_data.storage.lease",
+    "StorageError": "huron_data.storage.access",
+    "RangeCache": "huron_data.storage.ranged",
+    "RemoteFile": "huron_data.storage.ranged",
 }
 
 __all__ = sorted(_LAZY)

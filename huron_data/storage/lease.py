@@ -96,7 +96,7 @@ class Lease:
         ttl_s: float,
         clock: Clock,
         taken_over: LeaseRecord | None = None,
-    ):
+    ) -> None:
         self.store = store
         self.key = key
         self.record = record

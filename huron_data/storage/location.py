@@ -19,6 +19,7 @@ strings and converted to the argument's type, plus ``endpoint_url`` (a whole
 
 from __future__ import annotations
 
+import atexit
 import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -132,6 +133,11 @@ class Location:
             f"{self.url.rstrip('/')}/{rel}", self.scheme, f"{self.path.rstrip('/')}/{rel}", self.storage_options
         )
 
+    def __truediv__(self, part: str) -> Location:
+        """``location / "name"``: :meth:`join`, as a :class:`~pathlib.Path` joins (a dataset's ``root`` on object
+        storage is its location)."""
+        return self.join(part)
+
     @property
     def parent(self) -> Location:
         if self.is_local:
@@ -174,7 +180,8 @@ def resolve(target: str | os.PathLike[str] | Location, storage_options: Mapping[
         path = f"{parts.netloc}{parts.path}".rstrip("/")
         url = f"{'gs' if scheme == 'gcs' else scheme}://{path}"
         return Location(url, "gs" if scheme == "gcs" else scheme, path, options)
-    return Location(text.rstrip("/"), scheme, "", options)
+    # another filesystem pyarrow knows (hdfs://host:port/path, ...): the path is the URL's
+    return Location(text.rstrip("/"), scheme, parts.path.rstrip("/") or "/", options)
 
 
 def _check_options(scheme: str, options: Mapping[str, str]) -> None:
@@ -220,12 +227,25 @@ def _frozen(options: Mapping[str, str]) -> tuple[tuple[str, str], ...]:
 _FILESYSTEMS: dict[tuple[Any, ...], Any] = {}
 
 
+def _release_filesystems() -> None:
+    """At exit, before pyarrow finalizes its S3 and GCS clients (its own exit handler, registered earlier, runs
+    later): drop the filesystems kept here, so that none is destroyed after its client was (an abort at exit)."""
+    import gc
+
+    _FILESYSTEMS.clear()
+    gc.collect()
+
+
 def _filesystem(scheme: str, url: str, options: tuple[tuple[str, str], ...]) -> Any:
     import pyarrow.fs as pafs
 
-    key = (os.getpid(), scheme, options) if scheme != "file" else ("file",)
+    if not _FILESYSTEMS or _FILESYSTEMS.keys() == {("file",)}:
+        atexit.unregister(_release_filesystems)  # once: registered after pyarrow.fs, which registers its own
+        atexit.register(_release_filesystems)
+
+    key: tuple[Any, ...] = (os.getpid(), scheme, options) if scheme != "file" else ("file",)
     if scheme not in OBJECT_STORES and scheme != "file":
-        key = (os.getpid(), url, options)
+        key = (os.getpid(), scheme, urlsplit(url).netloc, options)  # one filesystem per host, for every path on it
     fs = _FILESYSTEMS.get(key)
     if fs is not None:
         return fs

@@ -49,7 +49,7 @@ class ObjectStore(ABC):
     Keys are ``/``-separated paths relative to the store's location.
     """
 
-    def __init__(self, location: Location):
+    def __init__(self, location: Location) -> None:
         self.location = location
 
     @abstractmethod
@@ -79,7 +79,7 @@ class LocalObjectStore(ObjectStore):
 
     _threads = threading.Lock()
 
-    def __init__(self, location: Location):
+    def __init__(self, location: Location) -> None:
         super().__init__(location)
         self.root = location.local_path
 
@@ -153,7 +153,7 @@ class LocalObjectStore(ObjectStore):
 class S3ObjectStore(ObjectStore):
     """S3 (and S3-compatible servers) through botocore's conditional ``PutObject`` / ``DeleteObject``."""
 
-    def __init__(self, location: Location):
+    def __init__(self, location: Location) -> None:
         super().__init__(location)
         self.bucket = location.bucket
         self.prefix = location.key

@@ -25,7 +25,8 @@ import torch.utils.data
 from torch.utils.data import DataLoader, default_collate
 
 from huron_data.errors import DatasetError, UsageError
-from huron_data.format.reader import Dataset
+from huron_data.format.reader import DEFAULT_CACHE_BYTES, Dataset
+from huron_data.storage.location import Location
 from huron_data.torchdata.layouts import Layout, get_layout
 from huron_data.torchdata.mixing import MixedBatchSampler
 from huron_data.torchdata.options import SPLITS, TorchOptions, assign_splits, verify_str_arg
@@ -160,14 +161,20 @@ class TaskDataset(torch.utils.data.Dataset, ABC):
     """Samples of one task of a converted dataset, as dicts of tensors.
 
     Args:
-        root: the dataset directory (``huron-data convert -o``) or an open :class:`~huron_data.Dataset`.
+        root: the dataset directory (``huron-data convert -o``), its URL on object storage
+            (``s3://bucket/prefix``) or an open :class:`~huron_data.Dataset`.
         split: ``"train"``, ``"val"``, ``"test"`` (by episode, seeded) or ``"all"``.
         layout: ``"default"`` (REP-103, channels-first images in [0, 1]) or ``"sacson"`` (the tensors
             of the authors' released code), or a :class:`~huron_data.torchdata.layouts.Layout`.
         transform: called on every sample dict (after the layout), returns the dict to use.
         verify: check every file's checksum as it is first read (see :class:`~huron_data.Dataset`); the
             cheap checks (sizes, row counts, a re-convert since construction) run regardless.
+        storage_options: for a URL, what the environment does not set (``endpoint_url``, credentials).
+        cache_dir, cache_bytes: for a URL, a local directory that keeps the frames and table bytes fetched, at
+            most ``cache_bytes`` (shared by the loader's workers; a second epoch then makes no request).
         **options: the fields of the task's options class (:attr:`options_type`).
+
+    Each data-loader worker opens its own filesystem and objects (the dataset pickles without them).
 
     Indices [0, n_a) are the first source, [n_a, n_a + n_b) the second; :attr:`lengths` holds
     (n_a, n_b) and :attr:`mix_ratio` the second source's share of a batch.
@@ -182,12 +189,15 @@ class TaskDataset(torch.utils.data.Dataset, ABC):
 
     def __init__(
         self,
-        root: str | Path | Dataset,
+        root: str | Path | Location | Dataset,
         split: str = "train",
         layout: str | Layout = "default",
         transform: Transform | None = None,
         *,
         verify: bool = False,
+        storage_options: dict[str, str] | None = None,
+        cache_dir: str | Path | None = None,
+        cache_bytes: int = DEFAULT_CACHE_BYTES,
         **options: Any,
     ) -> None:
         self.split = verify_str_arg(split, "split", SPLITS)
@@ -200,7 +210,18 @@ class TaskDataset(torch.utils.data.Dataset, ABC):
             raise UsageError(
                 "verify=True needs the dataset's path, or a Dataset opened with Dataset(root, verify=True)"
             )
-        self.ds = root if isinstance(root, Dataset) else Dataset(root, verify=verify)
+        if isinstance(root, Dataset) and (storage_options is not None or cache_dir is not None):
+            raise UsageError(
+                "storage_options and cache_dir go with the dataset's URL; an open Dataset has its own "
+                "(Dataset(url, storage_options=..., cache_dir=...))"
+            )
+        self.ds = (
+            root
+            if isinstance(root, Dataset)
+            else Dataset(
+                root, verify=verify, storage_options=storage_options, cache_dir=cache_dir, cache_bytes=cache_bytes
+            )
+        )
         self.root = self.ds.root
         opts = self.options
         all_ids = self.ds.episode_ids
@@ -239,6 +260,11 @@ class TaskDataset(torch.utils.data.Dataset, ABC):
     @abstractmethod
     def _sample(self, i: int) -> Sample:
         """Sample ``i`` (0 <= i < len) before the transform."""
+
+    def _frames_of(self, indices: Sequence[int]) -> list[tuple[str, str, int, str]]:
+        """The images the samples ``indices`` read, as (episode, camera, frame, size), for a dataset on object storage
+        to fetch at once (default: none)."""
+        return []
 
     @abstractmethod
     def _why_empty(self) -> str:
@@ -281,8 +307,13 @@ class TaskDataset(torch.utils.data.Dataset, ABC):
 
     def __getitems__(self, indices: Sequence[int]) -> list[Sample]:
         """The samples of one batch (``DataLoader`` calls this in its workers). A batch of :meth:`loader` may name
-        a shared-memory slot (:class:`~huron_data.torchdata.slots.SlotBatch`): its tensors are written there."""
-        samples = [self[i] for i in indices]
+        a shared-memory slot (:class:`~huron_data.torchdata.slots.SlotBatch`): its tensors are written there. On
+        object storage the batch's images are fetched first, many requests at once (:meth:`Dataset.prefetched`)."""
+        if self.ds.remote:
+            with self.ds.prefetched(self._frames_of(indices)):
+                samples = [self[i] for i in indices]
+        else:
+            samples = [self[i] for i in indices]
         slot, ring = getattr(indices, "slot", None), self._slot_ring
         if slot is not None and ring is not None:
             return ring.write(slot, samples)

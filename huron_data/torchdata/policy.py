@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import copy
 import warnings
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 import cv2
@@ -51,7 +51,7 @@ def velocities_between(poses: np.ndarray, dt: float) -> np.ndarray:
 class _EpisodeRows:
     """Per-anchor rows of one episode: context, future, robot past and the pedestrian."""
 
-    def __init__(self, fr: EpisodeFrames, tracks: Tracks | None, anchors: np.ndarray, opts: PolicyOptions):
+    def __init__(self, fr: EpisodeFrames, tracks: Tracks | None, anchors: np.ndarray, opts: PolicyOptions) -> None:
         p, tol = opts.period_ns, opts.tolerance_ns
         t = fr.t_ns[anchors]
         fut, fut_ok = window(fr.t_ns, fr.pose_valid, t, np.arange(1, opts.n_future + 1), p, tol)
@@ -92,7 +92,7 @@ class _EpisodeRows:
 class PolicyIndex:
     """Same-trajectory and chained samples of the split's episodes."""
 
-    def __init__(self, ds: Dataset, episode_ids: list[str], opts: PolicyOptions):
+    def __init__(self, ds: Dataset, episode_ids: list[str], opts: PolicyOptions) -> None:
         self.opts = opts
         self.episode_ids = list(episode_ids)
         rng = np.random.default_rng([int(opts.seed), 0x601])
@@ -141,8 +141,18 @@ class PolicyIndex:
         self.chain["T_gt"] = np.zeros((0, 4, 4))
         if opts.chain_ratio == 0 or n_want == 0:
             return
-        from huron_data.processors.chain import ChainIndex
+        from huron_data.processors.chain import ChainIndex, ChainOptions
+        from huron_data.processors.chain.compute import stored_chain
 
+        if ds.remote and stored_chain(ds, ChainOptions(nm=opts.chain_nm, rate=opts.rate, camera=opts.camera)) is None:
+            # computing the chain runs its stage's tasks on the dataset's files, which needs them on a local disk
+            self._note_no_chain(
+                ds,
+                f"the dataset holds no chain tables made with chain_nm={opts.chain_nm}, rate={opts.rate}, "
+                f"camera={opts.camera!r}, and a dataset on object storage is not chained on the fly: run "
+                "`huron-data chain` with those options on the local copy before uploading it",
+            )
+            return
         index = ChainIndex.from_dataset(ds, nm=opts.chain_nm, rate=opts.rate, camera=opts.camera)
         if index.n_matches == 0:
             self._note_no_chain(ds, "the dataset has no chained pairs (no AR tag seen on two trajectories)")
@@ -220,6 +230,16 @@ class PolicyIndex:
 
     def __len__(self) -> int:
         return self.n_same + self.n_chained
+
+    def image_rows(self, i: int) -> tuple[int, np.ndarray, int, int]:
+        """The images sample ``i`` reads, as :meth:`labels` gives them: (episode, context rows, goal episode, goal
+        row), without computing the labels."""
+        if i < self.n_same:
+            e, r = int(self.same_ep[i]), int(self.same_row[i])
+            return e, self.rows[e].context[r], e, int(self.same_goal_row[i])
+        j = i - self.n_same
+        e, r = (int(v) for v in self._chain_lookup[j])
+        return e, self.chain_rows[e][1].context[r], int(self.chain["goal_ep"][j]), int(self.chain["goal_row"][j])
 
     def labels(self, i: int) -> dict[str, Any]:
         """Everything of sample ``i`` but the images: rows to read and the labels (REP-103, robot frame at t)."""
@@ -354,6 +374,16 @@ class PolicyDataset(TaskDataset):
                     f"run `huron-data validate {self.root}`"
                 )
             out.append(img)
+        return out
+
+    def _frames_of(self, indices: Sequence[int]) -> list[tuple[str, str, int, str]]:
+        """The training-size copies the samples ``indices`` read: (episode, camera, frame, "small") each."""
+        ids, cam = self.policy.episode_ids, self.options.camera
+        out: list[tuple[str, str, int, str]] = []
+        for i in indices:
+            e, context, goal_e, goal_row = self.policy.image_rows(int(i))
+            out.extend((ids[e], cam, int(r), "small") for r in context)
+            out.append((ids[goal_e], cam, goal_row, "small"))
         return out
 
     def _sample(self, i: int) -> Sample:

@@ -40,7 +40,7 @@ def robot_frame(pose0: np.ndarray, points: np.ndarray) -> np.ndarray:
 class RealPredictorIndex:
     """Every (anchor time, nearest non-stationary pedestrian) of the split's episodes."""
 
-    def __init__(self, ds: Dataset, episode_ids: list[str], opts: PredictorOptions):
+    def __init__(self, ds: Dataset, episode_ids: list[str], opts: PredictorOptions) -> None:
         self.opts = opts
         self.episode_ids = list(episode_ids)
         offsets = window_offsets(opts)
@@ -144,7 +144,7 @@ def robot_headings(pos: np.ndarray, vel: np.ndarray, min_speed: float = 0.02) ->
 class SimPredictorIndex:
     """Every valid (scenario, step) of the split's social force scenarios (robot = agent 0)."""
 
-    def __init__(self, sim_root: str | Path, split: str, opts: PredictorOptions):
+    def __init__(self, sim_root: str | Path, split: str, opts: PredictorOptions) -> None:
         from huron_data.sim.simulate import load_simulation, simulation_arrays
 
         self.opts = opts

@@ -6,17 +6,26 @@ from __future__ import annotations
 
 import socket
 import threading
+import time
 from collections import Counter
 
 
 class CountingProxy:
     """Forwards ``127.0.0.1:<port>`` to ``target`` (host, port); ``counts`` holds requests per method
-    (``GET``, ``HEAD``, ``PUT``, ...) and ``ranges`` the number of GETs that asked for a byte range."""
+    (``GET``, ``HEAD``, ``PUT``, ...), ``ranges`` the number of GETs that asked for a byte range and ``received``
+    the bytes the server sent back (headers and bodies).
 
-    def __init__(self, target: tuple[str, int]):
+    ``delay`` (seconds) holds every request that long before it goes on, as a distant store's latency would;
+    ``most_waiting`` is the most requests held at once (how many the client had in flight)."""
+
+    def __init__(self, target: tuple[str, int], delay: float = 0.0) -> None:
         self.target = target
+        self.delay = delay
         self.counts: Counter[str] = Counter()
         self.ranges = 0
+        self.received = 0
+        self.most_waiting = 0
+        self._waiting = 0
         self._lock = threading.Lock()
         self._listener = socket.create_server(("127.0.0.1", 0))
         self.port = self._listener.getsockname()[1]
@@ -31,10 +40,18 @@ class CountingProxy:
         with self._lock:
             self.counts.clear()
             self.ranges = 0
+            self.received = 0
+            self.most_waiting = 0
 
     def close(self) -> None:
         self._stop.set()
         self._listener.close()
+
+    def __enter__(self) -> CountingProxy:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def _accept(self) -> None:
         while not self._stop.is_set():
@@ -46,10 +63,11 @@ class CountingProxy:
             threading.Thread(target=self._requests, args=(client, server), daemon=True).start()
             threading.Thread(target=self._pipe, args=(server, client), daemon=True).start()
 
-    @staticmethod
-    def _pipe(src: socket.socket, dst: socket.socket) -> None:
+    def _pipe(self, src: socket.socket, dst: socket.socket) -> None:
         try:
             while data := src.recv(1 << 16):
+                with self._lock:
+                    self.received += len(data)
                 dst.sendall(data)
         except OSError:
             pass
@@ -77,6 +95,13 @@ class CountingProxy:
                 with self._lock:
                     self.counts[method] += 1
                     self.ranges += method == "GET" and b"range" in headers
+                if self.delay > 0:
+                    with self._lock:
+                        self._waiting += 1
+                        self.most_waiting = max(self.most_waiting, self._waiting)
+                    time.sleep(self.delay)
+                    with self._lock:
+                        self._waiting -= 1
                 server.sendall(head + b"\r\n\r\n")
                 while length > 0:
                     if not buf:

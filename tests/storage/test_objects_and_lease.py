@@ -185,7 +185,8 @@ def test_of_drivers_racing_for_one_lease_exactly_one_wins(kind, tmp_path, bucket
     assert len(won) == 1, results
     assert all("being written by racer" in text for kind_, text in results if kind_ == "busy")
     store = object_store(resolve(where, options or None))
-    assert LeaseRecord.from_bytes(store.read(LEASE_KEY)[0], "").token == won[0][1]
+    held = store.read(LEASE_KEY)
+    assert held is not None and LeaseRecord.from_bytes(held[0], "").token == won[0][1]
 
 
 def test_a_killed_holder_leaves_a_lease_that_expires_and_is_taken_over(bucket, s3_options, s3_server):
@@ -209,7 +210,7 @@ def test_a_killed_holder_leaves_a_lease_that_expires_and_is_taken_over(bucket, s
         cwd=Path(__file__).resolve().parents[2],
     )
     try:
-        assert holder.stdout.readline().strip() == "held"
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
         store = object_store(resolve(where, s3_options))
         time.sleep(0.6)  # a few renewals
         with pytest.raises(DatasetBusyError, match="being written by convert"):
