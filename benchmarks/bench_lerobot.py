@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from bench_rlds import convert_frames_per_s  # the same convert timing (run as a script: its directory is on the path)
 
 ROOT = Path(__file__).resolve().parents[1]
 PEERS = ROOT / ".venv-peers" / "bin" / "python"
@@ -38,26 +39,6 @@ def peer(script: str, *args: str, cwd: Path) -> dict:
         capture_output=True,
     )
     return json.loads(out.read_text())
-
-
-def convert_frames_per_s(source: Path, work: Path, repeat: int) -> tuple[int, float, float]:
-    """(frames, best frames/s, best frames per CPU second) of ``convert`` from the LeRobot dataset at ``source``."""
-    from huron_data.convert import convert
-
-    best = best_cpu = 0.0
-    frames = 0
-    for i in range(repeat):
-        out = work / f"converted_{i}"
-        cpu = time.process_time()  # this process, every thread: what the run cost, whatever else the machine ran
-        started = time.perf_counter()
-        report = convert([source], out, profile="lerobot_sac_son", fsync=False, progress=False)
-        seconds = time.perf_counter() - started
-        cpu = time.process_time() - cpu
-        assert report.ok, [r.reason for r in report.failed]
-        frames = int(report.summary["frames"]["fisheye"])
-        best, best_cpu = max(best, frames / seconds), max(best_cpu, frames / cpu)
-        shutil.rmtree(out)
-    return frames, best, best_cpu
 
 
 def main() -> int:
@@ -93,7 +74,9 @@ def main() -> int:
             )
             theirs = theirs_run["frames"] / theirs_run["seconds"]
             rows.append((codec, report.frames, ours, theirs))
-        converted, convert_rate, convert_cpu = convert_frames_per_s(work / "theirs_h264", work, args.repeat)
+        converted, convert_rate, convert_cpu = convert_frames_per_s(
+            work / "theirs_h264", work, args.repeat, profile="lerobot_sac_son"
+        )
     print(f"{'codec':<6} {'frames':>7} {'huron-data f/s':>15} {'LeRobot f/s':>12} {'ratio':>6}")
     for codec, frames, ours, theirs in rows:
         print(f"{codec:<6} {frames:>7} {ours:>15.0f} {theirs:>12.0f} {ours / theirs:>6.1f}x")

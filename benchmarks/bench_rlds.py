@@ -55,8 +55,9 @@ def ours(root: Path) -> tuple[int, float]:
     return steps, time.perf_counter() - started
 
 
-def convert_steps_per_s(root: Path, work: Path, repeat: int) -> tuple[int, float, float]:
-    """(steps, best steps/s, best steps per CPU second) of ``convert`` from the RLDS dataset at ``root``."""
+def convert_frames_per_s(root: Path, work: Path, repeat: int, profile: str = "oxe_sac_son") -> tuple[int, float, float]:
+    """(frames, best frames/s, best frames per CPU second) of ``convert`` from the episode dataset at ``root`` (RLDS
+    here, LeRobot in bench_lerobot.py): one frame per step."""
     from huron_data.convert import convert
 
     best = best_cpu = 0.0
@@ -65,7 +66,7 @@ def convert_steps_per_s(root: Path, work: Path, repeat: int) -> tuple[int, float
         out = work / f"converted_{i}"
         cpu = time.process_time()  # this process, every thread: what the run cost, whatever else the machine ran
         started = time.perf_counter()
-        report = convert([root], out, profile="oxe_sac_son", fsync=False, progress=False)
+        report = convert([root], out, profile=profile, fsync=False, progress=False)
         seconds = time.perf_counter() - started
         cpu = time.process_time() - cpu
         assert report.ok, [r.reason for r in report.failed]
@@ -117,7 +118,7 @@ def main() -> int:
         )
         steps, seconds = ours(root)
         assert steps == theirs["steps"]
-        converted, convert_rate, convert_cpu = convert_steps_per_s(root, work, args.repeat)
+        converted, convert_rate, convert_cpu = convert_frames_per_s(root, work, args.repeat)
         assert converted == steps
         double = work / "double"
         shutil.copytree(root, double)

@@ -47,7 +47,12 @@ def click_option(declared: DeclaredOption, help_prefix: str = "") -> Callable[[F
     if spec.takes_no_value:
         kwargs.update(is_flag=True, flag_value=spec.flag_value, default=_plain(default))
     elif base is bool and not spec.multiple:
-        kwargs.update(is_flag=True, default=bool(default))
+        if default is True:  # a switch that is on unless the flag turns it off
+            if not declared.flag.startswith("--no-"):
+                raise ValueError(f"{declared.name}: a bool option that defaults to True needs a --no-... flag")
+            kwargs.update(is_flag=True, flag_value=False, default=True)
+        else:
+            kwargs.update(is_flag=True, default=False)
     else:
         kwargs["type"] = _click_type(declared)
         if spec.multiple:
@@ -162,15 +167,21 @@ def build(cls: type[Any], given: dict[str, Any], **fixed: Any) -> Any:
     return cls(**values, **fixed)
 
 
-def flag_for(command: click.Command, name: str) -> str:
-    """How the command line names parameter ``name`` of ``command``: its flags (``-o/--output``), an
-    argument's metavar, else the name itself. The one place an option's name becomes a flag."""
-    for param in command.params:
+def _param_of(command: click.Command | None, name: str) -> click.Parameter | None:
+    """The parameter of ``command`` that sets field ``name`` (its own, or one it ``fills``)."""
+    for param in command.params if command is not None else ():
         if param.name == name or name in getattr(param, "fills", ()):
-            if isinstance(param, click.Option):
-                return "/".join(sorted(param.opts, key=len))  # as click's own messages say it: -o/--output
-            return param.human_readable_name
-    return name
+            return param
+    return None
+
+
+def flag_for(command: click.Command, name: str) -> str:
+    """How the command line names parameter ``name`` of ``command`` in an error: its flags (``-o/--output``, as
+    click's own messages say it), an argument's metavar, else the name itself."""
+    param = _param_of(command, name)
+    if isinstance(param, click.Option):
+        return "/".join(sorted(param.opts, key=len))
+    return param.human_readable_name if param is not None else name
 
 
 def say(text: str, command: click.Command | None = None) -> str:
@@ -185,13 +196,10 @@ def say(text: str, command: click.Command | None = None) -> str:
     if command is None:
         ctx = click.get_current_context(silent=True)
         command = ctx.command if ctx is not None else None
-    params = command.params if command is not None else []
 
-    def long_flag(name: str) -> str | None:
-        for param in params:
-            if isinstance(param, click.Option) and (param.name == name or name in getattr(param, "fills", ())):
-                return max(param.opts, key=len)
-        return None
+    def long_flag(name: str) -> str | None:  # a hint reads "pass --recover", not "pass -r/--recover"
+        param = _param_of(command, name)
+        return max(param.opts, key=len) if isinstance(param, click.Option) else None
 
     return text.render(long_flag)
 

@@ -74,8 +74,9 @@ class OptionSpec:
     - ``multiple``: the flag repeats; ``parse`` turns what the command line gives (a string, or a tuple of
       strings when ``multiple``) into the field's value (``KEY=VALUE`` pairs into a mapping, ``A,B`` into a tuple);
     - ``flag_value`` with ``takes_no_value``: the flag takes no value and sets the field to ``flag_value``
-      (``--small-images`` sets ``images="small"``; ``--no-average`` sets ``average=False``); a ``bool`` field
-      is such a flag already (setting it True);
+      (``--small-images`` sets ``images="small"``); a ``bool`` field is such a flag already: one that defaults
+      to False is set True by its flag, one that defaults to True is turned off by its ``--no-...`` flag
+      (``average: bool = option(True, flag="--no-average", ...)``);
     - ``required``: the command line must give it (a Python caller may leave the default and get the class's
       own error from ``validate()``);
     - ``fills``: other fields the same flag sets: ``parse`` then returns a mapping of field to value for this

@@ -32,7 +32,7 @@ class PaintOptions(StageOptions):
     colour: Colour = option(Colour.RED, help="Paint colour.")
     coats: int = option(2, minimum=1, maximum=5, help="Coats of paint.")
     gloss: float | None = option(None, flag="--shine", minimum=0.0, maximum=1.0, help="Gloss.", default_help="matt")
-    edges: bool = option(True, flag="--no-edges", takes_no_value=True, flag_value=False, help="Skip the edges.")
+    edges: bool = option(True, flag="--no-edges", help="Skip the edges.")
     images: Images = option(Images.FULL, flag="--small-images", takes_no_value=True, flag_value=Images.SMALL, help="x")
     labels: dict[str, str] = option(
         default_factory=dict, flag="--label", multiple=True, parse=key_values("--label"), help="KEY=VALUE."
@@ -160,3 +160,12 @@ def test_the_cli_names_the_flag_of_a_bad_option(capsys):
     assert code.value.code == 2
     err = capsys.readouterr().err
     assert "--score: must be a score in [0, 1], got 2.0" in err and "score_threshold" not in err
+
+
+def test_a_bool_that_defaults_to_true_needs_a_no_flag():
+    @dataclass(frozen=True)
+    class Switch(StageOptions):
+        on: bool = option(True, help="Never off.")
+
+    with pytest.raises(ValueError, match="on: a bool option that defaults to True needs a --no-... flag"):
+        stage_options(Switch)(lambda **given: None)

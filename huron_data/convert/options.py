@@ -94,23 +94,17 @@ class ConvertOptions(StageOptions):
     group_splits: bool = option(
         True,
         flag="--no-group-splits",
-        takes_no_value=True,
-        flag_value=False,
         help="Do not join <name>_<N>.bag files into one recording.",
     )
     # durable against power loss; atomic against crashes either way
     fsync: bool = how(
         True,
         flag="--no-fsync",
-        takes_no_value=True,
-        flag_value=False,
         help="Skip fsync (scratch outputs): still atomic against crashes, not against power loss.",
     )
     source_sha256: bool = how(
         True,
         flag="--no-sha256",
-        takes_no_value=True,
-        flag_value=False,
         help="Skip the sha256 provenance digest of the sources (resuming still checks their bytes, by xxh3-128).",
     )
     workers: int = workers_field()

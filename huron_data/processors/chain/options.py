@@ -44,8 +44,6 @@ class ChainOptions(StageOptions):
     average: bool = option(
         True,
         flag="--no-average",
-        takes_no_value=True,
-        flag_value=False,
         help="Anchor on the best detection instead of the mean of the consistent ones.",
     )
     max_tilt_deg: float = option(
