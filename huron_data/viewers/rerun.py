@@ -72,7 +72,7 @@ from huron_data.runner import Executor, Task, make_executor, run_tasks
 from huron_data.stage import EpisodeResult, OptionError, StageReport, check_episodes
 from huron_data.viewers.options import Sink, ViewOptions
 from huron_data.viewers.rerun_columns import TIMELINE, EpisodeColumns
-from huron_data.viewers.scene import EpisodeScene, chain_pair, panorama_warning
+from huron_data.viewers.scene import EpisodeScene, chain_pair, check_scene
 
 APPLICATION_ID = "huron-data"
 
@@ -560,17 +560,7 @@ def run_view(
             trail_s=options.trail_s,
             panorama=options.panorama,
         )
-        for cam in scene.cameras:
-            scene.image_wh(cam)
-        for cam in scene.panorama_cameras:
-            scene.camera_model(cam)  # a model that cannot be built is a usage error before anything is logged
-        if not scene.has("pedestrians"):
-            report.warnings.append(
-                f"episode {eid!r} has no pedestrian tracks (run `huron-data pedestrians`); shown without them"
-            )
-        missing = panorama_warning(scene)
-        if missing:
-            report.warnings.append(missing)
+        report.warnings.extend(check_scene(scene, "shown"))
         weights[eid] = max(1, sum(len(scene.frames(c)) for c in scene.cameras))
         image_bytes += sum(int(scene.frames(c)["length"].sum()) for c in scene.cameras)
     server = None

@@ -675,9 +675,29 @@ __all__ = [
     "Track",
     "chain_pair",
     "chain_view",
+    "check_scene",
     "panorama_warning",
     "track_color",
 ]
+
+
+def check_scene(scene: EpisodeScene, done: str) -> list[str]:
+    """What a viewer checks of an episode before it writes anything: every camera's image size and every panorama
+    camera's model (a usage error here, before the output is touched); the warnings, for an episode without
+    pedestrian tracks (``done``: what the viewer does instead, "shown", "exported") or without a panorama camera."""
+    for cam in scene.cameras:
+        scene.image_wh(cam)
+    for cam in scene.panorama_cameras:
+        scene.camera_model(cam)
+    warnings = []
+    if not scene.has("pedestrians"):
+        warnings.append(
+            f"episode {scene.episode!r} has no pedestrian tracks (run `huron-data pedestrians`); {done} without them"
+        )
+    missing = panorama_warning(scene)
+    if missing:
+        warnings.append(missing)
+    return warnings
 
 
 def panorama_warning(scene: EpisodeScene) -> str | None:

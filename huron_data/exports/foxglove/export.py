@@ -34,7 +34,7 @@ from huron_data.format.io import write_bytes_atomic
 from huron_data.runner import Executor
 from huron_data.stage import check_episodes
 from huron_data.viewers.panorama import PANORAMA_MODELS
-from huron_data.viewers.scene import panorama_warning
+from huron_data.viewers.scene import check_scene
 
 if TYPE_CHECKING:
     from huron_data.format.reader import Dataset
@@ -130,17 +130,7 @@ def _plan(ds: Dataset, options: FoxgloveExportOptions, report: FoxgloveExportRep
     works = []
     for eid in episodes:  # every usage error (window, chain, image size) before the output is touched
         scene = episode_scene(ds, eid, options)
-        for cam in scene.cameras:
-            scene.image_wh(cam)
-        for cam in scene.panorama_cameras:
-            scene.camera_model(cam)  # a model that cannot be built is a usage error before anything is written
-        if not scene.has("pedestrians"):
-            report.warnings.append(
-                f"episode {eid!r} has no pedestrian tracks (run `huron-data pedestrians`); exported without them"
-            )
-        missing = panorama_warning(scene)
-        if missing:
-            report.warnings.append(missing)
+        report.warnings.extend(check_scene(scene, "exported"))
         weight = max(1, sum(int(scene.frames(c)["length"].sum()) for c in scene.cameras))
         works.append(EpisodeWork(eid, source_key(ds, eid), (Piece((str(ds.root), eid, options), weight=weight),)))
     if options.chain is not None and not any(in_chain(ds, options.chain, e) for e in episodes):
